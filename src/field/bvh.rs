@@ -1,0 +1,235 @@
+//! A binary bounding-volume hierarchy over triangles (median split).
+
+use glam::DVec3;
+
+/// One BVH node: a box and either two children or a run of faces.
+#[derive(Clone, Copy, Debug)]
+pub struct BvhNode {
+    /// Box minimum corner.
+    pub lo: DVec3,
+    /// Box maximum corner.
+    pub hi: DVec3,
+    /// Leaf: first index into [`Bvh::order`]; inner node: index of the left child
+    /// (the right child is `first + 1`).
+    pub first: u32,
+    /// Number of faces for a leaf, 0 for an inner node.
+    pub count: u32,
+}
+
+impl BvhNode {
+    /// Whether the node holds faces directly.
+    #[inline]
+    pub fn is_leaf(&self) -> bool {
+        self.count > 0
+    }
+
+    /// Squared distance from `q` to the box (0 inside).
+    #[inline]
+    pub fn distance_squared(&self, q: DVec3) -> f64 {
+        let d = (self.lo - q).max(q - self.hi).max(DVec3::ZERO);
+        d.length_squared()
+    }
+
+    /// Length of the box diagonal.
+    #[inline]
+    pub fn diagonal(&self) -> f64 {
+        (self.hi - self.lo).length()
+    }
+}
+
+/// The hierarchy: nodes (root first) and the face order leaves refer to.
+#[derive(Clone, Debug, Default)]
+pub struct Bvh {
+    /// Nodes; node 0 is the root. Children of a node are adjacent.
+    pub nodes: Vec<BvhNode>,
+    /// Face indices, grouped so that each leaf owns a contiguous run.
+    pub order: Vec<u32>,
+}
+
+impl Bvh {
+    /// Builds a hierarchy over items with the given boxes `(lo, hi)`, splitting at the
+    /// median centre along the widest axis until at most `leaf_size` items remain.
+    pub fn build(boxes: &[(DVec3, DVec3)], leaf_size: usize) -> Self {
+        let leaf_size = leaf_size.max(1);
+        let mut order: Vec<u32> = (0..boxes.len() as u32).collect();
+        let centres: Vec<DVec3> = boxes.iter().map(|(lo, hi)| 0.5 * (*lo + *hi)).collect();
+        let mut nodes = Vec::with_capacity(2 * boxes.len() / leaf_size + 1);
+        if boxes.is_empty() {
+            return Self { nodes, order };
+        }
+        nodes.push(BvhNode {
+            lo: DVec3::ZERO,
+            hi: DVec3::ZERO,
+            first: 0,
+            count: 0,
+        });
+        // (node index, start, end) still to split.
+        let mut todo = vec![(0usize, 0usize, boxes.len())];
+        while let Some((node, start, end)) = todo.pop() {
+            let items = &mut order[start..end];
+            let (lo, hi) = items.iter().fold(
+                (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                |(lo, hi), &i| {
+                    let (blo, bhi) = boxes[i as usize];
+                    (lo.min(blo), hi.max(bhi))
+                },
+            );
+            nodes[node].lo = lo;
+            nodes[node].hi = hi;
+            if items.len() <= leaf_size {
+                nodes[node].first = start as u32;
+                nodes[node].count = items.len() as u32;
+                continue;
+            }
+            let (clo, chi) = items.iter().fold(
+                (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                |(lo, hi), &i| (lo.min(centres[i as usize]), hi.max(centres[i as usize])),
+            );
+            let ext = chi - clo;
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
+            let mid = items.len() / 2;
+            items.select_nth_unstable_by(mid, |&a, &b| {
+                centres[a as usize][axis].total_cmp(&centres[b as usize][axis])
+            });
+            let left = nodes.len();
+            for _ in 0..2 {
+                nodes.push(BvhNode {
+                    lo: DVec3::ZERO,
+                    hi: DVec3::ZERO,
+                    first: 0,
+                    count: 0,
+                });
+            }
+            nodes[node].first = left as u32;
+            todo.push((left, start, start + mid));
+            todo.push((left + 1, start + mid, end));
+        }
+        Self { nodes, order }
+    }
+
+    /// Calls `visit(face)` for every face whose box lies within `radius` of `q`.
+    ///
+    /// `stack` is scratch space reused between calls.
+    pub fn for_each_near(
+        &self,
+        q: DVec3,
+        radius: f64,
+        stack: &mut Vec<u32>,
+        mut visit: impl FnMut(usize),
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let r2 = radius * radius;
+        stack.clear();
+        stack.push(0);
+        while let Some(i) = stack.pop() {
+            let node = &self.nodes[i as usize];
+            if node.distance_squared(q) > r2 {
+                continue;
+            }
+            if node.is_leaf() {
+                for slot in node.first..node.first + node.count {
+                    visit(slot as usize);
+                }
+            } else {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+            }
+        }
+    }
+}
+
+/// Indices of `points` sorted along a Z-order (Morton) curve over their bounding box.
+pub fn morton_order(points: &[DVec3]) -> Vec<u32> {
+    let (lo, hi) = points.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let scale = 1023.0 / (hi - lo).max_element().max(f64::MIN_POSITIVE);
+    let code = |p: &DVec3| -> u64 {
+        // `as` saturates, so NaN and out-of-range coordinates land in a valid cell.
+        let c = (*p - lo) * scale;
+        let mut key = 0u64;
+        let (x, y, z) = (c.x as u64, c.y as u64, c.z as u64);
+        for bit in 0..10 {
+            key |= ((x >> bit) & 1) << (3 * bit)
+                | ((y >> bit) & 1) << (3 * bit + 1)
+                | ((z >> bit) & 1) << (3 * bit + 2);
+        }
+        key
+    };
+    let mut order: Vec<u32> = (0..points.len() as u32).collect();
+    order.sort_by_cached_key(|&i| code(&points[i as usize]));
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_item_in_exactly_one_leaf_and_boxes_nest() {
+        let boxes: Vec<(DVec3, DVec3)> = (0..1000)
+            .map(|i| {
+                let c = DVec3::new(
+                    (i as f64 * 0.37).sin(),
+                    (i as f64 * 0.11).cos(),
+                    i as f64 * 1e-3,
+                );
+                (c - 0.01, c + 0.01)
+            })
+            .collect();
+        let bvh = Bvh::build(&boxes, 4);
+        let mut seen = vec![0; boxes.len()];
+        for node in &bvh.nodes {
+            if node.is_leaf() {
+                assert!(node.count <= 4);
+                for slot in node.first..node.first + node.count {
+                    let f = bvh.order[slot as usize] as usize;
+                    seen[f] += 1;
+                    assert!(node.lo.cmple(boxes[f].0).all() && node.hi.cmpge(boxes[f].1).all());
+                }
+            } else {
+                for c in [node.first, node.first + 1] {
+                    let child = &bvh.nodes[c as usize];
+                    assert!(node.lo.cmple(child.lo).all() && node.hi.cmpge(child.hi).all());
+                }
+            }
+        }
+        assert!(seen.iter().all(|&n| n == 1));
+    }
+
+    #[test]
+    fn near_query_matches_brute_force() {
+        let boxes: Vec<(DVec3, DVec3)> = (0..500)
+            .map(|i| {
+                let c = DVec3::new(
+                    (i as f64 * 0.7).sin(),
+                    (i as f64 * 0.3).cos(),
+                    (i as f64 * 0.9).sin(),
+                );
+                (c - 0.02, c + 0.02)
+            })
+            .collect();
+        let bvh = Bvh::build(&boxes, 3);
+        let q = DVec3::new(0.1, 0.2, -0.1);
+        let mut found = Vec::new();
+        bvh.for_each_near(q, 0.4, &mut Vec::new(), |slot| found.push(bvh.order[slot]));
+        found.sort_unstable();
+        let expect: Vec<u32> = (0..boxes.len() as u32)
+            .filter(|&i| {
+                let (lo, hi) = boxes[i as usize];
+                let d = (lo - q).max(q - hi).max(DVec3::ZERO);
+                d.length() <= 0.4
+            })
+            .collect();
+        assert_eq!(found, expect);
+    }
+}

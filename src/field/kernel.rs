@@ -1,0 +1,159 @@
+//! The Gaussian-smoothed Poisson kernel and its 1D building blocks (paper eq. 11).
+
+use glam::DVec3;
+use std::f64::consts::{FRAC_1_SQRT_2, PI};
+
+/// `1 / sqrt(2 pi)`.
+const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+
+/// Below `SERIES_RADIUS * sigma` the kernel uses its Taylor series: the closed
+/// form `r g(r) - Phi(r)` cancels to `O(r^3)` and loses every digit near 0.
+const SERIES_RADIUS: f64 = 1e-2;
+
+/// Kernel functions for one smoothing width `sigma` (model units).
+///
+/// All functions take distances in the same units as `sigma`.
+#[derive(Clone, Copy, Debug)]
+pub struct Kernel {
+    sigma: f64,
+    /// `1 / (sqrt(2) sigma)`, the argument scale of `erf`.
+    erf_scale: f64,
+    /// `g(0) = 1 / (sqrt(2 pi) sigma)`.
+    g0: f64,
+    /// `1 / (2 sigma^2)`.
+    inv_2s2: f64,
+}
+
+impl Kernel {
+    /// Kernel for smoothing width `sigma > 0`.
+    pub fn new(sigma: f64) -> Self {
+        Self {
+            sigma,
+            erf_scale: FRAC_1_SQRT_2 / sigma,
+            g0: INV_SQRT_2PI / sigma,
+            inv_2s2: 0.5 / (sigma * sigma),
+        }
+    }
+
+    /// The smoothing width.
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+
+    /// 1D Gaussian `g(r) = exp(-r^2 / (2 s^2)) / (sqrt(2 pi) s)`.
+    #[inline]
+    pub fn g(&self, r: f64) -> f64 {
+        self.g0 * (-r * r * self.inv_2s2).exp()
+    }
+
+    /// `Phi(r) = erf(r / (sqrt(2) s)) / 2`, odd in `r`.
+    ///
+    /// Exact `erf` here (once per triangle): the fast `erfc` errs by 1.5e-8 at 0,
+    /// which would put a constant bias on every face seen edge-on.
+    #[inline]
+    pub fn phi(&self, r: f64) -> f64 {
+        0.5 * libm::erf(r * self.erf_scale)
+    }
+
+    /// `1/2 - Phi(r) = erfc(r / (sqrt(2) s)) / 2`, computed without cancellation.
+    #[inline]
+    pub fn half_erfc(&self, r: f64) -> f64 {
+        0.5 * fast_erfc(r * self.erf_scale)
+    }
+
+    /// `exp(-r^2 / (2 s^2))` from `r^2`.
+    #[inline]
+    pub fn gauss_of_sq(&self, r2: f64) -> f64 {
+        (-r2 * self.inv_2s2).exp()
+    }
+
+    /// 3D Gaussian `G3(y) = exp(-|y|^2/(2 s^2)) / ((2 pi)^(3/2) s^3)` from `|y|^2`.
+    #[inline]
+    pub fn g3_of_sq(&self, r2: f64) -> f64 {
+        self.g0 * self.g0 * self.g0 * self.gauss_of_sq(r2)
+    }
+
+    /// The smoothed Poisson kernel `X(q, x) = (q - x) / (2 pi r^3) (r g(r) - Phi(r))`.
+    ///
+    /// `W(q) = integral over S of n . X(q, x) dx`; far from `q` it equals the plain
+    /// winding-number kernel `(x - q) / (4 pi r^3)`.
+    #[inline]
+    pub fn x(&self, q: DVec3, x: DVec3) -> DVec3 {
+        let d = q - x;
+        let r2 = d.length_squared();
+        let r = r2.sqrt();
+        let s2 = self.sigma * self.sigma;
+        // (r g - Phi) / r^3, a smooth even function of r.
+        let f = if r < SERIES_RADIUS * self.sigma {
+            self.g0 * (-1.0 / (3.0 * s2) + r2 / (10.0 * s2 * s2))
+        } else {
+            (r * self.g(r) - self.phi(r)) / (r2 * r)
+        };
+        d * (f / (2.0 * PI))
+    }
+}
+
+/// `erfc(x)` with relative error below 1.2e-7 for every `x` (Chebyshev fit,
+/// Press et al., Numerical Recipes 6.2).
+///
+/// Why not `libm::erfc`: the near-field quadrature calls this tens of times per
+/// triangle, and one `exp` plus a polynomial is about twice as fast; 1.2e-7 is
+/// three orders below the field's accuracy target.
+#[inline]
+pub fn fast_erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let poly = -1.265_512_23
+        + t * (1.000_023_68
+            + t * (0.374_091_96
+                + t * (0.096_784_18
+                    + t * (-0.186_288_06
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98
+                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+    let r = t * (-z * z + poly).exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_erfc_matches_libm() {
+        for i in -600..=600 {
+            let x = i as f64 * 0.01;
+            let exact = libm::erfc(x);
+            assert!((fast_erfc(x) - exact).abs() <= 1.3e-7 * exact, "x = {x}");
+        }
+    }
+
+    #[test]
+    fn series_matches_closed_form_at_the_switch() {
+        let k = Kernel::new(0.01);
+        let q = DVec3::ZERO;
+        let dir = DVec3::new(0.3, -0.5, 0.8).normalize();
+        let r = SERIES_RADIUS * k.sigma();
+        let below = k.x(q, dir * r * 0.999_999);
+        let above = k.x(q, dir * r * 1.000_001);
+        assert!((below - above).length() <= 1e-6 * below.length());
+    }
+
+    #[test]
+    fn far_kernel_is_the_winding_number_kernel() {
+        let k = Kernel::new(0.01);
+        let q = DVec3::new(0.1, 0.2, 0.3);
+        let x = q + DVec3::new(0.05, -0.07, 0.03);
+        let d = x - q;
+        let gwn = d / (4.0 * PI * d.length().powi(3));
+        assert!((k.x(q, x) - gwn).length() <= 1e-12 * gwn.length());
+    }
+
+    #[test]
+    fn half_erfc_complements_phi() {
+        let k = Kernel::new(0.2);
+        for r in [0.0, 0.1, 0.3, 1.0] {
+            assert!((k.phi(r) + k.half_erfc(r) - 0.5).abs() < 1e-15);
+        }
+    }
+}

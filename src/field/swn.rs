@@ -1,0 +1,504 @@
+//! The smoothed winding number field of a triangle mesh: value, spatial
+//! gradient and vertex gradients, accelerated by a BVH with dipole moments.
+
+use super::bvh::{Bvh, morton_order};
+use super::kernel::Kernel;
+use super::quadrature::gauss_legendre;
+use super::triangle::{AngularRule, TriangleIntegrals, triangle_integrals};
+use crate::mesh::TriMesh;
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+/// Tuning of the field evaluation. The defaults meet an absolute error of 1e-4
+/// against the adaptive reference on the gallery models (see `tests/field_accuracy.rs`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FieldOptions {
+    /// A cluster is summarised by its multipole expansion when its centre is
+    /// farther than `beta` times its box diagonal. The paper (A.3) uses 1.75 with
+    /// a first-order expansion; measured on fandisk at sigma 0.005 that errs by
+    /// 2.5e-3, the second-order expansion used here by 1.1e-4 at 2.5 and
+    /// 4e-5 at 3. Default 3.0.
+    pub beta: f64,
+    /// Radius, in units of sigma, beyond which the smoothed kernel is replaced by
+    /// the plain winding-number kernel (their difference is 1.5e-5 relative at 5,
+    /// 1e-8 at 6). Default 6.0.
+    pub near_sigmas: f64,
+    /// Gauss–Legendre order of each angular piece of a near triangle: the near
+    /// part errs by 2e-4 at 4, 6e-6 at 6 and 1e-7 at 8 (fandisk). Default 6.
+    pub angular_order: usize,
+    /// Maximum number of faces in a BVH leaf. Default 4.
+    pub leaf_size: usize,
+}
+
+impl Default for FieldOptions {
+    fn default() -> Self {
+        Self {
+            beta: 3.0,
+            near_sigmas: 6.0,
+            angular_order: 6,
+            leaf_size: 4,
+        }
+    }
+}
+
+/// Why a field cannot be built.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FieldError {
+    /// Sigma must be a positive, finite length.
+    #[error(
+        "sigma = {0} is not a positive finite length; pass e.g. --sigma 0.005 (relative to the major axis)"
+    )]
+    BadSigma(f64),
+    /// The mesh has no faces with non-zero area.
+    #[error("the mesh has no triangle with non-zero area; load a mesh with faces")]
+    EmptyMesh,
+    /// An option is out of range.
+    #[error("field option {name} = {value} is out of range ({expect})")]
+    BadOption {
+        /// Option name.
+        name: &'static str,
+        /// Given value.
+        value: f64,
+        /// What is accepted.
+        expect: &'static str,
+    },
+    /// A vertex coordinate is NaN or infinite.
+    #[error("vertex {0} has a non-finite coordinate; the mesh must be validated first")]
+    NonFinite(usize),
+}
+
+/// Points evaluated together in one traversal by the batch functions: large
+/// enough to amortise node reads, small enough that the group's box stays
+/// well inside the multipole acceptance radius.
+const GROUP_SIZE: usize = 16;
+
+/// Per-face data in BVH leaf order, so that a leaf reads contiguous memory.
+#[derive(Clone, Copy, Debug)]
+struct Face {
+    v: [DVec3; 3],
+    n: DVec3,
+    area: f64,
+    centroid: DVec3,
+    /// Largest distance from the centroid to a corner.
+    radius: f64,
+    ids: [u32; 3],
+}
+
+/// Dipole summary of a BVH node (paper A.8, A.12).
+#[derive(Clone, Copy, Debug)]
+struct Moments {
+    /// Area-weighted centroid `p`.
+    centre: DVec3,
+    /// `sum |f| n_f`.
+    normal: DVec3,
+    /// `sum |f| n_f (c_f - p)^T`.
+    dipole: DMat3,
+    /// Quadrupole `T_a = sum_f n_f[a] int_f (x - p)(x - p)^T dx`, one matrix per component `a`.
+    quadrupole: [DMat3; 3],
+    diagonal: f64,
+}
+
+/// Scratch buffers for allocation-free queries; one per thread.
+#[derive(Default, Debug)]
+pub struct FieldWorkspace {
+    stack: Vec<u32>,
+    grads: Vec<(u32, DVec3)>,
+}
+
+impl FieldWorkspace {
+    /// An empty workspace.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// A field value with its spatial gradient.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FieldSample {
+    /// `W(q)`.
+    pub value: f64,
+    /// `dW/dq = -sum_i dW/dv_i` (paper A5).
+    pub gradient: DVec3,
+}
+
+/// The Gaussian-smoothed winding number `W_sigma` of one mesh, ready to query.
+///
+/// Build once per mesh geometry (`new`), then evaluate at many points. Works for
+/// closed, open and self-intersecting meshes alike.
+#[derive(Clone, Debug)]
+pub struct SmoothedWindingNumber {
+    kernel: Kernel,
+    options: FieldOptions,
+    rule: AngularRule,
+    bvh: Bvh,
+    faces: Vec<Face>,
+    moments: Vec<Moments>,
+    num_vertices: usize,
+}
+
+impl SmoothedWindingNumber {
+    /// Precomputes the hierarchy of `mesh` for smoothing width `sigma` (model units).
+    ///
+    /// Faces with zero area are ignored (they contribute nothing).
+    pub fn new(mesh: &TriMesh, sigma: f64, options: FieldOptions) -> Result<Self, FieldError> {
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return Err(FieldError::BadSigma(sigma));
+        }
+        check_options(&options)?;
+        if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+            return Err(FieldError::NonFinite(i));
+        }
+        let mut faces: Vec<Face> = Vec::with_capacity(mesh.faces.len());
+        for (f, ids) in mesh.faces.iter().enumerate() {
+            if ids.iter().any(|&i| i as usize >= mesh.positions.len()) {
+                continue;
+            }
+            let v = mesh.triangle(f);
+            let cross = (v[1] - v[0]).cross(v[2] - v[0]);
+            let area = 0.5 * cross.length();
+            if area <= 0.0 || !area.is_finite() {
+                continue;
+            }
+            let centroid = (v[0] + v[1] + v[2]) / 3.0;
+            let radius = v
+                .iter()
+                .map(|p| (*p - centroid).length())
+                .fold(0.0, f64::max);
+            faces.push(Face {
+                v,
+                n: cross / (2.0 * area),
+                area,
+                centroid,
+                radius,
+                ids: *ids,
+            });
+        }
+        if faces.is_empty() {
+            return Err(FieldError::EmptyMesh);
+        }
+        let boxes: Vec<(DVec3, DVec3)> = faces
+            .iter()
+            .map(|f| {
+                (
+                    f.v[0].min(f.v[1]).min(f.v[2]),
+                    f.v[0].max(f.v[1]).max(f.v[2]),
+                )
+            })
+            .collect();
+        let bvh = Bvh::build(&boxes, options.leaf_size);
+        let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
+        let moments = node_moments(&bvh, &faces);
+        let nodes = gauss_legendre(options.angular_order).ok_or(FieldError::BadOption {
+            name: "angular_order",
+            value: options.angular_order as f64,
+            expect: "1..=16",
+        })?;
+        Ok(Self {
+            kernel: Kernel::new(sigma),
+            options,
+            rule: AngularRule {
+                near: options.near_sigmas * sigma,
+                nodes,
+            },
+            bvh,
+            faces,
+            moments,
+            num_vertices: mesh.positions.len(),
+        })
+    }
+
+    /// The smoothing width in model units.
+    pub fn sigma(&self) -> f64 {
+        self.kernel.sigma()
+    }
+
+    /// The options the field was built with.
+    pub fn options(&self) -> &FieldOptions {
+        &self.options
+    }
+
+    /// Number of vertices of the mesh the field was built from.
+    pub fn num_vertices(&self) -> usize {
+        self.num_vertices
+    }
+
+    /// `W(q)`.
+    pub fn value(&self, q: DVec3, ws: &mut FieldWorkspace) -> f64 {
+        self.evaluate(q, false, ws).value
+    }
+
+    /// `W(q)` and `dW/dq`.
+    pub fn sample(&self, q: DVec3, ws: &mut FieldWorkspace) -> FieldSample {
+        self.evaluate(q, true, ws)
+    }
+
+    /// `W` at every point, in parallel.
+    pub fn values(&self, points: &[DVec3]) -> Vec<f64> {
+        self.batch(points, false)
+            .into_iter()
+            .map(|s| s.value)
+            .collect()
+    }
+
+    /// `W` and `dW/dq` at every point, in parallel.
+    pub fn samples(&self, points: &[DVec3]) -> Vec<FieldSample> {
+        self.batch(points, true)
+    }
+
+    /// Evaluates all points: sorted along a Morton curve, cut into groups of
+    /// neighbours that share one traversal, groups spread over threads.
+    fn batch(&self, points: &[DVec3], want_gradient: bool) -> Vec<FieldSample> {
+        let order = morton_order(points);
+        let sorted: Vec<DVec3> = order.iter().map(|&i| points[i as usize]).collect();
+        let mut values = vec![FieldSample::default(); points.len()];
+        values
+            .par_chunks_mut(GROUP_SIZE)
+            .zip(sorted.par_chunks(GROUP_SIZE))
+            .for_each_init(Vec::new, |stack, (out, pts)| {
+                self.evaluate_group(pts, out, want_gradient, stack)
+            });
+        let mut result = vec![FieldSample::default(); points.len()];
+        for (&i, v) in order.iter().zip(values) {
+            result[i as usize] = v;
+        }
+        result
+    }
+
+    /// `dW(q)/dv_i` for every vertex `i` with a non-negligible derivative (paper A1, A4),
+    /// sorted by vertex index; the slice lives in `ws` until its next use.
+    ///
+    /// Only faces within the near radius of `q` contribute: beyond it the
+    /// Gaussian in A1 is below 1e-10 of its peak.
+    pub fn vertex_gradients<'w>(&self, q: DVec3, ws: &'w mut FieldWorkspace) -> &'w [(u32, DVec3)] {
+        let FieldWorkspace { stack, grads } = ws;
+        grads.clear();
+        let near = self.rule.near;
+        self.bvh.for_each_near(q, near, stack, |slot| {
+            let face = &self.faces[slot];
+            if !self.is_near(face, q) {
+                return;
+            }
+            let t = triangle_integrals(&self.kernel, &self.rule, &face.v, face.n, q, true);
+            if t.gauss == 0.0 {
+                return;
+            }
+            for (i, g) in corner_gradients(face, &t).into_iter().enumerate() {
+                grads.push((face.ids[i], g));
+            }
+        });
+        grads.sort_unstable_by_key(|(v, _)| *v);
+        let mut out = 0;
+        for k in 0..grads.len() {
+            if out > 0 && grads[out - 1].0 == grads[k].0 {
+                let g = grads[k].1;
+                grads[out - 1].1 += g;
+            } else {
+                grads[out] = grads[k];
+                out += 1;
+            }
+        }
+        grads.truncate(out);
+        grads
+    }
+
+    /// Whether any point of `face` may lie within the near radius of `q`.
+    #[inline]
+    fn is_near(&self, face: &Face, q: DVec3) -> bool {
+        let near = self.rule.near;
+        face.n.dot(q - face.v[0]).abs() < near && (q - face.centroid).length() - face.radius < near
+    }
+
+    fn evaluate(&self, q: DVec3, want_gradient: bool, ws: &mut FieldWorkspace) -> FieldSample {
+        let mut out = [FieldSample::default()];
+        self.evaluate_group(&[q], &mut out, want_gradient, &mut ws.stack);
+        out[0]
+    }
+
+    /// Adds the field of the whole mesh at each of `points` to `out`.
+    ///
+    /// The points share one traversal: a cluster is expanded for all of them when
+    /// it is far (beta criterion) from their common bounding box, so node data is
+    /// read once per group instead of once per point.
+    fn evaluate_group(
+        &self,
+        points: &[DVec3],
+        out: &mut [FieldSample],
+        want_gradient: bool,
+        stack: &mut Vec<u32>,
+    ) {
+        let near = self.rule.near;
+        let near2 = near * near;
+        let (glo, ghi) = points.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        stack.clear();
+        stack.push(0);
+        while let Some(i) = stack.pop() {
+            let node = &self.bvh.nodes[i as usize];
+            let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
+            if gap.length_squared() > near2 {
+                let m = &self.moments[i as usize];
+                let to_box = (glo - m.centre).max(m.centre - ghi).max(DVec3::ZERO);
+                if to_box.length() > self.options.beta * m.diagonal {
+                    for (q, o) in points.iter().zip(out.iter_mut()) {
+                        let r = m.centre - *q;
+                        o.value += dipole_value(m, r, r.length());
+                    }
+                    continue;
+                }
+            }
+            if !node.is_leaf() {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+                continue;
+            }
+            for face in &self.faces[node.first as usize..(node.first + node.count) as usize] {
+                for (q, o) in points.iter().zip(out.iter_mut()) {
+                    if self.is_near(face, *q) {
+                        let t = triangle_integrals(
+                            &self.kernel,
+                            &self.rule,
+                            &face.v,
+                            face.n,
+                            *q,
+                            want_gradient,
+                        );
+                        o.value += t.value;
+                        o.gradient -= face.n * t.gauss;
+                    } else {
+                        o.value += solid_angle(&face.v, *q) / (4.0 * PI);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `dW/dv` for the three corners of `face` from its integrals: `n (lambda_i(p) I0 + grad lambda_i . I1)`.
+#[inline]
+fn corner_gradients(face: &Face, t: &TriangleIntegrals) -> [DVec3; 3] {
+    let inv2a = 0.5 / face.area;
+    let mut out = [DVec3::ZERO; 3];
+    for (i, g) in out.iter_mut().enumerate() {
+        let vj = face.v[(i + 1) % 3];
+        let vk = face.v[(i + 2) % 3];
+        let lambda = face.n.dot((vj - t.foot).cross(vk - t.foot)) * inv2a;
+        let grad_lambda = face.n.cross(vk - vj) * inv2a;
+        *g = face.n * (lambda * t.gauss + grad_lambda.dot(t.gauss_moment));
+    }
+    out
+}
+
+/// Signed solid angle of a triangle seen from `q` (Van Oosterom–Strackee); negative
+/// when `q` is on the side its normal points to.
+#[inline]
+pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
+    let a = v[0] - q;
+    let b = v[1] - q;
+    let c = v[2] - q;
+    let (la, lb, lc) = (a.length(), b.length(), c.length());
+    let det = a.dot(b.cross(c));
+    let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+    2.0 * det.atan2(den)
+}
+
+/// Plain winding number of a cluster from its Taylor expansion about its centre
+/// `p`, `r = p - q`: the monopole and dipole terms of A12, plus (ours) the
+/// second-order term, which the 1e-4 accuracy target needs at moderate `beta`.
+///
+/// With `phi(y) = 1 / (4 pi |y|)` the kernel is `-grad phi`, so the order-k term is
+/// `-(1/k!) sum T_{a b..} d_a d_b.. phi` with the cluster's moment tensors `T`.
+#[inline]
+fn dipole_value(m: &Moments, r: DVec3, dist: f64) -> f64 {
+    let inv = 1.0 / (4.0 * PI * dist * dist * dist);
+    let rh = r / dist;
+    let mono = m.normal.dot(r) * inv;
+    let di =
+        (m.dipole.x_axis.x + m.dipole.y_axis.y + m.dipole.z_axis.z) - 3.0 * rh.dot(m.dipole * rh);
+    let [tx, ty, tz] = &m.quadrupole;
+    let (txr, tyr, tzr) = (*tx * rh, *ty * rh, *tz * rh);
+    let s1 = rh.x * rh.dot(txr) + rh.y * rh.dot(tyr) + rh.z * rh.dot(tzr);
+    let s2 = rh.x * trace(tx) + rh.y * trace(ty) + rh.z * trace(tz);
+    let s3 = txr.x + tyr.y + tzr.z;
+    let quad = (15.0 * s1 - 3.0 * (s2 + 2.0 * s3)) * 0.5 * inv / dist;
+    mono + di * inv + quad
+}
+
+#[inline]
+fn trace(m: &DMat3) -> f64 {
+    m.x_axis.x + m.y_axis.y + m.z_axis.z
+}
+
+fn node_moments(bvh: &Bvh, faces: &[Face]) -> Vec<Moments> {
+    bvh.nodes
+        .par_iter()
+        .map(|node| {
+            let (first, last) = leaf_range(bvh, node);
+            let run = &faces[first..last];
+            let area: f64 = run.iter().map(|f| f.area).sum();
+            let centre = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area;
+            let normal = run.iter().map(|f| f.area * f.n).sum::<DVec3>();
+            // M[a][b] = sum |f| n_a (c - p)_b; glam is column-major: column b holds (c-p)_b n.
+            let dipole = run.iter().fold(DMat3::ZERO, |acc, f| {
+                let d = f.centroid - centre;
+                let an = f.area * f.n;
+                acc + DMat3::from_cols(an * d.x, an * d.y, an * d.z)
+            });
+            let quadrupole = run.iter().fold([DMat3::ZERO; 3], |acc, f| {
+                // int_f d d^T dA = A/12 (sum d_i d_i^T + s s^T), d_i = v_i - p, s = sum d_i.
+                let d = f.v.map(|v| v - centre);
+                let s = d[0] + d[1] + d[2];
+                let outer = |a: DVec3| DMat3::from_cols(a * a.x, a * a.y, a * a.z);
+                let q = (outer(d[0]) + outer(d[1]) + outer(d[2]) + outer(s)) * (f.area / 12.0);
+                [acc[0] + q * f.n.x, acc[1] + q * f.n.y, acc[2] + q * f.n.z]
+            });
+            Moments {
+                centre,
+                normal,
+                dipole,
+                quadrupole,
+                diagonal: node.diagonal(),
+            }
+        })
+        .collect()
+}
+
+/// The contiguous run of faces (in leaf order) below `node`.
+fn leaf_range(bvh: &Bvh, node: &super::bvh::BvhNode) -> (usize, usize) {
+    let mut lo = node;
+    while !lo.is_leaf() {
+        lo = &bvh.nodes[lo.first as usize];
+    }
+    let mut hi = node;
+    while !hi.is_leaf() {
+        hi = &bvh.nodes[hi.first as usize + 1];
+    }
+    (lo.first as usize, (hi.first + hi.count) as usize)
+}
+
+fn check_options(o: &FieldOptions) -> Result<(), FieldError> {
+    if !(o.beta.is_finite() && o.beta >= 1.0) {
+        return Err(FieldError::BadOption {
+            name: "beta",
+            value: o.beta,
+            expect: ">= 1",
+        });
+    }
+    if !(o.near_sigmas.is_finite() && o.near_sigmas >= 3.0) {
+        return Err(FieldError::BadOption {
+            name: "near_sigmas",
+            value: o.near_sigmas,
+            expect: ">= 3",
+        });
+    }
+    if o.leaf_size == 0 {
+        return Err(FieldError::BadOption {
+            name: "leaf_size",
+            value: 0.0,
+            expect: ">= 1",
+        });
+    }
+    Ok(())
+}

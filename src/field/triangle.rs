@@ -1,0 +1,200 @@
+//! Exact-up-to-1D-quadrature integrals of the smoothed kernel over one triangle.
+//!
+//! Why not the paper's 6-point rule: the backward scheme queries the field at
+//! face barycentres, i.e. closer to the neighbouring triangles than their size,
+//! where a fixed rule misses the Gaussian (errors of 1e-3 and more). Instead
+//! (ours) the triangle is split into three signed sub-triangles with apex at
+//! the projection `p` of the query onto the triangle's plane. In polar
+//! coordinates around `p` the radial integrals have closed forms:
+//!
+//! - value: `W_f = h/(2 pi) sum_e s_e int [Phi(R)/R - Phi(|h|)/|h|] dphi`, with
+//!   `R = sqrt(h^2 + rho(phi)^2)` and `h` the signed height of `q` over the plane,
+//!   because `d/du (Phi(u)/u) = (u g(u) - Phi(u)) / u^2`;
+//! - `int G3 dA` and `int G3 (x - p) dA`, which give the vertex gradients (A1).
+//!
+//! What remains is an integral over the angle `phi` along each edge. Its
+//! plain-winding-number part has a closed form (`asin`), so only the smooth,
+//! Gaussian-decaying remainder inside the disc `R < near` is integrated
+//! numerically, with Gauss–Legendre in `phi` close to the foot of the edge and
+//! in `log |t|` (distance along the edge) further out, where `dphi/dt` is peaked.
+
+use super::kernel::Kernel;
+use glam::DVec3;
+use std::f64::consts::PI;
+
+/// `sqrt(pi / 2)`.
+const SQRT_PI_2: f64 = 1.253_314_137_315_500_3;
+
+/// The integrals of one triangle for one query point.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TriangleIntegrals {
+    /// Contribution of the triangle to `W(q)`.
+    pub value: f64,
+    /// `int_f G3(q - x) dx` (zero unless gradients were asked for).
+    pub gauss: f64,
+    /// `int_f G3(q - x) (x - p) dx`, an in-plane vector (zero unless gradients were asked for).
+    pub gauss_moment: DVec3,
+    /// Projection of the query onto the triangle's plane.
+    pub foot: DVec3,
+}
+
+/// Parameters of the angular quadrature.
+#[derive(Clone, Copy, Debug)]
+pub struct AngularRule {
+    /// Radius beyond which the smoothed kernel equals the plain one (model units).
+    pub near: f64,
+    /// Gauss–Legendre nodes on [-1, 1] used for each piece of an edge.
+    pub nodes: &'static [(f64, f64)],
+}
+
+/// Accumulated 1D integrals over the part of one edge inside the disc.
+#[derive(Default)]
+struct DiscSums {
+    /// `int (h / R) E(R) dphi`, with `E = 1/2 - Phi`.
+    value: f64,
+    /// `int exp(-rho^2 / 2 s^2) dphi`.
+    gauss: f64,
+    /// `int m(rho) cos(phi) dphi`, `m = s sqrt(pi/2) erfc(rho / sqrt2 s) + rho exp(-rho^2/2s^2)`.
+    moment_w: f64,
+    /// `int m(rho) sin(phi) dphi`.
+    moment_e: f64,
+}
+
+impl DiscSums {
+    #[inline]
+    fn add(&mut self, k: &Kernel, h: f64, d: f64, t: f64, weight: f64, grad: bool) {
+        let rho2 = d * d + t * t;
+        let rho = rho2.sqrt();
+        let r = (h * h + rho2).sqrt();
+        self.value += weight * (h / r) * k.half_erfc(r);
+        if grad {
+            let gauss = k.gauss_of_sq(rho2);
+            self.gauss += weight * gauss;
+            let m = k.sigma() * SQRT_PI_2 * 2.0 * k.half_erfc(rho) + rho * gauss;
+            self.moment_w += weight * m * d / rho;
+            self.moment_e += weight * m * t / rho;
+        }
+    }
+}
+
+/// Integrals of triangle `tri` (counter-clockwise about its unit normal `n`) for query `q`.
+///
+/// `grad` asks for `gauss` and `gauss_moment` as well; they cost two more
+/// special-function evaluations per quadrature node.
+pub fn triangle_integrals(
+    k: &Kernel,
+    rule: &AngularRule,
+    tri: &[DVec3; 3],
+    n: DVec3,
+    q: DVec3,
+    grad: bool,
+) -> TriangleIntegrals {
+    let h = n.dot(q - tri[0]);
+    let foot = q - h * n;
+    let near2 = rule.near * rule.near;
+    // Beyond this in-plane radius R > near, where E(R) and G3 vanish to ~1e-12.
+    let disc2 = near2 - h * h;
+    let phi_h = k.phi(h);
+    let grad = grad && disc2 > 0.0;
+    let mut value = 0.0;
+    let mut gauss = 0.0;
+    let mut moment = DVec3::ZERO;
+    for i in 0..3 {
+        let u = tri[i];
+        let v = tri[(i + 1) % 3];
+        let e = v - u;
+        let len = e.length();
+        if len == 0.0 {
+            continue;
+        }
+        let eh = e / len;
+        let ru = u - foot;
+        let tu = ru.dot(eh);
+        let tv = tu + len;
+        let w = ru - tu * eh;
+        let signed_d = n.dot(w.cross(eh));
+        let d = signed_d.abs();
+        // The foot lies on this edge's line: its sub-triangle has no area.
+        if d <= 1e-14 * len {
+            continue;
+        }
+        let s = signed_d.signum();
+        let rho_u = d.hypot(tu);
+        let rho_v = d.hypot(tv);
+        let (sin_u, sin_v) = (tu / rho_u, tv / rho_v);
+        let (cos_u, cos_v) = (d / rho_u, d / rho_v);
+        let dphi = tv.atan2(d) - tu.atan2(d);
+        let big_d = h.hypot(d);
+        let asin = |x: f64| (h * x / big_d).clamp(-1.0, 1.0).asin();
+        let mut edge_value = 0.5 * (asin(sin_v) - asin(sin_u)) - phi_h * dphi;
+        let mut sums = DiscSums::default();
+        if disc2 > d * d {
+            let tc = (disc2 - d * d).sqrt();
+            let lo = tu.max(-tc);
+            let hi = tv.min(tc);
+            if hi > lo {
+                integrate_disc_part(k, rule, h, d, lo, hi, grad, &mut sums);
+            }
+        }
+        edge_value -= sums.value;
+        value += s * edge_value;
+        if grad {
+            gauss += s * (dphi - sums.gauss);
+            let wh = w / d;
+            let m_inf = k.sigma() * SQRT_PI_2;
+            let closed = m_inf * ((sin_v - sin_u) * wh - (cos_v - cos_u) * eh);
+            moment += s * (closed - (sums.moment_w * wh + sums.moment_e * eh));
+        }
+    }
+    let scale = k.g(h) / (2.0 * PI);
+    TriangleIntegrals {
+        value: value / (2.0 * PI),
+        gauss: gauss * scale,
+        gauss_moment: moment * scale,
+        foot,
+    }
+}
+
+/// Integrates the Gaussian-decaying remainder over `t in [lo, hi]` of one edge
+/// (`t`: coordinate along the edge from its foot at distance `d`).
+#[allow(clippy::too_many_arguments)]
+fn integrate_disc_part(
+    k: &Kernel,
+    rule: &AngularRule,
+    h: f64,
+    d: f64,
+    lo: f64,
+    hi: f64,
+    grad: bool,
+    sums: &mut DiscSums,
+) {
+    // |t| <= a: rho <= 2d, integrate in phi (smooth, sec(phi) <= 2).
+    let a = 3f64.sqrt() * d;
+    let (p_lo, p_hi) = (lo.max(-a), hi.min(a));
+    if p_hi > p_lo {
+        let (f0, f1) = (p_lo.atan2(d), p_hi.atan2(d));
+        let (mid, half) = (0.5 * (f0 + f1), 0.5 * (f1 - f0));
+        for &(x, wt) in rule.nodes {
+            let phi = mid + half * x;
+            sums.add(k, h, d, d * phi.tan(), wt * half, grad);
+        }
+    }
+    // |t| > a: integrate in u = ln|t|, where dphi = d |t| / (d^2 + t^2) du is smooth.
+    for sign in [1.0, -1.0] {
+        let (s_lo, s_hi) = if sign > 0.0 {
+            (lo.max(a), hi)
+        } else {
+            ((-hi).max(a), -lo)
+        };
+        if s_hi <= s_lo {
+            continue;
+        }
+        let (u0, u1) = (s_lo.ln(), s_hi.ln());
+        let (mid, half) = (0.5 * (u0 + u1), 0.5 * (u1 - u0));
+        for &(x, wt) in rule.nodes {
+            let t = (mid + half * x).exp();
+            let jac = d * t / (d * d + t * t);
+            sums.add(k, h, d, sign * t, wt * half * jac, grad);
+        }
+    }
+}

@@ -1,0 +1,10 @@
+//! wnoffset: feature-preserving, intersection-free offsetting of triangle meshes
+//! by the variational smoothed-winding-number method.
+//!
+//! - [`mesh`]: the triangle mesh, its connectivity, file IO and validation.
+//! - [`field`]: the Gaussian-smoothed winding number and its gradients.
+//! - [`app`]: the desktop editor (used by the `wnoffset-editor` binary).
+
+pub mod app;
+pub mod field;
+pub mod mesh;

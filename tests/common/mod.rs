@@ -1,0 +1,36 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use wnoffset::mesh::{LoadOptions, Normalization, TriMesh, load_mesh};
+
+/// The shared test data folder; a missing folder is a setup error, not a skip.
+pub fn data_dir() -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    assert!(
+        dir.join("MANIFEST.md").is_file(),
+        "test data not found at {} (expected the shared data checkout next to the repository)",
+        dir.display()
+    );
+    dir
+}
+
+/// The gallery models every field and offset test runs on.
+pub const GALLERY: [&str; 6] = [
+    "gallery/libigl-tutorial-data__fandisk.off",
+    "gallery/avaxman-DirectionalFields-school__joint.off",
+    "gallery/NH-Rep__00000006.obj",
+    "gallery/NH-Rep__00007974_5.obj",
+    "gallery/trimesh__groups.obj",
+    "gallery/OCCT__sh2.stl",
+];
+
+/// Loads a data file (relative to the data folder) and scales it so its major axis is 1.
+pub fn load_unit(rel: &str) -> TriMesh {
+    let path = data_dir().join(rel);
+    let loaded = load_mesh(&path, &LoadOptions::default())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut mesh = loaded.mesh;
+    Normalization::from_mesh(&mesh).apply(&mut mesh);
+    mesh
+}

@@ -1,0 +1,117 @@
+//! The fast field against the slow adaptive reference on every gallery model,
+//! plus open surfaces and an interpenetrating assembly.
+
+mod common;
+
+use common::{GALLERY, load_unit};
+use glam::DVec3;
+use rayon::prelude::*;
+use wnoffset::field::{FieldOptions, ReferenceOptions, SmoothedWindingNumber, reference_value};
+use wnoffset::mesh::TriMesh;
+
+const SIGMA: f64 = 0.005;
+/// The accuracy the design asks for, absolute.
+const TOLERANCE: f64 = 1e-4;
+
+/// Face barycentres (every `stride`-th face) and points 1 and 3 sigma along their normals.
+fn probe_points(mesh: &TriMesh, count: usize) -> Vec<DVec3> {
+    let stride = (mesh.num_faces() / count).max(1);
+    (0..mesh.num_faces())
+        .step_by(stride)
+        .flat_map(|f| {
+            let c = mesh.face_centroid(f);
+            let n = mesh.face_normal(f);
+            [0.0, 1.0, -1.0, 3.0, -3.0].map(|k| c + n * (k * SIGMA))
+        })
+        .collect()
+}
+
+/// Largest |fast - reference| over the probes, with the worst point.
+fn max_error(mesh: &TriMesh, points: &[DVec3]) -> (f64, DVec3) {
+    let field = SmoothedWindingNumber::new(mesh, SIGMA, FieldOptions::default()).unwrap();
+    let fast = field.values(points);
+    points
+        .par_iter()
+        .zip(fast)
+        .map(|(&q, w)| {
+            (
+                (w - reference_value(mesh, SIGMA, q, ReferenceOptions::default())).abs(),
+                q,
+            )
+        })
+        .reduce(|| (0.0, DVec3::ZERO), |a, b| if a.0 >= b.0 { a } else { b })
+}
+
+#[test]
+fn fast_field_matches_reference_on_every_gallery_model() {
+    for rel in GALLERY {
+        let mesh = load_unit(rel);
+        let points = probe_points(&mesh, 24);
+        let (err, at) = max_error(&mesh, &points);
+        eprintln!("{rel}: {} probes, max |W - ref| = {err:.2e}", points.len());
+        assert!(err <= TOLERANCE, "{rel}: error {err:.3e} at {at}");
+    }
+}
+
+#[test]
+fn reference_is_converged() {
+    // Halving the refinement ratio must not move the reference: it is the oracle.
+    let mesh = load_unit(GALLERY[0]);
+    for q in probe_points(&mesh, 4) {
+        let a = reference_value(&mesh, SIGMA, q, ReferenceOptions::default());
+        let b = reference_value(
+            &mesh,
+            SIGMA,
+            q,
+            ReferenceOptions {
+                refine: 0.125,
+                ..Default::default()
+            },
+        );
+        assert!(
+            (a - b).abs() < 1e-7,
+            "reference moved by {:.2e} at {q}",
+            (a - b).abs()
+        );
+    }
+}
+
+#[test]
+fn open_surfaces_and_assemblies_match_reference() {
+    for rel in [
+        "open/OCCT__shell1.brep__gmsh.obj",
+        "open/NH-Rep__00000006__open-minus-patch7.obj",
+        "assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj",
+    ] {
+        let mesh = load_unit(rel);
+        let points = probe_points(&mesh, 8);
+        let (err, at) = max_error(&mesh, &points);
+        eprintln!("{rel}: max |W - ref| = {err:.2e}");
+        assert!(err <= TOLERANCE, "{rel}: error {err:.3e} at {at}");
+    }
+}
+
+#[test]
+fn interpenetrating_parts_count_twice() {
+    // Two overlapping cubes: the overlap is inside both, so W reaches 2 there.
+    let mut a = wnoffset::mesh::box_mesh(DVec3::splat(-0.5), DVec3::splat(0.1), 4);
+    let b = wnoffset::mesh::box_mesh(DVec3::splat(-0.1), DVec3::splat(0.5), 4);
+    let offset = a.positions.len() as u32;
+    a.positions.extend(&b.positions);
+    a.faces
+        .extend(b.faces.iter().map(|f| f.map(|i| i + offset)));
+    let field = SmoothedWindingNumber::new(&a, 0.01, FieldOptions::default()).unwrap();
+    let w = field.values(&[
+        DVec3::ZERO,
+        DVec3::splat(-0.3),
+        DVec3::splat(0.3),
+        DVec3::splat(0.9),
+    ]);
+    let expect = [2.0, 1.0, 1.0, 0.0];
+    for (w, e) in w.iter().zip(expect) {
+        assert!(
+            w.is_finite() && (w - e).abs() < 1e-6,
+            "W = {w}, expected {e}"
+        );
+    }
+}
