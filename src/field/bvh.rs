@@ -113,9 +113,9 @@ impl Bvh {
         Self { nodes, order }
     }
 
-    /// Calls `visit(face)` for every face whose box lies within `radius` of `q`.
-    ///
-    /// `stack` is scratch space reused between calls.
+    /// Calls `visit(slot)` (an index into [`Bvh::order`]) for every item of every
+    /// leaf whose box lies within `radius` of `q`: a superset of the items within
+    /// `radius`, each visited once. `stack` is scratch space reused between calls.
     pub fn for_each_near(
         &self,
         q: DVec3,
@@ -223,13 +223,21 @@ mod tests {
         let mut found = Vec::new();
         bvh.for_each_near(q, 0.4, &mut Vec::new(), |slot| found.push(bvh.order[slot]));
         found.sort_unstable();
-        let expect: Vec<u32> = (0..boxes.len() as u32)
-            .filter(|&i| {
-                let (lo, hi) = boxes[i as usize];
-                let d = (lo - q).max(q - hi).max(DVec3::ZERO);
-                d.length() <= 0.4
-            })
-            .collect();
-        assert_eq!(found, expect);
+        let before = found.len();
+        found.dedup();
+        assert_eq!(before, found.len(), "an item was visited twice");
+        let within = |i: u32, r: f64| {
+            let (lo, hi) = boxes[i as usize];
+            (lo - q).max(q - hi).max(DVec3::ZERO).length() <= r
+        };
+        // Everything within the radius is found ...
+        for i in 0..boxes.len() as u32 {
+            if within(i, 0.4) {
+                assert!(found.binary_search(&i).is_ok(), "item {i} missed");
+            }
+        }
+        // ... and nothing from far away (leaves are small).
+        assert!(found.iter().all(|&i| within(i, 1.0)));
+        assert!(found.len() < boxes.len());
     }
 }

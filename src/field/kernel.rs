@@ -134,9 +134,10 @@ mod tests {
         let q = DVec3::ZERO;
         let dir = DVec3::new(0.3, -0.5, 0.8).normalize();
         let r = SERIES_RADIUS * k.sigma();
-        let below = k.x(q, dir * r * 0.999_999);
-        let above = k.x(q, dir * r * 1.000_001);
-        assert!((below - above).length() <= 1e-6 * below.length());
+        // X is (q - x) times a smooth function of r: compare that function.
+        let below = k.x(q, dir * r * 0.999_999) / 0.999_999;
+        let above = k.x(q, dir * r * 1.000_001) / 1.000_001;
+        assert!((below - above).length() <= 1e-9 * below.length());
     }
 
     #[test]
@@ -153,7 +154,8 @@ mod tests {
     fn half_erfc_complements_phi() {
         let k = Kernel::new(0.2);
         for r in [0.0, 0.1, 0.3, 1.0] {
-            assert!((k.phi(r) + k.half_erfc(r) - 0.5).abs() < 1e-15);
+            // phi uses the exact erf, half_erfc the fast one (relative error 1.2e-7).
+            assert!((k.phi(r) + k.half_erfc(r) - 0.5).abs() < 1e-7);
         }
     }
 }
