@@ -1,0 +1,104 @@
+//! `wnoffset info`: what is in a mesh file and what is wrong with it.
+
+use crate::InfoArgs;
+use anyhow::{Result, bail};
+use glam::DVec3;
+use wnoffset::mesh::{EdgeKind, Topology, classify_edges, load_mesh};
+
+/// Runs `wnoffset info`.
+pub fn info(a: &InfoArgs) -> Result<()> {
+    // Accept what can be inspected, so that `info` reports problems instead of stopping at the first.
+    let mut options = a.load.options();
+    options.validate.allow_non_manifold = true;
+    options.validate.allow_cracks = true;
+    let loaded = match load_mesh(&a.mesh, &options) {
+        Ok(l) => l,
+        Err(e) => bail!("{e}"),
+    };
+    let mesh = &loaded.mesh;
+    let topo = Topology::new(mesh);
+    let kinds = classify_edges(mesh, &topo, a.feature_angle);
+    let count = |k: EdgeKind| kinds.iter().filter(|&&x| x == k).count();
+    let (lo, hi) = mesh.bounding_box().unwrap_or((DVec3::ZERO, DVec3::ZERO));
+    println!("file            {}", a.mesh.display());
+    println!("vertices        {}", mesh.num_vertices());
+    println!("faces           {}", mesh.num_faces());
+    println!("edges           {}", topo.num_edges());
+    println!("bbox min        {:.6} {:.6} {:.6}", lo.x, lo.y, lo.z);
+    println!("bbox max        {:.6} {:.6} {:.6}", hi.x, hi.y, hi.z);
+    println!("major axis      {:.6}", mesh.major_axis());
+    println!(
+        "mean edge       {:.6} ({:.2} sigma at the default sigma 0.005 x major axis)",
+        mesh.mean_edge_length(),
+        mesh.mean_edge_length() / (0.005 * mesh.major_axis()).max(f64::MIN_POSITIVE)
+    );
+    println!("components      {}", topo.num_components());
+    println!("boundary loops  {}", topo.boundary_loops().len());
+    match topo.genus() {
+        Some(g) => println!("genus           {g}"),
+        None => println!("genus           - (not a closed manifold)"),
+    }
+    let patches = mesh.patches.as_ref().map(|p| {
+        let mut ids = p.clone();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.len()
+    });
+    println!(
+        "patches         {}",
+        patches.map_or("none".to_string(), |n| n.to_string())
+    );
+    if let Some(parts) = &loaded.parts {
+        let mut ids = parts.clone();
+        ids.sort_unstable();
+        ids.dedup();
+        println!("parts           {}", ids.len());
+    }
+    println!(
+        "feature edges   {} ({} from {})",
+        count(EdgeKind::Feature),
+        if mesh.patches.is_some() {
+            "patch boundaries"
+        } else {
+            "dihedral angle"
+        },
+        if mesh.patches.is_some() {
+            "patch ids".to_string()
+        } else {
+            format!("{} deg", a.feature_angle)
+        }
+    );
+    println!("signed volume   {:.6e}", mesh.signed_volume());
+    let mut problems = Vec::new();
+    if !topo.non_manifold_edges().is_empty() {
+        problems.push(format!(
+            "{} non-manifold edges (more than two faces); the offset needs a manifold mesh",
+            topo.non_manifold_edges().len()
+        ));
+    }
+    if !topo.inconsistent_edges().is_empty() {
+        problems.push(format!(
+            "{} edges with inconsistent orientation; try --fix-orientation",
+            topo.inconsistent_edges().len()
+        ));
+    }
+    if !topo.boundary_edges().is_empty() {
+        problems.push(format!(
+            "{} boundary edges in {} loops (open surface)",
+            topo.boundary_edges().len(),
+            topo.boundary_loops().len()
+        ));
+    }
+    for w in &loaded.warnings {
+        problems.push(w.to_string());
+    }
+    if problems.is_empty() {
+        println!("problems        none");
+    } else {
+        println!("problems");
+        for p in problems {
+            println!("  - {p}");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,191 @@
+//! `wnoffset`: the command-line face of the library. Each subcommand lives in
+//! its own file; this one holds the argument definitions and the dispatch.
+
+mod bench;
+mod field;
+mod info;
+mod slice;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::{Path, PathBuf};
+use wnoffset::field::{FieldOptions, SmoothedWindingNumber};
+use wnoffset::mesh::{LoadOptions, LoadedMesh, ValidateOptions, load_mesh};
+
+#[derive(Parser)]
+#[command(
+    name = "wnoffset",
+    version,
+    about = "Offset triangle meshes by the smoothed winding number"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Counts, bounding box, components, boundary loops, patches, feature edges and problems.
+    Info(InfoArgs),
+    /// Evaluates the smoothed winding number at points read from a file.
+    Field(FieldArgs),
+    /// Renders the field on an axis-aligned plane as a PNG (and optionally CSV).
+    Slice(SliceArgs),
+    /// Benchmarks (not tests): prints throughput figures.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Evaluates W at every face barycentre and reports evaluations per second.
+    Field(BenchFieldArgs),
+}
+
+/// How a mesh file is read and repaired.
+#[derive(Args, Clone)]
+struct LoadArgs {
+    /// Weld vertices closer than EPS (model units) before checking the mesh.
+    #[arg(long, value_name = "EPS")]
+    weld: Option<f64>,
+    /// Re-orient faces consistently (closed parts outward) instead of failing.
+    #[arg(long)]
+    fix_orientation: bool,
+    /// Accept edges shared by more than two faces.
+    #[arg(long)]
+    allow_non_manifold: bool,
+    /// Accept unwelded near-coincident boundary vertices.
+    #[arg(long)]
+    allow_cracks: bool,
+}
+
+impl LoadArgs {
+    fn options(&self) -> LoadOptions {
+        LoadOptions {
+            validate: ValidateOptions {
+                weld: self.weld,
+                fix_orientation: self.fix_orientation,
+                allow_non_manifold: self.allow_non_manifold,
+                allow_cracks: self.allow_cracks,
+                ..ValidateOptions::default()
+            },
+            ..LoadOptions::default()
+        }
+    }
+}
+
+/// The smoothing width, relative or absolute.
+#[derive(Args, Clone)]
+struct SigmaArgs {
+    /// Smoothing width as a fraction of the bounding box's major axis.
+    #[arg(long, default_value_t = 0.005, conflicts_with = "sigma_abs")]
+    sigma: f64,
+    /// Smoothing width in model units (overrides --sigma).
+    #[arg(long, value_name = "S")]
+    sigma_abs: Option<f64>,
+}
+
+impl SigmaArgs {
+    fn absolute(&self, major_axis: f64) -> f64 {
+        self.sigma_abs.unwrap_or(self.sigma * major_axis)
+    }
+}
+
+#[derive(Args)]
+struct InfoArgs {
+    /// Mesh file (OBJ, PLY, STL, OFF).
+    mesh: PathBuf,
+    /// Dihedral angle (degrees) above which an edge counts as a feature edge.
+    #[arg(long, default_value_t = 30.0)]
+    feature_angle: f64,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+#[derive(Args)]
+struct FieldArgs {
+    /// Mesh file (OBJ, PLY, STL, OFF).
+    mesh: PathBuf,
+    /// Text file with one `x y z` per line (model units); `#` starts a comment.
+    #[arg(long)]
+    points: PathBuf,
+    /// Also print the spatial gradient: `value gx gy gz` per line.
+    #[arg(long)]
+    gradient: bool,
+    #[command(flatten)]
+    sigma: SigmaArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum AxisArg {
+    X,
+    Y,
+    Z,
+}
+
+#[derive(Args)]
+struct SliceArgs {
+    /// Mesh file (OBJ, PLY, STL, OFF).
+    mesh: PathBuf,
+    /// Axis the plane is perpendicular to.
+    #[arg(long, value_enum)]
+    axis: AxisArg,
+    /// Plane position as a fraction of the bounding box along the axis (0..=1).
+    #[arg(long, default_value_t = 0.5)]
+    at: f64,
+    /// Samples along the longer side of the image.
+    #[arg(long, default_value_t = 512)]
+    res: usize,
+    /// Output PNG.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Also write `x,y,z,w` rows to this CSV file.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    #[command(flatten)]
+    sigma: SigmaArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+#[derive(Args)]
+struct BenchFieldArgs {
+    /// Mesh file (OBJ, PLY, STL, OFF).
+    mesh: PathBuf,
+    /// Timed repetitions; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Barycentres checked against the slow reference.
+    #[arg(long, default_value_t = 64)]
+    check: usize,
+    #[command(flatten)]
+    sigma: SigmaArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Info(a) => info::info(&a),
+        Command::Field(a) => field::field(&a),
+        Command::Slice(a) => slice::slice(&a),
+        Command::Bench(BenchCommand::Field(a)) => bench::bench_field(&a),
+    }
+}
+
+fn load(path: &Path, options: &LoadOptions) -> Result<LoadedMesh> {
+    let loaded = load_mesh(path, options)?;
+    for w in &loaded.warnings {
+        eprintln!("warning: {}: {w}", path.display());
+    }
+    Ok(loaded)
+}
+
+fn build_field(loaded: &LoadedMesh, sigma: &SigmaArgs) -> Result<SmoothedWindingNumber> {
+    let s = sigma.absolute(loaded.mesh.major_axis());
+    SmoothedWindingNumber::new(&loaded.mesh, s, FieldOptions::default())
+        .with_context(|| format!("building the field of {}", loaded.source.display()))
+}
