@@ -1,5 +1,6 @@
 //! Triangle meshes: storage, connectivity, file IO, validation and features.
 
+mod closest_point;
 mod error;
 mod features;
 pub mod io;
@@ -9,6 +10,7 @@ mod topology;
 mod trimesh;
 pub mod validation;
 
+pub use closest_point::{ClosestPoint, SurfaceLocator};
 pub use error::{MeshError, Warning};
 pub use features::{EdgeKind, classify_edges, dihedral_angle, feature_edges, sharp_edges};
 pub use io::{LoadOptions, LoadedMesh, MeshFormat, PlyEncoding, load_mesh, read_partid, save_mesh};
