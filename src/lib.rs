@@ -3,8 +3,11 @@
 //!
 //! - [`mesh`]: the triangle mesh, its connectivity, file IO and validation.
 //! - [`field`]: the Gaussian-smoothed winding number and its gradients.
+//! - [`metrics`]: self-intersections, distances, dihedral deviation, quality, reports.
 //! - [`app`]: the desktop editor (used by the `wnoffset-editor` binary).
 
 pub mod app;
 pub mod field;
 pub mod mesh;
+pub mod offset;
+pub mod metrics;

@@ -5,6 +5,9 @@ mod error;
 mod features;
 pub mod io;
 mod normalize;
+mod prepare;
+pub mod project;
+mod remesh;
 mod shapes;
 mod topology;
 mod trimesh;
@@ -15,6 +18,12 @@ pub use error::{MeshError, Warning};
 pub use features::{EdgeKind, classify_edges, dihedral_angle, feature_edges, sharp_edges};
 pub use io::{LoadOptions, LoadedMesh, MeshFormat, PlyEncoding, load_mesh, read_partid, save_mesh};
 pub use normalize::Normalization;
+pub use prepare::{
+    DEFAULT_EDGE_SIGMAS, DEFAULT_SIGMA, DEFAULT_WELD_RELATIVE, EdgeLength, PrepareError,
+    PrepareOptions, PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG,
+    SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg, prepare, suitability,
+};
+pub use remesh::{RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh};
 pub use shapes::{box_mesh, icosphere};
 pub use topology::Topology;
 pub use trimesh::TriMesh;

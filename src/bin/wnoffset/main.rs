@@ -2,8 +2,10 @@
 //! its own file; this one holds the argument definitions and the dispatch.
 
 mod bench;
+mod check;
 mod field;
 mod info;
+mod offset;
 mod slice;
 
 use anyhow::{Context, Result};
@@ -31,6 +33,11 @@ enum Command {
     Field(FieldArgs),
     /// Renders the field on an axis-aligned plane as a PNG (and optionally CSV).
     Slice(SliceArgs),
+    /// Offsets a mesh by a signed distance (keeps connectivity and patch groups).
+    Offset(offset::OffsetArgs),
+    /// Metrics of an offset against its input (or of one mesh): self-intersections,
+    /// flipped faces, dihedral deviation, distances, min angle, Hausdorff.
+    Check(CheckArgs),
     /// Benchmarks (not tests): prints throughput figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -151,6 +158,31 @@ struct SliceArgs {
 }
 
 #[derive(Args)]
+struct CheckArgs {
+    /// Input mesh (OBJ, PLY, STL, OFF); with no OUTPUT, the one mesh to check.
+    input: PathBuf,
+    /// Output mesh: an offset of INPUT with its connectivity (read without repairs).
+    output: Option<PathBuf>,
+    /// Target offset distance: `2%` of the input's bounding-box major axis, or
+    /// model units; negative for an inward offset. Distances are also given / target.
+    #[arg(long, allow_hyphen_values = true, value_name = "D")]
+    target: Option<wnoffset::metrics::TargetDistance>,
+    /// Write the full report as JSON to this file (atomically).
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Dihedral angle (degrees) above which an input edge is a feature edge
+    /// (patch boundaries are used instead when the input has patch ids).
+    #[arg(long, default_value_t = 30.0, value_name = "DEG")]
+    feature_angle: f64,
+    /// Least number of random surface samples per mesh for the Hausdorff
+    /// distance (besides vertices and face barycentres).
+    #[arg(long, default_value_t = 100_000)]
+    samples: usize,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+#[derive(Args)]
 struct BenchFieldArgs {
     /// Mesh file (OBJ, PLY, STL, OFF).
     mesh: PathBuf,
@@ -170,8 +202,10 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Info(a) => info::info(&a),
+        Command::Offset(a) => offset::offset(&a),
         Command::Field(a) => field::field(&a),
         Command::Slice(a) => slice::slice(&a),
+        Command::Check(a) => check::check(&a),
         Command::Bench(BenchCommand::Field(a)) => bench::bench_field(&a),
     }
 }

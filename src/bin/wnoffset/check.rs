@@ -1,0 +1,197 @@
+//! `wnoffset check`: the metrics of an offset (or of one mesh) as a short
+//! table, and optionally the full report as JSON.
+
+use crate::CheckArgs;
+use anyhow::{Context, Result};
+use std::io::Write;
+use std::path::Path;
+use wnoffset::mesh::io::{read_mesh, write_atomic};
+use wnoffset::mesh::{LoadOptions, TriMesh};
+use wnoffset::metrics::{
+    HausdorffOptions, MetricsOptions, SelfIntersections, Summary, check_mesh_report,
+    compute_report, report_to_json,
+};
+
+/// Runs `wnoffset check`.
+pub fn check(a: &CheckArgs) -> Result<()> {
+    match &a.output {
+        Some(output) => check_pair(a, output),
+        None => check_one(a),
+    }
+}
+
+/// One mesh: self-intersections and triangle angles only.
+fn check_one(a: &CheckArgs) -> Result<()> {
+    // Report on what is there instead of refusing dirty meshes, as `info` does.
+    let mut options = a.load.options();
+    options.validate.allow_non_manifold = true;
+    options.validate.allow_cracks = true;
+    let loaded = crate::load(&a.input, &options)?;
+    let report = check_mesh_report(&loaded.mesh, loaded.parts.as_deref())
+        .with_context(|| format!("checking {}", a.input.display()))?;
+    row("mesh", &describe(&a.input, &loaded.mesh));
+    row(
+        "self-intersections",
+        &intersections(&report.self_intersections),
+    );
+    row(
+        "min angle",
+        &format!(
+            "{:.3} deg (p05 of face minima {:.3} deg)",
+            report.quality.min_angle_deg, report.quality.p05_min_angle_deg
+        ),
+    );
+    row("time", &format!("{:.0} ms", report.timings.self_intersections_ms + report.timings.other_ms));
+    write_json(a, &report_to_json(&report)?)
+}
+
+/// An offset and its input: every metric.
+fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
+    // The input is read as an offset command reads it (validated, with the
+    // same repair flags); the output exactly as written, since any repair
+    // would change the connectivity the comparison relies on.
+    let input = crate::load(&a.input, &a.load.options())?;
+    let (output, warnings) = read_mesh(output_path, &LoadOptions::default())?;
+    for w in &warnings {
+        eprintln!("warning: {}: {w}", output_path.display());
+    }
+    let major = input.mesh.major_axis();
+    let target = a.target.map(|t| t.resolve(major));
+    let options = MetricsOptions {
+        feature_angle_deg: a.feature_angle,
+        target,
+        parts: input.parts.clone(),
+        hausdorff: HausdorffOptions {
+            min_random: a.samples,
+            ..HausdorffOptions::default()
+        },
+    };
+    let r = compute_report(&input.mesh, &output, &options).with_context(|| {
+        format!(
+            "comparing {} with {} (the output must be an offset of the input as loaded, after any repairs listed above)",
+            output_path.display(),
+            a.input.display()
+        )
+    })?;
+
+    row("input", &describe(&a.input, &input.mesh));
+    row("output", &describe(output_path, &output));
+    if let (Some(t), Some(spec)) = (target, a.target) {
+        row("target", &format!("{t:.6} ({spec})"));
+    }
+    row("self-intersections", &intersections(&r.self_intersections));
+    row("flipped faces", &r.flipped_faces.count.to_string());
+    row(
+        "dihedral deviation",
+        &format!(
+            "mean {:.3}  p95 {:.3}  max {:.3} deg over {} feature edges",
+            r.dihedral.mean_deg, r.dihedral.p95_deg, r.dihedral.max_deg, r.dihedral.edges
+        ),
+    );
+    row("smooth distance", &five(r.distance.smooth.summary.as_ref()));
+    if let Some(rel) = &r.distance.smooth.relative {
+        row("  / target", &five(Some(rel)));
+    }
+    let feature = &r.distance.feature;
+    let mut fd = feature
+        .summary
+        .map_or("- (no feature vertices)".to_string(), |s| {
+            format!("median {:.6} over {} vertices", s.median, s.count)
+        });
+    if let Some(rel) = &feature.relative {
+        fd.push_str(&format!("  (/ target {:.4})", rel.median));
+    }
+    row("feature distance", &fd);
+    row(
+        "min angle",
+        &format!(
+            "output {:.3} deg, input {:.3} deg",
+            r.output_quality.min_angle_deg, r.input_quality.min_angle_deg
+        ),
+    );
+    let h = &r.hausdorff;
+    row(
+        "hausdorff",
+        &format!(
+            "{:.6} (output->input {:.6}, input->output {:.6}; {} + {} samples)",
+            h.distance,
+            h.a_to_b.max,
+            h.b_to_a.max,
+            samples(&h.a_to_b.sampling),
+            samples(&h.b_to_a.sampling)
+        ),
+    );
+    let t = &r.timings;
+    row(
+        "time",
+        &format!(
+            "{:.0} ms (intersections {:.0}, distances {:.0}, hausdorff {:.0})",
+            t.self_intersections_ms + t.distance_ms + t.hausdorff_ms + t.other_ms,
+            t.self_intersections_ms,
+            t.distance_ms,
+            t.hausdorff_ms
+        ),
+    );
+    write_json(a, &report_to_json(&r)?)
+}
+
+/// Prints one aligned `label  value` line.
+fn row(label: &str, value: &str) {
+    println!("{label:<20}{value}");
+}
+
+fn describe(path: &Path, mesh: &TriMesh) -> String {
+    format!(
+        "{} ({} vertices, {} faces)",
+        path.display(),
+        mesh.num_vertices(),
+        mesh.num_faces()
+    )
+}
+
+fn samples(s: &wnoffset::metrics::Sampling) -> usize {
+    s.vertices + s.barycentres + s.random
+}
+
+fn intersections(s: &SelfIntersections) -> String {
+    let what = match s.grouping {
+        wnoffset::metrics::Grouping::Components => "components",
+        wnoffset::metrics::Grouping::Parts => "parts",
+    };
+    format!(
+        "{} faces, {} pairs ({} within {what}, {} between; {} {what} pairs touch or cross)",
+        s.num_faces,
+        s.num_pairs,
+        s.pairs_within(),
+        s.pairs_between(),
+        s.between_groups.len()
+    )
+}
+
+fn five(s: Option<&Summary>) -> String {
+    s.map_or("- (no vertices)".to_string(), |s| {
+        format!(
+            "min {:.6}  p05 {:.6}  median {:.6}  p95 {:.6}  max {:.6}",
+            s.min, s.p05, s.median, s.p95, s.max
+        )
+    })
+}
+
+/// Writes the JSON through a temporary file and a rename, when asked.
+fn write_json(a: &CheckArgs, json: &str) -> Result<()> {
+    if let Some(path) = &a.json {
+        // Never write over a mesh being checked.
+        let same = |p: &Path| {
+            std::fs::canonicalize(p).ok().is_some_and(|c| std::fs::canonicalize(path).ok() == Some(c))
+        };
+        if same(&a.input) || a.output.as_deref().is_some_and(same) {
+            anyhow::bail!(
+                "--json {} names a mesh being checked; choose another file",
+                path.display()
+            );
+        }
+        write_atomic(path, |w| w.write_all(json.as_bytes()))?;
+        row("json", &path.display().to_string());
+    }
+    Ok(())
+}

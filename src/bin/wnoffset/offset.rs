@@ -1,0 +1,131 @@
+//! `wnoffset offset`: offset a mesh by a signed distance.
+
+use crate::{LoadArgs, load};
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use wnoffset::mesh::save_mesh;
+use wnoffset::offset::{CancelToken, Distance, OffsetParams, Offsetter, ProgressEvent, Scheme};
+
+/// Arguments of `wnoffset offset`.
+#[derive(Args)]
+pub(crate) struct OffsetArgs {
+    /// Input mesh (OBJ, PLY, STL, OFF).
+    input: PathBuf,
+    /// Output mesh (OBJ or PLY; keeps the input's connectivity and patch groups).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Signed distance, > 0 outward: model units, or `2%` of the bounding box's major axis.
+    #[arg(long, allow_hyphen_values = true)]
+    distance: String,
+    /// Gaussian width of the field, relative to the major axis.
+    #[arg(long, default_value_t = 0.005)]
+    sigma: f64,
+    /// Expected offset per step (field units, 0 < o_hat <= 0.45).
+    #[arg(long, default_value_t = 0.2)]
+    o_hat: f64,
+    /// Do not preserve dihedral angles (no E_sharp).
+    #[arg(long)]
+    no_sharp: bool,
+    /// Multiplier of the sharp-feature weight (1 = the paper's 1e5 x mean face area).
+    #[arg(long, default_value_t = 1.0)]
+    sharp_weight: f64,
+    /// Dihedral angle (degrees) above which an edge is a feature edge (when the mesh has no patches).
+    #[arg(long, default_value_t = 30.0)]
+    feature_angle: f64,
+    /// No tangential relaxation after each step.
+    #[arg(long)]
+    no_relax: bool,
+    /// Discretisation of the flow.
+    #[arg(long, value_enum, default_value_t = SchemeArg::Backward)]
+    scheme: SchemeArg,
+    /// Do not measure and compensate the achieved distance.
+    #[arg(long)]
+    no_compensate: bool,
+    /// Write parameters, per-step energies, iterations and timings as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+/// `--scheme` values.
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum SchemeArg {
+    /// Backward scheme (stable; the default).
+    Backward,
+    /// Forward scheme (for comparison).
+    Forward,
+}
+
+/// Runs `wnoffset offset`.
+pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
+    if same_file(&a.input, &a.output) {
+        bail!("refusing to overwrite the input {}: choose another --output", a.input.display());
+    }
+    let distance = Distance::parse(&a.distance).map_err(anyhow::Error::msg)?;
+    let loaded = load(&a.input, &a.load.options())?;
+    let params = OffsetParams {
+        distance,
+        sigma: a.sigma,
+        o_hat: a.o_hat,
+        sharp: !a.no_sharp,
+        sharp_weight: a.sharp_weight,
+        feature_angle: a.feature_angle,
+        relax: !a.no_relax,
+        scheme: match a.scheme {
+            SchemeArg::Backward => Scheme::Backward,
+            SchemeArg::Forward => Scheme::Forward,
+        },
+        compensate: !a.no_compensate,
+        ..OffsetParams::default()
+    };
+    let mut run = Offsetter::new(&loaded.mesh, &params)?;
+    let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(run.planned_steps() as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] step {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let cancel = CancelToken::new();
+    let mut on_event = |e: &ProgressEvent| match *e {
+        ProgressEvent::StepStarted { step, planned, .. } => {
+            bar.set_length(planned as u64);
+            bar.set_position(step as u64 - 1);
+        }
+        ProgressEvent::Iteration { iteration, energy, .. } => {
+            bar.set_message(format!("LM {iteration}, energy {energy:.3e}"));
+        }
+        ProgressEvent::StepFinished { step, .. } => bar.set_position(step as u64),
+    };
+    run.run(&mut on_event, &cancel)?;
+    bar.finish_and_clear();
+    let mesh = run.mesh();
+    save_mesh(&a.output, &mesh).with_context(|| format!("saving {}", a.output.display()))?;
+    let report = run.report();
+    let total: f64 = report.steps.iter().map(|s| s.seconds.total).sum();
+    eprintln!(
+        "offset {} -> {}: {} steps in {:.1} s, target {:.6}, smooth-region median {}",
+        a.input.display(),
+        a.output.display(),
+        report.steps.len(),
+        total,
+        report.target,
+        report.measured.last().map_or("not measured".to_string(), |m| format!("{m:.6}"))
+    );
+    if let Some(path) = &a.report {
+        let json = serde_json::to_string_pretty(report)?;
+        wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    }
+    Ok(())
+}
+
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}

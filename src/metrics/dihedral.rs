@@ -1,0 +1,104 @@
+//! Dihedral deviation: how much the creases of the input changed in the output.
+//!
+//! The angle is signed (convex and concave creases of equal opening differ),
+//! `theta = atan2((n_f x n_g) . e_f, n_f . n_g)` with `e_f` the shared edge
+//! as it runs in face `f`, so a crease that flips from convex to concave is a
+//! large deviation rather than zero.
+
+use super::error::{MetricsError, check_same_connectivity};
+use super::stats::percentile_sorted;
+use crate::mesh::{Topology, TriMesh, feature_edges};
+use serde::Serialize;
+
+/// Deviation of the dihedral angles on the input's feature edges.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DihedralDeviation {
+    /// Dihedral angle (degrees) above which an input edge is a feature edge
+    /// (when the input has no patch ids; otherwise patch boundaries are).
+    pub feature_angle_deg: f64,
+    /// Feature edges measured.
+    pub edges: usize,
+    /// Feature edges skipped because a face is degenerate in either mesh.
+    pub skipped: usize,
+    /// Mean of |angle_out - angle_in|, degrees (0 without edges).
+    pub mean_deg: f64,
+    /// 95th percentile, degrees.
+    pub p95_deg: f64,
+    /// Maximum, degrees.
+    pub max_deg: f64,
+    /// The edge (index in the input's topology) with the maximum deviation.
+    pub max_edge: Option<u32>,
+    /// Per measured edge: `(edge, deviation in degrees)`; not in JSON.
+    #[serde(skip)]
+    pub per_edge: Vec<(u32, f64)>,
+}
+
+/// Signed dihedral angle of interior edge `e` in degrees, in (-180, 180]
+/// (0 = flat); `None` for boundary or non-manifold edges or degenerate faces.
+pub fn signed_dihedral_angle(mesh: &TriMesh, topo: &Topology, e: usize) -> Option<f64> {
+    let ([f, g], [forward, _]) = (topo.edge_faces(e), topo.edge_face_forward(e)) else {
+        return None;
+    };
+    let [f, g] = [*f as usize, *g as usize];
+    if f.max(g) >= mesh.num_faces() {
+        return None;
+    }
+    let (nf, ng) = (mesh.face_normal(f), mesh.face_normal(g));
+    let [a, b] = topo.edge(e);
+    let (a, b) = (*mesh.positions.get(a as usize)?, *mesh.positions.get(b as usize)?);
+    let dir = if *forward { b - a } else { a - b }.normalize_or_zero();
+    if nf == glam::DVec3::ZERO || ng == glam::DVec3::ZERO || dir == glam::DVec3::ZERO {
+        return None;
+    }
+    Some(nf.cross(ng).dot(dir).atan2(nf.dot(ng)).to_degrees())
+}
+
+/// |angle_out - angle_in| in degrees for every feature edge of `input`
+/// (at `feature_angle_deg`, or its patch boundaries), measured in `output`
+/// with the same connectivity (`topo` is the topology of both).
+///
+/// Errors: the meshes do not share connectivity.
+pub fn dihedral_deviation(
+    input: &TriMesh,
+    output: &TriMesh,
+    topo: &Topology,
+    feature_angle_deg: f64,
+) -> Result<DihedralDeviation, MetricsError> {
+    check_same_connectivity(input, output)?;
+    let features = feature_edges(input, topo, feature_angle_deg);
+    let per_edge: Vec<(u32, f64)> = features
+        .iter()
+        .filter_map(|&e| {
+            let a = signed_dihedral_angle(input, topo, e as usize)?;
+            let b = signed_dihedral_angle(output, topo, e as usize)?;
+            // Wrapped difference: +179 and -179 are 2 degrees apart.
+            let d = (b - a).rem_euclid(360.0);
+            Some((e, d.min(360.0 - d)))
+        })
+        .collect();
+    let mut sorted: Vec<f64> = per_edge.iter().map(|p| p.1).collect();
+    sorted.sort_unstable_by(f64::total_cmp);
+    let max_edge = per_edge
+        .iter()
+        .max_by(|x, y| x.1.total_cmp(&y.1))
+        .map(|p| p.0);
+    let n = sorted.len();
+    Ok(DihedralDeviation {
+        feature_angle_deg,
+        edges: n,
+        skipped: features.len() - n,
+        mean_deg: if n > 0 {
+            sorted.iter().sum::<f64>() / n as f64
+        } else {
+            0.0
+        },
+        p95_deg: if n > 0 {
+            percentile_sorted(&sorted, 95.0)
+        } else {
+            0.0
+        },
+        max_deg: sorted.last().copied().unwrap_or(0.0),
+        max_edge,
+        per_edge,
+    })
+}

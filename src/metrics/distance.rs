@@ -1,0 +1,149 @@
+//! Signed distance of every output vertex to the input surface, summarised
+//! separately for smooth-region and feature vertices (paper Fig. 10).
+//!
+//! The distance is exact point-to-triangle (closest point through a BVH);
+//! its sign comes from the input's plain generalized winding number (outside
+//! positive), which also works for open and self-intersecting inputs where an
+//! inside/outside by normals is ill-defined.
+
+use super::error::{MetricsError, check_mesh, check_same_connectivity};
+use super::stats::{Histogram, Summary};
+use crate::field::{FieldOptions, SmoothedWindingNumber};
+use crate::mesh::{SurfaceLocator, Topology, TriMesh, feature_edges};
+use glam::DVec3;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Smoothing width, relative to the input's major axis, that turns the
+/// smoothed winding number into the plain one: 1e-7 of the part is far below
+/// any distance worth signing, and points closer than that get distance ~0.
+pub const PLAIN_GWN_SIGMA: f64 = 1e-7;
+
+/// Number of histogram bins of a [`VertexDistances`].
+pub const HISTOGRAM_BINS: usize = 32;
+
+/// Statistics of one set of signed distances.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DistanceStats {
+    /// Order statistics in model units; `None` when the set is empty.
+    pub summary: Option<Summary>,
+    /// The same divided by the target distance, when a target was given.
+    pub relative: Option<Summary>,
+    /// Counts over the range of all vertices' distances (model units), so the
+    /// smooth and feature histograms share their bins.
+    pub histogram: Histogram,
+}
+
+/// Signed distances of the output vertices to the input surface.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct VertexDistances {
+    /// The target distance (model units) the relative figures divide by.
+    pub target: Option<f64>,
+    /// Dihedral angle (degrees) above which an input edge is a feature edge
+    /// (when the input has no patch ids; otherwise patch boundaries are).
+    pub feature_angle_deg: f64,
+    /// Every vertex used by a face.
+    pub all: DistanceStats,
+    /// Vertices on no input feature edge.
+    pub smooth: DistanceStats,
+    /// Vertices on at least one input feature edge.
+    pub feature: DistanceStats,
+    /// Signed distance of every output vertex (NaN for unused vertices); not in JSON.
+    #[serde(skip)]
+    pub signed: Vec<f64>,
+    /// Whether each vertex lies on an input feature edge; not in JSON.
+    #[serde(skip)]
+    pub is_feature: Vec<bool>,
+}
+
+/// Signed distance (model units, outside the input positive) from each of
+/// `points` to the surface of `input`. Errors: a malformed or empty input.
+pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, MetricsError> {
+    check_mesh(input)?;
+    if input.faces.is_empty() {
+        return Err(MetricsError::EmptyMesh);
+    }
+    let locator = SurfaceLocator::new(input);
+    let unsigned: Vec<f64> = points
+        .par_iter()
+        .map(|&p| locator.closest(p).map_or(f64::NAN, |c| c.distance))
+        .collect();
+    let sigma = PLAIN_GWN_SIGMA * input.major_axis().max(f64::MIN_POSITIVE);
+    let gwn = SmoothedWindingNumber::new(input, sigma, FieldOptions::default())?;
+    let w = gwn.values(points);
+    Ok(unsigned
+        .iter()
+        .zip(&w)
+        .map(|(&d, &w)| if w > 0.5 { -d } else { d })
+        .collect())
+}
+
+/// Distances of the vertices of `output` (the offset of `input`, same
+/// connectivity) to the surface of `input` (topology `input_topo`), split by
+/// the input's feature edges at `feature_angle_deg`, and relative to
+/// `target` (model units, signed: negative for an inward offset) when given.
+///
+/// Errors: the meshes do not share connectivity, or the input is empty.
+pub fn vertex_distances(
+    input: &TriMesh,
+    input_topo: &Topology,
+    output: &TriMesh,
+    feature_angle_deg: f64,
+    target: Option<f64>,
+) -> Result<VertexDistances, MetricsError> {
+    check_same_connectivity(input, output)?;
+    let target = target.filter(|t| t.is_finite() && *t != 0.0);
+    let mut is_feature = vec![false; input.num_vertices()];
+    for e in feature_edges(input, input_topo, feature_angle_deg) {
+        for v in input_topo.edge(e as usize) {
+            if let Some(f) = is_feature.get_mut(v as usize) {
+                *f = true;
+            }
+        }
+    }
+    let mut used = vec![false; output.num_vertices()];
+    for tri in &output.faces {
+        for &v in tri {
+            used[v as usize] = true;
+        }
+    }
+    let mut signed = signed_distances(input, &output.positions)?;
+    for (d, u) in signed.iter_mut().zip(&used) {
+        if !u {
+            *d = f64::NAN;
+        }
+    }
+    let pick = |want: Option<bool>| -> Vec<f64> {
+        signed
+            .iter()
+            .zip(&is_feature)
+            .zip(&used)
+            .filter(|&((_, &feat), &u)| u && want.is_none_or(|w| w == feat))
+            .map(|((&d, _), _)| d)
+            .collect()
+    };
+    let all = pick(None);
+    let (lo, hi) = all
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &d| {
+            (lo.min(d), hi.max(d))
+        });
+    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+    let stats = |values: Vec<f64>| {
+        let summary = Summary::of(&values);
+        DistanceStats {
+            relative: summary.zip(target).map(|(s, t)| s.scaled(t)),
+            summary,
+            histogram: Histogram::new(&values, lo, hi, HISTOGRAM_BINS),
+        }
+    };
+    Ok(VertexDistances {
+        target,
+        feature_angle_deg,
+        all: stats(all),
+        smooth: stats(pick(Some(false))),
+        feature: stats(pick(Some(true))),
+        signed,
+        is_feature,
+    })
+}

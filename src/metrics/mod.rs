@@ -1,0 +1,34 @@
+//! Quality metrics of an offset (paper V, VI): self-intersections, distances
+//! to the input surface, dihedral deviation on feature edges, element
+//! quality, flipped faces, Hausdorff distance, and the JSON report that
+//! bundles them (`wnoffset check`).
+
+mod dihedral;
+mod distance;
+mod error;
+mod hausdorff;
+mod quality;
+mod report;
+mod self_intersections;
+mod stats;
+mod target;
+pub mod tri_tri;
+
+pub use dihedral::{DihedralDeviation, dihedral_deviation, signed_dihedral_angle};
+pub use distance::{
+    DistanceStats, HISTOGRAM_BINS, PLAIN_GWN_SIGMA, VertexDistances, signed_distances,
+    vertex_distances,
+};
+pub use error::{MetricsError, check_mesh, check_same_connectivity};
+pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};
+pub use quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces, triangle_angles};
+pub use report::{
+    MeshCheckReport, MeshSummary, MetricsOptions, MetricsReport, Timings, check_mesh_report,
+    compute_report, report_to_json,
+};
+pub use self_intersections::{
+    GroupCount, GroupPairCount, Grouping, SelfIntersections, self_intersections,
+};
+pub use stats::{Histogram, Summary, percentile_sorted};
+pub use target::TargetDistance;
+pub use tri_tri::triangles_intersect;

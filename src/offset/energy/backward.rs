@@ -1,0 +1,140 @@
+//! E_W of the backward scheme (paper eq. 12): at the barycentres `s_i` of the
+//! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
+
+use crate::field::{Bvh, FieldWorkspace, SmoothedWindingNumber};
+use crate::mesh::TriMesh;
+use crate::offset::sparse_solve::JacobianPattern;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// The fixed data of one step's field residuals.
+#[derive(Clone, Debug)]
+pub struct BackwardField {
+    /// Sample points: barycentres of the step-start mesh.
+    pub samples: Vec<DVec3>,
+    /// `sqrt(|s_i|)`: the face areas weight the squared residuals.
+    pub weights: Vec<f64>,
+    /// Target values `W_k(s_i) + o_i`.
+    pub targets: Vec<f64>,
+    /// For each sample, the vertices its Jacobian row may depend on (sorted).
+    vertex_ptr: Vec<usize>,
+    vertices: Vec<u32>,
+}
+
+/// `o_i = clamp(W_k(s_i) + o_hat, 0.05, 0.95) - W_k(s_i)` (paper A.14): the target stays in
+/// (0, 1), where an embedded surface's field lives.
+pub fn offset_target(w: f64, o_hat: f64) -> f64 {
+    (w + o_hat).clamp(0.05, 0.95)
+}
+
+impl BackwardField {
+    /// Samples the step-start `mesh` (its field `field`) for expected offset
+    /// `o_hat` (signed, > 0 outward), with Jacobian rows limited to the
+    /// `max_vertices` nearest vertices within `radius` of each sample (paper A.2).
+    pub fn new(mesh: &TriMesh, field: &SmoothedWindingNumber, o_hat: f64, max_vertices: usize, radius: f64) -> Self {
+        let samples: Vec<DVec3> = (0..mesh.num_faces()).map(|f| mesh.face_centroid(f)).collect();
+        let weights = (0..mesh.num_faces()).map(|f| mesh.face_area(f).sqrt()).collect();
+        let targets = field.values(&samples).into_iter().map(|w| offset_target(w, o_hat)).collect();
+        let boxes: Vec<(DVec3, DVec3)> = mesh.positions.iter().map(|p| (*p, *p)).collect();
+        let bvh = Bvh::build(&boxes, 8);
+        let lists: Vec<Vec<u32>> = samples
+            .par_iter()
+            .enumerate()
+            .map_init(Vec::new, |stack, (f, &q)| {
+                let mut near: Vec<(f64, u32)> = Vec::new();
+                bvh.for_each_near(q, radius, stack, |slot| {
+                    let v = bvh.order[slot];
+                    let d2 = (mesh.positions[v as usize] - q).length_squared();
+                    if d2 <= radius * radius {
+                        near.push((d2, v));
+                    }
+                });
+                // The face's own corners always belong to its row.
+                for v in mesh.faces[f] {
+                    if !near.iter().any(|&(_, u)| u == v) {
+                        near.push(((mesh.positions[v as usize] - q).length_squared(), v));
+                    }
+                }
+                if near.len() > max_vertices {
+                    near.select_nth_unstable_by(max_vertices - 1, |a, b| a.0.total_cmp(&b.0));
+                    near.truncate(max_vertices);
+                }
+                let mut ids: Vec<u32> = near.into_iter().map(|(_, v)| v).collect();
+                ids.sort_unstable();
+                ids
+            })
+            .collect();
+        let mut vertex_ptr = Vec::with_capacity(lists.len() + 1);
+        vertex_ptr.push(0);
+        let mut vertices = Vec::new();
+        for l in &lists {
+            vertices.extend_from_slice(l);
+            vertex_ptr.push(vertices.len());
+        }
+        Self {
+            samples,
+            weights,
+            targets,
+            vertex_ptr,
+            vertices,
+        }
+    }
+
+    /// Number of residual rows (one per sample).
+    pub fn num_rows(&self) -> usize {
+        self.samples.len()
+    }
+
+    fn row_vertices(&self, i: usize) -> &[u32] {
+        &self.vertices[self.vertex_ptr[i]..self.vertex_ptr[i + 1]]
+    }
+
+    /// Appends this energy's rows to `pattern` (unknowns `3 v + axis`).
+    pub fn push_pattern(&self, pattern: &mut JacobianPattern) {
+        for i in 0..self.num_rows() {
+            pattern.push_row(self.row_vertices(i).iter().flat_map(|&v| [3 * v, 3 * v + 1, 3 * v + 2]));
+        }
+    }
+
+    /// Number of Jacobian values of these rows.
+    pub fn nnz(&self) -> usize {
+        3 * self.vertices.len()
+    }
+
+    /// Weighted residuals `sqrt|s_i| (W(s_i) - target_i)` for the field of the new mesh.
+    pub fn residuals(&self, field: &SmoothedWindingNumber, out: &mut [f64]) {
+        let w = field.values(&self.samples);
+        for (i, o) in out.iter_mut().enumerate().take(self.num_rows()) {
+            *o = self.weights[i] * (w[i] - self.targets[i]);
+        }
+    }
+
+    /// Unweighted field errors `W(s_i) - target_i` from weighted residuals.
+    pub fn field_errors<'a>(&'a self, residuals: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+        residuals.iter().zip(&self.weights).map(|(r, w)| if *w > 0.0 { r / w } else { 0.0 })
+    }
+
+    /// Jacobian values of these rows, in pattern order, for the field of the new mesh.
+    pub fn jacobian(&self, field: &SmoothedWindingNumber, out: &mut [f64]) {
+        let mut rows: Vec<&mut [f64]> = Vec::with_capacity(self.num_rows());
+        let mut rest = &mut out[..self.nnz()];
+        for i in 0..self.num_rows() {
+            let (head, tail) = rest.split_at_mut(3 * (self.vertex_ptr[i + 1] - self.vertex_ptr[i]));
+            rows.push(head);
+            rest = tail;
+        }
+        rows.into_par_iter().enumerate().for_each_init(FieldWorkspace::new, |ws, (i, row)| {
+            let grads = field.vertex_gradients(self.samples[i], ws);
+            let wt = self.weights[i];
+            for (k, v) in self.row_vertices(i).iter().enumerate() {
+                let g = match grads.binary_search_by_key(v, |(u, _)| *u) {
+                    Ok(j) => grads[j].1 * wt,
+                    Err(_) => DVec3::ZERO,
+                };
+                row[3 * k] = g.x;
+                row[3 * k + 1] = g.y;
+                row[3 * k + 2] = g.z;
+            }
+        });
+    }
+}

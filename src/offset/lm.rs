@@ -1,0 +1,264 @@
+//! Levenberg–Marquardt over a sparse Jacobian with a fixed pattern (paper A.2).
+//!
+//! Damping is `lambda * d * I`, with `d` the mean squared column norm of the
+//! field rows only (DESIGN.md 3): Marquardt's `diag(J^T J)` would let the stiff
+//! sharp-feature rows damp every step to nothing.
+
+use super::sparse_solve::{JacobianPattern, NormalEquations, SolveError};
+use std::time::Instant;
+
+/// A nonlinear least-squares problem `min |r(x)|^2`.
+pub trait LeastSquares {
+    /// The fixed sparsity pattern of the Jacobian.
+    fn pattern(&self) -> JacobianPattern;
+    /// Residuals at `x` into `out` (resized by the callee); non-finite values reject `x`.
+    fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>);
+    /// Jacobian values at `x`, in pattern order, into `out`.
+    fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>);
+    /// How many leading rows set the damping scale.
+    fn damping_rows(&self) -> usize;
+    /// Whether the residual is good enough to stop.
+    fn converged(&self, residuals: &[f64]) -> bool;
+    /// RMS of the unweighted field errors in `residuals`, when the problem has them.
+    fn field_error_rms(&self, _residuals: &[f64]) -> Option<f64> {
+        None
+    }
+}
+
+/// Options of the solver, with the paper's update rule as defaults.
+#[derive(Clone, Copy, Debug)]
+pub struct LmOptions {
+    /// Iteration cap. Default 30.
+    pub max_iterations: usize,
+    /// Initial damping factor. Default 1e-2.
+    pub lambda: f64,
+    /// A trial point is accepted while `E_new <= accept * E_old` (paper: 1.05).
+    pub accept: f64,
+    /// Stop when an accepted iteration lowers the energy by less than this fraction. Default 1e-4.
+    pub min_decrease: f64,
+}
+
+impl Default for LmOptions {
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            lambda: 1e-2,
+            accept: 1.05,
+            min_decrease: 1e-4,
+        }
+    }
+}
+
+/// One iteration as reported to the caller.
+#[derive(Clone, Copy, Debug)]
+pub struct LmIteration {
+    /// From 1.
+    pub iteration: usize,
+    /// Energy of the current (accepted) iterate.
+    pub energy: f64,
+    /// Damping after the update.
+    pub lambda: f64,
+    /// Whether the trial point was taken.
+    pub accepted: bool,
+}
+
+/// What a solve did.
+#[derive(Clone, Debug, Default)]
+pub struct LmReport {
+    /// Energy before the first iteration.
+    pub initial_energy: f64,
+    /// Energy of the result.
+    pub final_energy: f64,
+    /// Energy after each iteration.
+    pub energies: Vec<f64>,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Whether the problem's convergence test passed.
+    pub converged: bool,
+    /// Final damping factor (to warm-start the next step).
+    pub lambda: f64,
+    /// Residuals at the result.
+    pub residuals: Vec<f64>,
+    /// Seconds in residual evaluations.
+    pub time_residuals: f64,
+    /// Seconds in Jacobian evaluations.
+    pub time_jacobian: f64,
+    /// Seconds in assembling and solving the normal equations (symbolic analysis included).
+    pub time_solve: f64,
+}
+
+fn energy(r: &[f64]) -> f64 {
+    let e: f64 = r.iter().map(|x| x * x).sum();
+    if e.is_finite() { e } else { f64::INFINITY }
+}
+
+/// Minimises `problem` from `x` (updated in place). `on_iteration` may return
+/// `false` to stop early (cancellation).
+pub fn levenberg_marquardt(
+    problem: &mut dyn LeastSquares,
+    x: &mut Vec<f64>,
+    options: &LmOptions,
+    on_iteration: &mut dyn FnMut(&LmIteration) -> bool,
+) -> Result<LmReport, SolveError> {
+    let mut report = LmReport::default();
+    let t = Instant::now();
+    let pattern = problem.pattern();
+    let damping_rows = problem.damping_rows().min(pattern.num_rows());
+    let n = pattern.num_cols;
+    let mut normal = NormalEquations::new(pattern)?;
+    report.time_solve += t.elapsed().as_secs_f64();
+
+    let mut r = Vec::new();
+    let t = Instant::now();
+    problem.residuals(x, &mut r);
+    report.time_residuals += t.elapsed().as_secs_f64();
+    let mut e = energy(&r);
+    report.initial_energy = e;
+    report.final_energy = e;
+    let mut lambda = options.lambda;
+    if problem.converged(&r) {
+        report.converged = true;
+        report.lambda = lambda;
+        report.residuals = r;
+        return Ok(report);
+    }
+    let mut jac = Vec::new();
+    let mut scale = 0.0;
+    let mut fresh = true;
+    let mut trial = vec![0.0; x.len()];
+    let mut r_trial = Vec::new();
+    for it in 1..=options.max_iterations {
+        if fresh {
+            let t = Instant::now();
+            problem.jacobian(x, &mut jac);
+            report.time_jacobian += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            normal.assemble(&jac)?;
+            scale = field_column_scale(normal.pattern(), &jac, damping_rows, n);
+            report.time_solve += t.elapsed().as_secs_f64();
+            fresh = false;
+        }
+        let t = Instant::now();
+        let damping = vec![lambda * scale; n];
+        let dx = match normal.solve(&jac, &r, &damping) {
+            Ok(dx) => dx,
+            Err(SolveError::NotPositiveDefinite) => {
+                lambda *= 3.0;
+                report.time_solve += t.elapsed().as_secs_f64();
+                continue;
+            }
+            Err(err) => return Err(err),
+        };
+        report.time_solve += t.elapsed().as_secs_f64();
+        for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
+            *t = xi + d;
+        }
+        let t = Instant::now();
+        problem.residuals(&trial, &mut r_trial);
+        report.time_residuals += t.elapsed().as_secs_f64();
+        let e_trial = energy(&r_trial);
+        if e_trial < e {
+            lambda *= 0.5;
+        } else {
+            lambda *= 3.0;
+        }
+        let accepted = e_trial.is_finite() && e_trial <= options.accept * e;
+        let old = e;
+        if accepted {
+            std::mem::swap(x, &mut trial);
+            std::mem::swap(&mut r, &mut r_trial);
+            e = e_trial;
+            fresh = true;
+        }
+        report.iterations = it;
+        report.energies.push(e);
+        let go_on = on_iteration(&LmIteration {
+            iteration: it,
+            energy: e,
+            lambda,
+            accepted,
+        });
+        if accepted && problem.converged(&r) {
+            report.converged = true;
+            break;
+        }
+        if !go_on {
+            break;
+        }
+        if accepted && old - e_trial < options.min_decrease * old && e_trial <= old {
+            break;
+        }
+    }
+    report.final_energy = e;
+    report.lambda = lambda;
+    report.residuals = r;
+    Ok(report)
+}
+
+/// Mean squared column norm of the first `rows` rows of the Jacobian.
+fn field_column_scale(p: &JacobianPattern, jac: &[f64], rows: usize, n: usize) -> f64 {
+    let mut colsq = vec![0.0; n];
+    for row in 0..rows {
+        for k in p.row_ptr[row]..p.row_ptr[row + 1] {
+            colsq[p.cols[k] as usize] += jac[k] * jac[k];
+        }
+    }
+    let used: Vec<f64> = colsq.into_iter().filter(|&c| c > 0.0).collect();
+    if used.is_empty() {
+        1.0
+    } else {
+        used.iter().sum::<f64>() / used.len() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Extended Rosenbrock: r = (10 (x2 - x1^2), 1 - x1) per pair; minimum at 1.
+    struct Rosenbrock(usize);
+
+    impl LeastSquares for Rosenbrock {
+        fn pattern(&self) -> JacobianPattern {
+            let mut p = JacobianPattern::new(2 * self.0);
+            for i in 0..self.0 as u32 {
+                p.push_row([2 * i, 2 * i + 1]);
+                p.push_row([2 * i]);
+            }
+            p
+        }
+        fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
+            out.clear();
+            for i in 0..self.0 {
+                out.push(10.0 * (x[2 * i + 1] - x[2 * i] * x[2 * i]));
+                out.push(1.0 - x[2 * i]);
+            }
+        }
+        fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
+            out.clear();
+            for i in 0..self.0 {
+                out.extend([-20.0 * x[2 * i], 10.0, -1.0]);
+            }
+        }
+        fn damping_rows(&self) -> usize {
+            2 * self.0
+        }
+        fn converged(&self, r: &[f64]) -> bool {
+            energy(r) < 1e-20
+        }
+    }
+
+    #[test]
+    fn solves_rosenbrock() {
+        let mut x: Vec<f64> = (0..10).map(|i| if i % 2 == 0 { -1.2 } else { 1.0 }).collect();
+        let options = LmOptions {
+            max_iterations: 200,
+            min_decrease: 0.0,
+            ..Default::default()
+        };
+        let report = levenberg_marquardt(&mut Rosenbrock(5), &mut x, &options, &mut |_| true).unwrap();
+        assert!(report.converged, "{report:?}");
+        assert!(x.iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
+        assert!(report.energies.windows(2).all(|w| w[1] <= 1.05 * w[0] + 1e-300));
+    }
+}

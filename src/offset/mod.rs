@@ -1,0 +1,21 @@
+//! The offset engine (paper III, IV-B, supp. A.2, A.4, A.5): one Levenberg–Marquardt
+//! solve per step over the vertex positions, tangential relaxation, distance control.
+
+pub mod energy;
+mod error;
+mod lm;
+mod offsetter;
+mod params;
+mod progress;
+mod relax;
+mod schedule;
+mod sparse_solve;
+
+pub use error::OffsetError;
+pub use lm::{LeastSquares, LmIteration, LmOptions, LmReport, levenberg_marquardt};
+pub use offsetter::{OffsetReport, Offsetter, StepReport, StepTimes, offset};
+pub use params::{Distance, OffsetParams, Scheme, SharpResidual};
+pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
+pub use relax::{VertexRole, relax, vertex_roles};
+pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
+pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};

@@ -1,0 +1,164 @@
+//! Parameters of an offset run, with the defaults of DESIGN.md.
+
+use serde::Serialize;
+
+/// Which discretisation of the offset flow is solved each step (paper III).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Scheme {
+    /// The new mesh's field must put the old mesh on its offset contour (eq. 12): stable.
+    Backward,
+    /// The new mesh must lie on the offset contour of the old field (eq. 2), with a
+    /// stability term; offered for comparison (paper Fig. 6).
+    Forward,
+}
+
+/// How the sharp-feature energy measures the change of a dihedral angle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum SharpResidual {
+    /// Signed dihedral angle difference `theta - theta_input` (ours): its gradient
+    /// does not vanish for coplanar faces, so Gauss–Newton sees it everywhere.
+    Angle,
+    /// The paper's cosine difference (eq. 7): zero gradient where faces are coplanar.
+    Cosine,
+}
+
+/// A signed offset distance: absolute (model units) or relative to the major axis.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum Distance {
+    /// Model units; positive outward.
+    Absolute(f64),
+    /// Fraction of the bounding box's major axis (`0.02` for "2%"); positive outward.
+    Relative(f64),
+}
+
+impl Distance {
+    /// Parses `"0.3"` (absolute) or `"2%"` (relative).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let t = text.trim();
+        let (number, relative) = match t.strip_suffix('%') {
+            Some(n) => (n.trim(), true),
+            None => (t, false),
+        };
+        let v: f64 = number
+            .parse()
+            .map_err(|_| format!("`{text}` is not a distance: use a number (model units) or a percentage like `2%`"))?;
+        if !v.is_finite() {
+            return Err(format!("`{text}` is not a finite distance"));
+        }
+        Ok(if relative { Distance::Relative(v / 100.0) } else { Distance::Absolute(v) })
+    }
+
+    /// The distance in model units for a mesh whose major axis is `major_axis`.
+    pub fn absolute(self, major_axis: f64) -> f64 {
+        match self {
+            Distance::Absolute(d) => d,
+            Distance::Relative(f) => f * major_axis,
+        }
+    }
+}
+
+/// Everything an offset run needs besides the mesh. Lengths are relative to the
+/// bounding box's major axis unless stated otherwise (the mesh is normalised).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OffsetParams {
+    /// Signed target distance (> 0 outward). Default 2% of the major axis.
+    pub distance: Distance,
+    /// Gaussian width of the field, relative to the major axis. Default 0.005.
+    pub sigma: f64,
+    /// Expected offset per step in field units (paper A.4), in (0, 0.45]. Default 0.2,
+    /// which moves a plane by `sqrt(2) sigma erfinv(0.4) = 0.524 sigma` per step.
+    pub o_hat: f64,
+    /// Preserve dihedral angles of the input (E_sharp). Default true.
+    pub sharp: bool,
+    /// Multiplier of the sharp weight `1e5 * mean face area` (paper). Default 1.
+    pub sharp_weight: f64,
+    /// Residual form of E_sharp. Default [`SharpResidual::Angle`] (DESIGN.md 3).
+    pub sharp_residual: SharpResidual,
+    /// Dihedral angle (degrees) above which an edge is a feature edge, used when
+    /// the mesh has no patch ids. Default 30.
+    pub feature_angle: f64,
+    /// Tangential relaxation after each step (A.5). Default true.
+    pub relax: bool,
+    /// Discretisation. Default [`Scheme::Backward`].
+    pub scheme: Scheme,
+    /// Levenberg–Marquardt iteration cap per step. Default 30.
+    pub max_lm_iterations: usize,
+    /// Jacobian entries per field residual: this many nearest vertices within
+    /// `10 sigma` of the sample (paper A.2). Default 8.
+    pub jacobian_vertices: usize,
+    /// Measure the achieved distance and add a compensating step (ours). Default true.
+    pub compensate: bool,
+    /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
+    /// field rows' scale. Default 0.05.
+    pub forward_stability: f64,
+}
+
+impl Default for OffsetParams {
+    fn default() -> Self {
+        Self {
+            distance: Distance::Relative(0.02),
+            sigma: 0.005,
+            o_hat: 0.2,
+            sharp: true,
+            sharp_weight: 1.0,
+            sharp_residual: SharpResidual::Angle,
+            feature_angle: 30.0,
+            relax: true,
+            scheme: Scheme::Backward,
+            max_lm_iterations: 30,
+            jacobian_vertices: 8,
+            compensate: true,
+            forward_stability: 0.05,
+        }
+    }
+}
+
+impl OffsetParams {
+    /// Checks ranges; the message says which parameter and what is accepted.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v} must be a positive number"))
+            }
+        };
+        positive("sigma", self.sigma)?;
+        if !(self.o_hat.is_finite() && self.o_hat > 0.0 && self.o_hat <= 0.45) {
+            return Err(format!("o_hat = {} must be in (0, 0.45]", self.o_hat));
+        }
+        if !(self.sharp_weight.is_finite() && self.sharp_weight >= 0.0) {
+            return Err(format!("sharp weight = {} must be >= 0", self.sharp_weight));
+        }
+        if !(self.feature_angle.is_finite() && (0.0..=180.0).contains(&self.feature_angle)) {
+            return Err(format!("feature angle = {} must be in [0, 180] degrees", self.feature_angle));
+        }
+        if self.max_lm_iterations == 0 {
+            return Err("at least one Levenberg–Marquardt iteration is needed".into());
+        }
+        if self.jacobian_vertices == 0 {
+            return Err("jacobian_vertices must be at least 1".into());
+        }
+        match self.distance {
+            Distance::Absolute(d) | Distance::Relative(d) if !d.is_finite() => {
+                Err(format!("distance {d} is not finite"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_distances() {
+        assert_eq!(Distance::parse("2%"), Ok(Distance::Relative(0.02)));
+        assert_eq!(Distance::parse("-0.5"), Ok(Distance::Absolute(-0.5)));
+        assert_eq!(Distance::parse(" -1.5 % "), Ok(Distance::Relative(-0.015)));
+        assert!(Distance::parse("abc").is_err());
+        assert!(Distance::parse("inf").is_err());
+        assert_eq!(Distance::Relative(0.02).absolute(50.0), 1.0);
+    }
+}

@@ -1,0 +1,590 @@
+//! Metrics: exact triangle-triangle cases, self-intersections of procedural
+//! and real meshes, distances, dihedral deviation, quality, Hausdorff, the
+//! JSON report and the `wnoffset check` command.
+
+mod common;
+
+use glam::DVec3;
+use std::path::Path;
+use std::time::Instant;
+use wnoffset::mesh::{LoadOptions, Topology, TriMesh, box_mesh, icosphere, load_mesh};
+use wnoffset::metrics::{
+    Grouping, HausdorffOptions, MetricsError, MetricsOptions, TargetDistance, angle_quality,
+    compute_report, dihedral_deviation, flipped_faces, hausdorff, report_to_json,
+    self_intersections, triangles_intersect, vertex_distances,
+};
+
+fn v(x: f64, y: f64, z: f64) -> DVec3 {
+    DVec3::new(x, y, z)
+}
+
+/// Number of intersecting pairs of a mesh, grouped by components.
+fn pairs(mesh: &TriMesh) -> usize {
+    let topo = Topology::new(mesh);
+    self_intersections(mesh, &topo, None).unwrap().num_pairs
+}
+
+/// A mesh made of the given triangles, each with its own three vertices.
+fn soup(tris: &[[DVec3; 3]]) -> TriMesh {
+    let positions = tris.iter().flatten().copied().collect();
+    let faces = (0..tris.len() as u32)
+        .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+        .collect();
+    TriMesh::new(positions, faces)
+}
+
+const T0: [DVec3; 3] = [
+    DVec3::new(0.0, 0.0, 0.0),
+    DVec3::new(1.0, 0.0, 0.0),
+    DVec3::new(0.0, 1.0, 0.0),
+];
+
+#[test]
+fn tri_tri_constructed_cases() {
+    // (name, other triangle, intersects T0)
+    let cases: [(&str, [DVec3; 3], bool); 14] = [
+        (
+            "crossing",
+            [v(0.2, 0.2, -1.0), v(0.3, 0.2, 1.0), v(0.25, 0.6, 0.0)],
+            true,
+        ),
+        (
+            "vertex on face interior",
+            [v(0.25, 0.25, 0.0), v(0.3, 0.2, 1.0), v(0.2, 0.4, 1.0)],
+            true,
+        ),
+        (
+            "vertex on vertex",
+            [v(0.0, 0.0, 0.0), v(-1.0, 0.0, 1.0), v(0.0, -1.0, 1.0)],
+            true,
+        ),
+        (
+            "vertex on edge",
+            [v(0.5, 0.5, 0.0), v(1.0, 1.0, 1.0), v(1.0, 1.0, -1.0)],
+            true,
+        ),
+        (
+            "edge on edge (skew, one point)",
+            [v(0.5, -0.5, 0.5), v(0.5, 0.5, -0.5), v(0.5, -1.0, -1.0)],
+            true,
+        ),
+        (
+            "edge through the face",
+            [v(0.5, -0.5, 0.0), v(0.5, 0.5, 0.0), v(0.5, 0.0, 1.0)],
+            true,
+        ),
+        (
+            "coplanar overlap",
+            [v(0.2, 0.2, 0.0), v(1.2, 0.2, 0.0), v(0.2, 1.2, 0.0)],
+            true,
+        ),
+        (
+            "coplanar contained",
+            [v(0.1, 0.1, 0.0), v(0.3, 0.1, 0.0), v(0.1, 0.3, 0.0)],
+            true,
+        ),
+        (
+            "coplanar touching along an edge",
+            [v(1.0, 0.0, 0.0), v(0.0, 1.0, 0.0), v(1.0, 1.0, 0.0)],
+            true,
+        ),
+        (
+            "coplanar disjoint",
+            [v(0.6, 0.6, 0.0), v(1.6, 0.6, 0.0), v(0.6, 1.6, 0.0)],
+            false,
+        ),
+        (
+            "near miss above the face",
+            [v(0.25, 0.25, 1e-12), v(0.3, 0.2, 1.0), v(0.2, 0.4, 1.0)],
+            false,
+        ),
+        (
+            "near miss past the hypotenuse",
+            [v(0.5 + 1e-12, 0.5 + 1e-12, 0.0), v(1.0, 1.0, 1.0), v(1.0, 1.0, -1.0)],
+            false,
+        ),
+        (
+            "near miss of skew edges",
+            [
+                v(0.5, -0.5 - 1e-12, 0.5),
+                v(0.5, 0.5 - 1e-12, -0.5),
+                v(0.5, -1.0, -1.0),
+            ],
+            false,
+        ),
+        (
+            "parallel planes",
+            [v(0.0, 0.0, 1e-9), v(1.0, 0.0, 1e-9), v(0.0, 1.0, 1e-9)],
+            false,
+        ),
+    ];
+    for (name, t, expected) in cases {
+        assert_eq!(triangles_intersect(&T0, &t), expected, "{name}");
+        assert_eq!(triangles_intersect(&t, &T0), expected, "{name} (swapped)");
+        // The same through the mesh path (non-adjacent faces: separate vertices).
+        assert_eq!(pairs(&soup(&[T0, t])), usize::from(expected), "{name} (mesh)");
+    }
+}
+
+#[test]
+fn adjacent_faces_count_only_beyond_what_they_share() {
+    let p = |x, y, z| v(x, y, z);
+    // Shared edge 0-1, open hinge at 90 degrees: no intersection.
+    let hinge = TriMesh::new(
+        vec![p(0., 0., 0.), p(1., 0., 0.), p(0.5, 1., 0.), p(0.5, 0., 1.)],
+        vec![[0, 1, 2], [1, 0, 3]],
+    );
+    assert_eq!(pairs(&hinge), 0, "hinge");
+    // Flat, unfolded (the two faces on opposite sides of the edge).
+    let flat = TriMesh::new(
+        vec![p(0., 0., 0.), p(1., 0., 0.), p(0.5, 1., 0.), p(0.5, -1., 0.)],
+        vec![[0, 1, 2], [1, 0, 3]],
+    );
+    assert_eq!(pairs(&flat), 0, "flat");
+    // Folded flat onto each other: the second face lies on the first's side.
+    let folded = TriMesh::new(
+        vec![p(0., 0., 0.), p(1., 0., 0.), p(0.5, 1., 0.), p(0.3, 0.5, 0.)],
+        vec![[0, 1, 2], [1, 0, 3]],
+    );
+    assert_eq!(pairs(&folded), 1, "fold");
+    // Nearly folded (1e-9 out of plane): a near miss.
+    let nearly = TriMesh::new(
+        vec![p(0., 0., 0.), p(1., 0., 0.), p(0.5, 1., 0.), p(0.3, 0.5, 1e-9)],
+        vec![[0, 1, 2], [1, 0, 3]],
+    );
+    assert_eq!(pairs(&nearly), 0, "nearly folded");
+    // Shared vertex 0 only, the second face pierces the first.
+    let pierce = TriMesh::new(
+        vec![
+            p(0., 0., 0.),
+            p(1., 0., 0.),
+            p(0., 1., 0.),
+            p(0.3, 0.3, -0.5),
+            p(0.3, 0.3, 0.5),
+        ],
+        vec![[0, 1, 2], [0, 3, 4]],
+    );
+    assert_eq!(pairs(&pierce), 1, "vertex-shared crossing");
+    // Shared vertex only, the second face stays above: no intersection.
+    let fan = TriMesh::new(
+        vec![
+            p(0., 0., 0.),
+            p(1., 0., 0.),
+            p(0., 1., 0.),
+            p(0.6, 0.6, 0.1),
+            p(0.6, 0.6, 0.5),
+        ],
+        vec![[0, 1, 2], [0, 3, 4]],
+    );
+    assert_eq!(pairs(&fan), 0, "vertex-shared, apart");
+    // Shared vertex, coplanar, the second face inside the first's angle.
+    let coplanar_fan = TriMesh::new(
+        vec![
+            p(0., 0., 0.),
+            p(1., 0., 0.),
+            p(0., 1., 0.),
+            p(0.2, 0.1, 0.),
+            p(0.1, 0.2, 0.),
+        ],
+        vec![[0, 1, 2], [0, 3, 4]],
+    );
+    assert_eq!(pairs(&coplanar_fan), 1, "vertex-shared coplanar overlap");
+    // A duplicated face overlaps its twin.
+    let twins = TriMesh::new(T0.to_vec(), vec![[0, 1, 2], [0, 2, 1]]);
+    assert_eq!(pairs(&twins), 1, "duplicate face");
+}
+
+#[test]
+fn closed_shapes_have_no_self_intersections() {
+    assert_eq!(pairs(&icosphere(4, 1.0)), 0);
+    assert_eq!(pairs(&box_mesh(v(0., 0., 0.), v(1., 2., 3.), 6)), 0);
+}
+
+#[test]
+fn box_with_a_vertex_pushed_through_intersects() {
+    let mut mesh = box_mesh(v(0., 0., 0.), v(1., 1., 1.), 4);
+    let top = mesh
+        .positions
+        .iter()
+        .position(|p| (*p - v(0.5, 0.5, 1.0)).length() < 1e-12)
+        .expect("the box has a vertex at the centre of its top");
+    mesh.positions[top] = v(0.5, 0.5, -0.2);
+    let topo = Topology::new(&mesh);
+    let si = self_intersections(&mesh, &topo, None).unwrap();
+    assert!(si.num_pairs > 0, "{si:?}");
+    // The fan of the pushed vertex crosses the bottom face: every pair is within the one component.
+    assert_eq!(si.pairs_within(), si.num_pairs);
+    assert_eq!(si.grouping, Grouping::Components);
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let mut mesh = icosphere(1, 1.0);
+    let topo = Topology::new(&mesh);
+    assert!(matches!(
+        self_intersections(&mesh, &topo, Some(&[0, 1])),
+        Err(MetricsError::LabelCountMismatch { labels: 2, faces: 80 })
+    ));
+    mesh.positions[3].x = f64::NAN;
+    assert!(matches!(
+        self_intersections(&mesh, &topo, None),
+        Err(MetricsError::NonFinite { vertex: 3 })
+    ));
+    let mut bad = icosphere(1, 1.0);
+    bad.faces[5][1] = 1000;
+    assert!(matches!(
+        angle_quality(&bad),
+        Err(MetricsError::IndexOutOfRange { face: 5, index: 1000, .. })
+    ));
+}
+
+#[test]
+fn connectivity_mismatch_is_a_typed_error_naming_the_counts() {
+    let a = icosphere(2, 1.0);
+    let b = icosphere(1, 1.0);
+    let err = flipped_faces(&a, &b).unwrap_err();
+    assert!(
+        matches!(err, MetricsError::VertexCountMismatch { input: 162, output: 42 }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("162") && err.to_string().contains("42"));
+    let mut c = a.clone();
+    c.faces[7].swap(0, 1);
+    let topo = Topology::new(&a);
+    let err = dihedral_deviation(&a, &c, &topo, 30.0).unwrap_err();
+    assert!(matches!(err, MetricsError::FaceMismatch { face: 7, .. }), "{err}");
+    let mut d = a.clone();
+    d.faces.pop();
+    assert!(matches!(
+        vertex_distances(&a, &topo, &d, 30.0, None),
+        Err(MetricsError::FaceCountMismatch { input: 320, output: 319 })
+    ));
+}
+
+#[test]
+fn flipped_faces_are_found() {
+    let tris = [
+        T0,
+        [v(2., 0., 0.), v(3., 0., 0.), v(2., 1., 0.)],
+        [v(4., 0., 0.), v(5., 0., 0.), v(4., 1., 0.)],
+    ];
+    let input = soup(&tris);
+    let mut output = input.clone();
+    // Mirror face 1 in place: swapping two corner positions reverses its normal.
+    output.positions.swap(4, 5);
+    let flipped = flipped_faces(&input, &output).unwrap();
+    assert_eq!(flipped.faces, vec![1]);
+    assert_eq!(flipped_faces(&input, &input).unwrap().count, 0);
+    // On a sphere, pushing a vertex through the centre flips its whole fan.
+    let sphere = icosphere(3, 1.0);
+    let mut dented = sphere.clone();
+    dented.positions[0] = -0.5 * sphere.positions[0];
+    let topo = Topology::new(&sphere);
+    let flipped = flipped_faces(&sphere, &dented).unwrap();
+    assert_eq!(flipped.count, topo.vertex_faces(0).len(), "{flipped:?}");
+}
+
+#[test]
+fn min_angle_of_icosphere() {
+    // The icosahedron is equilateral; subdivision projected onto the sphere
+    // distorts the triangles a little (measured: 51.4 to 60 degrees at level 3).
+    let q0 = angle_quality(&icosphere(0, 1.0)).unwrap();
+    assert!((q0.min_angle_deg - 60.0).abs() < 1e-9, "{q0:?}");
+    let q3 = angle_quality(&icosphere(3, 1.0)).unwrap();
+    assert!(
+        q3.min_angle_deg > 50.0 && q3.min_angle_deg < 60.0,
+        "{q3:?}"
+    );
+    assert!(q3.max_angle_deg < 75.0, "{q3:?}");
+    let q = angle_quality(&box_mesh(v(0., 0., 0.), v(1., 1., 1.), 2)).unwrap();
+    assert!((q.min_angle_deg - 45.0).abs() < 1e-9, "{q:?}");
+}
+
+#[test]
+fn scaled_sphere_distances_equal_the_offset() {
+    let (r, d) = (1.0, 0.05);
+    let input = icosphere(4, r);
+    let topo = Topology::new(&input);
+    // The icosphere's faces sag inside the sphere by at most `gap`: the
+    // largest distance from the origin's sphere to a face centroid.
+    let gap = (0..input.num_faces())
+        .map(|f| r - input.face_centroid(f).length())
+        .fold(0.0, f64::max);
+    assert!(gap < 2e-3, "gap {gap}"); // measured 1.14e-3 at level 4
+    for sign in [1.0, -1.0] {
+        let mut output = input.clone();
+        for p in &mut output.positions {
+            *p *= (r + sign * d) / r;
+        }
+        let dist = vertex_distances(&input, &topo, &output, 30.0, Some(sign * d)).unwrap();
+        let s = dist.all.summary.unwrap();
+        // Outward: each vertex is radially above an input vertex and the input
+        // lies inside the ball, so the distance is exactly d. Inward: a face
+        // may be nearer by up to its sag.
+        let tol = if sign > 0.0 { 1e-12 } else { gap * 1.01 };
+        for x in [s.min, s.median, s.max] {
+            assert!((x - sign * d).abs() <= tol, "sign {sign}: {s:?}");
+        }
+        let rel = dist.all.relative.unwrap();
+        assert!((rel.median - 1.0).abs() <= tol / d, "{rel:?}");
+        // No feature edges on a sphere: every vertex is a smooth one.
+        assert_eq!(dist.smooth.summary.unwrap().count, input.num_vertices());
+        assert!(dist.feature.summary.is_none());
+
+        let h = hausdorff(&output, &input, &HausdorffOptions::default()).unwrap();
+        // Face interiors sit between radius r - gap and r, so their distances are within d * gap / r of d.
+        assert!((h.distance - d).abs() <= d * gap / r + 1e-12, "{h:?}");
+        assert!(h.a_to_b.sampling.random >= 100_000);
+    }
+}
+
+#[test]
+fn identical_meshes_have_zero_deviation_and_distance() {
+    let data = common::data_dir();
+    let loaded = load_mesh(
+        data.join("gallery/libigl-tutorial-data__fandisk.off"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let mesh = loaded.mesh;
+    let options = MetricsOptions {
+        target: Some(0.02 * mesh.major_axis()),
+        hausdorff: HausdorffOptions {
+            min_random: 20_000,
+            ..HausdorffOptions::default()
+        },
+        ..MetricsOptions::default()
+    };
+    let r = compute_report(&mesh, &mesh, &options).unwrap();
+    assert_eq!(r.self_intersections.num_pairs, 0);
+    assert_eq!(r.flipped_faces.count, 0);
+    // The manifest: 710 edges > 30 degrees.
+    assert_eq!(r.dihedral.edges, 710);
+    assert_eq!(r.dihedral.max_deg, 0.0);
+    let s = r.distance.all.summary.unwrap();
+    assert!(s.min.abs() < 1e-12 && s.max.abs() < 1e-12, "{s:?}");
+    assert!(r.hausdorff.distance < 1e-12 * mesh.major_axis());
+    assert_eq!(r.output_quality, r.input_quality);
+    let json = report_to_json(&r).unwrap();
+    let parsed: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(parsed["self_intersections"]["num_pairs"], 0);
+    assert_eq!(parsed["dihedral"]["edges"], 710);
+
+    // A box corner pulled out changes the creases around it.
+    let input = box_mesh(v(0., 0., 0.), v(1., 1., 1.), 3);
+    let mut output = input.clone();
+    let corner = output
+        .positions
+        .iter()
+        .position(|p| *p == v(1., 1., 1.))
+        .unwrap();
+    output.positions[corner] = v(1.1, 1.1, 1.1);
+    let topo = Topology::new(&input);
+    let dev = dihedral_deviation(&input, &output, &topo, 30.0).unwrap();
+    assert_eq!(dev.edges, 12 * 3);
+    assert!(dev.max_deg > 1.0 && dev.mean_deg > 0.0, "{dev:?}");
+    assert_eq!(dihedral_deviation(&input, &input, &topo, 30.0).unwrap().max_deg, 0.0);
+}
+
+#[test]
+fn target_distance_parses_percent_and_absolute() {
+    assert_eq!(
+        TargetDistance::parse("2%").unwrap().resolve(50.0),
+        0.02 * 50.0
+    );
+    assert_eq!(TargetDistance::parse("0.5").unwrap().resolve(50.0), 0.5);
+    assert!(matches!(
+        TargetDistance::parse("2 mm"),
+        Err(MetricsError::BadTarget { .. })
+    ));
+}
+
+/// The assemblies of the data folder: parts that interpenetrate.
+///
+/// as1 (18 parts by `.partid`): MANIFEST says 9 part pairs interpenetrate
+/// (bolts seated in holes). v8_engine (13 closed components, no `.partid`):
+/// MANIFEST says 4 component pairs interpenetrate. Touching counts as
+/// intersecting here, so coplanar contact between parts is included.
+#[test]
+fn assembly_part_pairs_intersect() {
+    let data = common::data_dir();
+    let as1 = load_mesh(
+        data.join("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let parts = as1.parts.as_deref().expect("as1 has a .partid");
+    let topo = Topology::new(&as1.mesh);
+    let t = Instant::now();
+    let si = self_intersections(&as1.mesh, &topo, Some(parts)).unwrap();
+    let elapsed = t.elapsed().as_secs_f64();
+    print_groups("as1", as1.mesh.num_faces(), elapsed, &si);
+    assert_eq!(si.grouping, Grouping::Parts);
+    assert_eq!(si.num_groups, 18);
+    assert_eq!(si.between_groups.len(), AS1_PART_PAIRS);
+    assert_eq!(si.pairs_within(), 0, "the parts themselves are clean");
+
+    let v8 = load_mesh(
+        data.join("assembly/geogram.data__v8_engine.obj"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let topo = Topology::new(&v8.mesh);
+    let t = Instant::now();
+    let si = self_intersections(&v8.mesh, &topo, None).unwrap();
+    let elapsed = t.elapsed().as_secs_f64();
+    print_groups("v8_engine", v8.mesh.num_faces(), elapsed, &si);
+    assert_eq!(si.grouping, Grouping::Components);
+    assert_eq!(si.num_groups, 13);
+    assert_eq!(si.between_groups.len(), V8_COMPONENT_PAIRS);
+    assert_eq!(si.pairs_within(), 0, "the components themselves are clean");
+    // The issue asks for < 1 s on 44k faces (2 cores, release); allow for a busy machine.
+    assert!(elapsed < 5.0, "{elapsed} s for {} faces", v8.mesh.num_faces());
+}
+
+fn print_groups(name: &str, faces: usize, seconds: f64, si: &wnoffset::metrics::SelfIntersections) {
+    println!(
+        "{name}: {faces} faces, {seconds:.3} s: {} pairs ({} crossing), {} faces; {} group pairs in contact, {} crossing",
+        si.num_pairs,
+        si.num_crossing_pairs,
+        si.num_faces,
+        si.between_groups.len(),
+        si.crossing_group_pairs()
+    );
+    for g in &si.between_groups {
+        println!("  {:?}: {} pairs, {} crossing, {} faces", g.groups, g.pairs, g.crossing_pairs, g.faces);
+    }
+    for g in &si.within_groups {
+        println!("  within {}: {} pairs, {} crossing", g.group, g.pairs, g.crossing_pairs);
+    }
+}
+
+/// Measured part pairs of as1 that touch or cross (see `assembly_part_pairs_intersect`).
+const AS1_PART_PAIRS: usize = 9;
+/// Measured component pairs of v8_engine that touch or cross.
+const V8_COMPONENT_PAIRS: usize = 4;
+
+#[test]
+fn check_command_writes_json_for_a_mesh_against_itself() {
+    let data = common::data_dir();
+    let model = data.join("gallery/NH-Rep__00007974_5.obj");
+    let dir = std::env::temp_dir().join(format!("wnoffset-metrics-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("check.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .args(["check"])
+        .arg(&model)
+        .arg(&model)
+        .args(["--target", "2%", "--samples", "20000", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for label in [
+        "self-intersections",
+        "flipped faces",
+        "dihedral deviation",
+        "smooth distance",
+        "/ target",
+        "feature distance",
+        "min angle",
+        "hausdorff",
+    ] {
+        assert!(stdout.contains(label), "{label} missing from\n{stdout}");
+    }
+    let text = std::fs::read_to_string(&json).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["self_intersections"]["num_pairs"], 0, "{text}");
+    assert_eq!(v["flipped_faces"]["count"], 0);
+    assert_eq!(v["dihedral"]["max_deg"], 0.0);
+    assert_eq!(v["distance"]["smooth"]["summary"]["max"], 0.0);
+    assert!(!dir.join("check.json.tmp").exists());
+
+    // One mesh: self-intersections and quality only.
+    let json1 = dir.join("one.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("check")
+        .arg(&model)
+        .arg("--json")
+        .arg(&json1)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json1).unwrap()).unwrap();
+    assert_eq!(v["self_intersections"]["num_pairs"], 0);
+    assert!(v["quality"]["min_angle_deg"].as_f64().unwrap() > 0.0);
+
+    // A bad target is refused with a message naming the accepted forms.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("check")
+        .arg(&model)
+        .arg(&model)
+        .args(["--target", "two"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("2%"));
+    // The JSON may never replace a mesh being checked.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("check")
+        .arg(&model)
+        .arg("--json")
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(Path::new(&model).is_file());
+}
+
+#[test]
+#[ignore]
+fn scratch_as1_depths() {
+    use wnoffset::metrics::signed_distances;
+    let data = common::data_dir();
+    for (file, use_parts) in [
+        ("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj", true),
+        ("assembly/geogram.data__v8_engine.obj", false),
+    ] {
+        let l = load_mesh(data.join(file), &LoadOptions::default()).unwrap();
+        let topo = Topology::new(&l.mesh);
+        let labels: Vec<u32> = if use_parts {
+            l.parts.clone().unwrap()
+        } else {
+            topo.face_components().to_vec()
+        };
+        let si = self_intersections(&l.mesh, &topo, Some(&labels)).unwrap();
+        let major = l.mesh.major_axis();
+        let sub = |g: u32| {
+            let faces: Vec<[u32; 3]> = l
+                .mesh
+                .faces
+                .iter()
+                .zip(&labels)
+                .filter(|(_, p)| **p == g)
+                .map(|(f, _)| *f)
+                .collect();
+            TriMesh::new(l.mesh.positions.clone(), faces)
+        };
+        println!("{file}: major {major}");
+        for gp in &si.between_groups {
+            let [a, b] = gp.groups;
+            let (ma, mb) = (sub(a), sub(b));
+            let va: Vec<DVec3> = ma.faces.iter().flatten().map(|&i| l.mesh.positions[i as usize]).collect();
+            let vb: Vec<DVec3> = mb.faces.iter().flatten().map(|&i| l.mesh.positions[i as usize]).collect();
+            let da = signed_distances(&mb, &va).unwrap();
+            let db = signed_distances(&ma, &vb).unwrap();
+            let depth = da.iter().chain(&db).fold(0.0f64, |m, &d| m.max(-d));
+            println!(
+                "  {:?}: pairs {} crossing {} depth {:.3e} ({:.3e} of major) ma {:.3} mb {:.3}",
+                gp.groups, gp.pairs, gp.crossing_pairs, depth, depth / major, ma.major_axis(), mb.major_axis()
+            );
+        }
+    }
+}

@@ -1,0 +1,124 @@
+//! The offset engine on procedural shapes with known answers: a sphere stays a
+//! sphere, a cube stays a mitered cube, two touching boxes separate.
+
+use glam::DVec3;
+use wnoffset::mesh::{Topology, TriMesh, box_mesh, dihedral_angle, icosphere};
+use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, Scheme, offset};
+
+fn run(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
+    let (out, report) = offset(mesh, params, &mut NoProgress, &CancelToken::new()).unwrap();
+    assert_eq!(out.faces, mesh.faces, "connectivity must be kept");
+    assert!(out.positions.iter().all(|p| p.is_finite()));
+    eprintln!(
+        "{} steps, iterations {:?}, measured {:?}, target {}",
+        report.steps.len(),
+        report.steps.iter().map(|s| s.iterations).collect::<Vec<_>>(),
+        report.measured,
+        report.target
+    );
+    out
+}
+
+#[test]
+fn icosphere_offset_stays_a_sphere() {
+    let radius = 0.5;
+    let mesh = icosphere(3, radius);
+    for d in [0.04, -0.04] {
+        let params = OffsetParams {
+            distance: Distance::Absolute(d),
+            sigma: 0.02,
+            ..OffsetParams::default()
+        };
+        let out = run(&mesh, &params);
+        let radii: Vec<f64> = out.positions.iter().map(|p| p.length()).collect();
+        let mean = radii.iter().sum::<f64>() / radii.len() as f64;
+        let (lo, hi) = radii.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+        eprintln!("d {d}: mean radius {mean:.6} (expect {:.6}), spread {:.2e}", radius + d, hi - lo);
+        assert!(hi - lo <= 0.01 * d.abs(), "radial spread {} > 1% of {d}", hi - lo);
+        assert!((mean - (radius + d)).abs() <= 0.01 * d.abs(), "mean radius {mean} vs {}", radius + d);
+    }
+}
+
+/// Largest |dihedral(out) - dihedral(in)| over the input's edges sharper than 30 degrees.
+fn feature_dihedral_deviation(input: &TriMesh, output: &TriMesh) -> f64 {
+    let topo = Topology::new(input);
+    (0..topo.num_edges())
+        .filter_map(|e| {
+            let a = dihedral_angle(input, &topo, e)?;
+            let b = dihedral_angle(output, &topo, e)?;
+            (a > 30.0).then_some((a - b).abs())
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn cube_offset_outward_stays_a_mitered_cube() {
+    let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 10);
+    let d = 0.05;
+    let params = OffsetParams {
+        distance: Distance::Absolute(d),
+        sigma: 0.025,
+        ..OffsetParams::default()
+    };
+    let out = run(&mesh, &params);
+    let dev = feature_dihedral_deviation(&mesh, &out);
+    eprintln!("cube: max feature dihedral deviation {dev:.4} deg");
+    assert!(dev < 1.0);
+    // Each vertex strictly inside an input face moves with that face's plane.
+    let mut worst: f64 = 0.0;
+    for (p, q) in mesh.positions.iter().zip(&out.positions) {
+        let on = (0..3).filter(|&k| p[k].abs() == 0.5).collect::<Vec<_>>();
+        if let [k] = on.as_slice() {
+            worst = worst.max((q[*k].abs() - (0.5 + d)).abs());
+        }
+    }
+    eprintln!("cube: worst face-plane error {worst:.2e} (1% of d = {:.2e})", 0.01 * d);
+    assert!(worst <= 0.01 * d);
+}
+
+fn two_touching_boxes() -> TriMesh {
+    let a = box_mesh(DVec3::new(-0.5, -0.25, -0.25), DVec3::new(0.0, 0.25, 0.25), 6);
+    let b = box_mesh(DVec3::new(0.0, -0.25, -0.25), DVec3::new(0.5, 0.25, 0.25), 6);
+    let mut m = a.clone();
+    let n = m.positions.len() as u32;
+    m.positions.extend(&b.positions);
+    m.faces.extend(b.faces.iter().map(|f| f.map(|i| i + n)));
+    m
+}
+
+/// Smallest x of box B's interface vertices minus largest x of box A's (away from the rims).
+fn interface_gap(input: &TriMesh, output: &TriMesh) -> f64 {
+    let half = input.positions.len() / 2;
+    let interior = |i: usize| {
+        let p = input.positions[i];
+        p.x == 0.0 && p.y.abs() < 0.2 && p.z.abs() < 0.2
+    };
+    let max_a = (0..half).filter(|&i| interior(i)).map(|i| output.positions[i].x).fold(f64::NEG_INFINITY, f64::max);
+    let min_b = (half..input.positions.len())
+        .filter(|&i| interior(i))
+        .map(|i| output.positions[i].x)
+        .fold(f64::INFINITY, f64::min);
+    min_b - max_a
+}
+
+#[test]
+fn touching_boxes_separate_with_the_backward_scheme_but_not_with_the_forward_one() {
+    // Paper Fig. 6: two boxes sharing a face, offset inward, must come apart.
+    let mesh = two_touching_boxes();
+    let mut gaps = Vec::new();
+    for scheme in [Scheme::Backward, Scheme::Forward] {
+        let params = OffsetParams {
+            distance: Distance::Absolute(-0.03),
+            sigma: 0.02,
+            scheme,
+            compensate: false,
+            ..OffsetParams::default()
+        };
+        let out = run(&mesh, &params);
+        let gap = interface_gap(&mesh, &out);
+        eprintln!("{scheme:?}: gap between the boxes {gap:.4}");
+        gaps.push(gap);
+    }
+    assert!(gaps[0] > 0.02, "backward: the boxes must separate (gap {})", gaps[0]);
+    assert!(gaps[1] < 0.5 * gaps[0], "forward separated as well as backward ({} vs {})", gaps[1], gaps[0]);
+}
