@@ -115,9 +115,73 @@ pub fn fast_erfc(x: f64) -> f64 {
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
+/// `atan2(y, x)` to within 1e-15 absolute (measured 4.4e-16), inlined (Cephes' rational `atan`
+/// after reduction to `|t| <= 0.66`).
+///
+/// Why: the solid angles of the faces between the near zone and the accepted
+/// clusters, one `atan2` each, were a fifth of the batch time with the libm call.
+#[inline]
+pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+    if den == 0.0 {
+        // Both zero (or NaN): defer to the library for its conventions.
+        return y.atan2(x);
+    }
+    let t = num / den;
+    // atan(t) = pi/4 + atan((t - 1) / (t + 1)) moves t in (0.66, 1] to |u| < 0.21.
+    let (base, u) = if t > 0.66 {
+        (FRAC_PI_4, (t - 1.0) / (t + 1.0))
+    } else {
+        (0.0, t)
+    };
+    let z = u * u;
+    let p = (((-8.750_608_600_031_904e-1 * z - 1.615_753_718_733_365e1) * z
+        - 7.500_855_792_314_705e1)
+        * z
+        - 1.228_866_684_490_136e2)
+        * z
+        - 6.485_021_904_942_025e1;
+    let q = ((((z + 2.485_846_490_142_306e1) * z + 1.650_270_098_316_988e2) * z
+        + 4.328_810_604_912_903e2)
+        * z
+        + 4.853_903_996_359_137e2)
+        * z
+        + 1.945_506_571_482_614e2;
+    let mut r = base + (u + u * z * p / q);
+    if swap {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    // The sign bit, not `y < 0`, so that -0 gives -pi as in `f64::atan2`.
+    if y.is_sign_negative() { -r } else { r }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_atan2_matches_std() {
+        let mut worst: f64 = 0.0;
+        for i in 0..20_000 {
+            let a = i as f64 * 0.000_314_159_3 * 1.0001;
+            for r in [1e-300, 1e-3, 1.0, 7.5e5] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                for (yy, xx) in [(y, x), (-y, x), (y, -x), (-y, -x)] {
+                    worst = worst.max((fast_atan2(yy, xx) - yy.atan2(xx)).abs());
+                }
+            }
+        }
+        assert!(worst <= 1e-15, "worst {worst:e}");
+        assert_eq!(fast_atan2(0.0, 1.0), 0.0);
+        assert!((fast_atan2(0.0, -1.0) - PI).abs() < 1e-15);
+        assert!((fast_atan2(1.0, 0.0) - PI / 2.0).abs() < 1e-15);
+    }
 
     #[test]
     fn fast_erfc_matches_libm() {

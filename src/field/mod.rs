@@ -1,6 +1,8 @@
 //! The Gaussian-smoothed winding number field (paper IV-A, supp. A.1, A.3).
 
 mod bvh;
+mod expansion;
+mod fmm;
 mod kernel;
 mod quadrature;
 mod reference;

@@ -2,7 +2,8 @@
 //! gradient and vertex gradients, accelerated by a BVH with dipole moments.
 
 use super::bvh::{Bvh, morton_order};
-use super::kernel::Kernel;
+use super::expansion::{Multipole, multipole};
+use super::kernel::{Kernel, fast_atan2};
 use super::quadrature::gauss_legendre;
 use super::triangle::{AngularRule, TriangleIntegrals, triangle_integrals};
 use crate::mesh::TriMesh;
@@ -29,6 +30,15 @@ pub struct FieldOptions {
     pub angular_order: usize,
     /// Maximum number of faces in a BVH leaf. Default 4.
     pub leaf_size: usize,
+    /// Maximum number of query points in a leaf of the target tree of the batch
+    /// functions (`values`, `samples`), which share far-field work through local
+    /// expansions (`fmm.rs`); 0 turns the target tree off (one treecode
+    /// traversal per group of 16 points). Default 32: on joint (41,808
+    /// barycentres, 2 loaded cores) 16, 32 and 64 were within measurement noise
+    /// of each other and 5-15% faster than 0, at the same accuracy (4.4e-5).
+    /// The far field is not where the time goes: per query, ~45 near triangles
+    /// and ~800 solid angles of faces too close for an expansion remain.
+    pub target_leaf_size: usize,
 }
 
 impl Default for FieldOptions {
@@ -38,6 +48,7 @@ impl Default for FieldOptions {
             near_sigmas: 6.0,
             angular_order: 6,
             leaf_size: 4,
+            target_leaf_size: 32,
         }
     }
 }
@@ -129,11 +140,13 @@ pub struct FieldSample {
 #[derive(Clone, Debug)]
 pub struct SmoothedWindingNumber {
     kernel: Kernel,
-    options: FieldOptions,
-    rule: AngularRule,
-    bvh: Bvh,
+    pub(super) options: FieldOptions,
+    pub(super) rule: AngularRule,
+    pub(super) bvh: Bvh,
     faces: Vec<Face>,
     moments: Vec<Moments>,
+    /// Scalar-potential form of the node moments, for the dual-tree batch evaluation.
+    pub(super) multipoles: Vec<Multipole>,
     num_vertices: usize,
 }
 
@@ -189,6 +202,14 @@ impl SmoothedWindingNumber {
         let bvh = Bvh::build(&boxes, options.leaf_size);
         let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
         let moments = node_moments(&bvh, &faces);
+        let multipoles = bvh
+            .nodes
+            .par_iter()
+            .map(|node| {
+                let (first, last) = leaf_range(&bvh, node);
+                multipole(faces[first..last].iter().map(|f| (&f.v, f.n, f.area)))
+            })
+            .collect();
         let nodes = gauss_legendre(options.angular_order).ok_or(FieldError::BadOption {
             name: "angular_order",
             value: options.angular_order as f64,
@@ -204,6 +225,7 @@ impl SmoothedWindingNumber {
             bvh,
             faces,
             moments,
+            multipoles,
             num_vertices: mesh.positions.len(),
         })
     }
@@ -249,6 +271,9 @@ impl SmoothedWindingNumber {
     /// Evaluates all points: sorted along a Morton curve, cut into groups of
     /// neighbours that share one traversal, groups spread over threads.
     fn batch(&self, points: &[DVec3], want_gradient: bool) -> Vec<FieldSample> {
+        if self.options.target_leaf_size > 0 {
+            return self.batch_dual_tree(points, want_gradient);
+        }
         let order = morton_order(points);
         let sorted: Vec<DVec3> = order.iter().map(|&i| points[i as usize]).collect();
         let mut values = vec![FieldSample::default(); points.len()];
@@ -327,6 +352,19 @@ impl SmoothedWindingNumber {
         want_gradient: bool,
         stack: &mut Vec<u32>,
     ) {
+        self.evaluate_group_from(0, points, out, want_gradient, stack);
+    }
+
+    /// Adds the field of the faces below BVH node `start` at each of `points` to `out`
+    /// (see [`Self::evaluate_group`]).
+    pub(super) fn evaluate_group_from(
+        &self,
+        start: u32,
+        points: &[DVec3],
+        out: &mut [FieldSample],
+        want_gradient: bool,
+        stack: &mut Vec<u32>,
+    ) {
         let near = self.rule.near;
         let near2 = near * near;
         let (glo, ghi) = points.iter().fold(
@@ -334,7 +372,7 @@ impl SmoothedWindingNumber {
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
         );
         stack.clear();
-        stack.push(0);
+        stack.push(start);
         while let Some(i) = stack.pop() {
             let node = &self.bvh.nodes[i as usize];
             let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
@@ -401,7 +439,7 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
     let (la, lb, lc) = (a.length(), b.length(), c.length());
     let det = a.dot(b.cross(c));
     let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
-    2.0 * det.atan2(den)
+    2.0 * fast_atan2(det, den)
 }
 
 /// Plain winding number of a cluster from its Taylor expansion about its centre
