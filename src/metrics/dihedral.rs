@@ -45,7 +45,10 @@ pub fn signed_dihedral_angle(mesh: &TriMesh, topo: &Topology, e: usize) -> Optio
     }
     let (nf, ng) = (mesh.face_normal(f), mesh.face_normal(g));
     let [a, b] = topo.edge(e);
-    let (a, b) = (*mesh.positions.get(a as usize)?, *mesh.positions.get(b as usize)?);
+    let (a, b) = (
+        *mesh.positions.get(a as usize)?,
+        *mesh.positions.get(b as usize)?,
+    );
     let dir = if *forward { b - a } else { a - b }.normalize_or_zero();
     if nf == glam::DVec3::ZERO || ng == glam::DVec3::ZERO || dir == glam::DVec3::ZERO {
         return None;

@@ -56,7 +56,9 @@ pub enum MetricsError {
         vertex: usize,
     },
     /// Per-face labels (parts, components) do not match the face count.
-    #[error("{labels} part ids were given for {faces} faces; the .partid file must have one id per face")]
+    #[error(
+        "{labels} part ids were given for {faces} faces; the .partid file must have one id per face"
+    )]
     LabelCountMismatch {
         /// Number of labels given.
         labels: usize,
@@ -67,7 +69,9 @@ pub enum MetricsError {
     #[error("the mesh has no faces; load a mesh with triangles")]
     EmptyMesh,
     /// A target distance could not be parsed or is not usable.
-    #[error("target distance {text:?}: {reason}; write e.g. `2%` (of the bounding box's major axis) or `0.05` (model units)")]
+    #[error(
+        "target distance {text:?}: {reason}; write e.g. `2%` (of the bounding box's major axis) or `0.05` (model units)"
+    )]
     BadTarget {
         /// The text as given.
         text: String,

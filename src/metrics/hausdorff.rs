@@ -158,11 +158,11 @@ fn one_sided(from: &TriMesh, to: &SurfaceLocator, options: &HausdorffOptions) ->
         .par_iter()
         .map(|&p| to.closest(p).map_or(f64::INFINITY, |c| c.distance))
         .collect();
-    let (imax, max) = d
-        .iter()
-        .copied()
-        .enumerate()
-        .fold((0, 0.0f64), |(i, m), (j, x)| if x > m { (j, x) } else { (i, m) });
+    let (imax, max) =
+        d.iter().copied().enumerate().fold(
+            (0, 0.0f64),
+            |(i, m), (j, x)| if x > m { (j, x) } else { (i, m) },
+        );
     let n = d.len().max(1) as f64;
     OneSided {
         sampling,

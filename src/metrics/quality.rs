@@ -66,7 +66,11 @@ pub fn angle_quality(mesh: &TriMesh) -> Result<AngleQuality, MetricsError> {
         min_angle_deg: if min.is_finite() { min } else { f64::NAN },
         min_angle_face: min_face,
         p05_min_angle_deg: percentile_sorted(&min_per_face, 5.0),
-        max_angle_deg: if min_per_face.is_empty() { f64::NAN } else { max },
+        max_angle_deg: if min_per_face.is_empty() {
+            f64::NAN
+        } else {
+            max
+        },
         degenerate_faces: degenerate,
     })
 }

@@ -249,7 +249,12 @@ fn boxes_overlap(a: (DVec3, DVec3), b: (DVec3, DVec3)) -> bool {
 }
 
 /// Calls `visit(item)` for every item of every BVH leaf whose box overlaps `query`.
-fn candidates(bvh: &Bvh, query: (DVec3, DVec3), stack: &mut Vec<u32>, mut visit: impl FnMut(usize)) {
+fn candidates(
+    bvh: &Bvh,
+    query: (DVec3, DVec3),
+    stack: &mut Vec<u32>,
+    mut visit: impl FnMut(usize),
+) {
     if bvh.nodes.is_empty() {
         return;
     }

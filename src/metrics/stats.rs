@@ -98,7 +98,11 @@ impl Histogram {
         let w = (hi - lo) / bins as f64;
         for &x in values.iter().filter(|x| !x.is_nan()) {
             let i = ((x - lo) / w).floor();
-            let i = if i < 0.0 { 0 } else { (i as usize).min(bins - 1) };
+            let i = if i < 0.0 {
+                0
+            } else {
+                (i as usize).min(bins - 1)
+            };
             counts[i] += 1;
         }
         Histogram { lo, hi, counts }
@@ -118,11 +122,20 @@ mod tests {
     fn percentiles_and_bins() {
         let v: Vec<f64> = (0..=100).map(f64::from).collect();
         let s = Summary::of(&v).unwrap();
-        assert_eq!((s.min, s.p05, s.median, s.p95, s.max), (0., 5., 50., 95., 100.));
+        assert_eq!(
+            (s.min, s.p05, s.median, s.p95, s.max),
+            (0., 5., 50., 95., 100.)
+        );
         let h = Histogram::new(&v, 0.0, 100.0, 10);
         assert_eq!(h.counts.iter().sum::<usize>(), 101);
         assert_eq!(h.counts[9], 11);
         assert!(Summary::of(&[f64::NAN]).is_none());
-        assert_eq!(Histogram::new(&[0.0, 0.0], 0.0, 0.0, 4).counts.iter().sum::<usize>(), 2);
+        assert_eq!(
+            Histogram::new(&[0.0, 0.0], 0.0, 0.0, 4)
+                .counts
+                .iter()
+                .sum::<usize>(),
+            2
+        );
     }
 }

@@ -135,12 +135,23 @@ fn segment_triangle_2d(p: P2, q: P2, t: &[P2; 3]) -> bool {
 
 /// Closed segment `pq` against the closed non-degenerate triangle `t`, with
 /// `sp`, `sq` the exact orientations of `p`, `q` against `t`'s plane.
-fn segment_triangle_signed(p: DVec3, q: DVec3, t: &[DVec3; 3], sp: i8, sq: i8, axis: usize) -> bool {
+fn segment_triangle_signed(
+    p: DVec3,
+    q: DVec3,
+    t: &[DVec3; 3],
+    sp: i8,
+    sq: i8,
+    axis: usize,
+) -> bool {
     if sp * sq > 0 {
         return false;
     }
     if sp == 0 && sq == 0 {
-        let t2 = [project(t[0], axis), project(t[1], axis), project(t[2], axis)];
+        let t2 = [
+            project(t[0], axis),
+            project(t[1], axis),
+            project(t[2], axis),
+        ];
         return segment_triangle_2d(project(p, axis), project(q, axis), &t2);
     }
     // The segment meets the plane in exactly one point; it lies in the closed
@@ -268,7 +279,15 @@ mod tests {
 
     #[test]
     fn projection_axis_rejects_collinear() {
-        assert!(is_degenerate(&[v(0., 0., 0.), v(1., 1., 1.), v(2., 2., 2.)]));
-        assert!(!is_degenerate(&[v(0., 0., 0.), v(1., 0., 0.), v(0., 0., 1.)]));
+        assert!(is_degenerate(&[
+            v(0., 0., 0.),
+            v(1., 1., 1.),
+            v(2., 2., 2.)
+        ]));
+        assert!(!is_degenerate(&[
+            v(0., 0., 0.),
+            v(1., 0., 0.),
+            v(0., 0., 1.)
+        ]));
     }
 }

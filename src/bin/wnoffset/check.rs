@@ -41,7 +41,13 @@ fn check_one(a: &CheckArgs) -> Result<()> {
             report.quality.min_angle_deg, report.quality.p05_min_angle_deg
         ),
     );
-    row("time", &format!("{:.0} ms", report.timings.self_intersections_ms + report.timings.other_ms));
+    row(
+        "time",
+        &format!(
+            "{:.0} ms",
+            report.timings.self_intersections_ms + report.timings.other_ms
+        ),
+    );
     write_json(a, &report_to_json(&report)?)
 }
 
@@ -182,7 +188,9 @@ fn write_json(a: &CheckArgs, json: &str) -> Result<()> {
     if let Some(path) = &a.json {
         // Never write over a mesh being checked.
         let same = |p: &Path| {
-            std::fs::canonicalize(p).ok().is_some_and(|c| std::fs::canonicalize(path).ok() == Some(c))
+            std::fs::canonicalize(p)
+                .ok()
+                .is_some_and(|c| std::fs::canonicalize(path).ok() == Some(c))
         };
         if same(&a.input) || a.output.as_deref().is_some_and(same) {
             anyhow::bail!(
