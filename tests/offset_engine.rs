@@ -22,11 +22,11 @@ fn run(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
 #[test]
 fn icosphere_offset_stays_a_sphere() {
     let radius = 0.5;
-    let mesh = icosphere(3, radius);
+    let mesh = icosphere(4, radius);
     for d in [0.04, -0.04] {
         let params = OffsetParams {
             distance: Distance::Absolute(d),
-            sigma: 0.02,
+            sigma: 0.01,
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);
@@ -112,6 +112,8 @@ fn touching_boxes_separate_with_the_backward_scheme_but_not_with_the_forward_one
             sigma: 0.02,
             scheme,
             compensate: false,
+            // The paper's comparison: both schemes start each step from the previous mesh.
+            mitered_start: false,
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);

@@ -34,8 +34,11 @@ pub struct LmOptions {
     pub lambda: f64,
     /// A trial point is accepted while `E_new <= accept * E_old` (paper: 1.05).
     pub accept: f64,
-    /// Stop when an accepted iteration lowers the energy by less than this fraction. Default 1e-4.
+    /// Stop when two accepted iterations together lower the energy by less than
+    /// this fraction (the energy has reached its floor). Default 0.02.
     pub min_decrease: f64,
+    /// Stop after this many rejected trial points in a row. Default 4.
+    pub max_rejections: usize,
 }
 
 impl Default for LmOptions {
@@ -44,7 +47,8 @@ impl Default for LmOptions {
             max_iterations: 30,
             lambda: 1e-2,
             accept: 1.05,
-            min_decrease: 1e-4,
+            min_decrease: 0.02,
+            max_rejections: 4,
         }
     }
 }
@@ -127,6 +131,8 @@ pub fn levenberg_marquardt(
     let mut fresh = true;
     let mut trial = vec![0.0; x.len()];
     let mut r_trial = Vec::new();
+    let mut accepted_energies = vec![e];
+    let mut rejections = 0;
     for it in 1..=options.max_iterations {
         if fresh {
             let t = Instant::now();
@@ -163,7 +169,12 @@ pub fn levenberg_marquardt(
             lambda *= 3.0;
         }
         let accepted = e_trial.is_finite() && e_trial <= options.accept * e;
-        let old = e;
+        if accepted {
+            rejections = 0;
+            accepted_energies.push(e_trial);
+        } else {
+            rejections += 1;
+        }
         if accepted {
             std::mem::swap(x, &mut trial);
             std::mem::swap(&mut r, &mut r_trial);
@@ -182,11 +193,13 @@ pub fn levenberg_marquardt(
             report.converged = true;
             break;
         }
-        if !go_on {
+        if !go_on || rejections >= options.max_rejections {
             break;
         }
-        if accepted && old - e_trial < options.min_decrease * old && e_trial <= old {
-            break;
+        if let [.., before, _, now] = accepted_energies.as_slice() {
+            if accepted && *now > (1.0 - options.min_decrease) * before {
+                break;
+            }
         }
     }
     report.final_energy = e;

@@ -18,6 +18,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::time::Instant;
 
+/// Gauss–Legendre order of the angular quadrature in Jacobians.
+const JACOBIAN_ORDER: usize = 4;
 /// At most this many compensating steps are added after the plan.
 const MAX_COMPENSATIONS: usize = 2;
 /// Compensate while the smooth-region median misses the target by more than this fraction.
@@ -248,6 +250,7 @@ impl Offsetter {
             Scheme::Backward => Box::new(BackwardProblem {
                 field: BackwardField::new(&mesh_k, &field_k, o_hat, self.params.jacobian_vertices, 10.0 * sigma),
                 mesh: mesh_k.clone(),
+                topo: &self.topo,
                 hinges,
                 sharp_weight,
                 kind: self.params.sharp_residual,
@@ -263,7 +266,13 @@ impl Offsetter {
                 num_vertices: mesh_k.num_vertices(),
             }),
         };
-        let mut x: Vec<f64> = mesh_k.positions.iter().flat_map(|p| p.to_array()).collect();
+        // Start from the mitered displacement of every vertex (ours): LM then only corrects.
+        let start = if self.params.mitered_start {
+            mitered_guess(&mesh_k, &self.topo, plane_step(sigma, o_hat))
+        } else {
+            mesh_k.positions.clone()
+        };
+        let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
         let options = LmOptions {
             max_iterations: self.params.max_lm_iterations,
             lambda: self.lambda,
@@ -359,6 +368,47 @@ pub fn offset(
     Ok((run.mesh(), run.report().clone()))
 }
 
+/// Each vertex moved so that its incident face planes move by `delta` (signed):
+/// the least-squares solution of `n_f . d = delta` over its faces (area
+/// weighted), regularised towards `delta` times the vertex normal so edges and
+/// flat regions stay determined. A corner of a cube gets the exact miter.
+fn mitered_guess(mesh: &TriMesh, topo: &Topology, delta: f64) -> Vec<DVec3> {
+    const REGULARISE: f64 = 1e-3;
+    (0..mesh.num_vertices())
+        .into_par_iter()
+        .map(|v| {
+            let p = mesh.positions[v];
+            let mut m = glam::DMat3::ZERO;
+            let mut rhs = DVec3::ZERO;
+            let mut normal = DVec3::ZERO;
+            let mut area = 0.0;
+            for &f in topo.vertex_faces(v) {
+                let c = mesh.face_cross(f as usize);
+                let a = 0.5 * c.length();
+                if a <= 0.0 {
+                    continue;
+                }
+                let n = c / (2.0 * a);
+                m += glam::DMat3::from_cols(n * n.x, n * n.y, n * n.z) * a;
+                rhs += n * (a * delta);
+                normal += n * a;
+                area += a;
+            }
+            if area <= 0.0 {
+                return p;
+            }
+            let nbar = normal.normalize_or_zero();
+            m += glam::DMat3::IDENTITY * (REGULARISE * area);
+            rhs += nbar * (REGULARISE * area * delta);
+            let d = m.inverse() * rhs;
+            // A needle tip's miter is unbounded; the field corrects what the clamp leaves.
+            let limit = 3.0 * delta.abs();
+            let d = if d.is_finite() { d.clamp_length_max(limit) } else { nbar * delta };
+            p + d
+        })
+        .collect()
+}
+
 fn positions(x: &[f64]) -> Vec<DVec3> {
     x.chunks_exact(3).map(|c| DVec3::new(c[0], c[1], c[2])).collect()
 }
@@ -389,6 +439,7 @@ fn sharp_jacobian(hinges: &[Hinge], x: &[DVec3], w: f64, kind: SharpResidual, ou
 struct BackwardProblem<'a> {
     field: BackwardField,
     mesh: TriMesh,
+    topo: &'a Topology,
     hinges: &'a [Hinge],
     sharp_weight: f64,
     kind: SharpResidual,
@@ -425,9 +476,8 @@ impl LeastSquares for BackwardProblem<'_> {
         let nnz = self.field.nnz();
         out.clear();
         out.resize(nnz + 12 * self.hinges.len(), 0.0);
-        if let Some(f) = self.field_of(x) {
-            self.field.jacobian(&f, &mut out[..nnz]);
-        }
+        self.mesh.positions = positions(x);
+        self.field.jacobian(&self.mesh.positions, self.topo, &self.mesh.faces, self.sigma, JACOBIAN_ORDER, &mut out[..nnz]);
         sharp_jacobian(self.hinges, &self.mesh.positions, self.sharp_weight, self.kind, &mut out[nnz..]);
     }
 

@@ -88,6 +88,10 @@ pub struct OffsetParams {
     pub jacobian_vertices: usize,
     /// Measure the achieved distance and add a compensating step (ours). Default true.
     pub compensate: bool,
+    /// Start each step's solve from the mitered displacement of the vertices
+    /// (ours) instead of the previous positions; LM then only corrects, which
+    /// saves most iterations. Default true.
+    pub mitered_start: bool,
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
     pub forward_stability: f64,
@@ -108,6 +112,7 @@ impl Default for OffsetParams {
             max_lm_iterations: 30,
             jacobian_vertices: 8,
             compensate: true,
+            mitered_start: true,
             forward_stability: 0.05,
         }
     }

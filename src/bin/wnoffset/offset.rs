@@ -6,6 +6,7 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use wnoffset::mesh::save_mesh;
+use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{CancelToken, Distance, OffsetParams, Offsetter, ProgressEvent, Scheme};
 
 /// Arguments of `wnoffset offset`.
@@ -43,6 +44,9 @@ pub(crate) struct OffsetArgs {
     /// Do not measure and compensate the achieved distance.
     #[arg(long)]
     no_compensate: bool,
+    /// Start each step from the previous mesh instead of its mitered displacement.
+    #[arg(long)]
+    no_mitered_start: bool,
     /// Write parameters, per-step energies, iterations and timings as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -82,6 +86,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             SchemeArg::Forward => Scheme::Forward,
         },
         compensate: !a.no_compensate,
+        mitered_start: !a.no_mitered_start,
         ..OffsetParams::default()
     };
     let mut run = Offsetter::new(&loaded.mesh, &params)?;
@@ -117,7 +122,15 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         report.measured.last().map_or("not measured".to_string(), |m| format!("{m:.6}"))
     );
     if let Some(path) = &a.report {
-        let json = serde_json::to_string_pretty(report)?;
+        // The metrics of `wnoffset check`, so one file says what was asked and what came out.
+        let options = MetricsOptions {
+            feature_angle_deg: a.feature_angle,
+            target: Some(report.target),
+            parts: loaded.parts.clone(),
+            ..MetricsOptions::default()
+        };
+        let metrics = compute_report(&loaded.mesh, &mesh, &options)?;
+        let json = serde_json::to_string_pretty(&serde_json::json!({ "offset": report, "metrics": metrics }))?;
         wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
     }
     Ok(())

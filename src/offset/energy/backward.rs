@@ -1,8 +1,8 @@
 //! E_W of the backward scheme (paper eq. 12): at the barycentres `s_i` of the
 //! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
 
-use crate::field::{Bvh, FieldWorkspace, SmoothedWindingNumber};
-use crate::mesh::TriMesh;
+use crate::field::{AngularRule, Bvh, Kernel, SmoothedWindingNumber, TriangleIntegrals, gauss_legendre, triangle_integrals};
+use crate::mesh::{Topology, TriMesh};
 use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -114,8 +114,19 @@ impl BackwardField {
         residuals.iter().zip(&self.weights).map(|(r, w)| if *w > 0.0 { r / w } else { 0.0 })
     }
 
-    /// Jacobian values of these rows, in pattern order, for the field of the new mesh.
-    pub fn jacobian(&self, field: &SmoothedWindingNumber, out: &mut [f64]) {
+    /// Jacobian values of these rows, in pattern order, at positions `x`.
+    ///
+    /// By A1/A4, `dW(s)/dv` only involves the faces around `v`, so each row
+    /// integrates exactly the one-rings of its vertices (no BVH, no far field).
+    /// The angular quadrature uses `order` nodes: the Jacobian is an
+    /// approximation already (truncated to the row's vertices), 4 nodes keep its
+    /// error near 1e-3 relative.
+    pub fn jacobian(&self, x: &[DVec3], topo: &Topology, faces: &[[u32; 3]], sigma: f64, order: usize, out: &mut [f64]) {
+        let kernel = Kernel::new(sigma);
+        let rule = AngularRule {
+            near: 6.0 * sigma,
+            nodes: gauss_legendre(order).unwrap_or_default(),
+        };
         let mut rows: Vec<&mut [f64]> = Vec::with_capacity(self.num_rows());
         let mut rest = &mut out[..self.nnz()];
         for i in 0..self.num_rows() {
@@ -123,18 +134,53 @@ impl BackwardField {
             rows.push(head);
             rest = tail;
         }
-        rows.into_par_iter().enumerate().for_each_init(FieldWorkspace::new, |ws, (i, row)| {
-            let grads = field.vertex_gradients(self.samples[i], ws);
-            let wt = self.weights[i];
-            for (k, v) in self.row_vertices(i).iter().enumerate() {
-                let g = match grads.binary_search_by_key(v, |(u, _)| *u) {
-                    Ok(j) => grads[j].1 * wt,
-                    Err(_) => DVec3::ZERO,
-                };
-                row[3 * k] = g.x;
-                row[3 * k + 1] = g.y;
-                row[3 * k + 2] = g.z;
+        rows.into_par_iter().enumerate().for_each_init(Vec::new, |ring, (i, row)| {
+            row.fill(0.0);
+            let q = self.samples[i];
+            let verts = self.row_vertices(i);
+            ring.clear();
+            for &v in verts {
+                ring.extend_from_slice(topo.vertex_faces(v as usize));
+            }
+            ring.sort_unstable();
+            ring.dedup();
+            for &f in ring.iter() {
+                let ids = faces[f as usize];
+                let tri = ids.map(|v| x[v as usize]);
+                let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+                let area = 0.5 * cross.length();
+                if area <= 0.0 || !area.is_finite() {
+                    continue;
+                }
+                let n = cross / (2.0 * area);
+                let t = triangle_integrals(&kernel, &rule, &tri, n, q, true);
+                if t.gauss == 0.0 {
+                    continue;
+                }
+                let g = corner_gradients(&tri, n, area, &t);
+                for (c, v) in ids.iter().enumerate() {
+                    if let Ok(k) = verts.binary_search(v) {
+                        let gv = g[c] * self.weights[i];
+                        row[3 * k] += gv.x;
+                        row[3 * k + 1] += gv.y;
+                        row[3 * k + 2] += gv.z;
+                    }
+                }
             }
         });
     }
+}
+
+/// `dW/dv` of the three corners of one triangle (paper A1): `n (lambda_i(p) I0 + grad lambda_i . I1)`.
+fn corner_gradients(tri: &[DVec3; 3], n: DVec3, area: f64, t: &TriangleIntegrals) -> [DVec3; 3] {
+    let inv2a = 0.5 / area;
+    let mut out = [DVec3::ZERO; 3];
+    for (i, g) in out.iter_mut().enumerate() {
+        let vj = tri[(i + 1) % 3];
+        let vk = tri[(i + 2) % 3];
+        let lambda = n.dot((vj - t.foot).cross(vk - t.foot)) * inv2a;
+        let grad_lambda = n.cross(vk - vj) * inv2a;
+        *g = n * (lambda * t.gauss + grad_lambda.dot(t.gauss_moment));
+    }
+    out
 }
