@@ -19,6 +19,12 @@ use serde::Serialize;
 /// any distance worth signing, and points closer than that get distance ~0.
 pub const PLAIN_GWN_SIGMA: f64 = 1e-7;
 
+/// Multipole acceptance ratio of the sign field (see `FieldOptions::beta`):
+/// 2 instead of the default 3 takes 0.57 of the time, and its error
+/// (measured: 3.4e-4 on joint, 21k points up to 1% of the major axis off
+/// the surface) cannot move W across 1/2 away from the surface.
+pub const SIGN_FIELD_BETA: f64 = 2.0;
+
 /// Number of histogram bins of a [`VertexDistances`].
 pub const HISTOGRAM_BINS: usize = 32;
 
@@ -57,7 +63,9 @@ pub struct VertexDistances {
 }
 
 /// Signed distance (model units, outside the input positive) from each of
-/// `points` to the surface of `input`. Errors: a malformed or empty input.
+/// `points` to the surface of `input`; points within 1e-3 of the sign field's
+/// sigma of the surface (i.e. on it, up to rounding) get a non-negative
+/// distance. Errors: a malformed or empty input.
 pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, MetricsError> {
     check_mesh(input)?;
     if input.faces.is_empty() {
@@ -69,13 +77,27 @@ pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, M
         .map(|&p| locator.closest(p).map_or(f64::NAN, |c| c.distance))
         .collect();
     let sigma = PLAIN_GWN_SIGMA * input.major_axis().max(f64::MIN_POSITIVE);
-    let gwn = SmoothedWindingNumber::new(input, sigma, FieldOptions::default())?;
-    let w = gwn.values(points);
-    Ok(unsigned
-        .iter()
-        .zip(&w)
-        .map(|(&d, &w)| if w > 0.5 { -d } else { d })
-        .collect())
+    // Only the side is wanted (W near 0 or 1 away from the surface), so the
+    // far field may be summarised more eagerly than the default's 1e-4 accuracy.
+    let options = FieldOptions {
+        beta: SIGN_FIELD_BETA,
+        ..FieldOptions::default()
+    };
+    let gwn = SmoothedWindingNumber::new(input, sigma, options)?;
+    // Points on the surface (rounding-level distances) have W = 1/2 and no
+    // side: they keep +d, which also spares their field evaluations.
+    let on_surface = 1e-3 * sigma;
+    let off: Vec<usize> = (0..points.len())
+        .filter(|&i| unsigned[i] > on_surface)
+        .collect();
+    let w = gwn.values(&off.iter().map(|&i| points[i]).collect::<Vec<_>>());
+    let mut signed = unsigned;
+    for (&i, &w) in off.iter().zip(&w) {
+        if w > 0.5 {
+            signed[i] = -signed[i];
+        }
+    }
+    Ok(signed)
 }
 
 /// Distances of the vertices of `output` (the offset of `input`, same

@@ -5,9 +5,10 @@
 //! every face barycentre, and `ceil(area_f * density)` uniform random points
 //! on each face `f`, with `density = min_random / total area`, so there are at
 //! least `min_random` random points. The random points are a deterministic
-//! function of the seed and the face index. A sampled one-sided distance can
-//! only under-estimate the true one; with vertices included it is exact for
-//! a vertex-to-surface maximum, and the random points cover face interiors.
+//! function of the seed and the face index. A sampled one-sided distance
+//! never exceeds the true one; the gap shrinks with the sample spacing
+//! (about `1 / sqrt(density)`) times how fast the distance varies along the
+//! surface.
 
 use super::error::{MetricsError, check_mesh};
 use crate::mesh::{SurfaceLocator, TriMesh};

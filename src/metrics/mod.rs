@@ -16,8 +16,8 @@ pub mod tri_tri;
 
 pub use dihedral::{DihedralDeviation, dihedral_deviation, signed_dihedral_angle};
 pub use distance::{
-    DistanceStats, HISTOGRAM_BINS, PLAIN_GWN_SIGMA, VertexDistances, signed_distances,
-    vertex_distances,
+    DistanceStats, HISTOGRAM_BINS, PLAIN_GWN_SIGMA, SIGN_FIELD_BETA, VertexDistances,
+    signed_distances, vertex_distances,
 };
 pub use error::{MetricsError, check_mesh, check_same_connectivity};
 pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};

@@ -160,17 +160,19 @@ fn samples(s: &wnoffset::metrics::Sampling) -> usize {
 }
 
 fn intersections(s: &SelfIntersections) -> String {
-    let what = match s.grouping {
-        wnoffset::metrics::Grouping::Components => "components",
-        wnoffset::metrics::Grouping::Parts => "parts",
+    let (what, one) = match s.grouping {
+        wnoffset::metrics::Grouping::Components => ("components", "component"),
+        wnoffset::metrics::Grouping::Parts => ("parts", "part"),
     };
     format!(
-        "{} faces, {} pairs ({} within {what}, {} between; {} {what} pairs touch or cross)",
+        "{} faces, {} pairs, {} crossing ({} within {what}, {} between; {} {one} pairs in contact, {} crossing)",
         s.num_faces,
         s.num_pairs,
+        s.num_crossing_pairs,
         s.pairs_within(),
         s.pairs_between(),
-        s.between_groups.len()
+        s.between_groups.len(),
+        s.crossing_group_pairs()
     )
 }
 
