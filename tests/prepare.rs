@@ -14,8 +14,8 @@ use std::path::Path;
 use wnoffset::mesh::io::read_mesh;
 use wnoffset::mesh::project::{SegmentProjector, TriangleProjector};
 use wnoffset::mesh::{
-    EdgeKind, LoadOptions, PrepareOptions, Prepared, Topology, TriMesh, classify_edges, prepare,
-    suitability,
+    EdgeKind, LoadOptions, PrepareOptions, Prepared, Topology, TriMesh, classify_edges,
+    min_angle_deg, prepare, suitability,
 };
 
 /// The files the preparation must handle.
@@ -34,8 +34,8 @@ fn read_raw(rel: &str) -> TriMesh {
         .0
 }
 
-/// Points on a mesh: vertices, barycentres, and a deterministic lattice of
-/// barycentric points per face, at least `per_area` points per unit area.
+/// Points on a mesh: its vertices and a barycentric lattice on each face,
+/// with lattice steps at most `spacing` along the longest edge.
 fn surface_points(mesh: &TriMesh, spacing: f64) -> Vec<DVec3> {
     let mut pts = mesh.positions.clone();
     for f in 0..mesh.num_faces() {
@@ -129,7 +129,8 @@ fn measure(input: &TriMesh, prepared: &Prepared, angle: f64) -> Figures {
             let proj = TriangleProjector::new(tris);
             let mut stack = Vec::new();
             for f in (0..out.num_faces()).filter(|&f| pout[f] == id) {
-                patch_distance = patch_distance.max(proj.distance(out.face_centroid(f), &mut stack));
+                patch_distance =
+                    patch_distance.max(proj.distance(out.face_centroid(f), &mut stack));
             }
         }
         // No face may carry a patch id the input does not have.
@@ -139,7 +140,7 @@ fn measure(input: &TriMesh, prepared: &Prepared, angle: f64) -> Figures {
         );
     }
     Figures {
-        min_angle: wnoffset::mesh::min_angle_deg(out),
+        min_angle: min_angle_deg(out),
         hausdorff,
         feature_hausdorff,
         patch_distance,
@@ -215,79 +216,240 @@ fn raw_cad_input_is_prepared() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-#[test]
-#[ignore]
-fn diagnose_worst_faces() {
-    for rel in RAW {
-        let raw = read_raw(rel);
-        let prepared = prepare(&raw, &PrepareOptions::default()).unwrap();
-        let m = &prepared.mesh;
-        let topo = Topology::new(m);
-        let kinds = classify_edges(m, &topo, 30.0);
-        let mut fdeg = vec![0; m.num_vertices()];
-        for (e, k) in kinds.iter().enumerate() {
-            if *k != EdgeKind::Smooth {
-                for v in topo.edge(e) {
-                    fdeg[v as usize] += 1;
-                }
+/// A box whose long sides are fans of needles (angles down to ~1 degree):
+/// points along the four long edges at uneven spacing, shared by the sides.
+fn needle_box(lo: DVec3, hi: DVec3, n: usize) -> TriMesh {
+    let mut positions = Vec::new();
+    // Long edges run along x at the four (y, z) corners; point i at x_i.
+    let xs: Vec<f64> = (0..=n)
+        .map(|i| lo.x + (hi.x - lo.x) * (i as f64 / n as f64).powi(2))
+        .collect();
+    let mut edge = [[0u32; 2]; 2].map(|_| [Vec::new(), Vec::new()]);
+    for (j, y) in [lo.y, hi.y].into_iter().enumerate() {
+        for (k, z) in [lo.z, hi.z].into_iter().enumerate() {
+            for &x in &xs {
+                edge[j][k].push(positions.len() as u32);
+                positions.push(DVec3::new(x, y, z));
             }
         }
-        let mut worst: Vec<(f64, usize)> = (0..m.num_faces())
-            .map(|f| {
-                let t = m.triangle(f);
-                let a = wnoffset::metrics::triangle_angles(&t).unwrap();
-                (a[0].min(a[1]).min(a[2]), f)
-            })
-            .collect();
-        worst.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let bad = worst.iter().filter(|w| w.0 < 25.0).count();
-        println!("== {rel}: {bad} faces below 25 deg");
-        for &(a, f) in worst.iter().take(12) {
-            let vs = m.faces[f];
-            let degs: Vec<i32> = vs.iter().map(|&v| fdeg[v as usize]).collect();
-            let vals: Vec<usize> = vs.iter().map(|&v| topo.vertex_neighbors(v as usize).len()).collect();
-            let t = m.triangle(f);
-            let l: Vec<f64> = (0..3).map(|i| t[i].distance(t[(i + 1) % 3]) / prepared.report.target_edge).collect();
-            println!("  {a:.2} deg face {f}: feature degree {degs:?} valence {vals:?} edges/L {l:.2?}");
+    }
+    let centre = 0.5 * (lo + hi);
+    let mut faces = Vec::new();
+    let push = |faces: &mut Vec<[u32; 3]>, t: [u32; 3], positions: &[DVec3]| {
+        let [a, b, c] = t.map(|i| positions[i as usize]);
+        // Outward: the normal points away from the box centre.
+        if (b - a).cross(c - a).dot((a + b + c) / 3.0 - centre) > 0.0 {
+            faces.push(t);
+        } else {
+            faces.push([t[0], t[2], t[1]]);
+        }
+    };
+    // The four long sides: strips between two long edges, each tiled by a
+    // fan from a's first point to all of b and from b's last point to all of a.
+    let sides = [
+        (&edge[0][0], &edge[0][1]),
+        (&edge[1][0], &edge[1][1]),
+        (&edge[0][0], &edge[1][0]),
+        (&edge[0][1], &edge[1][1]),
+    ];
+    for (a, b) in sides {
+        for j in 0..n {
+            push(&mut faces, [a[0], b[j], b[j + 1]], &positions);
+            push(&mut faces, [b[n], a[j], a[j + 1]], &positions);
         }
     }
+    // The two ends: one quad each.
+    for i in [0, n] {
+        let q = [edge[0][0][i], edge[1][0][i], edge[1][1][i], edge[0][1][i]];
+        push(&mut faces, [q[0], q[1], q[2]], &positions);
+        push(&mut faces, [q[0], q[2], q[3]], &positions);
+    }
+    TriMesh::new(positions, faces)
 }
 
 #[test]
-#[ignore]
-fn diagnose_featuretype() {
-    let rel = "dirty/trimesh__featuretype.STL";
-    let raw = read_raw(rel);
-    let prepared = prepare(&raw, &PrepareOptions::default()).unwrap();
-    let repaired = prepare(&raw, &PrepareOptions { remesh: false, ..PrepareOptions::default() }).unwrap().mesh;
-    let fi = feature_segments(&repaired, 30.0);
-    let fo = feature_segments(&prepared.mesh, 30.0);
-    println!("feature segments in {} out {}", fi.len(), fo.len());
-    let pi = SegmentProjector::new(fi.clone());
-    let po = SegmentProjector::new(fo.clone());
-    let mut st = Vec::new();
-    let mut worst_out: Vec<(f64, DVec3)> = fo.iter().map(|s| { let m = 0.5 * (s[0] + s[1]); (pi.distance(m, &mut st), m) }).collect();
-    worst_out.sort_by(|a, b| b.0.total_cmp(&a.0));
-    println!("out features far from input features: {:?}", &worst_out[..8]);
-    let mut worst_in: Vec<(f64, DVec3)> = fi.iter().map(|s| { let m = 0.5 * (s[0] + s[1]); (po.distance(m, &mut st), m) }).collect();
-    worst_in.sort_by(|a, b| b.0.total_cmp(&a.0));
-    println!("input features far from output features: {:?}", &worst_in[..8]);
-    let to = TriangleProjector::new((0..prepared.mesh.num_faces()).map(|f| prepared.mesh.triangle(f)).collect());
-    let mut w: Vec<(f64, DVec3)> = surface_points(&repaired, 0.01).into_iter().map(|p| (to.distance(p, &mut st), p)).collect();
-    w.sort_by(|a, b| b.0.total_cmp(&a.0));
-    println!("input far from output: {:?}", &w[..5]);
-    // curvature: input dihedral of smooth edges
-    let topo = Topology::new(&repaired);
-    let mut d: Vec<(f64, f64)> = (0..topo.num_edges()).filter_map(|e| wnoffset::mesh::dihedral_angle(&repaired, &topo, e).map(|a| (a, {let [x,y]=topo.edge(e); repaired.positions[x as usize].distance(repaired.positions[y as usize])}))).filter(|x| x.0 < 30.0).collect();
-    d.sort_by(|a, b| b.0.total_cmp(&a.0));
-    println!("largest smooth dihedrals: {:?}", &d[..10]);
-}
-
-#[test]
-#[ignore]
-fn diagnose_one() {
-    let rel = std::env::var("PREP_FILE").unwrap_or("raw/flange_occ_raw.obj".into());
-    let raw = read_raw(&rel);
-    let prepared = prepare(&raw, &PrepareOptions::default()).unwrap();
+fn needle_box_keeps_its_12_edges_and_8_corners_exactly() {
+    let (lo, hi) = (DVec3::ZERO, DVec3::new(4.0, 1.0, 0.5));
+    let mesh = needle_box(lo, hi, 12);
+    assert!(min_angle_deg(&mesh) < 2.0, "not a needle mesh");
+    let prepared = prepare(&mesh, &PrepareOptions::default()).unwrap();
+    let out = &prepared.mesh;
     println!("{}", prepared.report);
+    assert_eq!(prepared.report.corners, 8);
+    assert!(out.patches.is_none());
+    // Corners exactly.
+    let corners: Vec<DVec3> = (0..8)
+        .map(|i| {
+            DVec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+        .collect();
+    for c in &corners {
+        assert!(out.positions.contains(c), "corner {c} lost");
+    }
+    // Every vertex exactly on the box surface.
+    let on = |p: DVec3, d: usize| p[d] == lo[d] || p[d] == hi[d];
+    for p in &out.positions {
+        assert!((0..3).any(|d| on(*p, d)), "{p} is off the surface");
+    }
+    // Feature edges: exactly the 12 box edges, each covered completely.
+    let topo = Topology::new(out);
+    let kinds = classify_edges(out, &topo, 30.0);
+    let mut covered = std::collections::HashMap::new();
+    for (e, k) in kinds.iter().enumerate() {
+        if *k != EdgeKind::Feature {
+            continue;
+        }
+        let [a, b] = topo.edge(e);
+        let (pa, pb) = (out.positions[a as usize], out.positions[b as usize]);
+        // On a box edge: two coordinates at a bound, the same for both ends.
+        let key: Vec<(usize, u64)> = (0..3)
+            .filter(|&d| on(pa, d) && on(pb, d) && pa[d] == pb[d])
+            .map(|d| (d, pa[d].to_bits()))
+            .collect();
+        assert_eq!(
+            key.len(),
+            2,
+            "feature edge {pa} - {pb} is not on a box edge"
+        );
+        *covered.entry(key).or_insert(0.0) += pa.distance(pb);
+    }
+    assert_eq!(
+        covered.len(),
+        12,
+        "box edges with features: {}",
+        covered.len()
+    );
+    for (key, len) in &covered {
+        let d = 3 - key[0].0 - key[1].0;
+        let full = hi[d] - lo[d];
+        assert!(
+            (len - full).abs() < 1e-12 * full,
+            "edge {key:?}: {len} of {full}"
+        );
+    }
+    assert!(topo.is_closed() && topo.genus() == Some(0));
+    let min_angle = min_angle_deg(out);
+    assert!(min_angle >= 25.0, "min angle {min_angle}");
+}
+
+#[test]
+fn raw_input_is_unsuitable_with_reasons() {
+    for rel in RAW {
+        let raw = read_raw(rel);
+        let sigma = PrepareOptions::default().sigma_for(&raw);
+        let s = suitability(&raw, sigma);
+        println!("{rel}: {s}");
+        assert!(!s.suitable && !s.reasons.is_empty());
+        assert!(
+            s.reasons
+                .iter()
+                .any(|r| r.contains("smallest triangle angle"))
+        );
+        assert!(s.reasons.iter().any(|r| r.contains("longest edge")));
+    }
+    let stl = read_raw("dirty/trimesh__featuretype.STL");
+    let s = suitability(&stl, PrepareOptions::default().sigma_for(&stl));
+    assert!(s.reasons.iter().any(|r| r.contains("cracks")), "{s}");
+}
+
+#[test]
+fn unwelded_stl_is_welded_and_reported() {
+    let raw = read_raw("dirty/trimesh__featuretype.STL");
+    assert!(!Topology::new(&raw).is_closed());
+    let p = prepare(
+        &raw,
+        &PrepareOptions {
+            remesh: false,
+            ..PrepareOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(p.report.welded_vertices, 288);
+    assert_eq!(p.report.unreferenced_vertices, 288);
+    assert_eq!(p.report.remaining_cracks, 0);
+    assert!(Topology::new(&p.mesh).is_closed());
+    assert!(p.report.to_string().contains("288 vertices merged"));
+    // Without a weld the cracks stay and are reported.
+    let q = prepare(
+        &raw,
+        &PrepareOptions {
+            remesh: false,
+            weld: Some(0.0),
+            ..PrepareOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(q.report.remaining_cracks > 0);
+}
+
+#[test]
+fn inconsistent_orientation_is_fixed_only_when_asked() {
+    let mut mesh = wnoffset::mesh::box_mesh(DVec3::ZERO, DVec3::ONE, 2);
+    for f in [0, 5, 9] {
+        mesh.faces[f].swap(1, 2);
+    }
+    let err = prepare(&mesh, &PrepareOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("--fix-orientation"), "{err}");
+    let p = prepare(
+        &mesh,
+        &PrepareOptions {
+            fix_orientation: true,
+            ..PrepareOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(p.report.flipped_faces, 3);
+    assert!(p.mesh.signed_volume() > 0.0);
+    assert!(Topology::new(&p.mesh).is_consistently_oriented());
+}
+
+#[test]
+fn cli_prepare_writes_output_and_never_the_input() {
+    let exe = env!("CARGO_BIN_EXE_wnoffset");
+    let dir = std::env::temp_dir().join(format!("wnoffset-prepare-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("hinge.obj");
+    std::fs::copy(data_dir().join("raw/hinge_block_occ_raw.obj"), &input).unwrap();
+    let before = std::fs::read(&input).unwrap();
+    let same = std::process::Command::new(exe)
+        .args([
+            "prepare",
+            input.to_str().unwrap(),
+            "-o",
+            input.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!same.status.success());
+    assert!(String::from_utf8_lossy(&same.stderr).contains("refusing to overwrite"));
+    let output = dir.join("hinge_prepared.obj");
+    let run = std::process::Command::new(exe)
+        .args([
+            "prepare",
+            input.to_str().unwrap(),
+            "-o",
+            output.to_str().unwrap(),
+        ])
+        .args(["--edge-sigma", "4"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        stdout.contains("target edge") && stdout.contains("4.00 sigma"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("suitable for offsetting"), "{stdout}");
+    assert_eq!(std::fs::read(&input).unwrap(), before, "input changed");
+    let loaded = wnoffset::mesh::load_mesh(&output, &LoadOptions::default()).unwrap();
+    assert!(loaded.mesh.num_faces() > 1000 && loaded.mesh.patches.is_some());
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -378,8 +378,8 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
     }
     report.warnings = validated.warnings;
     let topo = Topology::new(&m);
-    report.remaining_cracks = find_cracks(&m, &topo, ValidateOptions::default().crack_tolerance)
-        .map_or(0, |c| c.count);
+    report.remaining_cracks =
+        find_cracks(&m, &topo, ValidateOptions::default().crack_tolerance).map_or(0, |c| c.count);
     report.repair_seconds = start.elapsed().as_secs_f64();
 
     report.sigma = options.sigma_for(&m);
@@ -459,7 +459,11 @@ pub fn suitability(mesh: &TriMesh, sigma: f64) -> Suitability {
     if mesh.positions.iter().any(|p| !p.is_finite()) {
         reasons.push("some vertex coordinates are NaN or infinite".to_string());
     }
-    if mesh.faces.iter().any(|f| f.iter().any(|&i| i as usize >= nv)) {
+    if mesh
+        .faces
+        .iter()
+        .any(|f| f.iter().any(|&i| i as usize >= nv))
+    {
         reasons.push("some faces use vertex indices out of range".to_string());
     }
     if !reasons.is_empty() {

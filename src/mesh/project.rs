@@ -189,7 +189,11 @@ mod tests {
                     (i as f64 * 0.11).cos(),
                     (i as f64 * 0.05).sin(),
                 );
-                [c, c + DVec3::new(0.05, 0.0, 0.01), c + DVec3::new(0.0, 0.04, 0.02)]
+                [
+                    c,
+                    c + DVec3::new(0.05, 0.0, 0.01),
+                    c + DVec3::new(0.0, 0.04, 0.02),
+                ]
             })
             .collect();
         let proj = TriangleProjector::new(tris.clone());

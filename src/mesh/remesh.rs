@@ -225,7 +225,7 @@ fn min_angle(a: DVec3, b: DVec3, c: DVec3) -> f64 {
 
 impl HalfEdgeMesh {
     #[inline]
-    fn from_vertex(&self, h: u32) -> u32 {
+    fn tail(&self, h: u32) -> u32 {
         self.to[(h ^ 1) as usize]
     }
 
@@ -372,7 +372,7 @@ impl HalfEdgeMesh {
         let mut bad_vertices = 0usize;
         for h in 0..(2 * ne) as u32 {
             if m.hf[h as usize] == NONE {
-                let v = m.from_vertex(h) as usize;
+                let v = m.tail(h) as usize;
                 if bnd_out[v] != NONE {
                     bad_vertices += 1;
                 }
@@ -390,7 +390,7 @@ impl HalfEdgeMesh {
                     return Err(RemeshError::NonManifoldVertices(1));
                 }
                 m.set_next(h, n);
-                let v = m.from_vertex(h) as usize;
+                let v = m.tail(h) as usize;
                 m.vh[v] = h;
             }
         }
@@ -414,7 +414,8 @@ impl HalfEdgeMesh {
     #[inline]
     fn edge_length(&self, e: u32) -> f64 {
         let h = 2 * e;
-        self.pos[self.to[h as usize] as usize].distance(self.pos[self.to[(h + 1) as usize] as usize])
+        self.pos[self.to[h as usize] as usize]
+            .distance(self.pos[self.to[(h + 1) as usize] as usize])
     }
 
     /// Area-weighted vertex normal (unit; zero if all faces are degenerate).
@@ -691,6 +692,9 @@ impl HalfEdgeMesh {
     /// Drops deleted elements and renumbers the rest (order kept), so
     /// later sweeps do not walk the debris of the first iteration, which on
     /// raw input deletes most of what it creates.
+    // In-place compaction reads slot `v` and writes slot `n <= v` of the same
+    // vectors, which index loops say more plainly than iterators.
+    #[allow(clippy::needless_range_loop)]
     fn compact(&mut self) {
         let mut vmap = vec![NONE; self.pos.len()];
         let mut nv = 0usize;
@@ -720,9 +724,9 @@ impl HalfEdgeMesh {
         let ne_old = self.edel.len();
         let mut emap = vec![NONE; ne_old];
         let mut ne = 0usize;
-        for e in 0..ne_old {
-            if !self.edel[e] {
-                emap[e] = ne as u32;
+        for (slot, &deleted) in emap.iter_mut().zip(&self.edel) {
+            if !deleted {
+                *slot = ne as u32;
                 ne += 1;
             }
         }
@@ -854,7 +858,12 @@ impl SizeRule {
 /// tessellations; a curve's is its turning angle over the mean adjacent
 /// segment length. Feature edges do not count for the patch curvature: a
 /// crease is not a small radius.
-fn input_sizes(mesh: &TriMesh, topo: &Topology, features: &Features, rule: &SizeRule) -> InputSizes {
+fn input_sizes(
+    mesh: &TriMesh,
+    topo: &Topology,
+    features: &Features,
+    rule: &SizeRule,
+) -> InputSizes {
     let nf = mesh.faces.len();
     let mut kappa = vec![0.0f64; nf];
     for e in 0..topo.num_edges() {
@@ -889,7 +898,7 @@ fn input_sizes(mesh: &TriMesh, topo: &Topology, features: &Features, rule: &Size
     }
     // Curve curvature at each non-corner vertex with two feature edges.
     let mut curve_size = vec![rule.target; nv];
-    for v in 0..nv {
+    for (v, slot) in curve_size.iter_mut().enumerate() {
         if features.corner[v] {
             continue;
         }
@@ -911,7 +920,7 @@ fn input_sizes(mesh: &TriMesh, topo: &Topology, features: &Features, rule: &Size
             let turn = d1.cross(d2).length().atan2(d1.dot(d2));
             let mean = 0.5 * (d1.length() + d2.length());
             if mean > 0.0 {
-                curve_size[v] = rule.size(turn / mean);
+                *slot = rule.size(turn / mean);
             }
         }
     }
@@ -997,7 +1006,10 @@ fn find_features(
     options: &RemeshOptions,
 ) -> Result<Features, RemeshError> {
     let kinds = classify_edges(mesh, topo, options.feature_angle);
-    let nm = kinds.iter().filter(|&&k| k == EdgeKind::NonManifold).count();
+    let nm = kinds
+        .iter()
+        .filter(|&&k| k == EdgeKind::NonManifold)
+        .count();
     if nm > 0 {
         return Err(RemeshError::NonManifoldEdges(nm));
     }
@@ -1268,7 +1280,7 @@ impl Remesher {
 
     /// Feature rules on top of the link condition for collapsing `h`.
     fn collapse_allowed(&self, h: u32) -> bool {
-        let v0 = self.m.from_vertex(h);
+        let v0 = self.m.tail(h);
         let v1 = self.m.to[h as usize];
         let e = h / 2;
         match self.m.kind[v0 as usize] {
@@ -1317,7 +1329,7 @@ impl Remesher {
                 }
                 let h01 = 2 * e;
                 let h10 = h01 + 1;
-                let v0 = self.m.from_vertex(h01);
+                let v0 = self.m.tail(h01);
                 let v1 = self.m.to[h01 as usize];
                 if self.m.edge_length(e) >= COLLAPSE_FACTOR * self.target(v0, v1) {
                     continue;
@@ -1374,13 +1386,16 @@ impl Remesher {
     }
 
     fn flip_allowed(&self, e: u32) -> bool {
-        !self.m.is_feature_e(e) && self.m.is_flip_topologically_ok(e) && {
-            let a0 = 2 * e;
-            let b0 = a0 + 1;
-            let v0 = self.m.to[a0 as usize];
-            let v1 = self.m.to[b0 as usize];
-            self.m.valence(v0) > 3 && self.m.valence(v1) > 3
-        } && self.flip_geometry_ok(e)
+        !self.m.is_feature_e(e)
+            && self.m.is_flip_topologically_ok(e)
+            && {
+                let a0 = 2 * e;
+                let b0 = a0 + 1;
+                let v0 = self.m.to[a0 as usize];
+                let v1 = self.m.to[b0 as usize];
+                self.m.valence(v0) > 3 && self.m.valence(v1) > 3
+            }
+            && self.flip_geometry_ok(e)
     }
 
     /// Flips edges that bring the four vertices' valences closer to ideal.
@@ -1443,8 +1458,8 @@ impl Remesher {
                         self.m.to[self.m.next[a0 as usize] as usize],
                         self.m.to[self.m.next[b0 as usize] as usize],
                     );
-                    let short_enough = c.distance(d)
-                        <= p.distance(q).max(FINISH_FACTOR * self.target(vc, vd));
+                    let short_enough =
+                        c.distance(d) <= p.distance(q).max(FINISH_FACTOR * self.target(vc, vd));
                     if after > before && short_enough && self.flip_allowed(e) {
                         self.m.flip(e);
                         self.stats.flips += 1;
@@ -1629,7 +1644,9 @@ impl Remesher {
                     self.project(self.m.kind[v as usize], self.m.target[v as usize], r)
             {
                 let a = self.ring_min_angle(v, q);
-                if a > best && self.edges_short_enough(v, q) && self.move_keeps_faces(v, q, NONE, 0.0)
+                if a > best
+                    && self.edges_short_enough(v, q)
+                    && self.move_keeps_faces(v, q, NONE, 0.0)
                 {
                     self.m.pos[v as usize] = q;
                     self.m.raw[v as usize] = raw;
@@ -1695,7 +1712,9 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
     }
     let topo = Topology::new(mesh);
     if !topo.is_manifold() {
-        return Err(RemeshError::NonManifoldEdges(topo.non_manifold_edges().len()));
+        return Err(RemeshError::NonManifoldEdges(
+            topo.non_manifold_edges().len(),
+        ));
     }
     if !topo.is_consistently_oriented() {
         return Err(RemeshError::InconsistentOrientation(
@@ -1775,55 +1794,51 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
     // needles into the best triangles those vertices allow, so the splits
     // that follow cut fewer, shorter edges.
     r.delaunay_flips();
-    let debug = std::env::var_os("WNOFFSET_REMESH_DEBUG").is_some();
     for _ in 0..options.iterations {
-        let t0 = std::time::Instant::now();
-        let (s0, c0) = (r.stats.splits, r.stats.collapses);
         r.grade();
-        let t1 = t0.elapsed().as_secs_f64();
         r.split_long_edges();
-        let t2 = t0.elapsed().as_secs_f64();
         r.grade();
         r.collapse_short_edges();
-        let t3 = t0.elapsed().as_secs_f64();
         r.equalize_valences();
-        let t4 = t0.elapsed().as_secs_f64();
         r.relax(options.relaxation_steps);
+        // The first iteration on raw input deletes most of what it creates.
         r.m.compact();
-        let t5 = t0.elapsed().as_secs_f64();
-        if debug {
-            eprintln!("iter: splits {} collapses {} | grade {t1:.3} split {:.3} collapse {:.3} flip {:.3} relax {:.3} | verts {}",
-                r.stats.splits - s0, r.stats.collapses - c0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, r.m.pos.len());
-        }
         r.stats.iterations += 1;
     }
-    // Finishing: Delaunay flips lift the slivers valence flips leave behind,
-    // relaxation evens out what the flips changed, and the angle pass moves
-    // the vertices of the last poor faces.
-    // Relaxation may stretch edges past the split bound; splitting them
-    // again before the angle pass leaves it the last word.
+    // Finishing: Delaunay flips lift the slivers valence flips leave behind
+    // and relaxation evens out what the flips changed ...
     for _ in 0..3 {
         r.delaunay_flips();
         r.relax(options.relaxation_steps);
     }
-    r.grade();
-    r.split_long_edges();
-    if options.quality_angle > 0.0 {
-        let threshold = options.quality_angle.to_radians();
-        for _ in 0..10 {
-            r.delaunay_flips();
-            if r.improve_angles(threshold) == 0 {
-                break;
+    // ... then the angle pass moves the vertices of the last poor faces. It
+    // slides vertices, which can bunch curve vertices up, and relaxation may
+    // have stretched edges, so it alternates with the split / collapse
+    // bounds a few times and has the last word.
+    for _ in 0..3 {
+        r.grade();
+        r.split_long_edges();
+        r.collapse_short_edges();
+        r.delaunay_flips();
+        if options.quality_angle > 0.0 {
+            let threshold = options.quality_angle.to_radians();
+            for _ in 0..10 {
+                let moved = r.improve_angles(threshold);
+                r.delaunay_flips();
+                if moved == 0 {
+                    break;
+                }
             }
         }
     }
-    r.delaunay_flips();
 
     let (positions, faces, labels) = r.m.to_faces();
-    let patches = mesh
-        .patches
-        .as_ref()
-        .map(|_| labels.iter().map(|&l| features.label_ids[l as usize]).collect());
+    let patches = mesh.patches.as_ref().map(|_| {
+        labels
+            .iter()
+            .map(|&l| features.label_ids[l as usize])
+            .collect()
+    });
     Ok(Remeshed {
         mesh: TriMesh {
             positions,

@@ -6,6 +6,7 @@ mod check;
 mod field;
 mod info;
 mod offset;
+mod prepare;
 mod slice;
 
 use anyhow::{Context, Result};
@@ -35,6 +36,9 @@ enum Command {
     Slice(SliceArgs),
     /// Offsets a mesh by a signed distance (keeps connectivity and patch groups).
     Offset(offset::OffsetArgs),
+    /// Repairs and remeshes raw CAD output (needles, part-long edges, unwelded
+    /// STL) into well-shaped triangles of a few sigma, keeping features and patches.
+    Prepare(prepare::PrepareArgs),
     /// Metrics of an offset against its input (or of one mesh): self-intersections,
     /// flipped faces, dihedral deviation, distances, min angle, Hausdorff.
     Check(CheckArgs),
@@ -203,6 +207,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Info(a) => info::info(&a),
         Command::Offset(a) => offset::offset(&a),
+        Command::Prepare(a) => prepare::prepare_cmd(&a),
         Command::Field(a) => field::field(&a),
         Command::Slice(a) => slice::slice(&a),
         Command::Check(a) => check::check(&a),

@@ -1,0 +1,98 @@
+//! `wnoffset prepare`: repair and remesh raw CAD output into a mesh the
+//! offset can use, and print what was done.
+
+use anyhow::{Result, bail};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use wnoffset::mesh::io::read_mesh;
+use wnoffset::mesh::{
+    DEFAULT_EDGE_SIGMAS, EdgeLength, LoadOptions, PrepareOptions, prepare, save_mesh, suitability,
+};
+
+/// Arguments of `wnoffset prepare`.
+#[derive(Args)]
+pub(crate) struct PrepareArgs {
+    /// Input mesh (OBJ, PLY, STL, OFF); it is read as stored, the repairs happen here.
+    input: PathBuf,
+    /// Output mesh (OBJ keeps patch ids as `g patch_<id>` groups); never the input.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Target edge length in model units.
+    #[arg(long, value_name = "L", conflicts_with = "edge_sigma")]
+    edge: Option<f64>,
+    /// Target edge length in sigmas (default 3).
+    #[arg(long, value_name = "K")]
+    edge_sigma: Option<f64>,
+    #[command(flatten)]
+    sigma: crate::SigmaArgs,
+    /// Dihedral angle (degrees) above which an edge is a feature edge (without patch ids).
+    #[arg(long, default_value_t = 30.0, value_name = "DEG")]
+    feature_angle: f64,
+    /// Weld vertices closer than EPS (model units); default 1e-6 of the bounding-box diagonal.
+    #[arg(long, value_name = "EPS")]
+    weld: Option<f64>,
+    /// Re-orient inconsistent faces (closed parts outward) instead of failing.
+    #[arg(long)]
+    fix_orientation: bool,
+    /// Remeshing iterations.
+    #[arg(long, default_value_t = 10)]
+    iterations: usize,
+    /// Only repair (weld, drop degenerate faces, orientation); do not remesh.
+    #[arg(long)]
+    no_remesh: bool,
+}
+
+/// Whether two paths name the same file (the output may not exist yet).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let canonical = |p: &Path| -> Option<PathBuf> {
+        if let Ok(c) = p.canonicalize() {
+            return Some(c);
+        }
+        let parent = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        Some(parent.canonicalize().ok()?.join(p.file_name()?))
+    };
+    a == b || matches!((canonical(a), canonical(b)), (Some(x), Some(y)) if x == y)
+}
+
+/// Runs `wnoffset prepare`.
+pub(crate) fn prepare_cmd(a: &PrepareArgs) -> Result<()> {
+    if same_file(&a.input, &a.output) {
+        bail!(
+            "refusing to overwrite the input {}: choose another --output",
+            a.input.display()
+        );
+    }
+    let (mesh, warnings) = read_mesh(&a.input, &LoadOptions::default())?;
+    for w in &warnings {
+        eprintln!("warning: {}: {w}", a.input.display());
+    }
+    let options = PrepareOptions {
+        sigma: a.sigma.sigma,
+        sigma_abs: a.sigma.sigma_abs,
+        edge: match (a.edge, a.edge_sigma) {
+            (Some(l), _) => EdgeLength::Absolute(l),
+            (None, Some(k)) => EdgeLength::Sigmas(k),
+            (None, None) => EdgeLength::Sigmas(DEFAULT_EDGE_SIGMAS),
+        },
+        feature_angle: a.feature_angle,
+        iterations: a.iterations,
+        weld: a.weld,
+        fix_orientation: a.fix_orientation,
+        remesh: !a.no_remesh,
+        source: a.input.clone(),
+        ..PrepareOptions::default()
+    };
+    let before = suitability(&mesh, options.sigma_for(&mesh));
+    println!("file            {}", a.input.display());
+    println!("before          {before}");
+    let prepared = prepare(&mesh, &options)?;
+    println!("{}", prepared.report);
+    let after = suitability(&prepared.mesh, prepared.report.sigma);
+    println!("after           {after}");
+    save_mesh(&a.output, &prepared.mesh)?;
+    println!("written         {}", a.output.display());
+    Ok(())
+}
