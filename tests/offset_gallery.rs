@@ -1,0 +1,63 @@
+//! The engine on real CAD parts (heavy: minutes each on 2 cores, so `#[ignore]`;
+//! run with `cargo test --release --test offset_gallery -- --ignored`).
+//! `scripts/gallery.sh` runs the same on every model and writes docs/RESULTS.md.
+
+mod common;
+
+use common::load_unit;
+use wnoffset::metrics::{MetricsOptions, compute_report};
+use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, offset};
+
+fn check(rel: &str, distance: f64) {
+    let mesh = load_unit(rel);
+    let params = OffsetParams {
+        distance: Distance::Relative(distance),
+        ..OffsetParams::default()
+    };
+    let (out, report) = offset(&mesh, &params, &mut NoProgress, &CancelToken::new()).unwrap();
+    assert_eq!(out.faces, mesh.faces, "connectivity kept");
+    assert!(out.positions.iter().all(|p| p.is_finite()), "no NaN");
+    let options = MetricsOptions {
+        target: Some(report.target),
+        ..MetricsOptions::default()
+    };
+    let m = compute_report(&mesh, &out, &options).unwrap();
+    let rel_smooth = m.distance.smooth.relative.clone().unwrap();
+    eprintln!(
+        "{rel} @ {distance}: flipped {}, dihedral mean {:.3} p95 {:.3}, smooth distance / target median {:.4} p05 {:.4} p95 {:.4}, self-intersecting faces {}",
+        m.flipped_faces.count,
+        m.dihedral.mean_deg,
+        m.dihedral.p95_deg,
+        rel_smooth.median,
+        rel_smooth.p05,
+        rel_smooth.p95,
+        m.self_intersections.num_faces
+    );
+    assert_eq!(m.flipped_faces.count, 0, "flipped faces");
+    assert!(m.dihedral.mean_deg < 1.0, "dihedral deviation mean {}", m.dihedral.mean_deg);
+    assert!((rel_smooth.median - 1.0).abs() <= 0.01, "smooth-region median distance {} x target", rel_smooth.median);
+}
+
+#[test]
+#[ignore = "minutes on 2 cores; run with --ignored"]
+fn fandisk_outward_2_percent() {
+    check("gallery/libigl-tutorial-data__fandisk.off", 0.02);
+}
+
+#[test]
+#[ignore = "minutes on 2 cores; run with --ignored"]
+fn fandisk_inward_2_percent() {
+    check("gallery/libigl-tutorial-data__fandisk.off", -0.02);
+}
+
+#[test]
+#[ignore = "minutes on 2 cores; run with --ignored"]
+fn nut_outward_2_percent() {
+    check("gallery/NH-Rep__00000006.obj", 0.02);
+}
+
+#[test]
+#[ignore = "minutes on 2 cores; run with --ignored"]
+fn nut_inward_2_percent() {
+    check("gallery/NH-Rep__00000006.obj", -0.02);
+}
