@@ -1,6 +1,20 @@
 //! The desktop editor (eframe/egui). Geometry comes from the library; this
-//! module only holds state and draws it.
+//! module holds state, runs the engine on a worker thread and draws.
+//!
+//! - `state`: the document and the persisted settings;
+//! - `worker`: the thread that owns the offset run, slices and metrics;
+//! - `viewport`: the wgpu renderer (WGSL) behind an egui paint callback;
+//! - `camera`: orbit/pan/zoom transforms;
+//! - `panels`: the `*_ui` functions, which emit actions;
+//! - `editor`: the `eframe::App` tying them together.
 
-mod placeholder;
+pub mod camera;
+mod editor;
+pub mod panels;
+pub mod state;
+pub mod viewport;
+pub mod worker;
 
-pub use placeholder::{EditorApp, default_model_path};
+pub use editor::{
+    EditorApp, FrameHistory, FrameTime, StartOptions, default_model_path, patch_color, save_png,
+};

@@ -1,0 +1,88 @@
+//! Orbit camera: the only transforms the editor computes itself.
+
+use glam::{Mat4, Vec3};
+
+/// A camera orbiting a target point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrbitCamera {
+    /// Point looked at.
+    pub target: Vec3,
+    /// Distance from the target to the eye.
+    pub distance: f32,
+    /// Rotation about the up (z) axis, radians.
+    pub yaw: f32,
+    /// Elevation above the xy plane, radians.
+    pub pitch: f32,
+    /// Vertical field of view, radians.
+    pub fov_y: f32,
+    /// Radius of the scene, for the clip planes.
+    pub radius: f32,
+}
+
+impl Default for OrbitCamera {
+    fn default() -> Self {
+        Self {
+            target: Vec3::ZERO,
+            distance: 3.0,
+            yaw: 0.8,
+            pitch: 0.5,
+            fov_y: 40f32.to_radians(),
+            radius: 1.0,
+        }
+    }
+}
+
+impl OrbitCamera {
+    /// Unit vector from the target towards the eye.
+    pub fn back(&self) -> Vec3 {
+        let (sy, cy) = self.yaw.sin_cos();
+        let (sp, cp) = self.pitch.sin_cos();
+        Vec3::new(cp * cy, cp * sy, sp)
+    }
+
+    /// Eye position.
+    pub fn eye(&self) -> Vec3 {
+        self.target + self.distance * self.back()
+    }
+
+    /// World-to-clip matrix (wgpu depth range 0..1).
+    pub fn view_proj(&self, aspect: f32) -> Mat4 {
+        let view = glam::camera::rh::view::look_at_mat4(self.eye(), self.target, Vec3::Z);
+        // Clip planes from the scene radius, so nothing is cut at any zoom.
+        let near = (self.distance - 2.0 * self.radius)
+            .max(self.distance * 1e-3)
+            .max(1e-6);
+        let far = self.distance + 2.0 * self.radius;
+        // wgpu's clip space is DirectX's: y up, depth 0..1.
+        glam::camera::rh::proj::directx::perspective(self.fov_y, aspect.max(1e-3), near, far) * view
+    }
+
+    /// Rotates by a drag of `(dx, dy)` points.
+    pub fn orbit(&mut self, dx: f32, dy: f32) {
+        self.yaw -= dx * 0.01;
+        let limit = std::f32::consts::FRAC_PI_2 - 0.01;
+        self.pitch = (self.pitch + dy * 0.01).clamp(-limit, limit);
+    }
+
+    /// Moves the target by a drag of `(dx, dy)` points in a view `height` points tall.
+    pub fn pan(&mut self, dx: f32, dy: f32, height: f32) {
+        let back = self.back();
+        let right = Vec3::Z.cross(back).normalize_or_zero();
+        let up = back.cross(right);
+        let per_point = 2.0 * self.distance * (0.5 * self.fov_y).tan() / height.max(1.0);
+        self.target += (-dx * right + dy * up) * per_point;
+    }
+
+    /// Zooms by a scroll of `delta` points (positive: closer).
+    pub fn zoom(&mut self, delta: f32) {
+        let factor = (-delta * 0.002).exp();
+        self.distance = (self.distance * factor).clamp(self.radius * 0.01, self.radius * 100.0);
+    }
+
+    /// Frames the box `(lo, hi)`.
+    pub fn fit(&mut self, lo: Vec3, hi: Vec3) {
+        self.target = 0.5 * (lo + hi);
+        self.radius = (0.5 * (hi - lo).length()).max(1e-6);
+        self.distance = self.radius / (0.5 * self.fov_y).sin() * 1.05;
+    }
+}

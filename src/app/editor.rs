@@ -1,0 +1,1034 @@
+//! The application: wires the document, the worker, the panels and the viewport.
+
+use super::camera::OrbitCamera;
+use super::panels::{self, Action};
+use super::state::{Document, Settings, SideTab, SliceView};
+use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCallback};
+use super::worker::{Command, Message, SliceRequest, SliceResult, Worker};
+use crate::field::{Axis, SliceGrid};
+use crate::mesh::{TriMesh, save_mesh};
+use crate::offset::OffsetParams;
+use eframe::egui;
+use eframe::egui_wgpu;
+use glam::{DVec3, Vec3};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// The model opened when no file is given.
+pub fn default_model_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/NH-Rep__00000006.obj")
+}
+
+/// What the editor does at start (command line or tests).
+#[derive(Clone, Debug, Default)]
+pub struct StartOptions {
+    /// Mesh to open; `None` opens the last file or the bundled model.
+    pub open: Option<PathBuf>,
+    /// Run this many offset steps right away.
+    pub run_steps: Option<usize>,
+    /// Save a window screenshot here once the steps (and slice) are done, then close.
+    pub screenshot: Option<PathBuf>,
+    /// Slice plane `(axis 0..3, position 0..1)` to show.
+    pub slice: Option<(usize, f64)>,
+    /// Side-panel tab to show.
+    pub tab: Option<SideTab>,
+    /// Offset parameters to start with (instead of the saved ones).
+    pub params: Option<super::state::ParamsUi>,
+    /// Ignore saved settings (tests, screenshots: repeatable).
+    pub fresh: bool,
+}
+
+/// One frame's timing.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameTime {
+    /// Time spent building the UI, milliseconds.
+    pub ui_ms: f32,
+    /// Time since the previous frame started, milliseconds.
+    pub interval_ms: f32,
+    /// Whether an offset step was running.
+    pub running: bool,
+}
+
+/// Ring buffer of recent frame times.
+#[derive(Default)]
+pub struct FrameHistory {
+    frames: VecDeque<FrameTime>,
+    last_start: Option<Instant>,
+}
+
+/// Frames kept in [`FrameHistory`].
+const FRAME_HISTORY: usize = 1024;
+
+impl FrameHistory {
+    fn record(&mut self, start: Instant, end: Instant, running: bool) {
+        let interval_ms = self
+            .last_start
+            .map_or(0.0, |l| start.duration_since(l).as_secs_f32() * 1e3);
+        self.last_start = Some(start);
+        if self.frames.len() == FRAME_HISTORY {
+            self.frames.pop_front();
+        }
+        self.frames.push_back(FrameTime {
+            ui_ms: end.duration_since(start).as_secs_f32() * 1e3,
+            interval_ms,
+            running,
+        });
+    }
+
+    /// The recorded frames, oldest first.
+    pub fn frames(&self) -> impl Iterator<Item = &FrameTime> {
+        self.frames.iter()
+    }
+
+    /// Median UI-build time and median frame interval (ms) over frames with
+    /// `running` as given; `None` without such frames.
+    pub fn median_ms(&self, running: bool) -> Option<(f32, f32)> {
+        let pick = |f: fn(&FrameTime) -> f32| {
+            let mut v: Vec<f32> = self
+                .frames
+                .iter()
+                .filter(|x| x.running == running)
+                .map(f)
+                .collect();
+            if v.is_empty() {
+                return None;
+            }
+            v.sort_by(f32::total_cmp);
+            Some(v[v.len() / 2])
+        };
+        Some((pick(|f| f.ui_ms)?, pick(|f| f.interval_ms)?))
+    }
+}
+
+/// Progress of a scripted start (`--run-steps`, `--screenshot`).
+#[derive(Default)]
+struct Script {
+    steps_sent: bool,
+    slice_sent: bool,
+    metrics_sent: bool,
+    settle_frames: usize,
+    screenshot_requested: bool,
+    finished: bool,
+    started: Option<Instant>,
+}
+
+/// How long a scripted run may take before it gives up.
+const SCRIPT_TIMEOUT: Duration = Duration::from_secs(900);
+
+/// Cached vertex data, rebuilt when its key changes.
+#[derive(Default)]
+struct SceneCache {
+    input: Option<(u64, Arc<MeshGeometry>)>,
+    offset: Option<(u64, Arc<MeshGeometry>)>,
+    features: Option<(u64, Arc<LineGeometry>)>,
+    plane: Option<(u64, Arc<MeshGeometry>)>,
+}
+
+/// Colour of patch `id` (a fixed hash, so colours are stable between runs).
+pub fn patch_color(id: u32) -> [f32; 4] {
+    let h = id.wrapping_mul(2_654_435_761);
+    let c = |s: u32| 0.35 + 0.6 * (((h >> s) & 0xff) as f32 / 255.0);
+    [c(0), c(8), c(16), 1.0]
+}
+
+const INPUT_RED: [f32; 4] = [0.85, 0.18, 0.15, 1.0];
+const OFFSET_BLUE: [f32; 4] = [0.2, 0.42, 0.92, 1.0];
+const HIGHLIGHT: [f32; 4] = [1.0, 0.9, 0.1, 1.0];
+
+/// The editor application state.
+pub struct EditorApp {
+    settings: Settings,
+    doc: Document,
+    worker: Worker,
+    camera: OrbitCamera,
+    has_viewport: bool,
+    cache: SceneCache,
+    frames: FrameHistory,
+    follow_latest: bool,
+    options: StartOptions,
+    script: Script,
+    /// Set when a scripted run failed (the binary exits non-zero).
+    failed: Arc<AtomicBool>,
+    /// Screenshots arrive on another thread; their paths wait here.
+    screenshot_path: Arc<Mutex<Option<PathBuf>>>,
+    screenshot_done: Arc<AtomicBool>,
+    /// Results of file dialogs and saves (errors, infos) from helper threads.
+    notes_tx: Sender<Result<String, String>>,
+    notes_rx: Receiver<Result<String, String>>,
+    sent_params: Option<OffsetParams>,
+    fit_pending: bool,
+    status: String,
+    colorbar: Option<egui::TextureHandle>,
+    metrics_version: u64,
+    viewport_rect: Option<egui::Rect>,
+}
+
+impl EditorApp {
+    /// Creates the app from eframe's creation context.
+    pub fn new(cc: &eframe::CreationContext<'_>, options: StartOptions) -> Self {
+        Self::with_context(
+            &cc.egui_ctx,
+            cc.wgpu_render_state.as_ref(),
+            cc.storage,
+            options,
+        )
+    }
+
+    /// Creates the app on `ctx`, drawing 3D with `render_state` when given
+    /// (tests pass kittest's), restoring settings from `storage`.
+    pub fn with_context(
+        ctx: &egui::Context,
+        render_state: Option<&egui_wgpu::RenderState>,
+        storage: Option<&dyn eframe::Storage>,
+        options: StartOptions,
+    ) -> Self {
+        let mut settings: Settings = if options.fresh {
+            Settings::default()
+        } else {
+            storage
+                .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
+                .unwrap_or_default()
+        };
+        if let Some(p) = &options.params {
+            settings.params = p.clone();
+        }
+        if let Some((axis, at)) = options.slice {
+            settings.slice.axis = axis.min(2);
+            settings.slice.at = at.clamp(0.0, 1.0);
+        }
+        if let Some(tab) = options.tab {
+            settings.tab = tab;
+        }
+        if let Some(rs) = render_state {
+            viewport::install(rs);
+        }
+        let worker = Worker::spawn(ctx.clone());
+        let path = options
+            .open
+            .clone()
+            .or_else(|| settings.recent.first().filter(|p| p.exists()).cloned())
+            .unwrap_or_else(default_model_path);
+        let params = settings.params.to_params();
+        worker.send(Command::SetParams(params.clone()));
+        worker.send(Command::Load(path));
+        let (notes_tx, notes_rx) = channel();
+        Self {
+            settings,
+            doc: Document::default(),
+            worker,
+            camera: OrbitCamera::default(),
+            has_viewport: render_state.is_some(),
+            cache: SceneCache::default(),
+            frames: FrameHistory::default(),
+            follow_latest: true,
+            options,
+            script: Script::default(),
+            failed: Arc::new(AtomicBool::new(false)),
+            screenshot_path: Arc::new(Mutex::new(None)),
+            screenshot_done: Arc::new(AtomicBool::new(false)),
+            notes_tx,
+            notes_rx,
+            sent_params: Some(params),
+            fit_pending: true,
+            status: String::new(),
+            colorbar: None,
+            metrics_version: 0,
+            viewport_rect: None,
+        }
+    }
+
+    /// The open document.
+    pub fn document(&self) -> &Document {
+        &self.doc
+    }
+
+    /// The settings (persisted ones included).
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Mutable settings (tests change the slice like a user would).
+    pub fn settings_mut(&mut self) -> &mut Settings {
+        &mut self.settings
+    }
+
+    /// Sends a command to the worker, as a button would.
+    pub fn send(&mut self, command: Command) {
+        self.apply_action(&egui::Context::default(), Action::Worker(command));
+    }
+
+    /// Shows the slice on plane `axis` (0..3) at `at` (0..1) of `W` of the
+    /// current mesh or the input, as the slice panel's controls would.
+    pub fn set_slice(&mut self, axis: usize, at: f64, of_current: bool) {
+        let s = &mut self.settings.slice;
+        s.axis = axis.min(2);
+        s.at = at.clamp(0.0, 1.0);
+        s.of_current = of_current;
+        self.request_slice();
+    }
+
+    /// Where the 3D viewport was drawn in the last frame (points).
+    pub fn viewport_rect(&self) -> Option<egui::Rect> {
+        self.viewport_rect
+    }
+
+    /// Recent frame times.
+    pub fn frame_history(&self) -> &FrameHistory {
+        &self.frames
+    }
+
+    /// Flag set when a scripted run failed.
+    pub fn failure_flag(&self) -> Arc<AtomicBool> {
+        self.failed.clone()
+    }
+
+    /// Whether the worker is busy (steps, slice or metrics in flight).
+    pub fn busy(&self) -> bool {
+        self.doc.running || self.doc.slice_pending || self.doc.metrics_pending
+    }
+
+    fn poll_worker(&mut self, ctx: &egui::Context) {
+        for m in self.worker.poll() {
+            match m {
+                Message::Loaded {
+                    path,
+                    mesh,
+                    feature_edges,
+                    warnings,
+                } => {
+                    self.settings.push_recent(path.clone());
+                    self.doc = Document {
+                        path: Some(path),
+                        history: vec![Arc::new(mesh.positions.clone())],
+                        input: Some(mesh),
+                        feature_edges,
+                        warnings,
+                        input_version: self.doc.input_version + 1,
+                        errors: std::mem::take(&mut self.doc.errors),
+                        ..Document::default()
+                    };
+                    self.doc.slice = None;
+                    self.fit_pending = true;
+                    self.request_slice();
+                }
+                Message::Reset => {
+                    self.doc.history.truncate(1);
+                    self.doc.shown_step = 0;
+                    self.doc.report = None;
+                    self.doc.done = false;
+                    self.doc.metrics = None;
+                    self.doc.progress = Default::default();
+                }
+                Message::Progress(e) => {
+                    self.doc.running = true;
+                    self.doc.progress.apply(&e);
+                }
+                Message::StepDone {
+                    step,
+                    planned,
+                    positions,
+                    report,
+                } => {
+                    self.doc.history.truncate(step);
+                    self.doc.history.push(positions);
+                    self.doc.progress.planned = planned;
+                    self.doc.report = Some(*report);
+                    if self.follow_latest {
+                        self.doc.shown_step = step;
+                    }
+                    if self.settings.slice.of_current {
+                        self.request_slice();
+                    }
+                    if self.settings.tab == SideTab::Metrics {
+                        self.request_metrics();
+                    }
+                }
+                Message::Stopped { done } => {
+                    self.doc.running = false;
+                    self.doc.done = done;
+                }
+                Message::Slice(r) => self.show_slice(ctx, *r),
+                Message::Metrics(m) => {
+                    self.doc.metrics_pending = false;
+                    self.metrics_version += 1;
+                    self.doc.metrics = Some(*m);
+                }
+                Message::Error(e) => {
+                    // A failed slice or metric would otherwise stay "pending" forever.
+                    self.doc.slice_pending = false;
+                    self.doc.metrics_pending = false;
+                    eprintln!("wnoffset-editor: {e}");
+                    self.doc.errors.push(e);
+                }
+            }
+        }
+        if !self.worker.alive() && !self.doc.errors.iter().any(|e| e.starts_with("The worker")) {
+            self.doc
+                .errors
+                .push("The worker thread stopped; restart the editor.".into());
+        }
+        for note in self.notes_rx.try_iter() {
+            match note {
+                Ok(info) => self.status = info,
+                Err(e) => self.doc.errors.push(e),
+            }
+        }
+    }
+
+    fn show_slice(&mut self, ctx: &egui::Context, r: SliceResult) {
+        self.doc.slice_pending = false;
+        let g = &r.grid;
+        let contours = [(0.5, [0, 0, 0, 255]), (r.target_level, [0, 170, 0, 255])];
+        let rgba = g.to_rgba(&contours);
+        let image = egui::ColorImage::from_rgba_unmultiplied([g.width, g.height], &rgba);
+        let texture = ctx.load_texture("wnoffset-slice", image, egui::TextureOptions::NEAREST);
+        let stale = r.grid.axis != self.settings.slice.field_axis()
+            || r.at != self.settings.slice.at
+            || r.source != self.settings.slice.source();
+        self.doc.slice = Some(SliceView { result: r, texture });
+        if stale {
+            self.request_slice();
+        }
+    }
+
+    fn request_slice(&mut self) {
+        if self.doc.input.is_none() {
+            return;
+        }
+        if self.doc.slice_pending {
+            // One slice at a time; `show_slice` asks again if the settings moved on.
+            return;
+        }
+        let s = &self.settings.slice;
+        let positions = self.doc.history.get(self.doc.shown_step).cloned();
+        self.doc.slice_pending = true;
+        self.worker.send(Command::ComputeSlice(SliceRequest {
+            axis: s.field_axis(),
+            at: s.at,
+            resolution: s.resolution,
+            source: s.source(),
+            positions,
+            params: self.settings.params.to_params(),
+        }));
+    }
+
+    fn request_metrics(&mut self) {
+        if self.doc.metrics_pending || !self.doc.has_offset() {
+            return;
+        }
+        let step = self.doc.shown_step.max(1).min(self.doc.steps_done());
+        if let Some(p) = self.doc.history.get(step).cloned() {
+            self.doc.metrics_pending = true;
+            self.worker
+                .send(Command::ComputeMetrics { step, positions: p });
+        }
+    }
+
+    fn apply_action(&mut self, ctx: &egui::Context, action: Action) {
+        match action {
+            Action::Worker(c) => {
+                if matches!(c, Command::Run | Command::Step) {
+                    self.doc.running = true;
+                }
+                self.worker.send(c)
+            }
+            Action::Open(p) => self.worker.send(Command::Load(p)),
+            Action::OpenDialog => {
+                let tx = self.worker.sender();
+                let notes = self.notes_tx.clone();
+                // The dialog runs on its own thread so the window keeps drawing.
+                let spawned = std::thread::Builder::new()
+                    .name("open-dialog".into())
+                    .spawn(move || {
+                        if let Some(p) = rfd::FileDialog::new()
+                            .add_filter(
+                                "meshes",
+                                &["obj", "ply", "stl", "off", "OBJ", "PLY", "STL", "OFF"],
+                            )
+                            .pick_file()
+                        {
+                            let _ = tx.send(Command::Load(p));
+                        }
+                    });
+                if let Err(e) = spawned {
+                    let _ = notes.send(Err(format!("Could not open the file dialog: {e}")));
+                }
+            }
+            Action::SaveMesh => {
+                let Some(mesh) = self.doc.mesh_at(self.doc.shown_step) else {
+                    return;
+                };
+                self.save_dialog("offset.obj", &["obj", "ply"], move |path| {
+                    save_mesh(&path, &mesh)
+                        .map(|_| format!("saved {}", path.display()))
+                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
+                });
+            }
+            Action::SaveReport => {
+                let Some(report) = &self.doc.report else {
+                    return;
+                };
+                let json = match serde_json::to_string_pretty(report) {
+                    Ok(j) => j,
+                    Err(e) => {
+                        self.doc
+                            .errors
+                            .push(format!("Could not serialize the report: {e}"));
+                        return;
+                    }
+                };
+                self.save_dialog("report.json", &["json"], move |path| {
+                    std::fs::write(&path, json)
+                        .map(|_| format!("saved {}", path.display()))
+                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
+                });
+            }
+            Action::SaveScreenshot => {
+                let slot = self.screenshot_path.clone();
+                let notes = self.notes_tx.clone();
+                let ctx = ctx.clone();
+                let spawned = std::thread::Builder::new()
+                    .name("save-dialog".into())
+                    .spawn(move || {
+                        if let Some(p) = rfd::FileDialog::new()
+                            .set_file_name("screenshot.png")
+                            .add_filter("PNG", &["png"])
+                            .save_file()
+                        {
+                            take_screenshot(&ctx, p, slot, notes, None);
+                        }
+                    });
+                if let Err(e) = spawned {
+                    self.doc
+                        .errors
+                        .push(format!("Could not open the file dialog: {e}"));
+                }
+            }
+            Action::FitView => self.fit_pending = true,
+            Action::RefreshSlice => self.request_slice(),
+            Action::ComputeMetrics => self.request_metrics(),
+            Action::Quit => ctx.send_viewport_cmd(egui::ViewportCommand::Close),
+        }
+    }
+
+    fn save_dialog(
+        &mut self,
+        name: &str,
+        extensions: &'static [&'static str],
+        save: impl FnOnce(PathBuf) -> Result<String, String> + Send + 'static,
+    ) {
+        let notes = self.notes_tx.clone();
+        let name = name.to_string();
+        let spawned = std::thread::Builder::new()
+            .name("save-dialog".into())
+            .spawn(move || {
+                if let Some(p) = rfd::FileDialog::new()
+                    .set_file_name(name)
+                    .add_filter("file", extensions)
+                    .save_file()
+                {
+                    let _ = notes.send(save(p));
+                }
+            });
+        if let Err(e) = spawned {
+            self.doc
+                .errors
+                .push(format!("Could not open the file dialog: {e}"));
+        }
+    }
+
+    /// Drives `--run-steps` / `--screenshot`.
+    fn script(&mut self, ctx: &egui::Context) {
+        let wants_script = self.options.run_steps.is_some() || self.options.screenshot.is_some();
+        if !wants_script || self.script.finished {
+            return;
+        }
+        let load_failed = self.doc.input.is_none() && !self.doc.errors.is_empty();
+        if self.doc.input.is_none() && !load_failed {
+            return;
+        }
+        ctx.request_repaint();
+        let started = *self.script.started.get_or_insert_with(Instant::now);
+        if started.elapsed() > SCRIPT_TIMEOUT {
+            eprintln!(
+                "wnoffset-editor: gave up after {} s",
+                SCRIPT_TIMEOUT.as_secs()
+            );
+            self.failed.store(true, Ordering::Relaxed);
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            return;
+        }
+        let steps = self.options.run_steps.unwrap_or(0);
+        if !self.script.steps_sent {
+            self.script.steps_sent = true;
+            for _ in 0..steps {
+                self.apply_action(ctx, Action::Worker(Command::Step));
+            }
+        }
+        let failed = !self.doc.errors.is_empty();
+        let steps_finished = self.doc.steps_done() >= steps || self.doc.done;
+        if !(steps_finished && !self.doc.running) && !failed {
+            return;
+        }
+        if self.options.slice.is_some() && !self.script.slice_sent {
+            self.script.slice_sent = true;
+            self.settings.slice.of_current = self.doc.has_offset();
+            self.doc.slice_pending = false;
+            self.request_slice();
+        }
+        if self.settings.tab == SideTab::Metrics && !self.script.metrics_sent {
+            self.script.metrics_sent = true;
+            self.request_metrics();
+        }
+        if self.doc.slice_pending || self.doc.metrics_pending {
+            return;
+        }
+        // A few frames for textures and layout to settle before the capture.
+        self.script.settle_frames += 1;
+        if self.script.settle_frames < 5 {
+            return;
+        }
+        if failed {
+            self.failed.store(true, Ordering::Relaxed);
+        }
+        match &self.options.screenshot {
+            Some(path) if !self.script.screenshot_requested => {
+                self.script.screenshot_requested = true;
+                take_screenshot(
+                    ctx,
+                    path.clone(),
+                    self.screenshot_path.clone(),
+                    self.notes_tx.clone(),
+                    Some(self.screenshot_done.clone()),
+                );
+            }
+            Some(_) => {
+                if self.screenshot_done.load(Ordering::Relaxed) {
+                    self.script.finished = true;
+                    self.report_frame_times();
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            }
+            None => {
+                self.script.finished = true;
+                self.report_frame_times();
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+        }
+    }
+
+    fn report_frame_times(&self) {
+        for (running, what) in [(true, "while a step ran"), (false, "idle")] {
+            if let Some((ui, interval)) = self.frames.median_ms(running) {
+                let n = self
+                    .frames
+                    .frames()
+                    .filter(|f| f.running == running)
+                    .count();
+                println!(
+                    "frame time {what}: median UI build {ui:.2} ms, median frame interval {interval:.2} ms ({n} frames)"
+                );
+            }
+        }
+    }
+
+    fn scene(&mut self, size_px: [u32; 2], ui: &egui::Ui) -> Option<FrameScene> {
+        let input = self.doc.input.clone()?;
+        let view = &self.settings.view;
+        let v = self.doc.input_version;
+        let patch_mode = view.patch_colors && input.patches.is_some();
+        let selected = self.doc.selected_patch;
+        let face_color = |base: [f32; 4]| {
+            let patches = input.patches.clone();
+            move |f: usize| match (&patches, patch_mode) {
+                (Some(p), true) => {
+                    let id = p.get(f).copied().unwrap_or(0);
+                    let c = patch_color(id);
+                    if selected.is_some_and(|s| s != id) {
+                        [c[0] * 0.4, c[1] * 0.4, c[2] * 0.4, 1.0]
+                    } else {
+                        c
+                    }
+                }
+                _ => base,
+            }
+        };
+        let key_input = hash(&[v, patch_mode as u64, selected.map_or(u64::MAX, u64::from)]);
+        if self
+            .cache
+            .input
+            .as_ref()
+            .is_none_or(|(k, _)| *k != key_input)
+        {
+            let g = MeshGeometry::new(
+                key_input,
+                &input,
+                face_color(INPUT_RED),
+                [0.3, 0.05, 0.05, 1.0],
+            );
+            self.cache.input = Some((key_input, Arc::new(g)));
+        }
+        let highlight: Option<&[u32]> = (view.highlight_intersections)
+            .then(|| self.doc.metrics.as_ref())
+            .flatten()
+            .filter(|m| m.step == self.doc.shown_step)
+            .map(|m| m.intersecting_faces.as_slice());
+        let step = self.doc.shown_step;
+        let key_offset = hash(&[
+            key_input,
+            step as u64,
+            self.doc.steps_done() as u64,
+            highlight.map_or(0, |_| self.metrics_version + 1),
+        ]);
+        let offset_mesh = (step > 0).then(|| self.doc.history.get(step)).flatten();
+        if let Some(positions) = offset_mesh
+            && self
+                .cache
+                .offset
+                .as_ref()
+                .is_none_or(|(k, _)| *k != key_offset)
+        {
+            let mesh = TriMesh {
+                positions: positions.as_ref().clone(),
+                faces: input.faces.clone(),
+                patches: None,
+            };
+            let hl: std::collections::HashSet<u32> =
+                highlight.unwrap_or(&[]).iter().copied().collect();
+            let base = face_color(OFFSET_BLUE);
+            let g = MeshGeometry::new(
+                key_offset,
+                &mesh,
+                |f| {
+                    if hl.contains(&(f as u32)) {
+                        HIGHLIGHT
+                    } else {
+                        base(f)
+                    }
+                },
+                [0.05, 0.1, 0.3, 1.0],
+            );
+            self.cache.offset = Some((key_offset, Arc::new(g)));
+        }
+        let key_features = hash(&[v, 7]);
+        if self
+            .cache
+            .features
+            .as_ref()
+            .is_none_or(|(k, _)| *k != key_features)
+        {
+            let g = LineGeometry::edges(
+                key_features,
+                &input,
+                &self.doc.feature_edges,
+                [0.05, 0.05, 0.05, 1.0],
+            );
+            self.cache.features = Some((key_features, Arc::new(g)));
+        }
+        let plane = if view.show_plane {
+            let (corners, key) = plane_corners(
+                &input,
+                self.doc.slice.as_ref().map(|s| &s.result.grid),
+                &self.settings.slice,
+            );
+            if self.cache.plane.as_ref().is_none_or(|(k, _)| *k != key) {
+                let g = viewport::quad_geometry(key, corners, [0.2, 0.8, 0.3, 0.25]);
+                self.cache.plane = Some((key, Arc::new(g)));
+            }
+            self.cache.plane.as_ref().map(|(_, g)| g.clone())
+        } else {
+            None
+        };
+        let aspect = size_px[0] as f32 / size_px[1].max(1) as f32;
+        let bg = ui.visuals().extreme_bg_color;
+        let srgb = |c: u8| c as f64 / 255.0;
+        Some(FrameScene {
+            view_proj: self.camera.view_proj(aspect).to_cols_array(),
+            light_dir: self.camera.back().to_array(),
+            clear: [srgb(bg.r()), srgb(bg.g()), srgb(bg.b()), 1.0],
+            input: self
+                .cache
+                .input
+                .as_ref()
+                .map(|(_, g)| (g.clone(), view.input)),
+            offset: offset_mesh
+                .and(self.cache.offset.as_ref())
+                .map(|(_, g)| (g.clone(), view.offset)),
+            features: view
+                .feature_edges
+                .then(|| self.cache.features.as_ref().map(|(_, g)| g.clone()))
+                .flatten(),
+            plane,
+        })
+    }
+
+    fn viewport_ui(&mut self, ui: &mut egui::Ui) {
+        let rect = ui.available_rect_before_wrap();
+        let response = ui.allocate_rect(rect, egui::Sense::click_and_drag());
+        self.viewport_rect = Some(rect);
+        if self.fit_pending
+            && let Some((lo, hi)) = self.doc.input.as_ref().and_then(|m| m.bounding_box())
+        {
+            self.camera.fit(lo.as_vec3(), hi.as_vec3());
+            self.fit_pending = false;
+        }
+        let delta = response.drag_delta();
+        if response.dragged_by(egui::PointerButton::Primary) {
+            self.camera.orbit(delta.x, delta.y);
+        } else if response.dragged_by(egui::PointerButton::Secondary)
+            || response.dragged_by(egui::PointerButton::Middle)
+        {
+            self.camera.pan(delta.x, delta.y, rect.height());
+        }
+        if response.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                self.camera.zoom(scroll);
+            }
+        }
+        if response.double_clicked() {
+            self.fit_pending = true;
+        }
+        if !self.has_viewport {
+            ui.painter().text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "3D viewport needs the wgpu renderer",
+                egui::FontId::proportional(16.0),
+                ui.visuals().text_color(),
+            );
+            return;
+        }
+        let ppp = ui.ctx().pixels_per_point();
+        let size_px = [
+            (rect.width() * ppp).round().max(1.0) as u32,
+            (rect.height() * ppp).round().max(1.0) as u32,
+        ];
+        if let Some(scene) = self.scene(size_px, ui) {
+            ui.painter().add(egui_wgpu::Callback::new_paint_callback(
+                rect,
+                ViewportCallback { scene, size_px },
+            ));
+        }
+        ui.painter().text(
+            rect.left_bottom() + egui::vec2(8.0, -8.0),
+            egui::Align2::LEFT_BOTTOM,
+            "left drag: orbit · right/middle drag: pan · wheel: zoom · double-click: fit",
+            egui::FontId::proportional(11.0),
+            ui.visuals().weak_text_color(),
+        );
+    }
+
+    /// Draws the whole window and handles its input (App::ui and tests call it).
+    pub fn frame(&mut self, ui: &mut egui::Ui) {
+        let start = Instant::now();
+        let ctx = ui.ctx().clone();
+        self.poll_worker(&ctx);
+        let mut actions = Vec::new();
+        // Files dropped on the window open like File > Open.
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .collect()
+        });
+        if let Some(p) = dropped.into_iter().next() {
+            actions.push(Action::Open(p));
+        }
+        egui::Panel::top("menu").show(ui, |ui| {
+            panels::menu_bar_ui(ui, &mut self.settings, &self.doc, &mut actions);
+        });
+        egui::Panel::bottom("status").show(ui, |ui| {
+            let status = match self.frames.median_ms(self.doc.running) {
+                Some((ui_ms, interval)) => format!(
+                    "{} · frame {ui_ms:.1} ms UI, {interval:.1} ms interval",
+                    self.status
+                ),
+                None => self.status.clone(),
+            };
+            panels::status_ui(ui, &mut self.doc, &status);
+        });
+        egui::Panel::left("controls")
+            .default_size(300.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| {
+                    ui.heading("Offset");
+                    if panels::parameters_ui(ui, &mut self.settings.params) {
+                        let p = self.settings.params.to_params();
+                        if self.sent_params.as_ref() != Some(&p) {
+                            self.sent_params = Some(p.clone());
+                            actions.push(Action::Worker(Command::SetParams(p)));
+                        }
+                    }
+                    ui.separator();
+                    panels::run_controls_ui(ui, &self.doc, &mut actions);
+                    panels::progress_ui(ui, &self.doc);
+                    if panels::history_ui(ui, &mut self.doc, &mut self.follow_latest)
+                        && self.settings.slice.of_current
+                    {
+                        self.request_slice();
+                    }
+                    ui.separator();
+                    ui.collapsing("View", |ui| {
+                        panels::view_options_ui(ui, &mut self.settings.view);
+                        if ui.button("Fit view").clicked() {
+                            actions.push(Action::FitView);
+                        }
+                    });
+                });
+            });
+        egui::Panel::right("side")
+            .default_size(340.0)
+            .show(ui, |ui| {
+                panels::side_tabs_ui(ui, &mut self.settings.tab);
+                match self.settings.tab {
+                    SideTab::Slice => {
+                        if panels::slice_controls_ui(ui, &mut self.settings.slice, &mut actions) {
+                            actions.push(Action::RefreshSlice);
+                        }
+                        let bar = self.colorbar(&ctx);
+                        panels::slice_view_ui(ui, &self.doc, &bar);
+                    }
+                    SideTab::Metrics => panels::metrics_ui(ui, &self.doc, &mut actions),
+                    SideTab::Patches => {
+                        panels::patches_ui(ui, &mut self.doc, &mut self.settings.view)
+                    }
+                }
+            });
+        egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));
+        for a in actions {
+            self.apply_action(&ctx, a);
+        }
+        self.script(&ctx);
+        self.frames.record(start, Instant::now(), self.doc.running);
+    }
+
+    /// The colour bar of the slice, made by the library's own colour map.
+    fn colorbar(&mut self, ctx: &egui::Context) -> egui::TextureHandle {
+        if let Some(t) = &self.colorbar {
+            return t.clone();
+        }
+        let n = 256;
+        let grid = SliceGrid {
+            axis: Axis::Z,
+            offset: 0.0,
+            width: n,
+            height: 1,
+            origin: DVec3::ZERO,
+            step_u: DVec3::X,
+            step_v: DVec3::Y,
+            values: (0..n).map(|i| i as f64 / (n - 1) as f64).collect(),
+        };
+        let image = egui::ColorImage::from_rgba_unmultiplied([n, 1], &grid.to_rgba(&[]));
+        let t = ctx.load_texture("wnoffset-colorbar", image, egui::TextureOptions::LINEAR);
+        self.colorbar = Some(t.clone());
+        t
+    }
+}
+
+/// Corners of the slice plane: the slice grid's extent, or the padded box before one exists.
+fn plane_corners(
+    mesh: &TriMesh,
+    grid: Option<&SliceGrid>,
+    s: &super::state::SliceSettings,
+) -> ([[f32; 3]; 4], u64) {
+    let axis = s.field_axis();
+    let (iu, iv) = axis.image_axes();
+    let (lo, hi) = mesh.bounding_box().unwrap_or((DVec3::ZERO, DVec3::ONE));
+    let (mut a, mut b) = (lo, hi);
+    let mut offset = lo[axis.index()] + s.at * (hi - lo)[axis.index()];
+    if let Some(g) = grid.filter(|g| g.axis == axis) {
+        a = g.origin - 0.5 * (g.step_u + g.step_v);
+        b = g.point(g.width - 1, g.height - 1) + 0.5 * (g.step_u + g.step_v);
+        offset = g.offset;
+    }
+    let corner = |u: f64, v: f64| {
+        let mut p = DVec3::ZERO;
+        p[axis.index()] = offset;
+        p[iu] = u;
+        p[iv] = v;
+        Vec3::new(p.x as f32, p.y as f32, p.z as f32).to_array()
+    };
+    let corners = [
+        corner(a[iu], a[iv]),
+        corner(b[iu], a[iv]),
+        corner(b[iu], b[iv]),
+        corner(a[iu], b[iv]),
+    ];
+    let key = hash(
+        &corners
+            .iter()
+            .flatten()
+            .map(|x| x.to_bits() as u64)
+            .collect::<Vec<_>>(),
+    );
+    (corners, key)
+}
+
+fn hash(values: &[u64]) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    values.hash(&mut h);
+    h.finish()
+}
+
+/// Asks for a screenshot of the next frame and saves it as PNG at `path`.
+fn take_screenshot(
+    ctx: &egui::Context,
+    path: PathBuf,
+    slot: Arc<Mutex<Option<PathBuf>>>,
+    notes: Sender<Result<String, String>>,
+    done: Option<Arc<AtomicBool>>,
+) {
+    if let Ok(mut s) = slot.lock() {
+        *s = Some(path.clone());
+    }
+    let wake = ctx.clone();
+    ctx.request_screenshot(move |image| {
+        let result = save_png(&path, &image)
+            .map(|_| format!("saved {}", path.display()))
+            .map_err(|e| format!("Could not save the screenshot {}: {e}", path.display()));
+        if let Err(e) = &result {
+            eprintln!("wnoffset-editor: {e}");
+        }
+        let _ = notes.send(result);
+        if let Some(d) = done {
+            d.store(true, Ordering::Relaxed);
+        }
+        wake.request_repaint();
+    });
+    ctx.request_repaint();
+}
+
+/// Writes an egui image as an 8-bit RGBA PNG.
+pub fn save_png(path: &Path, image: &egui::ColorImage) -> Result<(), String> {
+    let [w, h] = image.size;
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    let bytes: Vec<u8> = image
+        .pixels
+        .iter()
+        .flat_map(|c| c.to_srgba_unmultiplied())
+        .collect();
+    writer.write_image_data(&bytes).map_err(|e| e.to_string())
+}
+
+impl eframe::App for EditorApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.frame(ui);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        if !self.options.fresh {
+            eframe::set_value(storage, eframe::APP_KEY, &self.settings);
+        }
+    }
+}

@@ -1,0 +1,519 @@
+//! The editor's panels. Each `*_ui` function draws one part of the window
+//! and pushes what the user asked for onto `actions`; nothing here computes.
+
+use super::state::{Document, MeshStyle, ParamsUi, Settings, SideTab, SliceSettings, ViewSettings};
+use super::worker::{Command, MIN_SLICE_RESOLUTION};
+use eframe::egui;
+use egui_plot::{Bar, BarChart, Line, Plot, PlotPoints, VLine};
+use std::path::PathBuf;
+
+/// Something a panel asks the app to do.
+#[derive(Debug)]
+pub enum Action {
+    /// Forward a command to the worker.
+    Worker(Command),
+    /// Show the Open dialog.
+    OpenDialog,
+    /// Open this file.
+    Open(PathBuf),
+    /// Show the dialog to save the offset mesh.
+    SaveMesh,
+    /// Show the dialog to save the run's report as JSON.
+    SaveReport,
+    /// Show the dialog to save a screenshot.
+    SaveScreenshot,
+    /// Frame the scene.
+    FitView,
+    /// Recompute the slice now.
+    RefreshSlice,
+    /// Measure the shown step.
+    ComputeMetrics,
+    /// Close the window.
+    Quit,
+}
+
+/// The File and View menus.
+pub fn menu_bar_ui(
+    ui: &mut egui::Ui,
+    settings: &mut Settings,
+    doc: &Document,
+    actions: &mut Vec<Action>,
+) {
+    egui::MenuBar::new().ui(ui, |ui| {
+        ui.menu_button("File", |ui| {
+            if ui.button("Open…").clicked() {
+                actions.push(Action::OpenDialog);
+            }
+            ui.menu_button("Open recent", |ui| {
+                if settings.recent.is_empty() {
+                    ui.label("(none yet)");
+                }
+                for path in &settings.recent {
+                    if ui.button(path.display().to_string()).clicked() {
+                        actions.push(Action::Open(path.clone()));
+                    }
+                }
+            });
+            ui.separator();
+            if ui
+                .add_enabled(doc.has_offset(), egui::Button::new("Save offset mesh…"))
+                .clicked()
+            {
+                actions.push(Action::SaveMesh);
+            }
+            if ui
+                .add_enabled(doc.report.is_some(), egui::Button::new("Save report JSON…"))
+                .clicked()
+            {
+                actions.push(Action::SaveReport);
+            }
+            if ui.button("Save screenshot PNG…").clicked() {
+                actions.push(Action::SaveScreenshot);
+            }
+            ui.separator();
+            if ui.button("Quit").clicked() {
+                actions.push(Action::Quit);
+            }
+        });
+        ui.menu_button("View", |ui| {
+            view_options_ui(ui, &mut settings.view);
+            if ui.button("Fit view").clicked() {
+                actions.push(Action::FitView);
+            }
+        });
+        ui.separator();
+        match &doc.path {
+            Some(p) => ui.label(p.display().to_string()),
+            None => ui.label("no file open"),
+        };
+    });
+}
+
+fn mesh_style_ui(ui: &mut egui::Ui, name: &str, style: &mut MeshStyle) {
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut style.visible, name);
+        ui.checkbox(&mut style.translucent, "translucent");
+        ui.checkbox(&mut style.wireframe, "wireframe");
+    });
+}
+
+/// Display toggles of the viewport.
+pub fn view_options_ui(ui: &mut egui::Ui, view: &mut ViewSettings) {
+    mesh_style_ui(ui, "input (red)", &mut view.input);
+    mesh_style_ui(ui, "offset (blue)", &mut view.offset);
+    ui.checkbox(&mut view.feature_edges, "feature edges");
+    ui.checkbox(&mut view.patch_colors, "patch colours");
+    ui.checkbox(
+        &mut view.highlight_intersections,
+        "highlight self-intersections",
+    );
+    ui.checkbox(&mut view.show_plane, "slice plane");
+}
+
+/// Offset parameters; returns whether any changed.
+pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
+    let before = p.clone();
+    egui::Grid::new("params").num_columns(2).show(ui, |ui| {
+        ui.label("distance");
+        ui.horizontal(|ui| {
+            let speed = if p.percent { 0.05 } else { 0.001 };
+            ui.add(
+                egui::DragValue::new(&mut p.distance)
+                    .speed(speed)
+                    .range(0.0..=f64::MAX),
+            );
+            ui.selectable_value(&mut p.percent, true, "%");
+            ui.selectable_value(&mut p.percent, false, "abs");
+        });
+        ui.end_row();
+        ui.label("direction");
+        ui.horizontal(|ui| {
+            ui.selectable_value(&mut p.outward, true, "outward");
+            ui.selectable_value(&mut p.outward, false, "inward");
+        });
+        ui.end_row();
+        ui.label("sigma (rel.)");
+        ui.add(
+            egui::DragValue::new(&mut p.sigma)
+                .speed(0.0005)
+                .range(1e-4..=0.2),
+        );
+        ui.end_row();
+        ui.label("o_hat");
+        ui.add(egui::Slider::new(&mut p.o_hat, 0.01..=0.45));
+        ui.end_row();
+        ui.label("sharp features");
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut p.sharp, "");
+            ui.add_enabled(
+                p.sharp,
+                egui::DragValue::new(&mut p.sharp_weight)
+                    .speed(0.05)
+                    .range(0.0..=100.0)
+                    .prefix("weight "),
+            );
+        });
+        ui.end_row();
+        ui.label("feature angle");
+        ui.add(egui::Slider::new(&mut p.feature_angle, 0.0..=180.0).suffix("°"));
+        ui.end_row();
+        ui.label("relaxation");
+        ui.checkbox(&mut p.relax, "");
+        ui.end_row();
+        ui.label("scheme");
+        ui.horizontal(|ui| {
+            ui.selectable_value(&mut p.forward, false, "backward");
+            ui.selectable_value(&mut p.forward, true, "forward");
+        });
+        ui.end_row();
+    });
+    *p != before
+}
+
+/// Run / Step / Pause / Cancel / Reset.
+pub fn run_controls_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) {
+    let has_mesh = doc.input.is_some();
+    ui.horizontal(|ui| {
+        let idle = has_mesh && !doc.running;
+        if ui
+            .add_enabled(idle && !doc.done, egui::Button::new("Run"))
+            .clicked()
+        {
+            actions.push(Action::Worker(Command::Run));
+        }
+        if ui
+            .add_enabled(idle && !doc.done, egui::Button::new("Step"))
+            .clicked()
+        {
+            actions.push(Action::Worker(Command::Step));
+        }
+        if ui
+            .add_enabled(doc.running, egui::Button::new("Pause"))
+            .clicked()
+        {
+            actions.push(Action::Worker(Command::Pause));
+        }
+        if ui
+            .add_enabled(doc.running, egui::Button::new("Cancel"))
+            .clicked()
+        {
+            actions.push(Action::Worker(Command::Cancel));
+        }
+        if ui
+            .add_enabled(has_mesh, egui::Button::new("Reset"))
+            .clicked()
+        {
+            actions.push(Action::Worker(Command::Reset));
+        }
+    });
+    if doc.steps_done() > 0 {
+        ui.small("Parameter changes apply after Reset.");
+    }
+}
+
+/// Progress bar (step k of n, LM iteration, energy) and the energy plot.
+pub fn progress_ui(ui: &mut egui::Ui, doc: &Document) {
+    let p = &doc.progress;
+    let planned = p.planned.max(doc.steps_done()).max(1);
+    let fraction = doc.steps_done() as f32 / planned as f32;
+    let text = if doc.running {
+        format!(
+            "step {} of {} · LM iteration {} · energy {:.4e}",
+            p.step, planned, p.iteration, p.energy
+        )
+    } else if doc.done {
+        format!("done: {} steps · energy {:.4e}", doc.steps_done(), p.energy)
+    } else {
+        format!("{} of {} steps done", doc.steps_done(), p.planned)
+    };
+    ui.add(
+        egui::ProgressBar::new(fraction)
+            .text(text)
+            .animate(doc.running),
+    );
+    ui.label("energy per LM iteration");
+    Plot::new("energy-plot")
+        .height(140.0)
+        .allow_scroll(false)
+        .allow_zoom(false)
+        .allow_drag(false)
+        .show(ui, |plot| {
+            if !p.energies.is_empty() {
+                plot.line(
+                    Line::new("energy", PlotPoints::from(p.energies.clone()))
+                        .color(egui::Color32::LIGHT_BLUE),
+                );
+            }
+            for (i, &s) in p.step_starts.iter().enumerate().skip(1) {
+                plot.vline(
+                    VLine::new(format!("step {}", i + 1), s).color(egui::Color32::from_gray(120)),
+                );
+            }
+        });
+}
+
+/// Slider to scrub through the step history; returns whether the shown step changed.
+pub fn history_ui(ui: &mut egui::Ui, doc: &mut Document, follow: &mut bool) -> bool {
+    let before = doc.shown_step;
+    let last = doc.steps_done();
+    ui.horizontal(|ui| {
+        ui.label("show step");
+        ui.add_enabled(last > 0, egui::Slider::new(&mut doc.shown_step, 0..=last));
+        ui.checkbox(follow, "latest");
+    });
+    if *follow {
+        doc.shown_step = last;
+    }
+    doc.shown_step = doc.shown_step.min(last);
+    doc.shown_step != before
+}
+
+/// Tabs of the right-hand side panel.
+pub fn side_tabs_ui(ui: &mut egui::Ui, tab: &mut SideTab) {
+    ui.horizontal(|ui| {
+        ui.selectable_value(tab, SideTab::Slice, "Field slice");
+        ui.selectable_value(tab, SideTab::Metrics, "Metrics");
+        ui.selectable_value(tab, SideTab::Patches, "Patches");
+    });
+    ui.separator();
+}
+
+/// Slice plane controls; returns whether the request changed.
+pub fn slice_controls_ui(
+    ui: &mut egui::Ui,
+    s: &mut SliceSettings,
+    actions: &mut Vec<Action>,
+) -> bool {
+    let before = s.clone();
+    ui.horizontal(|ui| {
+        ui.label("plane");
+        for (i, name) in ["x", "y", "z"].into_iter().enumerate() {
+            ui.selectable_value(&mut s.axis, i, name);
+        }
+        ui.add(egui::Slider::new(&mut s.at, 0.0..=1.0).text("position"));
+    });
+    ui.horizontal(|ui| {
+        ui.label("W of");
+        ui.selectable_value(&mut s.of_current, false, "input");
+        ui.selectable_value(&mut s.of_current, true, "current mesh");
+        ui.add(
+            egui::DragValue::new(&mut s.resolution)
+                .range(MIN_SLICE_RESOLUTION..=1024)
+                .prefix("res "),
+        );
+        if ui
+            .button("Refresh")
+            .on_hover_text("recompute the slice")
+            .clicked()
+        {
+            actions.push(Action::RefreshSlice);
+        }
+    });
+    *s != before
+}
+
+/// The slice image, its colour bar and the value under the cursor.
+pub fn slice_view_ui(ui: &mut egui::Ui, doc: &Document, colorbar: &egui::TextureHandle) {
+    let Some(view) = &doc.slice else {
+        ui.label(if doc.slice_pending {
+            "computing slice…"
+        } else {
+            "no slice yet"
+        });
+        return;
+    };
+    let grid = &view.result.grid;
+    let width = ui.available_width().max(64.0);
+    let aspect = grid.height as f32 / grid.width.max(1) as f32;
+    let size = egui::vec2(
+        width,
+        (width * aspect).min(ui.available_height() - 90.0).max(64.0),
+    );
+    let size = egui::vec2(size.y / aspect.max(1e-3), size.y).min(egui::vec2(width, size.y));
+    let response = ui.add(egui::Image::new((view.texture.id(), size)).sense(egui::Sense::hover()));
+    let hover = response
+        .hover_pos()
+        .and_then(|pos| {
+            let uv = (pos - response.rect.min) / response.rect.size();
+            let col = (uv.x * grid.width as f32).floor() as isize;
+            // Image rows run top-down, grid rows bottom-up.
+            let row = grid.height as isize - 1 - (uv.y * grid.height as f32).floor() as isize;
+            let inside =
+                (0..grid.width as isize).contains(&col) && (0..grid.height as isize).contains(&row);
+            inside.then(|| (col as usize, row as usize))
+        })
+        .map(|(c, r)| (grid.point(c, r), grid.value(c, r)));
+    ui.add(egui::Image::new((colorbar.id(), egui::vec2(size.x, 12.0))));
+    ui.horizontal(|ui| {
+        ui.small("0");
+        ui.add_space((size.x / 2.0 - 20.0).max(0.0));
+        ui.small("0.5");
+        ui.add_space((size.x / 2.0 - 40.0).max(0.0));
+        ui.small("1");
+    });
+    ui.small(format!(
+        "black: W = 0.5 · green: target W = {:.4} · {}",
+        view.result.target_level,
+        if doc.slice_pending { "updating…" } else { "" }
+    ));
+    match hover {
+        Some((p, w)) => ui.label(format!("W({:.4}, {:.4}, {:.4}) = {:.5}", p.x, p.y, p.z, w)),
+        None => ui.label("hover the slice for W"),
+    };
+}
+
+/// Metrics of the shown step and the distance histogram.
+pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) {
+    ui.horizontal(|ui| {
+        if ui
+            .add_enabled(
+                doc.has_offset() && !doc.metrics_pending,
+                egui::Button::new("Compute metrics"),
+            )
+            .clicked()
+        {
+            actions.push(Action::ComputeMetrics);
+        }
+        if doc.metrics_pending {
+            ui.spinner();
+        }
+    });
+    let Some(m) = &doc.metrics else {
+        ui.label("no metrics yet (run a step, then compute)");
+        return;
+    };
+    egui::Grid::new("metrics")
+        .striped(true)
+        .num_columns(2)
+        .show(ui, |ui| {
+            let mut row = |k: &str, v: String| {
+                ui.label(k);
+                ui.label(v);
+                ui.end_row();
+            };
+            row("measured step", m.step.to_string());
+            row(
+                "self-intersections",
+                format!(
+                    "{} pairs, {} faces",
+                    m.intersecting_pairs,
+                    m.intersecting_faces.len()
+                ),
+            );
+            row("flipped faces", m.flipped_faces.to_string());
+            row(
+                "dihedral deviation",
+                format!(
+                    "mean {:.2}°, p95 {:.2}° ({} edges)",
+                    m.dihedral_mean_deg, m.dihedral_p95_deg, m.feature_edges
+                ),
+            );
+            row("min angle", format!("{:.2}°", m.min_angle_deg));
+            row("target distance", format!("{:.5}", m.target));
+            row(
+                "smooth median",
+                m.smooth_median.map_or("-".into(), |d| format!("{d:.5}")),
+            );
+        });
+    ui.label("distance to the input (smooth: blue, feature: orange)");
+    let bars = |h: &crate::metrics::Histogram, shift: f64, color: egui::Color32, name: &str| {
+        let w = h.bin_width();
+        let items: Vec<Bar> = h
+            .counts
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| Bar::new(h.lo + (i as f64 + 0.25 + shift) * w, c as f64).width(0.5 * w))
+            .collect();
+        BarChart::new(name, items).color(color)
+    };
+    Plot::new("distance-histogram")
+        .height(ui.available_height().clamp(120.0, 260.0))
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            plot.bar_chart(bars(
+                &m.smooth_histogram,
+                0.0,
+                egui::Color32::from_rgb(80, 140, 255),
+                "smooth",
+            ));
+            plot.bar_chart(bars(
+                &m.feature_histogram,
+                0.5,
+                egui::Color32::from_rgb(255, 160, 60),
+                "feature",
+            ));
+            plot.vline(
+                VLine::new("target", m.target)
+                    .color(egui::Color32::RED)
+                    .width(2.0),
+            );
+        });
+}
+
+/// Patch table: faces per patch; clicking a row selects the patch.
+pub fn patches_ui(ui: &mut egui::Ui, doc: &mut Document, view: &mut ViewSettings) {
+    ui.checkbox(&mut view.patch_colors, "show patch colours");
+    let Some(input) = &doc.input else {
+        ui.label("no mesh open");
+        return;
+    };
+    let Some(patches) = &input.patches else {
+        ui.label("this mesh has no patch ids (OBJ groups or a .faceid file)");
+        return;
+    };
+    let mut counts = std::collections::BTreeMap::<u32, usize>::new();
+    for &p in patches {
+        *counts.entry(p).or_default() += 1;
+    }
+    ui.label(format!("{} patches; click one to select it.", counts.len()));
+    ui.small("Quadric regularization (coming in the engine) will apply to the selected patches.");
+    egui::ScrollArea::vertical().show(ui, |ui| {
+        egui::Grid::new("patches")
+            .striped(true)
+            .num_columns(3)
+            .show(ui, |ui| {
+                ui.strong("patch");
+                ui.strong("faces");
+                ui.strong("quadric");
+                ui.end_row();
+                for (&id, &n) in &counts {
+                    let selected = doc.selected_patch == Some(id);
+                    let color = super::editor::patch_color(id);
+                    let label =
+                        egui::RichText::new(format!("■ {id}")).color(egui::Color32::from_rgb(
+                            (color[0] * 255.0) as u8,
+                            (color[1] * 255.0) as u8,
+                            (color[2] * 255.0) as u8,
+                        ));
+                    if ui.selectable_label(selected, label).clicked() {
+                        doc.selected_patch = if selected { None } else { Some(id) };
+                    }
+                    ui.label(n.to_string());
+                    ui.label(if selected { "yes" } else { "-" });
+                    ui.end_row();
+                }
+            });
+    });
+}
+
+/// Errors (dismissable) and the status line.
+pub fn status_ui(ui: &mut egui::Ui, doc: &mut Document, status: &str) {
+    let mut dismiss = None;
+    for (i, e) in doc.errors.iter().enumerate() {
+        ui.horizontal(|ui| {
+            ui.colored_label(egui::Color32::from_rgb(255, 90, 90), format!("⚠ {e}"));
+            if ui.small_button("dismiss").clicked() {
+                dismiss = Some(i);
+            }
+        });
+    }
+    if let Some(i) = dismiss {
+        doc.errors.remove(i);
+    }
+    ui.horizontal(|ui| {
+        ui.small(status);
+        for w in doc.warnings.iter().take(3) {
+            ui.small(format!("· {w}"));
+        }
+    });
+}

@@ -1,0 +1,352 @@
+//! The editor's document (what is open, what the worker produced) and the
+//! settings that persist between sessions.
+
+use super::worker::{MetricsResult, SliceResult, SliceSource};
+use crate::field::Axis;
+use crate::mesh::TriMesh;
+use crate::offset::{Distance, OffsetParams, OffsetReport, ProgressEvent, Scheme};
+use eframe::egui;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Offset parameters as the panel edits them (serde, so they persist).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ParamsUi {
+    /// Distance magnitude: model units, or percent of the major axis.
+    pub distance: f64,
+    /// Whether `distance` is a percentage of the bounding box's major axis.
+    pub percent: bool,
+    /// Outward (true) or inward offset.
+    pub outward: bool,
+    /// Kernel width relative to the major axis.
+    pub sigma: f64,
+    /// Expected offset per step.
+    pub o_hat: f64,
+    /// Sharp-feature preservation on/off.
+    pub sharp: bool,
+    /// Weight of the sharp-feature term.
+    pub sharp_weight: f64,
+    /// Dihedral angle (degrees) above which an edge is a feature.
+    pub feature_angle: f64,
+    /// Tangential relaxation after each step.
+    pub relax: bool,
+    /// Forward instead of backward scheme.
+    pub forward: bool,
+}
+
+impl Default for ParamsUi {
+    fn default() -> Self {
+        let d = OffsetParams::default();
+        Self {
+            distance: 2.0,
+            percent: true,
+            outward: true,
+            sigma: d.sigma,
+            o_hat: d.o_hat,
+            sharp: d.sharp,
+            sharp_weight: d.sharp_weight,
+            feature_angle: d.feature_angle,
+            relax: d.relax,
+            forward: d.scheme == Scheme::Forward,
+        }
+    }
+}
+
+impl ParamsUi {
+    /// The engine's parameters for these settings.
+    pub fn to_params(&self) -> OffsetParams {
+        let sign = if self.outward { 1.0 } else { -1.0 };
+        let distance = if self.percent {
+            Distance::Relative(sign * self.distance / 100.0)
+        } else {
+            Distance::Absolute(sign * self.distance)
+        };
+        OffsetParams {
+            distance,
+            sigma: self.sigma,
+            o_hat: self.o_hat,
+            sharp: self.sharp,
+            sharp_weight: self.sharp_weight,
+            feature_angle: self.feature_angle,
+            relax: self.relax,
+            scheme: if self.forward {
+                Scheme::Forward
+            } else {
+                Scheme::Backward
+            },
+            ..OffsetParams::default()
+        }
+    }
+}
+
+/// How one mesh is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MeshStyle {
+    /// Drawn at all.
+    pub visible: bool,
+    /// Alpha-blended instead of opaque.
+    pub translucent: bool,
+    /// Triangle edges drawn on top.
+    pub wireframe: bool,
+}
+
+/// What the 3D viewport shows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ViewSettings {
+    /// The input mesh (red).
+    pub input: MeshStyle,
+    /// The current offset mesh (blue).
+    pub offset: MeshStyle,
+    /// Feature edges of the input as lines.
+    pub feature_edges: bool,
+    /// Faces coloured by patch id instead of red/blue.
+    pub patch_colors: bool,
+    /// Self-intersecting faces (from the last metrics) in yellow.
+    pub highlight_intersections: bool,
+    /// The slice plane drawn in the scene.
+    pub show_plane: bool,
+}
+
+impl Default for ViewSettings {
+    fn default() -> Self {
+        Self {
+            // An outward offset encloses the input: the input opaque and the
+            // offset translucent show both at once.
+            input: MeshStyle {
+                visible: true,
+                translucent: false,
+                wireframe: false,
+            },
+            offset: MeshStyle {
+                visible: true,
+                translucent: true,
+                wireframe: false,
+            },
+            feature_edges: true,
+            patch_colors: false,
+            highlight_intersections: true,
+            show_plane: true,
+        }
+    }
+}
+
+/// The slice the side panel asks for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SliceSettings {
+    /// Plane normal axis: 0 = x, 1 = y, 2 = z.
+    pub axis: usize,
+    /// Plane position as a fraction of the bounding box along the axis.
+    pub at: f64,
+    /// W of the current offset mesh (true) or of the input.
+    pub of_current: bool,
+    /// Samples along the longer side (at least 256).
+    pub resolution: usize,
+}
+
+impl Default for SliceSettings {
+    fn default() -> Self {
+        Self {
+            axis: 2,
+            at: 0.5,
+            of_current: false,
+            resolution: 256,
+        }
+    }
+}
+
+impl SliceSettings {
+    /// The library's axis for `axis`.
+    pub fn field_axis(&self) -> Axis {
+        match self.axis {
+            0 => Axis::X,
+            1 => Axis::Y,
+            _ => Axis::Z,
+        }
+    }
+
+    /// Which mesh the slice samples.
+    pub fn source(&self) -> SliceSource {
+        if self.of_current {
+            SliceSource::Current
+        } else {
+            SliceSource::Input
+        }
+    }
+}
+
+/// Which side-panel tab is open.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SideTab {
+    /// The field slice.
+    Slice,
+    /// Metrics and the distance histogram.
+    Metrics,
+    /// Patch table.
+    Patches,
+}
+
+/// Everything that persists between sessions (eframe storage).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Settings {
+    /// Offset parameters.
+    pub params: ParamsUi,
+    /// Viewport display options.
+    pub view: ViewSettings,
+    /// Slice request.
+    pub slice: SliceSettings,
+    /// Most recently opened files, newest first.
+    pub recent: Vec<PathBuf>,
+    /// The open side-panel tab.
+    pub tab: SideTab,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            params: ParamsUi::default(),
+            view: ViewSettings::default(),
+            slice: SliceSettings::default(),
+            recent: Vec::new(),
+            tab: SideTab::Slice,
+        }
+    }
+}
+
+/// How many recent files are remembered.
+const MAX_RECENT: usize = 8;
+
+impl Settings {
+    /// Puts `path` first in the recent-file list.
+    pub fn push_recent(&mut self, path: PathBuf) {
+        self.recent.retain(|p| p != &path);
+        self.recent.insert(0, path);
+        self.recent.truncate(MAX_RECENT);
+    }
+}
+
+/// Live progress of the running step.
+#[derive(Clone, Debug, Default)]
+pub struct ProgressState {
+    /// Step being computed (from 1), 0 before the first.
+    pub step: usize,
+    /// Steps planned.
+    pub planned: usize,
+    /// LM iteration within the step.
+    pub iteration: usize,
+    /// Last reported energy.
+    pub energy: f64,
+    /// (global iteration index, energy) of every accepted iteration, for the plot.
+    pub energies: Vec<[f64; 2]>,
+    /// Index of the first iteration of each step in `energies`.
+    pub step_starts: Vec<f64>,
+}
+
+impl ProgressState {
+    /// Folds one engine event into the state.
+    pub fn apply(&mut self, event: &ProgressEvent) {
+        match *event {
+            ProgressEvent::StepStarted { step, planned, .. } => {
+                self.step = step;
+                self.planned = planned;
+                self.iteration = 0;
+                self.step_starts.push(self.energies.len() as f64);
+            }
+            ProgressEvent::Iteration {
+                step,
+                iteration,
+                energy,
+                accepted,
+                ..
+            } => {
+                self.step = step;
+                self.iteration = iteration;
+                if accepted && energy.is_finite() {
+                    self.energy = energy;
+                    self.energies.push([self.energies.len() as f64, energy]);
+                }
+            }
+            ProgressEvent::StepFinished { step, energy, .. } => {
+                self.step = step;
+                if energy.is_finite() {
+                    self.energy = energy;
+                }
+            }
+        }
+    }
+}
+
+/// A slice ready to show: the grid and its texture.
+pub struct SliceView {
+    /// What the worker computed.
+    pub result: SliceResult,
+    /// The colour-mapped grid, contours included.
+    pub texture: egui::TextureHandle,
+}
+
+/// The open document.
+#[derive(Default)]
+pub struct Document {
+    /// File the input came from.
+    pub path: Option<PathBuf>,
+    /// The input mesh (model units).
+    pub input: Option<Arc<TriMesh>>,
+    /// Input feature edges as vertex pairs.
+    pub feature_edges: Arc<Vec<[u32; 2]>>,
+    /// Load warnings of the input.
+    pub warnings: Vec<String>,
+    /// Positions after each completed step; entry 0 is the input.
+    pub history: Vec<Arc<Vec<DVec3>>>,
+    /// The step the viewport shows (index into `history`).
+    pub shown_step: usize,
+    /// Report of the run so far.
+    pub report: Option<OffsetReport>,
+    /// Whether the worker is running steps.
+    pub running: bool,
+    /// Whether the run has finished every planned step.
+    pub done: bool,
+    /// Progress of the current or last step.
+    pub progress: ProgressState,
+    /// The last slice.
+    pub slice: Option<SliceView>,
+    /// Whether a slice is being computed.
+    pub slice_pending: bool,
+    /// The last metrics.
+    pub metrics: Option<MetricsResult>,
+    /// Whether metrics are being computed.
+    pub metrics_pending: bool,
+    /// Errors to show (newest last).
+    pub errors: Vec<String>,
+    /// Bumped whenever the input mesh changes (GPU buffers follow it).
+    pub input_version: u64,
+    /// The selected patch, if any.
+    pub selected_patch: Option<u32>,
+}
+
+impl Document {
+    /// The mesh at step `step` of the history, with the input's faces.
+    pub fn mesh_at(&self, step: usize) -> Option<TriMesh> {
+        let input = self.input.as_ref()?;
+        let positions = self.history.get(step)?;
+        Some(TriMesh {
+            positions: positions.as_ref().clone(),
+            faces: input.faces.clone(),
+            patches: input.patches.clone(),
+        })
+    }
+
+    /// Number of completed steps.
+    pub fn steps_done(&self) -> usize {
+        self.history.len().saturating_sub(1)
+    }
+
+    /// Whether an offset (at least one step) exists to show or save.
+    pub fn has_offset(&self) -> bool {
+        self.history.len() > 1
+    }
+}

@@ -1,0 +1,550 @@
+//! The worker thread: owns the offset run and computes slices and metrics,
+//! so the UI thread never calls the solver or the field.
+//!
+//! Commands go in over an mpsc channel; results come back as snapshots over
+//! another, and every message is followed by `ctx.request_repaint()` so the UI
+//! wakes up to show it.
+
+use crate::field::{Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned};
+use crate::mesh::{LoadOptions, Topology, TriMesh, feature_edges, load_mesh};
+use crate::metrics::{
+    Histogram, angle_quality, dihedral_deviation, flipped_faces, self_intersections,
+    vertex_distances,
+};
+use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
+use eframe::egui;
+use glam::DVec3;
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+/// Which mesh a slice samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SliceSource {
+    /// The input mesh.
+    Input,
+    /// The mesh with the given positions (an offset step).
+    Current,
+}
+
+/// A slice request.
+#[derive(Clone, Debug)]
+pub struct SliceRequest {
+    /// Plane normal.
+    pub axis: Axis,
+    /// Plane position, fraction of the input's bounding box.
+    pub at: f64,
+    /// Samples along the longer side (raised to 256 if lower).
+    pub resolution: usize,
+    /// Which mesh.
+    pub source: SliceSource,
+    /// Positions of the mesh when `source` is `Current` (the input's faces).
+    pub positions: Option<Arc<Vec<DVec3>>>,
+    /// Offset parameters (sigma and the target contour come from them).
+    pub params: OffsetParams,
+}
+
+/// A computed slice.
+#[derive(Clone, Debug)]
+pub struct SliceResult {
+    /// The samples.
+    pub grid: SliceGrid,
+    /// Which mesh was sampled.
+    pub source: SliceSource,
+    /// W level of the target offset surface (plane approximation).
+    pub target_level: f64,
+    /// Fraction of the box along the axis it was asked for.
+    pub at: f64,
+}
+
+/// Metrics of one (input, offset) pair, reduced to what the panel shows.
+#[derive(Clone, Debug)]
+pub struct MetricsResult {
+    /// History step measured.
+    pub step: usize,
+    /// Intersecting face pairs.
+    pub intersecting_pairs: usize,
+    /// Intersecting faces (ascending), highlighted in the viewport.
+    pub intersecting_faces: Vec<u32>,
+    /// Faces whose normal flipped against the input's.
+    pub flipped_faces: usize,
+    /// Mean dihedral deviation on feature edges, degrees.
+    pub dihedral_mean_deg: f64,
+    /// 95th percentile of it, degrees.
+    pub dihedral_p95_deg: f64,
+    /// Feature edges measured.
+    pub feature_edges: usize,
+    /// Smallest triangle angle of the offset, degrees.
+    pub min_angle_deg: f64,
+    /// Target distance, model units (signed).
+    pub target: f64,
+    /// Median signed distance of smooth vertices, model units.
+    pub smooth_median: Option<f64>,
+    /// Distance histogram of smooth-region vertices.
+    pub smooth_histogram: Histogram,
+    /// Distance histogram of feature vertices (same bins).
+    pub feature_histogram: Histogram,
+}
+
+/// Something the UI asks the worker to do.
+#[derive(Clone, Debug)]
+pub enum Command {
+    /// Open a mesh file (resets the run).
+    Load(PathBuf),
+    /// Parameters for the next run (applied at the next Reset or Load, or
+    /// at once when no step has been done yet).
+    SetParams(OffsetParams),
+    /// Run steps until done, paused or cancelled.
+    Run,
+    /// Run exactly one more step.
+    Step,
+    /// Stop after the current step.
+    Pause,
+    /// Stop the current step as soon as possible.
+    Cancel,
+    /// Throw the run away and start again from the input.
+    Reset,
+    /// Sample the field on a plane.
+    ComputeSlice(SliceRequest),
+    /// Measure the offset at history step `step` with the given positions.
+    ComputeMetrics {
+        /// History step (for the display).
+        step: usize,
+        /// Positions of that step.
+        positions: Arc<Vec<DVec3>>,
+    },
+    /// Leave the thread.
+    Shutdown,
+}
+
+/// What the worker sends back.
+#[derive(Clone, Debug)]
+pub enum Message {
+    /// A mesh was opened.
+    Loaded {
+        /// Its file.
+        path: PathBuf,
+        /// The mesh.
+        mesh: Arc<TriMesh>,
+        /// Feature edges (vertex pairs) at the current feature angle.
+        feature_edges: Arc<Vec<[u32; 2]>>,
+        /// Load warnings.
+        warnings: Vec<String>,
+    },
+    /// The run was reset to the input.
+    Reset,
+    /// An engine progress event.
+    Progress(ProgressEvent),
+    /// A step finished.
+    StepDone {
+        /// Steps now done.
+        step: usize,
+        /// Steps planned.
+        planned: usize,
+        /// Positions after the step (model units).
+        positions: Arc<Vec<DVec3>>,
+        /// The run's report so far.
+        report: Box<OffsetReport>,
+    },
+    /// Running stopped (paused, cancelled, done or failed).
+    Stopped {
+        /// Whether every planned step is done.
+        done: bool,
+    },
+    /// A slice is ready.
+    Slice(Box<SliceResult>),
+    /// Metrics are ready.
+    Metrics(Box<MetricsResult>),
+    /// Something failed; the text says what.
+    Error(String),
+}
+
+/// The UI's handle on the worker thread.
+pub struct Worker {
+    commands: Sender<Command>,
+    messages: Receiver<Message>,
+    /// Token of the step in flight, shared so Cancel acts even while the
+    /// worker is busy inside a step (it does not read commands then).
+    cancel: Arc<Mutex<CancelToken>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the thread; `ctx` is woken after every message.
+    pub fn spawn(ctx: egui::Context) -> Self {
+        let (commands, command_rx) = channel();
+        let (message_tx, messages) = channel();
+        let cancel = Arc::new(Mutex::new(CancelToken::new()));
+        let shared = cancel.clone();
+        let thread = std::thread::Builder::new()
+            .name("wnoffset-worker".into())
+            .spawn(move || {
+                let mut state = WorkerState {
+                    commands: command_rx,
+                    out: Outbox {
+                        tx: message_tx,
+                        ctx,
+                    },
+                    cancel: shared,
+                    input: None,
+                    params: OffsetParams::default(),
+                    offsetter: None,
+                    running: false,
+                    steps_wanted: 0,
+                };
+                state.main_loop();
+            })
+            .ok();
+        Self {
+            commands,
+            messages,
+            cancel,
+            thread,
+        }
+    }
+
+    /// Sends a command (Cancel also trips the token of the step in flight).
+    pub fn send(&self, command: Command) {
+        if matches!(command, Command::Cancel | Command::Reset | Command::Load(_))
+            && let Ok(token) = self.cancel.lock()
+        {
+            token.cancel();
+        }
+        // A closed channel means the thread died; the UI reports that via `alive`.
+        let _ = self.commands.send(command);
+    }
+
+    /// A sender other threads (file dialogs) can use.
+    pub fn sender(&self) -> Sender<Command> {
+        self.commands.clone()
+    }
+
+    /// Messages received since the last call.
+    pub fn poll(&self) -> Vec<Message> {
+        self.messages.try_iter().collect()
+    }
+
+    /// Whether the thread is still running.
+    pub fn alive(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        self.send(Command::Shutdown);
+        // Not joined: a long step would block closing the window; the thread
+        // ends at its next command read and dies with the process otherwise.
+    }
+}
+
+/// Sends messages and wakes the UI.
+struct Outbox {
+    tx: Sender<Message>,
+    ctx: egui::Context,
+}
+
+impl Outbox {
+    fn send(&self, m: Message) {
+        let _ = self.tx.send(m);
+        self.ctx.request_repaint();
+    }
+}
+
+impl Clone for Outbox {
+    fn clone(&self) -> Self {
+        Self {
+            tx: self.tx.clone(),
+            ctx: self.ctx.clone(),
+        }
+    }
+}
+
+struct WorkerState {
+    commands: Receiver<Command>,
+    out: Outbox,
+    cancel: Arc<Mutex<CancelToken>>,
+    input: Option<Arc<TriMesh>>,
+    params: OffsetParams,
+    offsetter: Option<Offsetter>,
+    running: bool,
+    /// Single steps still asked for (Step commands not yet served).
+    steps_wanted: usize,
+}
+
+impl WorkerState {
+    fn main_loop(&mut self) {
+        loop {
+            let busy = self.running || self.steps_wanted > 0;
+            let command = if busy {
+                match self.commands.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            } else {
+                match self.commands.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => return,
+                }
+            };
+            match command {
+                Some(Command::Shutdown) => return,
+                Some(c) => self.handle(c),
+                None => self.advance(),
+            }
+        }
+    }
+
+    fn handle(&mut self, command: Command) {
+        match command {
+            Command::Load(path) => self.load(path),
+            Command::SetParams(p) => {
+                self.params = p;
+                if self.offsetter.as_ref().is_some_and(|o| o.steps_done() == 0) {
+                    self.offsetter = None;
+                }
+            }
+            Command::Run => self.running = true,
+            Command::Step => self.steps_wanted += 1,
+            Command::Pause | Command::Cancel => self.stop(),
+            Command::Reset => {
+                self.stop();
+                self.offsetter = None;
+                self.out.send(Message::Reset);
+            }
+            Command::ComputeSlice(req) => self.spawn_slice(req),
+            Command::ComputeMetrics { step, positions } => self.spawn_metrics(step, positions),
+            Command::Shutdown => {}
+        }
+    }
+
+    fn stop(&mut self) {
+        let was = self.running || self.steps_wanted > 0;
+        self.running = false;
+        self.steps_wanted = 0;
+        if was {
+            let done = self.offsetter.as_ref().is_some_and(|o| o.is_done());
+            self.out.send(Message::Stopped { done });
+        }
+    }
+
+    fn load(&mut self, path: PathBuf) {
+        self.stop();
+        match load_mesh(&path, &LoadOptions::default()) {
+            Ok(loaded) => {
+                let mesh = loaded.mesh;
+                let topo = Topology::new(&mesh);
+                let edges: Vec<[u32; 2]> = feature_edges(&mesh, &topo, self.params.feature_angle)
+                    .into_iter()
+                    .map(|e| topo.edge(e as usize))
+                    .collect();
+                let mesh = Arc::new(mesh);
+                self.input = Some(mesh.clone());
+                self.offsetter = None;
+                self.out.send(Message::Loaded {
+                    path,
+                    mesh,
+                    feature_edges: Arc::new(edges),
+                    warnings: loaded.warnings.iter().map(|w| w.to_string()).collect(),
+                });
+            }
+            Err(e) => self.out.send(Message::Error(format!(
+                "Could not open {}: {e}",
+                path.display()
+            ))),
+        }
+    }
+
+    /// Runs one step (creating the run first if needed).
+    fn advance(&mut self) {
+        if self.offsetter.is_none() {
+            let Some(input) = self.input.clone() else {
+                self.fail("No mesh is open.".into());
+                return;
+            };
+            match Offsetter::new(&input, &self.params) {
+                Ok(o) => self.offsetter = Some(o),
+                Err(e) => {
+                    self.fail(format!("Cannot start the offset: {e}"));
+                    return;
+                }
+            }
+        }
+        let token = CancelToken::new();
+        if let Ok(mut shared) = self.cancel.lock() {
+            *shared = token.clone();
+        }
+        let Some(offsetter) = self.offsetter.as_mut() else {
+            return;
+        };
+        let out = self.out.clone();
+        let mut progress = |e: &ProgressEvent| out.send(Message::Progress(e.clone()));
+        let result = offsetter.step(&mut progress, &token);
+        match result {
+            Ok(Some(_)) => {
+                let step = offsetter.steps_done();
+                let planned = offsetter.planned_steps();
+                let positions = Arc::new(offsetter.mesh().positions);
+                let report = Box::new(offsetter.report().clone());
+                let done = offsetter.is_done();
+                self.out.send(Message::StepDone {
+                    step,
+                    planned,
+                    positions,
+                    report,
+                });
+                self.steps_wanted = self.steps_wanted.saturating_sub(1);
+                if token.is_cancelled() || done {
+                    self.stop();
+                } else if !self.running && self.steps_wanted == 0 {
+                    self.out.send(Message::Stopped { done });
+                }
+            }
+            Ok(None) => {
+                self.running = false;
+                self.steps_wanted = 0;
+                self.out.send(Message::Stopped { done: true });
+            }
+            Err(e) => self.fail(format!("Offset step failed: {e}")),
+        }
+    }
+
+    fn fail(&mut self, text: String) {
+        self.running = false;
+        self.steps_wanted = 0;
+        self.out.send(Message::Error(text));
+        let done = self.offsetter.as_ref().is_some_and(|o| o.is_done());
+        self.out.send(Message::Stopped { done });
+    }
+
+    fn spawn_slice(&self, req: SliceRequest) {
+        let Some(input) = self.input.clone() else {
+            self.out
+                .send(Message::Error("No mesh is open to slice.".into()));
+            return;
+        };
+        let out = self.out.clone();
+        // Its own thread: slices stay interactive while a step runs.
+        let spawned = std::thread::Builder::new()
+            .name("wnoffset-slice".into())
+            .spawn(move || match compute_slice(&input, &req) {
+                Ok(r) => out.send(Message::Slice(Box::new(r))),
+                Err(e) => out.send(Message::Error(e)),
+            });
+        if let Err(e) = spawned {
+            self.out.send(Message::Error(format!(
+                "Could not start the slice thread: {e}"
+            )));
+        }
+    }
+
+    fn spawn_metrics(&self, step: usize, positions: Arc<Vec<DVec3>>) {
+        let Some(input) = self.input.clone() else {
+            self.out
+                .send(Message::Error("No mesh is open to measure.".into()));
+            return;
+        };
+        let params = self.params.clone();
+        let out = self.out.clone();
+        let spawned = std::thread::Builder::new()
+            .name("wnoffset-metrics".into())
+            .spawn(
+                move || match compute_metrics(&input, step, &positions, &params) {
+                    Ok(r) => out.send(Message::Metrics(Box::new(r))),
+                    Err(e) => out.send(Message::Error(e)),
+                },
+            );
+        if let Err(e) = spawned {
+            self.out.send(Message::Error(format!(
+                "Could not start the metrics thread: {e}"
+            )));
+        }
+    }
+}
+
+/// The smallest slice resolution the editor computes.
+pub const MIN_SLICE_RESOLUTION: usize = 256;
+
+fn compute_slice(input: &TriMesh, req: &SliceRequest) -> Result<SliceResult, String> {
+    let mesh = match (&req.source, &req.positions) {
+        (SliceSource::Current, Some(p)) if p.len() == input.num_vertices() => TriMesh {
+            positions: p.as_ref().clone(),
+            faces: input.faces.clone(),
+            patches: None,
+        },
+        _ => input.clone(),
+    };
+    let major = input.major_axis();
+    let sigma = req.params.sigma * major;
+    let field = SmoothedWindingNumber::new(&mesh, sigma, FieldOptions::default())
+        .map_err(|e| format!("Cannot evaluate the field: {e}"))?;
+    // The plane goes through the input's box so it stays put while the offset grows.
+    let (lo, hi) = input
+        .bounding_box()
+        .ok_or_else(|| "The mesh has no vertices to slice.".to_string())?;
+    let pad =
+        (req.params.distance.absolute(major).abs() / major.max(f64::MIN_POSITIVE)).max(0.0) + 0.1;
+    let grid = slice_axis_aligned(
+        &field,
+        lo,
+        hi,
+        req.axis,
+        req.at.clamp(0.0, 1.0),
+        req.resolution.max(MIN_SLICE_RESOLUTION),
+        pad,
+    );
+    // Plane approximation: at signed distance d outside, W = 1/2 - erf(d/(sqrt2 s))/2.
+    let target = req.params.distance.absolute(major);
+    let target_level = match req.source {
+        SliceSource::Input => 0.5 - o_hat_for(sigma, target),
+        // The offset's own field has its surface at 1/2; the input should sit
+        // `target` inside it, at 1/2 + erf(d/(sqrt2 s))/2.
+        SliceSource::Current => 0.5 + o_hat_for(sigma, target),
+    };
+    Ok(SliceResult {
+        grid,
+        source: req.source,
+        target_level,
+        at: req.at,
+    })
+}
+
+fn compute_metrics(
+    input: &TriMesh,
+    step: usize,
+    positions: &[DVec3],
+    params: &OffsetParams,
+) -> Result<MetricsResult, String> {
+    let output = TriMesh {
+        positions: positions.to_vec(),
+        faces: input.faces.clone(),
+        patches: input.patches.clone(),
+    };
+    let e =
+        |what: &str, err: crate::metrics::MetricsError| format!("Metrics ({what}) failed: {err}");
+    let topo = Topology::new(input);
+    let si = self_intersections(&output, &topo, None).map_err(|x| e("self-intersections", x))?;
+    let flipped = flipped_faces(input, &output).map_err(|x| e("flipped faces", x))?;
+    let dihedral = dihedral_deviation(input, &output, &topo, params.feature_angle)
+        .map_err(|x| e("dihedral", x))?;
+    let target = params.distance.absolute(input.major_axis());
+    let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
+        .map_err(|x| e("distances", x))?;
+    let quality = angle_quality(&output).map_err(|x| e("angles", x))?;
+    Ok(MetricsResult {
+        step,
+        intersecting_pairs: si.num_pairs,
+        intersecting_faces: si.faces,
+        flipped_faces: flipped.count,
+        dihedral_mean_deg: dihedral.mean_deg,
+        dihedral_p95_deg: dihedral.p95_deg,
+        feature_edges: dihedral.edges,
+        min_angle_deg: quality.min_angle_deg,
+        target,
+        smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),
+        smooth_histogram: distances.smooth.histogram,
+        feature_histogram: distances.feature.histogram,
+    })
+}
