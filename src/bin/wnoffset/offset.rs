@@ -5,7 +5,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
-use wnoffset::mesh::save_mesh;
+use wnoffset::mesh::{PrepareOptions, prepare, save_mesh, suitability};
 use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{CancelToken, Distance, OffsetParams, Offsetter, ProgressEvent, Scheme};
 
@@ -47,6 +47,9 @@ pub(crate) struct OffsetArgs {
     /// Start each step from the previous mesh instead of its mitered displacement.
     #[arg(long)]
     no_mitered_start: bool,
+    /// Never remesh automatically, even when the input is unsuitable for the field.
+    #[arg(long)]
+    no_prepare: bool,
     /// Write parameters, per-step energies, iterations and timings as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -73,6 +76,29 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     }
     let distance = Distance::parse(&a.distance).map_err(anyhow::Error::msg)?;
     let loaded = load(&a.input, &a.load.options())?;
+    // Raw CAD tessellations (needles, part-long edges) do not resolve the Gaussian:
+    // prepare them first, and say so; the output then has the prepared connectivity.
+    let sigma_abs = a.sigma * loaded.mesh.major_axis();
+    let fit = suitability(&loaded.mesh, sigma_abs);
+    let mut prepared_summary = None;
+    let input = if fit.suitable || a.no_prepare {
+        if !fit.suitable {
+            eprintln!("warning: the input is unsuitable for the field ({}); offsetting it as is (--no-prepare)", fit.reasons.join("; "));
+        }
+        loaded.mesh.clone()
+    } else {
+        eprintln!("preparing the input first (disable with --no-prepare): {}", fit.reasons.join("; "));
+        let options = PrepareOptions {
+            sigma: a.sigma,
+            feature_angle: a.feature_angle,
+            source: a.input.clone(),
+            ..PrepareOptions::default()
+        };
+        let prepared = prepare(&loaded.mesh, &options)?;
+        eprintln!("{}", prepared.report);
+        prepared_summary = Some(prepared.report.to_string());
+        prepared.mesh
+    };
     let params = OffsetParams {
         distance,
         sigma: a.sigma,
@@ -89,7 +115,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         mitered_start: !a.no_mitered_start,
         ..OffsetParams::default()
     };
-    let mut run = Offsetter::new(&loaded.mesh, &params)?;
+    let mut run = Offsetter::new(&input, &params)?;
     let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(run.planned_steps() as u64) };
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:30}] step {pos}/{len} {msg}")
@@ -126,11 +152,14 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         let options = MetricsOptions {
             feature_angle_deg: a.feature_angle,
             target: Some(report.target),
-            parts: loaded.parts.clone(),
+            // Part ids follow the input's faces; after preparation they no longer apply.
+            parts: if prepared_summary.is_none() { loaded.parts.clone() } else { None },
             ..MetricsOptions::default()
         };
-        let metrics = compute_report(&loaded.mesh, &mesh, &options)?;
-        let json = serde_json::to_string_pretty(&serde_json::json!({ "offset": report, "metrics": metrics }))?;
+        let metrics = compute_report(&input, &mesh, &options)?;
+        let json = serde_json::to_string_pretty(
+            &serde_json::json!({ "offset": report, "prepared": prepared_summary, "metrics": metrics }),
+        )?;
         wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
     }
     Ok(())
