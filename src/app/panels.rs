@@ -114,37 +114,42 @@ pub fn view_options_ui(ui: &mut egui::Ui, view: &mut ViewSettings) {
 pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
     let before = p.clone();
     egui::Grid::new("params").num_columns(2).show(ui, |ui| {
-        ui.label("distance");
+        // Every control is labelled by its row name (screen readers, kittest queries).
+        let label = |ui: &mut egui::Ui, text: &str| ui.label(text).id;
+        let id = label(ui, "distance");
         ui.horizontal(|ui| {
             let speed = if p.percent { 0.05 } else { 0.001 };
             ui.add(
                 egui::DragValue::new(&mut p.distance)
                     .speed(speed)
                     .range(0.0..=f64::MAX),
-            );
+            )
+            .labelled_by(id);
             ui.selectable_value(&mut p.percent, true, "%");
             ui.selectable_value(&mut p.percent, false, "abs");
         });
         ui.end_row();
-        ui.label("direction");
+        label(ui, "direction");
         ui.horizontal(|ui| {
             ui.selectable_value(&mut p.outward, true, "outward");
             ui.selectable_value(&mut p.outward, false, "inward");
         });
         ui.end_row();
-        ui.label("sigma (rel.)");
+        let id = label(ui, "sigma (rel.)");
         ui.add(
             egui::DragValue::new(&mut p.sigma)
                 .speed(0.0005)
                 .range(1e-4..=0.2),
-        );
+        )
+        .labelled_by(id);
         ui.end_row();
-        ui.label("o_hat");
-        ui.add(egui::Slider::new(&mut p.o_hat, 0.01..=0.45));
+        let id = label(ui, "o_hat");
+        ui.add(egui::Slider::new(&mut p.o_hat, 0.01..=0.45))
+            .labelled_by(id);
         ui.end_row();
-        ui.label("sharp features");
+        label(ui, "sharp features");
         ui.horizontal(|ui| {
-            ui.checkbox(&mut p.sharp, "");
+            ui.checkbox(&mut p.sharp, "on");
             ui.add_enabled(
                 p.sharp,
                 egui::DragValue::new(&mut p.sharp_weight)
@@ -154,13 +159,14 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
             );
         });
         ui.end_row();
-        ui.label("feature angle");
-        ui.add(egui::Slider::new(&mut p.feature_angle, 0.0..=180.0).suffix("°"));
+        let id = label(ui, "feature angle");
+        ui.add(egui::Slider::new(&mut p.feature_angle, 0.0..=180.0).suffix("°"))
+            .labelled_by(id);
         ui.end_row();
-        ui.label("relaxation");
-        ui.checkbox(&mut p.relax, "");
+        label(ui, "relaxation");
+        ui.checkbox(&mut p.relax, "on");
         ui.end_row();
-        ui.label("scheme");
+        label(ui, "scheme");
         ui.horizontal(|ui| {
             ui.selectable_value(&mut p.forward, false, "backward");
             ui.selectable_value(&mut p.forward, true, "forward");
@@ -257,8 +263,9 @@ pub fn history_ui(ui: &mut egui::Ui, doc: &mut Document, follow: &mut bool) -> b
     let before = doc.shown_step;
     let last = doc.steps_done();
     ui.horizontal(|ui| {
-        ui.label("show step");
-        ui.add_enabled(last > 0, egui::Slider::new(&mut doc.shown_step, 0..=last));
+        let id = ui.label("show step").id;
+        ui.add_enabled(last > 0, egui::Slider::new(&mut doc.shown_step, 0..=last))
+            .labelled_by(id);
         ui.checkbox(follow, "latest");
     });
     if *follow {
@@ -480,7 +487,7 @@ pub fn patches_ui(ui: &mut egui::Ui, doc: &mut Document, view: &mut ViewSettings
                     let selected = doc.selected_patch == Some(id);
                     let color = super::editor::patch_color(id);
                     let label =
-                        egui::RichText::new(format!("■ {id}")).color(egui::Color32::from_rgb(
+                        egui::RichText::new(format!("patch {id}")).color(egui::Color32::from_rgb(
                             (color[0] * 255.0) as u8,
                             (color[1] * 255.0) as u8,
                             (color[2] * 255.0) as u8,
@@ -501,7 +508,7 @@ pub fn status_ui(ui: &mut egui::Ui, doc: &mut Document, status: &str) {
     let mut dismiss = None;
     for (i, e) in doc.errors.iter().enumerate() {
         ui.horizontal(|ui| {
-            ui.colored_label(egui::Color32::from_rgb(255, 90, 90), format!("⚠ {e}"));
+            ui.colored_label(egui::Color32::from_rgb(255, 90, 90), format!("Error: {e}"));
             if ui.small_button("dismiss").clicked() {
                 dismiss = Some(i);
             }

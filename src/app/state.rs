@@ -241,7 +241,7 @@ pub struct ProgressState {
     pub iteration: usize,
     /// Last reported energy.
     pub energy: f64,
-    /// (global iteration index, energy) of every accepted iteration, for the plot.
+    /// (index, energy) of every LM iteration and step end, for the plot.
     pub energies: Vec<[f64; 2]>,
     /// Index of the first iteration of each step in `energies`.
     pub step_starts: Vec<f64>,
@@ -266,8 +266,11 @@ impl ProgressState {
             } => {
                 self.step = step;
                 self.iteration = iteration;
-                if accepted && energy.is_finite() {
-                    self.energy = energy;
+                // Rejected trials are plotted too: they show where LM had to damp.
+                if energy.is_finite() {
+                    if accepted {
+                        self.energy = energy;
+                    }
                     self.energies.push([self.energies.len() as f64, energy]);
                 }
             }
@@ -275,6 +278,7 @@ impl ProgressState {
                 self.step = step;
                 if energy.is_finite() {
                     self.energy = energy;
+                    self.energies.push([self.energies.len() as f64, energy]);
                 }
             }
         }
