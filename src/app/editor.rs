@@ -571,7 +571,8 @@ impl EditorApp {
         }
         let failed = !self.doc.errors.is_empty();
         let steps_finished = self.doc.steps_done() >= steps || self.doc.done;
-        if !(steps_finished && !self.doc.running) && !failed {
+        let idle = steps_finished && !self.doc.running;
+        if !idle && !failed {
             return;
         }
         if self.options.slice.is_some() && !self.script.slice_sent {
@@ -672,9 +673,11 @@ impl EditorApp {
             );
             self.cache.input = Some((key_input, Arc::new(g)));
         }
-        let highlight: Option<&[u32]> = (view.highlight_intersections)
-            .then(|| self.doc.metrics.as_ref())
-            .flatten()
+        let highlight: Option<&[u32]> = self
+            .doc
+            .metrics
+            .as_ref()
+            .filter(|_| view.highlight_intersections)
             .filter(|m| m.step == self.doc.shown_step)
             .map(|m| m.intersecting_faces.as_slice());
         let step = self.doc.shown_step;

@@ -347,7 +347,7 @@ pub fn slice_view_ui(ui: &mut egui::Ui, doc: &Document, colorbar: &egui::Texture
             let row = grid.height as isize - 1 - (uv.y * grid.height as f32).floor() as isize;
             let inside =
                 (0..grid.width as isize).contains(&col) && (0..grid.height as isize).contains(&row);
-            inside.then(|| (col as usize, row as usize))
+            inside.then_some((col as usize, row as usize))
         })
         .map(|(c, r)| (grid.point(c, r), grid.value(c, r)));
     ui.add(egui::Image::new((colorbar.id(), egui::vec2(size.x, 12.0))));
