@@ -382,7 +382,11 @@ impl EditorApp {
     fn show_slice(&mut self, ctx: &egui::Context, r: SliceResult) {
         self.doc.slice_pending = false;
         let g = &r.grid;
-        let contours = [(0.5, [0, 0, 0, 255]), (r.target_level, [0, 170, 0, 255])];
+        let mut contours = vec![(0.5, [0, 0, 0, 255])];
+        // A level within 1e-3 of 0 or 1 only traces the field's rounding noise.
+        if (1e-3..=1.0 - 1e-3).contains(&r.target_level) {
+            contours.push((r.target_level, [0, 170, 0, 255]));
+        }
         let rgba = g.to_rgba(&contours);
         let image = egui::ColorImage::from_rgba_unmultiplied([g.width, g.height], &rgba);
         let texture = ctx.load_texture("wnoffset-slice", image, egui::TextureOptions::NEAREST);

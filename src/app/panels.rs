@@ -359,8 +359,13 @@ pub fn slice_view_ui(ui: &mut egui::Ui, doc: &Document, colorbar: &egui::Texture
         ui.small("1");
     });
     ui.small(format!(
-        "black: W = 0.5 · green: target W = {:.4} · {}",
+        "black: W = 0.5 · green: target W = {:.4}{} · {}",
         view.result.target_level,
+        if (1e-3..=1.0 - 1e-3).contains(&view.result.target_level) {
+            ""
+        } else {
+            " (too close to 0/1 to draw: widen sigma)"
+        },
         if doc.slice_pending { "updating…" } else { "" }
     ));
     match hover {
