@@ -384,6 +384,19 @@ fn unwelded_stl_is_welded_and_reported() {
     )
     .unwrap();
     assert!(q.report.remaining_cracks > 0);
+    // A closed assembly of touching parts is not welded by default: that
+    // would fuse the parts into non-manifold edges.
+    let asm = read_raw("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj");
+    let a = prepare(
+        &asm,
+        &PrepareOptions {
+            remesh: false,
+            ..PrepareOptions::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(a.report.welded_vertices, 0);
+    assert_eq!(a.mesh.num_faces(), asm.num_faces());
 }
 
 #[test]

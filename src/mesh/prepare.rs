@@ -34,6 +34,8 @@ pub const DEFAULT_EDGE_SIGMAS: f64 = 3.0;
 /// Default weld distance as a fraction of the bounding-box diagonal: the
 /// distance below which validation calls near-coincident boundary vertices
 /// cracks, so the default weld closes exactly what validation complains about.
+/// It is only applied to a mesh that has such cracks: welding a closed
+/// assembly would fuse parts that merely touch into non-manifold edges.
 pub const DEFAULT_WELD_RELATIVE: f64 = 1e-6;
 
 /// [`suitability`]: smallest acceptable triangle angle, degrees.
@@ -82,13 +84,20 @@ pub struct PrepareOptions {
     /// the 1e-3 the offset tolerates): edges get shorter than the target
     /// where a small radius needs it. 0 leaves only the angle bound.
     pub max_deviation: f64,
-    /// Weld distance in model units; `None` uses [`DEFAULT_WELD_RELATIVE`] of
-    /// the bounding-box diagonal, `Some(0.0)` merges only identical positions.
+    /// Weld distance in model units, applied to all vertices; `None` (the
+    /// default) welds only when the mesh has cracks (boundary vertices with
+    /// a twin within [`DEFAULT_WELD_RELATIVE`] of the bounding-box diagonal),
+    /// with the larger of that distance and the one the crack search
+    /// suggests; `Some(0.0)` merges only identical positions.
     pub weld: Option<f64>,
     /// Re-orient inconsistent faces (closed parts outward) instead of failing (default false).
     pub fix_orientation: bool,
     /// Run the remeshing stage (default true); without it only repairs happen.
     pub remesh: bool,
+    /// Refuse to remesh when equilateral triangles of the target edge would
+    /// need more faces than this (default 5 million): a mistyped edge length
+    /// should be an error, not an exhausted machine.
+    pub max_faces: usize,
     /// Name used for the mesh in error messages (default `mesh`).
     pub source: PathBuf,
 }
@@ -105,6 +114,7 @@ impl Default for PrepareOptions {
             weld: None,
             fix_orientation: false,
             remesh: true,
+            max_faces: 5_000_000,
             source: PathBuf::from("mesh"),
         }
     }
@@ -128,7 +138,7 @@ pub struct PrepareReport {
     pub output_vertices: usize,
     /// Faces of the prepared mesh.
     pub output_faces: usize,
-    /// Weld distance used.
+    /// Weld distance used (0 when no weld was needed).
     pub weld_eps: f64,
     /// Vertices merged into another by the weld.
     pub welded_vertices: usize,
@@ -187,11 +197,15 @@ impl fmt::Display for PrepareReport {
             self.input_vertices, self.input_faces
         )?;
         writeln!(f, "repairs")?;
-        writeln!(
-            f,
-            "  weld          {} vertices merged (distance {:.3e})",
-            self.welded_vertices, self.weld_eps
-        )?;
+        if self.weld_eps > 0.0 || self.welded_vertices > 0 {
+            writeln!(
+                f,
+                "  weld          {} vertices merged (distance {:.3e})",
+                self.welded_vertices, self.weld_eps
+            )?;
+        } else {
+            writeln!(f, "  weld          none (no cracks found)")?;
+        }
         writeln!(
             f,
             "  dropped       {} degenerate faces, {} duplicate faces, {} unused vertices",
@@ -312,6 +326,29 @@ pub fn max_edge_length(mesh: &TriMesh) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The weld distance for a mesh when none is given: only a mesh with cracks
+/// is welded. Meshes that validation will reject anyway (no faces, bad
+/// indices, non-finite coordinates) get none; validation names the problem.
+fn default_weld(mesh: &TriMesh) -> Option<f64> {
+    let n = mesh.positions.len();
+    if mesh.faces.is_empty()
+        || mesh.positions.iter().any(|p| !p.is_finite())
+        || mesh
+            .faces
+            .iter()
+            .any(|f| f.iter().any(|&i| i as usize >= n))
+    {
+        return None;
+    }
+    let topo = Topology::new(mesh);
+    let crack = find_cracks(mesh, &topo, DEFAULT_WELD_RELATIVE)?;
+    Some(
+        crack
+            .suggested_eps
+            .max(DEFAULT_WELD_RELATIVE * mesh.bbox_diagonal()),
+    )
+}
+
 /// Repairs `mesh` (weld, degenerate / duplicate faces, unused vertices,
 /// orientation if asked) and remeshes it isotropically with features kept,
 /// reporting each step. The input is not modified.
@@ -345,16 +382,12 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
         )));
     }
     let mut m = mesh.clone();
-    // Hard errors (empty, non-finite, bad indices) come from validation, so
-    // the diagonal is only trusted when it is finite.
-    let diag = m.bbox_diagonal();
-    let weld_eps = options.weld.unwrap_or(if diag.is_finite() {
-        DEFAULT_WELD_RELATIVE * diag
-    } else {
-        0.0
-    });
+    let weld_eps = match options.weld {
+        Some(w) => Some(w),
+        None => default_weld(&m),
+    };
     let validate = ValidateOptions {
-        weld: Some(weld_eps),
+        weld: weld_eps,
         fix_orientation: options.fix_orientation,
         ..ValidateOptions::default()
     };
@@ -363,7 +396,7 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
     let mut report = PrepareReport {
         input_vertices: mesh.num_vertices(),
         input_faces: mesh.num_faces(),
-        weld_eps,
+        weld_eps: weld_eps.unwrap_or(0.0),
         ..PrepareReport::default()
     };
     for w in &validated.warnings {
@@ -390,6 +423,14 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
         if !(target.is_finite() && target > 0.0) {
             return Err(PrepareError::BadOption(format!(
                 "target edge length {target} must be positive"
+            )));
+        }
+        let estimate = m.total_area() / (3f64.sqrt() / 4.0 * target * target);
+        if estimate.is_nan() || estimate > options.max_faces as f64 {
+            return Err(PrepareError::BadOption(format!(
+                "target edge length {target:.3e} would need about {estimate:.3e} faces \
+                 (limit {}); choose a longer edge or a larger sigma",
+                options.max_faces
             )));
         }
         let t = Instant::now();

@@ -68,6 +68,9 @@ pub struct RemeshOptions {
     /// Quality pass: vertices of faces with a smaller angle (degrees) are
     /// moved to raise their worst angle; 0 disables it (default 35).
     pub quality_angle: f64,
+    /// Give up (with [`RemeshError::TooManyVertices`]) when splitting would
+    /// create more vertices than this (default 5 million, about 2 GB).
+    pub max_vertices: usize,
 }
 
 impl Default for RemeshOptions {
@@ -83,6 +86,7 @@ impl Default for RemeshOptions {
             min_edge_fraction: 0.05,
             gradation: 0.5,
             quality_angle: 35.0,
+            max_vertices: 5_000_000,
         }
     }
 }
@@ -139,6 +143,12 @@ pub enum RemeshError {
     /// Neighbouring faces disagree about orientation.
     #[error("{0} edges are inconsistently oriented; re-orient the mesh first")]
     InconsistentOrientation(usize),
+    /// Splitting needed more vertices than allowed.
+    #[error(
+        "remeshing needed more than {0} vertices; choose a longer target edge \
+         (or a larger sigma)"
+    )]
+    TooManyVertices(usize),
 }
 
 /// Classification of a vertex, fixed at creation.
@@ -1125,6 +1135,9 @@ struct Remesher {
     stats: RemeshStats,
     stack: Vec<u32>,
     heap: BinaryHeap<(Reverse<u64>, u32)>,
+    /// Vertex budget (live and deleted) and whether splitting hit it.
+    max_vertices: usize,
+    exhausted: bool,
 }
 
 /// Split above this multiple of the local target (Botsch & Kobbelt).
@@ -1232,7 +1245,19 @@ impl Remesher {
                 c => (Kind::Curve, c),
             };
             let fallback = self.target(a, b);
-            let (p, raw) = self.project(kind, target, mid).unwrap_or((mid, fallback));
+            let (mut p, mut raw) = self.project(kind, target, mid).unwrap_or((mid, fallback));
+            // Where the edge is far from its patch (it spans a fold, or a
+            // patch thinner than the edge) the projection can land next to an
+            // end or off to the side; splitting there would not shorten
+            // anything and could repeat forever, so such an edge is split at
+            // its midpoint and relaxation projects that later.
+            if p.distance(mid) > 0.25 * len {
+                (p, raw) = (mid, fallback);
+            }
+            if self.m.pos.len() >= self.max_vertices {
+                self.exhausted = true;
+                return;
+            }
             let first_new = self.m.num_edges();
             self.m.split(e, p, kind, target, raw);
             self.stats.splits += 1;
@@ -1789,6 +1814,8 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
         },
         stack: Vec::with_capacity(64),
         heap: BinaryHeap::new(),
+        max_vertices: options.max_vertices,
+        exhausted: false,
     };
     // Delaunay flips on the input first: on planar patches they turn fans of
     // needles into the best triangles those vertices allow, so the splits
@@ -1797,6 +1824,9 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
     for _ in 0..options.iterations {
         r.grade();
         r.split_long_edges();
+        if r.exhausted {
+            return Err(RemeshError::TooManyVertices(options.max_vertices));
+        }
         r.grade();
         r.collapse_short_edges();
         r.equalize_valences();
@@ -1818,6 +1848,9 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
     for _ in 0..3 {
         r.grade();
         r.split_long_edges();
+        if r.exhausted {
+            return Err(RemeshError::TooManyVertices(options.max_vertices));
+        }
         r.collapse_short_edges();
         r.delaunay_flips();
         if options.quality_angle > 0.0 {
@@ -1856,7 +1889,9 @@ mod tests {
 
     #[test]
     fn sphere_remesh_keeps_topology_and_radius() {
-        let mesh = icosphere(2, 1.0);
+        // Fine input facets: remeshed vertices lie on them, within their
+        // sagitta (under 1e-3) of the sphere.
+        let mesh = icosphere(4, 1.0);
         let out = remesh(
             &mesh,
             &RemeshOptions {
@@ -1868,10 +1903,17 @@ mod tests {
         let topo = Topology::new(&out.mesh);
         assert!(topo.is_closed() && topo.is_manifold() && topo.is_consistently_oriented());
         assert_eq!(topo.genus(), Some(0));
-        assert!(out.mesh.num_faces() > mesh.num_faces());
+        assert!(out.mesh.num_faces() < mesh.num_faces());
         for p in &out.mesh.positions {
-            assert!((p.length() - 1.0).abs() < 0.01, "{}", p.length());
+            assert!((p.length() - 1.0).abs() < 1e-3, "{}", p.length());
         }
+        let worst = (0..out.mesh.num_faces())
+            .map(|f| {
+                let [a, b, c] = out.mesh.triangle(f);
+                min_angle(a, b, c)
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(worst.to_degrees() > 30.0, "{}", worst.to_degrees());
     }
 
     #[test]

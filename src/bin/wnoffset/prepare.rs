@@ -28,7 +28,8 @@ pub(crate) struct PrepareArgs {
     /// Dihedral angle (degrees) above which an edge is a feature edge (without patch ids).
     #[arg(long, default_value_t = 30.0, value_name = "DEG")]
     feature_angle: f64,
-    /// Weld vertices closer than EPS (model units); default 1e-6 of the bounding-box diagonal.
+    /// Weld vertices closer than EPS (model units); by default only a mesh with cracks is
+    /// welded, just enough to close them.
     #[arg(long, value_name = "EPS")]
     weld: Option<f64>,
     /// Re-orient inconsistent faces (closed parts outward) instead of failing.
