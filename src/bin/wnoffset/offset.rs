@@ -72,7 +72,10 @@ pub(crate) enum SchemeArg {
 /// Runs `wnoffset offset`.
 pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     if same_file(&a.input, &a.output) {
-        bail!("refusing to overwrite the input {}: choose another --output", a.input.display());
+        bail!(
+            "refusing to overwrite the input {}: choose another --output",
+            a.input.display()
+        );
     }
     let distance = Distance::parse(&a.distance).map_err(anyhow::Error::msg)?;
     let loaded = load(&a.input, &a.load.options())?;
@@ -83,11 +86,17 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     let mut prepared_summary = None;
     let input = if fit.suitable || a.no_prepare {
         if !fit.suitable {
-            eprintln!("warning: the input is unsuitable for the field ({}); offsetting it as is (--no-prepare)", fit.reasons.join("; "));
+            eprintln!(
+                "warning: the input is unsuitable for the field ({}); offsetting it as is (--no-prepare)",
+                fit.reasons.join("; ")
+            );
         }
         loaded.mesh.clone()
     } else {
-        eprintln!("preparing the input first (disable with --no-prepare): {}", fit.reasons.join("; "));
+        eprintln!(
+            "preparing the input first (disable with --no-prepare): {}",
+            fit.reasons.join("; ")
+        );
         let options = PrepareOptions {
             sigma: a.sigma,
             feature_angle: a.feature_angle,
@@ -116,7 +125,11 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         ..OffsetParams::default()
     };
     let mut run = Offsetter::new(&input, &params)?;
-    let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(run.planned_steps() as u64) };
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(run.planned_steps() as u64)
+    };
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:30}] step {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -127,7 +140,9 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             bar.set_length(planned as u64);
             bar.set_position(step as u64 - 1);
         }
-        ProgressEvent::Iteration { iteration, energy, .. } => {
+        ProgressEvent::Iteration {
+            iteration, energy, ..
+        } => {
             bar.set_message(format!("LM {iteration}, energy {energy:.3e}"));
         }
         ProgressEvent::StepFinished { step, .. } => bar.set_position(step as u64),
@@ -145,7 +160,10 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         report.steps.len(),
         total,
         report.target,
-        report.measured.last().map_or("not measured".to_string(), |m| format!("{m:.6}"))
+        report
+            .measured
+            .last()
+            .map_or("not measured".to_string(), |m| format!("{m:.6}"))
     );
     if let Some(path) = &a.report {
         // The metrics of `wnoffset check`, so one file says what was asked and what came out.
@@ -153,7 +171,11 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             feature_angle_deg: a.feature_angle,
             target: Some(report.target),
             // Part ids follow the input's faces; after preparation they no longer apply.
-            parts: if prepared_summary.is_none() { loaded.parts.clone() } else { None },
+            parts: if prepared_summary.is_none() {
+                loaded.parts.clone()
+            } else {
+                None
+            },
             ..MetricsOptions::default()
         };
         let metrics = compute_report(&input, &mesh, &options)?;
