@@ -9,5 +9,5 @@
 pub mod app;
 pub mod field;
 pub mod mesh;
-pub mod offset;
 pub mod metrics;
+pub mod offset;

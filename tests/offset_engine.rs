@@ -12,7 +12,11 @@ fn run(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
     eprintln!(
         "{} steps, iterations {:?}, measured {:?}, target {}",
         report.steps.len(),
-        report.steps.iter().map(|s| s.iterations).collect::<Vec<_>>(),
+        report
+            .steps
+            .iter()
+            .map(|s| s.iterations)
+            .collect::<Vec<_>>(),
         report.measured,
         report.target
     );
@@ -32,10 +36,24 @@ fn icosphere_offset_stays_a_sphere() {
         let out = run(&mesh, &params);
         let radii: Vec<f64> = out.positions.iter().map(|p| p.length()).collect();
         let mean = radii.iter().sum::<f64>() / radii.len() as f64;
-        let (lo, hi) = radii.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
-        eprintln!("d {d}: mean radius {mean:.6} (expect {:.6}), spread {:.2e}", radius + d, hi - lo);
-        assert!(hi - lo <= 0.01 * d.abs(), "radial spread {} > 1% of {d}", hi - lo);
-        assert!((mean - (radius + d)).abs() <= 0.01 * d.abs(), "mean radius {mean} vs {}", radius + d);
+        let (lo, hi) = radii
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+        eprintln!(
+            "d {d}: mean radius {mean:.6} (expect {:.6}), spread {:.2e}",
+            radius + d,
+            hi - lo
+        );
+        assert!(
+            hi - lo <= 0.01 * d.abs(),
+            "radial spread {} > 1% of {d}",
+            hi - lo
+        );
+        assert!(
+            (mean - (radius + d)).abs() <= 0.01 * d.abs(),
+            "mean radius {mean} vs {}",
+            radius + d
+        );
     }
 }
 
@@ -72,13 +90,24 @@ fn cube_offset_outward_stays_a_mitered_cube() {
             worst = worst.max((q[*k].abs() - (0.5 + d)).abs());
         }
     }
-    eprintln!("cube: worst face-plane error {worst:.2e} (1% of d = {:.2e})", 0.01 * d);
+    eprintln!(
+        "cube: worst face-plane error {worst:.2e} (1% of d = {:.2e})",
+        0.01 * d
+    );
     assert!(worst <= 0.01 * d);
 }
 
 fn two_touching_boxes() -> TriMesh {
-    let a = box_mesh(DVec3::new(-0.5, -0.25, -0.25), DVec3::new(0.0, 0.25, 0.25), 6);
-    let b = box_mesh(DVec3::new(0.0, -0.25, -0.25), DVec3::new(0.5, 0.25, 0.25), 6);
+    let a = box_mesh(
+        DVec3::new(-0.5, -0.25, -0.25),
+        DVec3::new(0.0, 0.25, 0.25),
+        6,
+    );
+    let b = box_mesh(
+        DVec3::new(0.0, -0.25, -0.25),
+        DVec3::new(0.5, 0.25, 0.25),
+        6,
+    );
     let mut m = a.clone();
     let n = m.positions.len() as u32;
     m.positions.extend(&b.positions);
@@ -93,7 +122,10 @@ fn interface_gap(input: &TriMesh, output: &TriMesh) -> f64 {
         let p = input.positions[i];
         p.x == 0.0 && p.y.abs() < 0.2 && p.z.abs() < 0.2
     };
-    let max_a = (0..half).filter(|&i| interior(i)).map(|i| output.positions[i].x).fold(f64::NEG_INFINITY, f64::max);
+    let max_a = (0..half)
+        .filter(|&i| interior(i))
+        .map(|i| output.positions[i].x)
+        .fold(f64::NEG_INFINITY, f64::max);
     let min_b = (half..input.positions.len())
         .filter(|&i| interior(i))
         .map(|i| output.positions[i].x)
@@ -121,6 +153,15 @@ fn touching_boxes_separate_with_the_backward_scheme_but_not_with_the_forward_one
         eprintln!("{scheme:?}: gap between the boxes {gap:.4}");
         gaps.push(gap);
     }
-    assert!(gaps[0] > 0.02, "backward: the boxes must separate (gap {})", gaps[0]);
-    assert!(gaps[1] < 0.5 * gaps[0], "forward separated as well as backward ({} vs {})", gaps[1], gaps[0]);
+    assert!(
+        gaps[0] > 0.02,
+        "backward: the boxes must separate (gap {})",
+        gaps[0]
+    );
+    assert!(
+        gaps[1] < 0.5 * gaps[0],
+        "forward separated as well as backward ({} vs {})",
+        gaps[1],
+        gaps[0]
+    );
 }

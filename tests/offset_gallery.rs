@@ -34,8 +34,16 @@ fn check(rel: &str, distance: f64) {
         m.self_intersections.num_faces
     );
     assert_eq!(m.flipped_faces.count, 0, "flipped faces");
-    assert!(m.dihedral.mean_deg < 1.0, "dihedral deviation mean {}", m.dihedral.mean_deg);
-    assert!((rel_smooth.median - 1.0).abs() <= 0.01, "smooth-region median distance {} x target", rel_smooth.median);
+    assert!(
+        m.dihedral.mean_deg < 1.0,
+        "dihedral deviation mean {}",
+        m.dihedral.mean_deg
+    );
+    assert!(
+        (rel_smooth.median - 1.0).abs() <= 0.01,
+        "smooth-region median distance {} x target",
+        rel_smooth.median
+    );
 }
 
 #[test]

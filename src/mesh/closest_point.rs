@@ -30,7 +30,11 @@ impl SurfaceLocator {
     /// Indexes every face of `mesh` (faces with out-of-range indices are skipped).
     pub fn new(mesh: &TriMesh) -> Self {
         let faces: Vec<usize> = (0..mesh.num_faces())
-            .filter(|&f| mesh.faces[f].iter().all(|&i| (i as usize) < mesh.num_vertices()))
+            .filter(|&f| {
+                mesh.faces[f]
+                    .iter()
+                    .all(|&i| (i as usize) < mesh.num_vertices())
+            })
             .collect();
         let boxes: Vec<(DVec3, DVec3)> = faces
             .iter()
@@ -44,7 +48,11 @@ impl SurfaceLocator {
         for slot in bvh.order.iter_mut() {
             *slot = faces[*slot as usize] as u32;
         }
-        let triangles = bvh.order.iter().map(|&f| mesh.triangle(f as usize)).collect();
+        let triangles = bvh
+            .order
+            .iter()
+            .map(|&f| mesh.triangle(f as usize))
+            .collect();
         Self { bvh, triangles }
     }
 
@@ -113,6 +121,10 @@ mod tests {
             let c = loc.closest(q).unwrap();
             assert!((point_triangle_distance(q, &mesh.triangle(c.face)) - brute).abs() < 1e-12);
         }
-        assert!(SurfaceLocator::new(&TriMesh::default()).closest(DVec3::ZERO).is_none());
+        assert!(
+            SurfaceLocator::new(&TriMesh::default())
+                .closest(DVec3::ZERO)
+                .is_none()
+        );
     }
 }

@@ -19,7 +19,9 @@ pub enum OffsetError {
     #[error("linear solve: {0}")]
     Solve(#[from] SolveError),
     /// The optimisation produced non-finite coordinates.
-    #[error("step {step} produced non-finite vertex positions; try a smaller --o-hat or a larger --sigma")]
+    #[error(
+        "step {step} produced non-finite vertex positions; try a smaller --o-hat or a larger --sigma"
+    )]
     NonFinite {
         /// Step number, from 1.
         step: usize,

@@ -263,15 +263,23 @@ mod tests {
 
     #[test]
     fn solves_rosenbrock() {
-        let mut x: Vec<f64> = (0..10).map(|i| if i % 2 == 0 { -1.2 } else { 1.0 }).collect();
+        let mut x: Vec<f64> = (0..10)
+            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
+            .collect();
         let options = LmOptions {
             max_iterations: 200,
             min_decrease: 0.0,
             ..Default::default()
         };
-        let report = levenberg_marquardt(&mut Rosenbrock(5), &mut x, &options, &mut |_| true).unwrap();
+        let report =
+            levenberg_marquardt(&mut Rosenbrock(5), &mut x, &options, &mut |_| true).unwrap();
         assert!(report.converged, "{report:?}");
         assert!(x.iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
-        assert!(report.energies.windows(2).all(|w| w[1] <= 1.05 * w[0] + 1e-300));
+        assert!(
+            report
+                .energies
+                .windows(2)
+                .all(|w| w[1] <= 1.05 * w[0] + 1e-300)
+        );
     }
 }

@@ -208,12 +208,17 @@ impl Offsetter {
             && self.steps_done() >= self.plan.len()
             && self.target_unit != 0.0
             && self.report.measured.last().is_some_and(|&m| {
-                (m / self.norm.scale - self.target_unit).abs() > COMPENSATE_ABOVE * self.target_unit.abs()
+                (m / self.norm.scale - self.target_unit).abs()
+                    > COMPENSATE_ABOVE * self.target_unit.abs()
             })
     }
 
     /// Runs the next step; `Ok(None)` when the run is complete.
-    pub fn step(&mut self, progress: &mut dyn Progress, cancel: &CancelToken) -> Result<Option<StepReport>, OffsetError> {
+    pub fn step(
+        &mut self,
+        progress: &mut dyn Progress,
+        cancel: &CancelToken,
+    ) -> Result<Option<StepReport>, OffsetError> {
         if self.steps_done() >= self.plan.len() {
             if self.report.measured.is_empty() && self.params.compensate {
                 let m = self.measure();
@@ -245,10 +250,20 @@ impl Offsetter {
         } else {
             0.0
         };
-        let hinges = if self.params.sharp { self.hinges.as_slice() } else { &[] };
+        let hinges = if self.params.sharp {
+            self.hinges.as_slice()
+        } else {
+            &[]
+        };
         let mut problem: Box<dyn LeastSquares> = match self.params.scheme {
             Scheme::Backward => Box::new(BackwardProblem {
-                field: BackwardField::new(&mesh_k, &field_k, o_hat, self.params.jacobian_vertices, 10.0 * sigma),
+                field: BackwardField::new(
+                    &mesh_k,
+                    &field_k,
+                    o_hat,
+                    self.params.jacobian_vertices,
+                    10.0 * sigma,
+                ),
                 mesh: mesh_k.clone(),
                 topo: &self.topo,
                 hinges,
@@ -293,7 +308,10 @@ impl Offsetter {
         // Warm start, but never from a value so small the next step starts undamped.
         self.lambda = lm.lambda.clamp(1e-6, 1e2);
         let mut mesh = mesh_k;
-        mesh.positions = x.chunks_exact(3).map(|c| DVec3::new(c[0], c[1], c[2])).collect();
+        mesh.positions = x
+            .chunks_exact(3)
+            .map(|c| DVec3::new(c[0], c[1], c[2]))
+            .collect();
         if mesh.positions.iter().any(|p| !p.is_finite()) {
             return Err(OffsetError::NonFinite { step });
         }
@@ -309,7 +327,9 @@ impl Offsetter {
             o_hat,
             compensating,
             iterations: lm.iterations,
-            energies: std::iter::once(lm.initial_energy).chain(lm.energies.iter().copied()).collect(),
+            energies: std::iter::once(lm.initial_energy)
+                .chain(lm.energies.iter().copied())
+                .collect(),
             converged: lm.converged,
             field_rms,
             seconds: StepTimes {
@@ -337,7 +357,11 @@ impl Offsetter {
     }
 
     /// Runs every remaining step (stops early when cancelled).
-    pub fn run(&mut self, progress: &mut dyn Progress, cancel: &CancelToken) -> Result<(), OffsetError> {
+    pub fn run(
+        &mut self,
+        progress: &mut dyn Progress,
+        cancel: &CancelToken,
+    ) -> Result<(), OffsetError> {
         while !cancel.is_cancelled() {
             if self.step(progress, cancel)?.is_none() {
                 break;
@@ -403,19 +427,29 @@ fn mitered_guess(mesh: &TriMesh, topo: &Topology, delta: f64) -> Vec<DVec3> {
             let d = m.inverse() * rhs;
             // A needle tip's miter is unbounded; the field corrects what the clamp leaves.
             let limit = 3.0 * delta.abs();
-            let d = if d.is_finite() { d.clamp_length_max(limit) } else { nbar * delta };
+            let d = if d.is_finite() {
+                d.clamp_length_max(limit)
+            } else {
+                nbar * delta
+            };
             p + d
         })
         .collect()
 }
 
 fn positions(x: &[f64]) -> Vec<DVec3> {
-    x.chunks_exact(3).map(|c| DVec3::new(c[0], c[1], c[2])).collect()
+    x.chunks_exact(3)
+        .map(|c| DVec3::new(c[0], c[1], c[2]))
+        .collect()
 }
 
 fn push_sharp_pattern(p: &mut JacobianPattern, hinges: &[Hinge]) {
     for h in hinges {
-        p.push_row([h.a, h.b, h.c, h.d].into_iter().flat_map(|v| [3 * v, 3 * v + 1, 3 * v + 2]));
+        p.push_row(
+            [h.a, h.b, h.c, h.d]
+                .into_iter()
+                .flat_map(|v| [3 * v, 3 * v + 1, 3 * v + 2]),
+        );
     }
 }
 
@@ -469,7 +503,13 @@ impl LeastSquares for BackwardProblem<'_> {
         if let Some(f) = self.field_of(x) {
             self.field.residuals(&f, &mut out[..rows]);
         }
-        sharp_residuals(self.hinges, &self.mesh.positions, self.sharp_weight, self.kind, &mut out[rows..]);
+        sharp_residuals(
+            self.hinges,
+            &self.mesh.positions,
+            self.sharp_weight,
+            self.kind,
+            &mut out[rows..],
+        );
     }
 
     fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
@@ -477,8 +517,21 @@ impl LeastSquares for BackwardProblem<'_> {
         out.clear();
         out.resize(nnz + 12 * self.hinges.len(), 0.0);
         self.mesh.positions = positions(x);
-        self.field.jacobian(&self.mesh.positions, self.topo, &self.mesh.faces, self.sigma, JACOBIAN_ORDER, &mut out[..nnz]);
-        sharp_jacobian(self.hinges, &self.mesh.positions, self.sharp_weight, self.kind, &mut out[nnz..]);
+        self.field.jacobian(
+            &self.mesh.positions,
+            self.topo,
+            &self.mesh.faces,
+            self.sigma,
+            JACOBIAN_ORDER,
+            &mut out[..nnz],
+        );
+        sharp_jacobian(
+            self.hinges,
+            &self.mesh.positions,
+            self.sharp_weight,
+            self.kind,
+            &mut out[nnz..],
+        );
     }
 
     fn damping_rows(&self) -> usize {
@@ -486,7 +539,8 @@ impl LeastSquares for BackwardProblem<'_> {
     }
 
     fn converged(&self, r: &[f64]) -> bool {
-        self.field_error_rms(r).is_some_and(|rms| rms < self.tolerance)
+        self.field_error_rms(r)
+            .is_some_and(|rms| rms < self.tolerance)
     }
 
     fn field_error_rms(&self, r: &[f64]) -> Option<f64> {
@@ -520,7 +574,13 @@ impl LeastSquares for ForwardProblem<'_> {
         out.clear();
         out.resize(rows + self.hinges.len(), 0.0);
         self.field.residuals(&self.old, &x, &mut out[..rows]);
-        sharp_residuals(self.hinges, &x, self.sharp_weight, self.kind, &mut out[rows..]);
+        sharp_residuals(
+            self.hinges,
+            &x,
+            self.sharp_weight,
+            self.kind,
+            &mut out[rows..],
+        );
     }
 
     fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
@@ -529,7 +589,13 @@ impl LeastSquares for ForwardProblem<'_> {
         out.clear();
         out.resize(nnz + 12 * self.hinges.len(), 0.0);
         self.field.jacobian(&self.old, &x, &mut out[..nnz]);
-        sharp_jacobian(self.hinges, &x, self.sharp_weight, self.kind, &mut out[nnz..]);
+        sharp_jacobian(
+            self.hinges,
+            &x,
+            self.sharp_weight,
+            self.kind,
+            &mut out[nnz..],
+        );
     }
 
     fn damping_rows(&self) -> usize {

@@ -39,13 +39,19 @@ impl Distance {
             Some(n) => (n.trim(), true),
             None => (t, false),
         };
-        let v: f64 = number
-            .parse()
-            .map_err(|_| format!("`{text}` is not a distance: use a number (model units) or a percentage like `2%`"))?;
+        let v: f64 = number.parse().map_err(|_| {
+            format!(
+                "`{text}` is not a distance: use a number (model units) or a percentage like `2%`"
+            )
+        })?;
         if !v.is_finite() {
             return Err(format!("`{text}` is not a finite distance"));
         }
-        Ok(if relative { Distance::Relative(v / 100.0) } else { Distance::Absolute(v) })
+        Ok(if relative {
+            Distance::Relative(v / 100.0)
+        } else {
+            Distance::Absolute(v)
+        })
     }
 
     /// The distance in model units for a mesh whose major axis is `major_axis`.
@@ -136,7 +142,10 @@ impl OffsetParams {
             return Err(format!("sharp weight = {} must be >= 0", self.sharp_weight));
         }
         if !(self.feature_angle.is_finite() && (0.0..=180.0).contains(&self.feature_angle)) {
-            return Err(format!("feature angle = {} must be in [0, 180] degrees", self.feature_angle));
+            return Err(format!(
+                "feature angle = {} must be in [0, 180] degrees",
+                self.feature_angle
+            ));
         }
         if self.max_lm_iterations == 0 {
             return Err("at least one Levenberg–Marquardt iteration is needed".into());

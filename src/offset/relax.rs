@@ -99,7 +99,11 @@ mod tests {
         let mut cube = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
         // Jitter interior face vertices tangentially.
         for p in cube.positions.iter_mut() {
-            let on_edge = [p.x, p.y, p.z].iter().filter(|c| **c == 0.0 || **c == 1.0).count() >= 2;
+            let on_edge = [p.x, p.y, p.z]
+                .iter()
+                .filter(|c| **c == 0.0 || **c == 1.0)
+                .count()
+                >= 2;
             if !on_edge {
                 for k in 0..3 {
                     if p[k] != 0.0 && p[k] != 1.0 {

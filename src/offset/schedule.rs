@@ -93,7 +93,11 @@ mod tests {
             let steps = plan_steps(d, s, o);
             let total: f64 = steps.iter().map(|&x| plane_step(s, x)).sum();
             assert!((total - d).abs() < 0.011 * plane_step(s, o), "{d}: {total}");
-            assert!(steps.iter().all(|x| x.signum() == d.signum() && x.abs() <= o));
+            assert!(
+                steps
+                    .iter()
+                    .all(|x| x.signum() == d.signum() && x.abs() <= o)
+            );
         }
         assert!(plan_steps(0.0, s, o).is_empty());
     }

@@ -191,7 +191,12 @@ impl NormalEquations {
     }
 
     /// Solves `(J^T J + diag(damping)) dx = -J^T r` with the last assembled `J^T J`.
-    pub fn solve(&mut self, jac: &[f64], residuals: &[f64], damping: &[f64]) -> Result<Vec<f64>, SolveError> {
+    pub fn solve(
+        &mut self,
+        jac: &[f64],
+        residuals: &[f64],
+        damping: &[f64],
+    ) -> Result<Vec<f64>, SolveError> {
         let n = self.pattern.num_cols;
         if residuals.len() != self.pattern.num_rows() {
             return Err(SolveError::Size {

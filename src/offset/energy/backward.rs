@@ -1,7 +1,10 @@
 //! E_W of the backward scheme (paper eq. 12): at the barycentres `s_i` of the
 //! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
 
-use crate::field::{AngularRule, Bvh, Kernel, SmoothedWindingNumber, TriangleIntegrals, gauss_legendre, triangle_integrals};
+use crate::field::{
+    AngularRule, Bvh, Kernel, SmoothedWindingNumber, TriangleIntegrals, gauss_legendre,
+    triangle_integrals,
+};
 use crate::mesh::{Topology, TriMesh};
 use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
@@ -31,10 +34,24 @@ impl BackwardField {
     /// Samples the step-start `mesh` (its field `field`) for expected offset
     /// `o_hat` (signed, > 0 outward), with Jacobian rows limited to the
     /// `max_vertices` nearest vertices within `radius` of each sample (paper A.2).
-    pub fn new(mesh: &TriMesh, field: &SmoothedWindingNumber, o_hat: f64, max_vertices: usize, radius: f64) -> Self {
-        let samples: Vec<DVec3> = (0..mesh.num_faces()).map(|f| mesh.face_centroid(f)).collect();
-        let weights = (0..mesh.num_faces()).map(|f| mesh.face_area(f).sqrt()).collect();
-        let targets = field.values(&samples).into_iter().map(|w| offset_target(w, o_hat)).collect();
+    pub fn new(
+        mesh: &TriMesh,
+        field: &SmoothedWindingNumber,
+        o_hat: f64,
+        max_vertices: usize,
+        radius: f64,
+    ) -> Self {
+        let samples: Vec<DVec3> = (0..mesh.num_faces())
+            .map(|f| mesh.face_centroid(f))
+            .collect();
+        let weights = (0..mesh.num_faces())
+            .map(|f| mesh.face_area(f).sqrt())
+            .collect();
+        let targets = field
+            .values(&samples)
+            .into_iter()
+            .map(|w| offset_target(w, o_hat))
+            .collect();
         let boxes: Vec<(DVec3, DVec3)> = mesh.positions.iter().map(|p| (*p, *p)).collect();
         let bvh = Bvh::build(&boxes, 8);
         let lists: Vec<Vec<u32>> = samples
@@ -92,7 +109,11 @@ impl BackwardField {
     /// Appends this energy's rows to `pattern` (unknowns `3 v + axis`).
     pub fn push_pattern(&self, pattern: &mut JacobianPattern) {
         for i in 0..self.num_rows() {
-            pattern.push_row(self.row_vertices(i).iter().flat_map(|&v| [3 * v, 3 * v + 1, 3 * v + 2]));
+            pattern.push_row(
+                self.row_vertices(i)
+                    .iter()
+                    .flat_map(|&v| [3 * v, 3 * v + 1, 3 * v + 2]),
+            );
         }
     }
 
@@ -111,7 +132,10 @@ impl BackwardField {
 
     /// Unweighted field errors `W(s_i) - target_i` from weighted residuals.
     pub fn field_errors<'a>(&'a self, residuals: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
-        residuals.iter().zip(&self.weights).map(|(r, w)| if *w > 0.0 { r / w } else { 0.0 })
+        residuals
+            .iter()
+            .zip(&self.weights)
+            .map(|(r, w)| if *w > 0.0 { r / w } else { 0.0 })
     }
 
     /// Jacobian values of these rows, in pattern order, at positions `x`.
@@ -121,7 +145,15 @@ impl BackwardField {
     /// The angular quadrature uses `order` nodes: the Jacobian is an
     /// approximation already (truncated to the row's vertices), 4 nodes keep its
     /// error near 1e-3 relative.
-    pub fn jacobian(&self, x: &[DVec3], topo: &Topology, faces: &[[u32; 3]], sigma: f64, order: usize, out: &mut [f64]) {
+    pub fn jacobian(
+        &self,
+        x: &[DVec3],
+        topo: &Topology,
+        faces: &[[u32; 3]],
+        sigma: f64,
+        order: usize,
+        out: &mut [f64],
+    ) {
         let kernel = Kernel::new(sigma);
         let rule = AngularRule {
             near: 6.0 * sigma,
@@ -134,40 +166,42 @@ impl BackwardField {
             rows.push(head);
             rest = tail;
         }
-        rows.into_par_iter().enumerate().for_each_init(Vec::new, |ring, (i, row)| {
-            row.fill(0.0);
-            let q = self.samples[i];
-            let verts = self.row_vertices(i);
-            ring.clear();
-            for &v in verts {
-                ring.extend_from_slice(topo.vertex_faces(v as usize));
-            }
-            ring.sort_unstable();
-            ring.dedup();
-            for &f in ring.iter() {
-                let ids = faces[f as usize];
-                let tri = ids.map(|v| x[v as usize]);
-                let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-                let area = 0.5 * cross.length();
-                if area <= 0.0 || !area.is_finite() {
-                    continue;
+        rows.into_par_iter()
+            .enumerate()
+            .for_each_init(Vec::new, |ring, (i, row)| {
+                row.fill(0.0);
+                let q = self.samples[i];
+                let verts = self.row_vertices(i);
+                ring.clear();
+                for &v in verts {
+                    ring.extend_from_slice(topo.vertex_faces(v as usize));
                 }
-                let n = cross / (2.0 * area);
-                let t = triangle_integrals(&kernel, &rule, &tri, n, q, true);
-                if t.gauss == 0.0 {
-                    continue;
-                }
-                let g = corner_gradients(&tri, n, area, &t);
-                for (c, v) in ids.iter().enumerate() {
-                    if let Ok(k) = verts.binary_search(v) {
-                        let gv = g[c] * self.weights[i];
-                        row[3 * k] += gv.x;
-                        row[3 * k + 1] += gv.y;
-                        row[3 * k + 2] += gv.z;
+                ring.sort_unstable();
+                ring.dedup();
+                for &f in ring.iter() {
+                    let ids = faces[f as usize];
+                    let tri = ids.map(|v| x[v as usize]);
+                    let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+                    let area = 0.5 * cross.length();
+                    if area <= 0.0 || !area.is_finite() {
+                        continue;
+                    }
+                    let n = cross / (2.0 * area);
+                    let t = triangle_integrals(&kernel, &rule, &tri, n, q, true);
+                    if t.gauss == 0.0 {
+                        continue;
+                    }
+                    let g = corner_gradients(&tri, n, area, &t);
+                    for (c, v) in ids.iter().enumerate() {
+                        if let Ok(k) = verts.binary_search(v) {
+                            let gv = g[c] * self.weights[i];
+                            row[3 * k] += gv.x;
+                            row[3 * k + 1] += gv.y;
+                            row[3 * k + 2] += gv.z;
+                        }
                     }
                 }
-            }
-        });
+            });
     }
 }
 

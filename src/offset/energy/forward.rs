@@ -22,9 +22,17 @@ impl ForwardField {
     /// `clamp(W_k(s) - o_hat, 0.05, 0.95)` of the old field (lower W is outward).
     /// `stability` weighs `|V - V_k|^2` relative to the field rows' typical scale.
     pub fn new(mesh: &TriMesh, field: &SmoothedWindingNumber, o_hat: f64, stability: f64) -> Self {
-        let samples: Vec<DVec3> = (0..mesh.num_faces()).map(|f| mesh.face_centroid(f)).collect();
-        let weights: Vec<f64> = (0..mesh.num_faces()).map(|f| mesh.face_area(f).sqrt()).collect();
-        let targets = field.values(&samples).into_iter().map(|w| (w - o_hat).clamp(0.05, 0.95)).collect();
+        let samples: Vec<DVec3> = (0..mesh.num_faces())
+            .map(|f| mesh.face_centroid(f))
+            .collect();
+        let weights: Vec<f64> = (0..mesh.num_faces())
+            .map(|f| mesh.face_area(f).sqrt())
+            .collect();
+        let targets = field
+            .values(&samples)
+            .into_iter()
+            .map(|w| (w - o_hat).clamp(0.05, 0.95))
+            .collect();
         // Field rows have Jacobian entries ~ sqrt(area) g(0) / 3 with g(0) = 1 / (sqrt(2 pi) sigma).
         let mean_w = weights.iter().sum::<f64>() / weights.len().max(1) as f64;
         let scale = mean_w / (3.0 * (2.0 * std::f64::consts::PI).sqrt() * field.sigma());
@@ -64,7 +72,11 @@ impl ForwardField {
 
     /// Residuals at positions `x` in the (fixed) old field.
     pub fn residuals(&self, field: &SmoothedWindingNumber, x: &[DVec3], out: &mut [f64]) {
-        let bary: Vec<DVec3> = self.faces.iter().map(|f| (x[f[0] as usize] + x[f[1] as usize] + x[f[2] as usize]) / 3.0).collect();
+        let bary: Vec<DVec3> = self
+            .faces
+            .iter()
+            .map(|f| (x[f[0] as usize] + x[f[1] as usize] + x[f[2] as usize]) / 3.0)
+            .collect();
         let w = field.values(&bary);
         for i in 0..self.faces.len() {
             out[i] = self.weights[i] * (w[i] - self.targets[i]);
@@ -80,7 +92,11 @@ impl ForwardField {
 
     /// Jacobian values in pattern order.
     pub fn jacobian(&self, field: &SmoothedWindingNumber, x: &[DVec3], out: &mut [f64]) {
-        let bary: Vec<DVec3> = self.faces.iter().map(|f| (x[f[0] as usize] + x[f[1] as usize] + x[f[2] as usize]) / 3.0).collect();
+        let bary: Vec<DVec3> = self
+            .faces
+            .iter()
+            .map(|f| (x[f[0] as usize] + x[f[1] as usize] + x[f[2] as usize]) / 3.0)
+            .collect();
         let s = field.samples(&bary);
         for i in 0..self.faces.len() {
             let g = s[i].gradient * (self.weights[i] / 3.0);

@@ -41,7 +41,13 @@ pub fn hinges(mesh: &TriMesh, topo: &Topology, kind: SharpResidual) -> Vec<Hinge
         if (a2, b2) != (a, b) {
             continue;
         }
-        let mut h = Hinge { a, b, c, d, rest: 0.0 };
+        let mut h = Hinge {
+            a,
+            b,
+            c,
+            d,
+            rest: 0.0,
+        };
         h.rest = value(&h, &mesh.positions, kind);
         out.push(h);
     }
@@ -62,12 +68,23 @@ fn oriented(face: [u32; 3], u: u32, v: u32) -> Option<(u32, u32, u32)> {
 /// Unit normals (and their unnormalised lengths) of the two faces of a hinge.
 #[inline]
 fn normals(h: &Hinge, x: &[DVec3]) -> (DVec3, f64, DVec3, f64, DVec3) {
-    let (a, b, c, d) = (x[h.a as usize], x[h.b as usize], x[h.c as usize], x[h.d as usize]);
+    let (a, b, c, d) = (
+        x[h.a as usize],
+        x[h.b as usize],
+        x[h.c as usize],
+        x[h.d as usize],
+    );
     let ni = (b - a).cross(c - a);
     let nj = (a - b).cross(d - b);
     let (li, lj) = (ni.length(), nj.length());
     let e = (b - a).normalize_or_zero();
-    (ni / li.max(f64::MIN_POSITIVE), li, nj / lj.max(f64::MIN_POSITIVE), lj, e)
+    (
+        ni / li.max(f64::MIN_POSITIVE),
+        li,
+        nj / lj.max(f64::MIN_POSITIVE),
+        lj,
+        e,
+    )
 }
 
 /// The hinge's current value (angle in radians, or normal cosine).
@@ -103,7 +120,12 @@ pub fn residual(h: &Hinge, x: &[DVec3], kind: SharpResidual) -> f64 {
 /// `((I - n n^T) u) x e_k / |N|` at corner k. For the angle, `d theta = cos d(sin) - sin d(cos)`
 /// and `(n_i x n_j) . d e` vanishes because `n_i x n_j` is parallel to `e`.
 pub fn gradient(h: &Hinge, x: &[DVec3], kind: SharpResidual) -> [DVec3; 4] {
-    let (a, b, c, d) = (x[h.a as usize], x[h.b as usize], x[h.c as usize], x[h.d as usize]);
+    let (a, b, c, d) = (
+        x[h.a as usize],
+        x[h.b as usize],
+        x[h.c as usize],
+        x[h.d as usize],
+    );
     let (ni, li, nj, lj, e) = normals(h, x);
     // Sensitivities of the residual to each unit normal.
     let (wi, wj) = match kind {
@@ -115,7 +137,10 @@ pub fn gradient(h: &Hinge, x: &[DVec3], kind: SharpResidual) -> [DVec3; 4] {
     };
     let pi = wi - ni * ni.dot(wi);
     let pj = wj - nj * nj.dot(wj);
-    let (si, sj) = (1.0 / li.max(f64::MIN_POSITIVE), 1.0 / lj.max(f64::MIN_POSITIVE));
+    let (si, sj) = (
+        1.0 / li.max(f64::MIN_POSITIVE),
+        1.0 / lj.max(f64::MIN_POSITIVE),
+    );
     // Face i = (a, b, c): opposite edges c - b, a - c, b - a.
     // Face j = (b, a, d): opposite edges d - a (at b), b - d (at a), a - b (at d).
     let ga = pi.cross(c - b) * si + pj.cross(b - d) * sj;
@@ -140,7 +165,13 @@ mod tests {
 
     #[test]
     fn gradients_match_finite_differences() {
-        let h = Hinge { a: 0, b: 1, c: 2, d: 3, rest: 0.3 };
+        let h = Hinge {
+            a: 0,
+            b: 1,
+            c: 2,
+            d: 3,
+            rest: 0.3,
+        };
         for kind in [SharpResidual::Angle, SharpResidual::Cosine] {
             let x = quad();
             let g = gradient(&h, &x, kind);
@@ -152,7 +183,11 @@ mod tests {
                     let mut m = x.clone();
                     m[v as usize][axis] -= eps;
                     let fd = (residual(&h, &p, kind) - residual(&h, &m, kind)) / (2.0 * eps);
-                    assert!((fd - g[k][axis]).abs() < 1e-6, "{kind:?} corner {k} axis {axis}: {} vs {fd}", g[k][axis]);
+                    assert!(
+                        (fd - g[k][axis]).abs() < 1e-6,
+                        "{kind:?} corner {k} axis {axis}: {} vs {fd}",
+                        g[k][axis]
+                    );
                 }
             }
         }
@@ -164,8 +199,14 @@ mod tests {
         let topo = Topology::new(&cube);
         let hs = hinges(&cube, &topo, SharpResidual::Angle);
         assert_eq!(hs.len(), topo.num_edges());
-        let right = hs.iter().filter(|h| (h.rest.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-12).count();
+        let right = hs
+            .iter()
+            .filter(|h| (h.rest.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-12)
+            .count();
         assert_eq!(right, 12);
-        assert!(hs.iter().all(|h| residual(h, &cube.positions, SharpResidual::Angle).abs() < 1e-15));
+        assert!(
+            hs.iter()
+                .all(|h| residual(h, &cube.positions, SharpResidual::Angle).abs() < 1e-15)
+        );
     }
 }
