@@ -22,7 +22,7 @@ fn check(rel: &str, distance: f64) {
         ..MetricsOptions::default()
     };
     let m = compute_report(&mesh, &out, &options).unwrap();
-    let rel_smooth = m.distance.smooth.relative.clone().unwrap();
+    let rel_smooth = m.distance.smooth.relative.unwrap();
     eprintln!(
         "{rel} @ {distance}: flipped {}, dihedral mean {:.3} p95 {:.3}, smooth distance / target median {:.4} p05 {:.4} p95 {:.4}, self-intersecting faces {}",
         m.flipped_faces.count,

@@ -20,4 +20,4 @@ pub use slice::{Axis, SliceGrid, slice_axis_aligned};
 pub use swn::{
     FieldError, FieldOptions, FieldSample, FieldWorkspace, SmoothedWindingNumber, solid_angle,
 };
-pub use triangle::{AngularRule, TriangleIntegrals, triangle_integrals};
+pub use triangle::{AngularRule, TriangleIntegrals, corner_gradients, triangle_integrals};

@@ -5,7 +5,7 @@ use super::bvh::{Bvh, morton_order};
 use super::expansion::{Multipole, multipole};
 use super::kernel::{Kernel, fast_atan2};
 use super::quadrature::gauss_legendre;
-use super::triangle::{AngularRule, TriangleIntegrals, triangle_integrals};
+use super::triangle::{AngularRule, corner_gradients, triangle_integrals};
 use crate::mesh::TriMesh;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -308,7 +308,10 @@ impl SmoothedWindingNumber {
             if t.gauss == 0.0 {
                 return;
             }
-            for (i, g) in corner_gradients(face, &t).into_iter().enumerate() {
+            for (i, g) in corner_gradients(&face.v, face.n, face.area, &t)
+                .into_iter()
+                .enumerate()
+            {
                 grads.push((face.ids[i], g));
             }
         });
@@ -412,21 +415,6 @@ impl SmoothedWindingNumber {
             }
         }
     }
-}
-
-/// `dW/dv` for the three corners of `face` from its integrals: `n (lambda_i(p) I0 + grad lambda_i . I1)`.
-#[inline]
-fn corner_gradients(face: &Face, t: &TriangleIntegrals) -> [DVec3; 3] {
-    let inv2a = 0.5 / face.area;
-    let mut out = [DVec3::ZERO; 3];
-    for (i, g) in out.iter_mut().enumerate() {
-        let vj = face.v[(i + 1) % 3];
-        let vk = face.v[(i + 2) % 3];
-        let lambda = face.n.dot((vj - t.foot).cross(vk - t.foot)) * inv2a;
-        let grad_lambda = face.n.cross(vk - vj) * inv2a;
-        *g = face.n * (lambda * t.gauss + grad_lambda.dot(t.gauss_moment));
-    }
-    out
 }
 
 /// Signed solid angle of a triangle seen from `q` (Van Oosterom–Strackee); negative

@@ -198,3 +198,24 @@ fn integrate_disc_part(
         }
     }
 }
+
+/// `dW/dv` of the three corners of triangle `tri` (unit normal `n`, area `area`)
+/// from its integrals `t` (paper A1): `n (lambda_i(p) I0 + grad lambda_i . I1)`.
+#[inline]
+pub fn corner_gradients(
+    tri: &[DVec3; 3],
+    n: DVec3,
+    area: f64,
+    t: &TriangleIntegrals,
+) -> [DVec3; 3] {
+    let inv2a = 0.5 / area;
+    let mut out = [DVec3::ZERO; 3];
+    for (i, g) in out.iter_mut().enumerate() {
+        let vj = tri[(i + 1) % 3];
+        let vk = tri[(i + 2) % 3];
+        let lambda = n.dot((vj - t.foot).cross(vk - t.foot)) * inv2a;
+        let grad_lambda = n.cross(vk - vj) * inv2a;
+        *g = n * (lambda * t.gauss + grad_lambda.dot(t.gauss_moment));
+    }
+    out
+}

@@ -196,10 +196,11 @@ pub fn levenberg_marquardt(
         if !go_on || rejections >= options.max_rejections {
             break;
         }
-        if let [.., before, _, now] = accepted_energies.as_slice() {
-            if accepted && *now > (1.0 - options.min_decrease) * before {
-                break;
-            }
+        if let [.., before, _, now] = accepted_energies.as_slice()
+            && accepted
+            && *now > (1.0 - options.min_decrease) * before
+        {
+            break;
         }
     }
     report.final_energy = e;

@@ -308,10 +308,7 @@ impl Offsetter {
         // Warm start, but never from a value so small the next step starts undamped.
         self.lambda = lm.lambda.clamp(1e-6, 1e2);
         let mut mesh = mesh_k;
-        mesh.positions = x
-            .chunks_exact(3)
-            .map(|c| DVec3::new(c[0], c[1], c[2]))
-            .collect();
+        mesh.positions = positions(&x);
         if mesh.positions.iter().any(|p| !p.is_finite()) {
             return Err(OffsetError::NonFinite { step });
         }

@@ -67,6 +67,21 @@ pub enum SolveError {
     },
 }
 
+/// Cuts `buf` into consecutive runs of the given lengths, so that parallel
+/// workers can each own one run (a CSR row or a CSC column).
+pub(crate) fn split_runs(
+    mut buf: &mut [f64],
+    lengths: impl Iterator<Item = usize>,
+) -> Vec<&mut [f64]> {
+    let mut runs = Vec::with_capacity(lengths.size_hint().0);
+    for len in lengths {
+        let (head, tail) = std::mem::take(&mut buf).split_at_mut(len);
+        runs.push(head);
+        buf = tail;
+    }
+    runs
+}
+
 /// The normal equations of one step, ready for repeated numeric factorizations.
 pub struct NormalEquations {
     pattern: JacobianPattern,
@@ -164,25 +179,20 @@ impl NormalEquations {
         let p = &self.pattern;
         let (col_ptr_t, entries_t) = (&self.col_ptr_t, &self.entries_t);
         // Each column writes only its own slots: no races.
-        let mut slices: Vec<&mut [f64]> = Vec::with_capacity(p.num_cols);
-        let mut rest: &mut [f64] = &mut self.values;
-        for c in 0..p.num_cols {
-            let (head, tail) = rest.split_at_mut(col_ptr[c + 1] - col_ptr[c]);
-            slices.push(head);
-            rest = tail;
-        }
+        let slices = split_runs(&mut self.values, col_ptr.windows(2).map(|w| w[1] - w[0]));
         slices.into_par_iter().enumerate().for_each(|(c, out)| {
             out.fill(0.0);
             let rows = &row_idx[col_ptr[c]..col_ptr[c + 1]];
             for &(row, k) in &entries_t[col_ptr_t[c]..col_ptr_t[c + 1]] {
                 let jc = jac[k as usize];
                 let r = row as usize;
-                for k2 in p.row_ptr[r]..p.row_ptr[r + 1] {
-                    let c2 = p.cols[k2] as usize;
-                    if c2 >= c {
-                        if let Ok(slot) = rows.binary_search(&c2) {
-                            out[slot] += jc * jac[k2];
-                        }
+                let span = p.row_ptr[r]..p.row_ptr[r + 1];
+                for (&c2, &j2) in p.cols[span.clone()].iter().zip(&jac[span]) {
+                    let c2 = c2 as usize;
+                    if c2 >= c
+                        && let Ok(slot) = rows.binary_search(&c2)
+                    {
+                        out[slot] += jc * j2;
                     }
                 }
             }
@@ -219,8 +229,7 @@ impl NormalEquations {
         }
         let mut rhs = vec![0.0; n];
         let p = &self.pattern;
-        for row in 0..p.num_rows() {
-            let r = residuals[row];
+        for (row, &r) in residuals.iter().enumerate() {
             for k in p.row_ptr[row]..p.row_ptr[row + 1] {
                 rhs[p.cols[k] as usize] -= jac[k] * r;
             }
@@ -257,9 +266,9 @@ mod tests {
         let dx = ne.solve(&jac, &r, &d).unwrap();
         // Dense J.
         let mut dense = [[0.0; 3]; 4];
-        for row in 0..4 {
+        for (row, line) in dense.iter_mut().enumerate() {
             for k in p.row_ptr[row]..p.row_ptr[row + 1] {
-                dense[row][p.cols[k] as usize] = jac[k];
+                line[p.cols[k] as usize] = jac[k];
             }
         }
         // Check (J^T J + D) dx + J^T r = 0.

@@ -2,11 +2,11 @@
 //! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
 
 use crate::field::{
-    AngularRule, Bvh, Kernel, SmoothedWindingNumber, TriangleIntegrals, gauss_legendre,
+    AngularRule, Bvh, Kernel, SmoothedWindingNumber, corner_gradients, gauss_legendre,
     triangle_integrals,
 };
 use crate::mesh::{Topology, TriMesh};
-use crate::offset::sparse_solve::JacobianPattern;
+use crate::offset::sparse_solve::{JacobianPattern, split_runs};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -159,13 +159,11 @@ impl BackwardField {
             near: 6.0 * sigma,
             nodes: gauss_legendre(order).unwrap_or_default(),
         };
-        let mut rows: Vec<&mut [f64]> = Vec::with_capacity(self.num_rows());
-        let mut rest = &mut out[..self.nnz()];
-        for i in 0..self.num_rows() {
-            let (head, tail) = rest.split_at_mut(3 * (self.vertex_ptr[i + 1] - self.vertex_ptr[i]));
-            rows.push(head);
-            rest = tail;
-        }
+        let nnz = self.nnz();
+        let rows = split_runs(
+            &mut out[..nnz],
+            self.vertex_ptr.windows(2).map(|w| 3 * (w[1] - w[0])),
+        );
         rows.into_par_iter()
             .enumerate()
             .for_each_init(Vec::new, |ring, (i, row)| {
@@ -203,18 +201,4 @@ impl BackwardField {
                 }
             });
     }
-}
-
-/// `dW/dv` of the three corners of one triangle (paper A1): `n (lambda_i(p) I0 + grad lambda_i . I1)`.
-fn corner_gradients(tri: &[DVec3; 3], n: DVec3, area: f64, t: &TriangleIntegrals) -> [DVec3; 3] {
-    let inv2a = 0.5 / area;
-    let mut out = [DVec3::ZERO; 3];
-    for (i, g) in out.iter_mut().enumerate() {
-        let vj = tri[(i + 1) % 3];
-        let vk = tri[(i + 2) % 3];
-        let lambda = n.dot((vj - t.foot).cross(vk - t.foot)) * inv2a;
-        let grad_lambda = n.cross(vk - vj) * inv2a;
-        *g = n * (lambda * t.gauss + grad_lambda.dot(t.gauss_moment));
-    }
-    out
 }

@@ -70,14 +70,17 @@ impl ForwardField {
         9 * self.faces.len() + 3 * self.start.len()
     }
 
-    /// Residuals at positions `x` in the (fixed) old field.
-    pub fn residuals(&self, field: &SmoothedWindingNumber, x: &[DVec3], out: &mut [f64]) {
-        let bary: Vec<DVec3> = self
-            .faces
+    /// Barycentres of the faces at positions `x`: the forward scheme's sample points.
+    fn barycentres(&self, x: &[DVec3]) -> Vec<DVec3> {
+        self.faces
             .iter()
             .map(|f| (x[f[0] as usize] + x[f[1] as usize] + x[f[2] as usize]) / 3.0)
-            .collect();
-        let w = field.values(&bary);
+            .collect()
+    }
+
+    /// Residuals at positions `x` in the (fixed) old field.
+    pub fn residuals(&self, field: &SmoothedWindingNumber, x: &[DVec3], out: &mut [f64]) {
+        let w = field.values(&self.barycentres(x));
         for i in 0..self.faces.len() {
             out[i] = self.weights[i] * (w[i] - self.targets[i]);
         }
@@ -92,12 +95,7 @@ impl ForwardField {
 
     /// Jacobian values in pattern order.
     pub fn jacobian(&self, field: &SmoothedWindingNumber, x: &[DVec3], out: &mut [f64]) {
-        let bary: Vec<DVec3> = self
-            .faces
-            .iter()
-            .map(|f| (x[f[0] as usize] + x[f[1] as usize] + x[f[2] as usize]) / 3.0)
-            .collect();
-        let s = field.samples(&bary);
+        let s = field.samples(&self.barycentres(x));
         for i in 0..self.faces.len() {
             let g = s[i].gradient * (self.weights[i] / 3.0);
             for k in 0..3 {
