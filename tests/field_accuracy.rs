@@ -110,7 +110,9 @@ fn interpenetrating_parts_count_twice() {
     let expect = [2.0, 1.0, 1.0, 0.0];
     for (w, e) in w.iter().zip(expect) {
         assert!(
-            w.is_finite() && (w - e).abs() < 1e-6,
+            // The field's accuracy target: 10 sigma from the nearest face the
+            // value comes from cluster expansions, which err by ~1e-5 here.
+            w.is_finite() && (w - e).abs() < TOLERANCE,
             "W = {w}, expected {e}"
         );
     }

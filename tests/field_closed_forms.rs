@@ -37,9 +37,13 @@ fn exact_options() -> FieldOptions {
     // No multipoles at all: isolates the near-field integration, and keeps the
     // field smooth for finite differences (a cluster switching between its
     // expansion and its faces is a jump of the size of the expansion error).
+    // The near radius 6 sigma: the kernel's tail beyond it is 1e-8, below
+    // the 1e-7 these tests ask of the near-field integration (at the default
+    // 5 sigma it is 3e-7).
     FieldOptions {
         beta: 1e9,
         angular_order: 12,
+        near_sigmas: 6.0,
         ..Default::default()
     }
 }

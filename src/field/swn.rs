@@ -4,7 +4,6 @@
 use super::bvh::{Bvh, morton_order};
 use super::expansion::{Multipole, multipole};
 use super::kernel::{Kernel, fast_atan2};
-use super::quadrature::gauss_legendre;
 use super::triangle::{AngularRule, corner_gradients, triangle_integrals};
 use crate::mesh::TriMesh;
 use glam::{DMat3, DVec3};
@@ -23,7 +22,10 @@ pub struct FieldOptions {
     pub beta: f64,
     /// Radius, in units of sigma, beyond which the smoothed kernel is replaced by
     /// the plain winding-number kernel (their difference is 1.5e-5 relative at 5,
-    /// 1e-8 at 6). Default 6.0.
+    /// 1e-8 at 6). Default 5.0: the faces between 5 and 6 sigma then add at
+    /// most 5e-6 to a value (measured max error unchanged on the gallery), and
+    /// the near faces, the costliest part of a query, drop from 44 to 34 per
+    /// barycentre on joint.
     pub near_sigmas: f64,
     /// Gauss–Legendre order of each angular piece of a near triangle: the near
     /// part errs by 2e-4 at 4, 6e-6 at 6 and 1e-7 at 8 (fandisk). Default 6.
@@ -45,7 +47,7 @@ impl Default for FieldOptions {
     fn default() -> Self {
         Self {
             beta: 3.0,
-            near_sigmas: 6.0,
+            near_sigmas: 5.0,
             angular_order: 6,
             leaf_size: 4,
             target_leaf_size: 32,
@@ -210,18 +212,17 @@ impl SmoothedWindingNumber {
                 multipole(faces[first..last].iter().map(|f| (&f.v, f.n, f.area)))
             })
             .collect();
-        let nodes = gauss_legendre(options.angular_order).ok_or(FieldError::BadOption {
-            name: "angular_order",
-            value: options.angular_order as f64,
-            expect: "1..=16",
-        })?;
+        let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
+            FieldError::BadOption {
+                name: "angular_order",
+                value: options.angular_order as f64,
+                expect: "1..=16",
+            },
+        )?;
         Ok(Self {
             kernel: Kernel::new(sigma),
             options,
-            rule: AngularRule {
-                near: options.near_sigmas * sigma,
-                nodes,
-            },
+            rule,
             bvh,
             faces,
             moments,
@@ -395,8 +396,19 @@ impl SmoothedWindingNumber {
                 stack.push(node.first + 1);
                 continue;
             }
-            for face in &self.faces[node.first as usize..(node.first + node.count) as usize] {
-                for (q, o) in points.iter().zip(out.iter_mut()) {
+            // A leaf the group as a whole is too close to may still be far from
+            // most of its points: accept it per point (halves the solid angles).
+            let m = &self.moments[i as usize];
+            let mac2 = (self.options.beta * m.diagonal).powi(2);
+            let leaf_faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
+            for (q, o) in points.iter().zip(out.iter_mut()) {
+                let r = m.centre - *q;
+                let r2 = r.length_squared();
+                if r2 > mac2 && node.distance_squared(*q) > near2 {
+                    o.value += dipole_value(m, r, r2.sqrt());
+                    continue;
+                }
+                for face in leaf_faces {
                     if self.is_near(face, *q) {
                         let t = triangle_integrals(
                             &self.kernel,

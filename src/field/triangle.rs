@@ -18,7 +18,8 @@
 //! numerically, with Gauss–Legendre in `phi` close to the foot of the edge and
 //! in `log |t|` (distance along the edge) further out, where `dphi/dt` is peaked.
 
-use super::kernel::Kernel;
+use super::kernel::{Kernel, fast_atan2};
+use super::quadrature::gauss_legendre;
 use glam::DVec3;
 use std::f64::consts::PI;
 
@@ -45,6 +46,29 @@ pub struct AngularRule {
     pub near: f64,
     /// Gauss–Legendre nodes on [-1, 1] used for each piece of an edge.
     pub nodes: &'static [(f64, f64)],
+    /// Nodes for pieces whose every point is farther than `coarse_beyond` from the
+    /// query, where the integrands are below `E(3 sigma) = 1.3e-3` and smooth.
+    pub coarse: &'static [(f64, f64)],
+    /// Distance beyond which `coarse` is used (model units).
+    pub coarse_beyond: f64,
+}
+
+/// Order of the coarse rule relative to the full one: the pieces that use it
+/// contribute at most 1.3e-3 each, and half the nodes keep their error below 1e-7
+/// (measured on the gallery in `tests/field_accuracy.rs`).
+const COARSE_FROM_SIGMAS: f64 = 3.0;
+
+impl AngularRule {
+    /// The rule for smoothing width `sigma`, near radius `near_sigmas * sigma` and
+    /// `order` Gauss–Legendre nodes per piece (`None` unless `1 <= order <= 16`).
+    pub fn new(sigma: f64, near_sigmas: f64, order: usize) -> Option<Self> {
+        Some(Self {
+            near: near_sigmas * sigma,
+            nodes: gauss_legendre(order)?,
+            coarse: gauss_legendre(order.div_ceil(2).max(2).min(order))?,
+            coarse_beyond: COARSE_FROM_SIGMAS * sigma,
+        })
+    }
 }
 
 /// Accumulated 1D integrals over the part of one edge inside the disc.
@@ -119,13 +143,17 @@ pub fn triangle_integrals(
             continue;
         }
         let s = signed_d.signum();
-        let rho_u = d.hypot(tu);
-        let rho_v = d.hypot(tv);
+        // Plain square roots, not `hypot`: lengths here are far from overflow.
+        let rho_u = (d * d + tu * tu).sqrt();
+        let rho_v = (d * d + tv * tv).sqrt();
         let (sin_u, sin_v) = (tu / rho_u, tv / rho_v);
         let (cos_u, cos_v) = (d / rho_u, d / rho_v);
-        let dphi = tv.atan2(d) - tu.atan2(d);
-        let big_d = h.hypot(d);
-        let asin = |x: f64| (h * x / big_d).clamp(-1.0, 1.0).asin();
+        let dphi = fast_atan2(tv, d) - fast_atan2(tu, d);
+        let big_d = (h * h + d * d).sqrt();
+        let asin = |x: f64| {
+            let y = (h * x / big_d).clamp(-1.0, 1.0);
+            fast_atan2(y, ((1.0 - y) * (1.0 + y)).sqrt())
+        };
         let mut edge_value = 0.5 * (asin(sin_v) - asin(sin_u)) - phi_h * dphi;
         let mut sums = DiscSums::default();
         if disc2 > d * d {
@@ -171,12 +199,23 @@ fn integrate_disc_part(
     // |t| <= a: rho <= 2d, integrate in phi (smooth, sec(phi) <= 2).
     let a = 3f64.sqrt() * d;
     let (p_lo, p_hi) = (lo.max(-a), hi.min(a));
+    // Squared distance from the query to the edge's line.
+    let base2 = h * h + d * d;
+    let coarse2 = rule.coarse_beyond * rule.coarse_beyond;
+    let nodes_from = |t_min: f64| {
+        if base2 + t_min * t_min >= coarse2 {
+            rule.coarse
+        } else {
+            rule.nodes
+        }
+    };
     if p_hi > p_lo {
-        let (f0, f1) = (p_lo.atan2(d), p_hi.atan2(d));
+        let (f0, f1) = (fast_atan2(p_lo, d), fast_atan2(p_hi, d));
         let (mid, half) = (0.5 * (f0 + f1), 0.5 * (f1 - f0));
-        for &(x, wt) in rule.nodes {
+        let t_min = if p_lo > 0.0 { p_lo } else { (-p_hi).max(0.0) };
+        for &(x, wt) in nodes_from(t_min) {
             let phi = mid + half * x;
-            sums.add(k, h, d, d * phi.tan(), wt * half, grad);
+            sums.add(k, h, d, d * fast_tan(phi), wt * half, grad);
         }
     }
     // |t| > a: integrate in u = ln|t|, where dphi = d |t| / (d^2 + t^2) du is smooth.
@@ -191,12 +230,40 @@ fn integrate_disc_part(
         }
         let (u0, u1) = (s_lo.ln(), s_hi.ln());
         let (mid, half) = (0.5 * (u0 + u1), 0.5 * (u1 - u0));
-        for &(x, wt) in rule.nodes {
+        for &(x, wt) in nodes_from(s_lo) {
             let t = (mid + half * x).exp();
             let jac = d * t / (d * d + t * t);
             sums.add(k, h, d, sign * t, wt * half * jac, grad);
         }
     }
+}
+
+/// `tan(x)` for `|x| <= pi/3` to within 2 ulp (Cephes' rational `tan` on
+/// `|x| <= pi/4`, and `tan(pi/4 + y) = (1 + tan y) / (1 - tan y)` beyond).
+///
+/// Why: one `tan` per angular node was a twentieth of the near-field time with
+/// the libm call; the nodes never leave `|phi| <= pi/3`.
+#[inline]
+fn fast_tan(x: f64) -> f64 {
+    use std::f64::consts::FRAC_PI_4;
+    let tan_small = |y: f64| {
+        let z = y * y;
+        let p = (-1.309_369_391_813_837_8e4 * z + 1.153_516_648_385_874_2e6) * z
+            - 1.795_652_519_764_848_8e7;
+        let q = (((z + 1.368_129_634_706_929_5e4) * z - 1.320_892_344_402_109_7e6) * z
+            + 2.500_838_018_233_579_2e7)
+            * z
+            - 5.386_957_559_294_546_3e7;
+        y + y * z * p / q
+    };
+    let a = x.abs();
+    let r = if a <= FRAC_PI_4 {
+        tan_small(a)
+    } else {
+        let t = tan_small(a - FRAC_PI_4);
+        (1.0 + t) / (1.0 - t)
+    };
+    r.copysign(x)
 }
 
 /// `dW/dv` of the three corners of triangle `tri` (unit normal `n`, area `area`)
@@ -218,4 +285,22 @@ pub fn corner_gradients(
         *g = n * (lambda * t.gauss + grad_lambda.dot(t.gauss_moment));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_tan_matches_std() {
+        let limit = std::f64::consts::FRAC_PI_3 + 1e-9;
+        let mut worst: f64 = 0.0;
+        for i in -20_000..=20_000 {
+            let x = limit * i as f64 / 20_000.0;
+            let exact = x.tan();
+            worst = worst.max((fast_tan(x) - exact).abs() / exact.abs().max(1e-300));
+        }
+        assert!(worst <= 1e-15, "worst relative error {worst:e}");
+        assert_eq!(fast_tan(0.0), 0.0);
+    }
 }

@@ -2,8 +2,7 @@
 //! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
 
 use crate::field::{
-    AngularRule, Bvh, Kernel, SmoothedWindingNumber, corner_gradients, gauss_legendre,
-    triangle_integrals,
+    AngularRule, Bvh, Kernel, SmoothedWindingNumber, corner_gradients, triangle_integrals,
 };
 use crate::mesh::{Topology, TriMesh};
 use crate::offset::sparse_solve::{JacobianPattern, split_runs};
@@ -155,9 +154,9 @@ impl BackwardField {
         out: &mut [f64],
     ) {
         let kernel = Kernel::new(sigma);
-        let rule = AngularRule {
-            near: 6.0 * sigma,
-            nodes: gauss_legendre(order).unwrap_or_default(),
+        let Some(rule) = AngularRule::new(sigma, 6.0, order) else {
+            out.fill(0.0);
+            return;
         };
         let nnz = self.nnz();
         let rows = split_runs(
