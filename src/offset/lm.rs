@@ -4,7 +4,8 @@
 //! field rows only (DESIGN.md 3): Marquardt's `diag(J^T J)` would let the stiff
 //! sharp-feature rows damp every step to nothing.
 
-use super::sparse_solve::{JacobianPattern, NormalEquations, SolveError};
+use super::linear_solver::{DampedSolver, LinearSolver};
+use super::sparse_solve::{JacobianPattern, SolveError};
 use std::time::Instant;
 
 /// A nonlinear least-squares problem `min |r(x)|^2`.
@@ -39,6 +40,8 @@ pub struct LmOptions {
     pub min_decrease: f64,
     /// Stop after this many rejected trial points in a row. Default 4.
     pub max_rejections: usize,
+    /// Solver of the damped normal equations. Default [`LinearSolver::default`].
+    pub linear_solver: LinearSolver,
 }
 
 impl Default for LmOptions {
@@ -49,6 +52,7 @@ impl Default for LmOptions {
             accept: 1.05,
             min_decrease: 0.02,
             max_rejections: 4,
+            linear_solver: LinearSolver::default(),
         }
     }
 }
@@ -89,6 +93,8 @@ pub struct LmReport {
     pub time_jacobian: f64,
     /// Seconds in assembling and solving the normal equations (symbolic analysis included).
     pub time_solve: f64,
+    /// CG iterations over all linear solves (0 with Cholesky).
+    pub linear_iterations: usize,
 }
 
 fn energy(r: &[f64]) -> f64 {
@@ -109,7 +115,7 @@ pub fn levenberg_marquardt(
     let pattern = problem.pattern();
     let damping_rows = problem.damping_rows().min(pattern.num_rows());
     let n = pattern.num_cols;
-    let mut normal = NormalEquations::new(pattern)?;
+    let mut normal = DampedSolver::new(pattern, &options.linear_solver)?;
     report.time_solve += t.elapsed().as_secs_f64();
 
     let mut r = Vec::new();
@@ -130,6 +136,7 @@ pub fn levenberg_marquardt(
     let mut scale = 0.0;
     let mut fresh = true;
     let mut trial = vec![0.0; x.len()];
+    let mut dx = Vec::new();
     let mut r_trial = Vec::new();
     let mut accepted_energies = vec![e];
     let mut rejections = 0;
@@ -140,21 +147,21 @@ pub fn levenberg_marquardt(
             report.time_jacobian += t.elapsed().as_secs_f64();
             let t = Instant::now();
             normal.assemble(&jac)?;
-            scale = field_column_scale(normal.pattern(), &jac, damping_rows, n);
+            scale = damping_scale(normal.pattern(), &jac, damping_rows);
             report.time_solve += t.elapsed().as_secs_f64();
             fresh = false;
         }
         let t = Instant::now();
         let damping = vec![lambda * scale; n];
-        let dx = match normal.solve(&jac, &r, &damping) {
-            Ok(dx) => dx,
+        match normal.solve(&jac, &r, &damping, &mut dx) {
+            Ok(cg) => report.linear_iterations += cg.map_or(0, |c| c.iterations),
             Err(SolveError::NotPositiveDefinite) => {
                 lambda *= 3.0;
                 report.time_solve += t.elapsed().as_secs_f64();
                 continue;
             }
             Err(err) => return Err(err),
-        };
+        }
         report.time_solve += t.elapsed().as_secs_f64();
         for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
             *t = xi + d;
@@ -209,12 +216,16 @@ pub fn levenberg_marquardt(
     Ok(report)
 }
 
-/// Mean squared column norm of the first `rows` rows of the Jacobian.
-fn field_column_scale(p: &JacobianPattern, jac: &[f64], rows: usize, n: usize) -> f64 {
-    let mut colsq = vec![0.0; n];
-    for row in 0..rows {
+/// The damping scale `d`: mean squared column norm of the first `rows` rows of
+/// the Jacobian (`jac`, pattern order) over the columns those rows use.
+pub fn damping_scale(p: &JacobianPattern, jac: &[f64], rows: usize) -> f64 {
+    let mut colsq = vec![0.0; p.num_cols];
+    // Rows past the pattern or the values are ignored rather than trusted.
+    for row in 0..rows.min(p.num_rows()) {
         for k in p.row_ptr[row]..p.row_ptr[row + 1] {
-            colsq[p.cols[k] as usize] += jac[k] * jac[k];
+            if let Some(j) = jac.get(k) {
+                colsq[p.cols[k] as usize] += j * j;
+            }
         }
     }
     let used: Vec<f64> = colsq.into_iter().filter(|&c| c > 0.0).collect();
@@ -263,24 +274,56 @@ mod tests {
     }
 
     #[test]
-    fn solves_rosenbrock() {
-        let mut x: Vec<f64> = (0..10)
-            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
-            .collect();
-        let options = LmOptions {
-            max_iterations: 200,
-            min_decrease: 0.0,
-            ..Default::default()
+    fn solves_rosenbrock_with_either_linear_solver() {
+        use crate::offset::pcg::{PcgOptions, Preconditioner};
+        let pcg = |preconditioner| {
+            LinearSolver::Pcg(PcgOptions {
+                preconditioner,
+                ..PcgOptions::default()
+            })
         };
-        let report =
-            levenberg_marquardt(&mut Rosenbrock(5), &mut x, &options, &mut |_| true).unwrap();
-        assert!(report.converged, "{report:?}");
-        assert!(x.iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
+        let mut iterations = Vec::new();
+        for solver in [
+            LinearSolver::Cholesky,
+            pcg(Preconditioner::Jacobi),
+            pcg(Preconditioner::BlockJacobi),
+            LinearSolver::Pcg(PcgOptions {
+                warm_start: true,
+                ..PcgOptions::default()
+            }),
+        ] {
+            let mut x: Vec<f64> = (0..10)
+                .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
+                .collect();
+            let options = LmOptions {
+                max_iterations: 200,
+                min_decrease: 0.0,
+                linear_solver: solver,
+                ..Default::default()
+            };
+            let report =
+                levenberg_marquardt(&mut Rosenbrock(5), &mut x, &options, &mut |_| true).unwrap();
+            assert!(report.converged, "{solver:?}: {report:?}");
+            assert!(
+                x.iter().all(|v| (v - 1.0).abs() < 1e-9),
+                "{solver:?}: {x:?}"
+            );
+            assert!(
+                report
+                    .energies
+                    .windows(2)
+                    .all(|w| w[1] <= 1.05 * w[0] + 1e-300)
+            );
+            assert_eq!(
+                report.linear_iterations == 0,
+                solver == LinearSolver::Cholesky
+            );
+            iterations.push(report.iterations);
+        }
+        // Inexact steps may cost LM iterations, but not many on a small problem.
         assert!(
-            report
-                .energies
-                .windows(2)
-                .all(|w| w[1] <= 1.05 * w[0] + 1e-300)
+            iterations.iter().all(|&i| i <= 2 * iterations[0] + 5),
+            "{iterations:?}"
         );
     }
 }

@@ -3,18 +3,22 @@
 
 pub mod energy;
 mod error;
+mod linear_solver;
 mod lm;
 mod offsetter;
 mod params;
+mod pcg;
 mod progress;
 mod relax;
 mod schedule;
 mod sparse_solve;
 
 pub use error::OffsetError;
-pub use lm::{LeastSquares, LmIteration, LmOptions, LmReport, levenberg_marquardt};
-pub use offsetter::{OffsetReport, Offsetter, StepReport, StepTimes, offset};
+pub use linear_solver::LinearSolver;
+pub use lm::{LeastSquares, LmIteration, LmOptions, LmReport, damping_scale, levenberg_marquardt};
+pub use offsetter::{OffsetReport, Offsetter, StepReport, StepSystem, StepTimes, offset};
 pub use params::{Distance, OffsetParams, Scheme, SharpResidual};
+pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
 pub use relax::{VertexRole, relax, vertex_roles};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};

@@ -40,6 +40,8 @@ pub struct StepReport {
     pub energies: Vec<f64>,
     /// Whether the field residual reached its target.
     pub converged: bool,
+    /// CG iterations over the step's linear solves (0 with Cholesky).
+    pub linear_iterations: usize,
     /// RMS of `W(s_i) - target_i` after the solve.
     pub field_rms: f64,
     /// Seconds: whole step, field residuals, Jacobians, linear algebra, relaxation.
@@ -59,6 +61,16 @@ pub struct StepTimes {
     pub solve: f64,
     /// Tangential relaxation.
     pub relax: f64,
+}
+
+/// One step's nonlinear least-squares system, as [`Offsetter::step`] solves it.
+pub struct StepSystem<'a> {
+    /// Residuals and Jacobian: field rows first, then sharp-feature rows.
+    pub problem: Box<dyn LeastSquares + 'a>,
+    /// Start point: `3 * num_vertices` coordinates (normalised units).
+    pub start: Vec<f64>,
+    /// The Levenberg–Marquardt options the step uses.
+    pub lm_options: LmOptions,
 }
 
 /// The whole run.
@@ -242,57 +254,11 @@ impl Offsetter {
         });
         let t_step = Instant::now();
         let mesh_k = self.current_unit();
-        let sigma = self.params.sigma;
-        let field_k = SmoothedWindingNumber::new(&mesh_k, sigma, FieldOptions::default())?;
-        let mean_area = mesh_k.total_area() / mesh_k.num_faces() as f64;
-        let sharp_weight = if self.params.sharp {
-            (1e5 * mean_area * self.params.sharp_weight).sqrt()
-        } else {
-            0.0
-        };
-        let hinges = if self.params.sharp {
-            self.hinges.as_slice()
-        } else {
-            &[]
-        };
-        let mut problem: Box<dyn LeastSquares> = match self.params.scheme {
-            Scheme::Backward => Box::new(BackwardProblem {
-                field: BackwardField::new(
-                    &mesh_k,
-                    &field_k,
-                    o_hat,
-                    self.params.jacobian_vertices,
-                    10.0 * sigma,
-                ),
-                mesh: mesh_k.clone(),
-                topo: &self.topo,
-                hinges,
-                sharp_weight,
-                kind: self.params.sharp_residual,
-                sigma,
-                tolerance: 0.02 * o_hat.abs() + 1e-4,
-            }),
-            Scheme::Forward => Box::new(ForwardProblem {
-                field: ForwardField::new(&mesh_k, &field_k, o_hat, self.params.forward_stability),
-                old: field_k,
-                hinges,
-                sharp_weight,
-                kind: self.params.sharp_residual,
-                num_vertices: mesh_k.num_vertices(),
-            }),
-        };
-        // Start from the mitered displacement of every vertex (ours): LM then only corrects.
-        let start = if self.params.mitered_start {
-            mitered_guess(&mesh_k, &self.topo, plane_step(sigma, o_hat))
-        } else {
-            mesh_k.positions.clone()
-        };
-        let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
-        let options = LmOptions {
-            max_iterations: self.params.max_lm_iterations,
-            lambda: self.lambda,
-            ..LmOptions::default()
-        };
+        let StepSystem {
+            mut problem,
+            start: mut x,
+            lm_options: options,
+        } = self.build_system(&mesh_k, o_hat)?;
         let mut cancelled = false;
         let lm = levenberg_marquardt(problem.as_mut(), &mut x, &options, &mut |it| {
             progress.event(&ProgressEvent::Iteration {
@@ -305,6 +271,9 @@ impl Offsetter {
             cancelled = cancel.is_cancelled();
             !cancelled
         })?;
+        let field_rms = problem.field_error_rms(&lm.residuals).unwrap_or(f64::NAN);
+        // The problem borrows `self`: done with it before `self` changes.
+        drop(problem);
         // Warm start, but never from a value so small the next step starts undamped.
         self.lambda = lm.lambda.clamp(1e-6, 1e2);
         let mut mesh = mesh_k;
@@ -312,7 +281,6 @@ impl Offsetter {
         if mesh.positions.iter().any(|p| !p.is_finite()) {
             return Err(OffsetError::NonFinite { step });
         }
-        let field_rms = problem.field_error_rms(&lm.residuals).unwrap_or(f64::NAN);
         let t_relax = Instant::now();
         if self.params.relax {
             relax(&mut mesh, &self.topo, &self.roles);
@@ -328,6 +296,7 @@ impl Offsetter {
                 .chain(lm.energies.iter().copied())
                 .collect(),
             converged: lm.converged,
+            linear_iterations: lm.linear_iterations,
             field_rms,
             seconds: StepTimes {
                 total: t_step.elapsed().as_secs_f64(),
@@ -351,6 +320,78 @@ impl Offsetter {
             self.report.cancelled = true;
         }
         Ok(Some(report))
+    }
+
+    /// The least-squares system the next planned step would solve (step 1 on a
+    /// fresh run), for benchmarks and diagnostics; `None` once the plan is done
+    /// (compensating steps are only decided by [`Offsetter::step`]).
+    pub fn next_system(&self) -> Result<Option<StepSystem<'_>>, OffsetError> {
+        let Some(&o_hat) = self.plan.get(self.steps_done()) else {
+            return Ok(None);
+        };
+        let mesh_k = self.current_unit();
+        self.build_system(&mesh_k, o_hat).map(Some)
+    }
+
+    /// Builds step `k`'s problem on `mesh_k` (normalised units) for `o_hat`.
+    fn build_system(&self, mesh_k: &TriMesh, o_hat: f64) -> Result<StepSystem<'_>, OffsetError> {
+        let sigma = self.params.sigma;
+        let field_k = SmoothedWindingNumber::new(mesh_k, sigma, FieldOptions::default())?;
+        let mean_area = mesh_k.total_area() / mesh_k.num_faces() as f64;
+        let sharp_weight = if self.params.sharp {
+            (1e5 * mean_area * self.params.sharp_weight).sqrt()
+        } else {
+            0.0
+        };
+        let hinges = if self.params.sharp {
+            self.hinges.as_slice()
+        } else {
+            &[]
+        };
+        let problem: Box<dyn LeastSquares + '_> = match self.params.scheme {
+            Scheme::Backward => Box::new(BackwardProblem {
+                field: BackwardField::new(
+                    mesh_k,
+                    &field_k,
+                    o_hat,
+                    self.params.jacobian_vertices,
+                    10.0 * sigma,
+                ),
+                mesh: mesh_k.clone(),
+                topo: &self.topo,
+                hinges,
+                sharp_weight,
+                kind: self.params.sharp_residual,
+                sigma,
+                tolerance: 0.02 * o_hat.abs() + 1e-4,
+            }),
+            Scheme::Forward => Box::new(ForwardProblem {
+                field: ForwardField::new(mesh_k, &field_k, o_hat, self.params.forward_stability),
+                old: field_k,
+                hinges,
+                sharp_weight,
+                kind: self.params.sharp_residual,
+                num_vertices: mesh_k.num_vertices(),
+            }),
+        };
+        // Start from the mitered displacement of every vertex (ours): LM then only corrects.
+        let start = if self.params.mitered_start {
+            mitered_guess(mesh_k, &self.topo, plane_step(sigma, o_hat))
+        } else {
+            mesh_k.positions.clone()
+        };
+        let x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
+        let options = LmOptions {
+            max_iterations: self.params.max_lm_iterations,
+            lambda: self.lambda,
+            linear_solver: self.params.linear_solver,
+            ..LmOptions::default()
+        };
+        Ok(StepSystem {
+            problem,
+            start: x,
+            lm_options: options,
+        })
     }
 
     /// Runs every remaining step (stops early when cancelled).

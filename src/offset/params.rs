@@ -1,5 +1,6 @@
 //! Parameters of an offset run, with the defaults of DESIGN.md.
 
+use super::linear_solver::LinearSolver;
 use serde::Serialize;
 
 /// Which discretisation of the offset flow is solved each step (paper III).
@@ -101,6 +102,9 @@ pub struct OffsetParams {
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
     pub forward_stability: f64,
+    /// Solver of each LM iteration's damped normal equations. Default
+    /// [`LinearSolver::default`].
+    pub linear_solver: LinearSolver,
 }
 
 impl Default for OffsetParams {
@@ -120,6 +124,7 @@ impl Default for OffsetParams {
             compensate: true,
             mitered_start: true,
             forward_stability: 0.05,
+            linear_solver: LinearSolver::default(),
         }
     }
 }
@@ -149,6 +154,14 @@ impl OffsetParams {
         }
         if self.max_lm_iterations == 0 {
             return Err("at least one Levenberg–Marquardt iteration is needed".into());
+        }
+        if let LinearSolver::Pcg(o) = self.linear_solver {
+            if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
+                return Err(format!("CG tolerance = {} must be >= 0", o.tolerance));
+            }
+            if o.max_iterations == 0 {
+                return Err("CG needs at least one iteration per solve".into());
+            }
         }
         if self.jacobian_vertices == 0 {
             return Err("jacobian_vertices must be at least 1".into());

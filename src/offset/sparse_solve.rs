@@ -82,12 +82,105 @@ pub(crate) fn split_runs(
     runs
 }
 
+/// Transpose of a [`JacobianPattern`]: for each column, the (row, position in
+/// `cols`) of its entries, rows ascending. Lets column-wise work (`J^T y`,
+/// columns of `J^T J`) run in parallel without write conflicts.
+pub(crate) struct Transpose {
+    col_ptr: Vec<usize>,
+    entries: Vec<(u32, u32)>,
+}
+
+impl Transpose {
+    /// Builds the transpose by a counting sort over the columns.
+    pub(crate) fn new(pattern: &JacobianPattern) -> Self {
+        let n = pattern.num_cols;
+        let mut col_ptr = vec![0usize; n + 1];
+        for &c in &pattern.cols {
+            col_ptr[c as usize + 1] += 1;
+        }
+        for c in 0..n {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        let mut fill = col_ptr.clone();
+        let mut entries = vec![(0u32, 0u32); pattern.cols.len()];
+        for row in 0..pattern.num_rows() {
+            for k in pattern.row_ptr[row]..pattern.row_ptr[row + 1] {
+                let c = pattern.cols[k] as usize;
+                entries[fill[c]] = (row as u32, k as u32);
+                fill[c] += 1;
+            }
+        }
+        Self { col_ptr, entries }
+    }
+
+    /// The (row, position in `cols`) of column `c`'s entries.
+    pub(crate) fn column(&self, c: usize) -> &[(u32, u32)] {
+        &self.entries[self.col_ptr[c]..self.col_ptr[c + 1]]
+    }
+
+    /// `out = J^T y` (+ `diag * v` elementwise when given), `J` given by its
+    /// values `jac` in pattern order, `y` one entry per row, `out` one per column.
+    pub(crate) fn mul_transposed(
+        &self,
+        jac: &[f64],
+        y: &[f64],
+        out: &mut [f64],
+        diag: Option<(&[f64], &[f64])>,
+    ) {
+        self.mul_with(|_, k| jac[k as usize], y, out, diag);
+    }
+
+    /// `out[i] = jac[k_i]` over the transposed entries: the values of `J` in
+    /// column order, so repeated `J^T y` products stream them (see [`Self::mul_gathered`]).
+    pub(crate) fn gather(&self, jac: &[f64], out: &mut [f64]) {
+        out.par_iter_mut()
+            .zip(&self.entries)
+            .for_each(|(o, &(_, k))| *o = jac[k as usize]);
+    }
+
+    /// [`Self::mul_transposed`] with the values already in column order (`gather`).
+    pub(crate) fn mul_gathered(
+        &self,
+        gathered: &[f64],
+        y: &[f64],
+        out: &mut [f64],
+        diag: Option<(&[f64], &[f64])>,
+    ) {
+        self.mul_with(|i, _| gathered[i], y, out, diag);
+    }
+
+    /// `out[c] = sum value(i, k) y[row]` over column `c`'s entries `i = (row, k)`.
+    fn mul_with(
+        &self,
+        value: impl Fn(usize, u32) -> f64 + Sync,
+        y: &[f64],
+        out: &mut [f64],
+        diag: Option<(&[f64], &[f64])>,
+    ) {
+        // Columns per rayon task: a column has about 16 entries.
+        const COLUMNS_PER_TASK: usize = 512;
+        out.par_iter_mut()
+            .with_min_len(COLUMNS_PER_TASK)
+            .enumerate()
+            .for_each(|(c, o)| {
+                let span = self.col_ptr[c]..self.col_ptr[c + 1];
+                let mut s: f64 = self.entries[span.clone()]
+                    .iter()
+                    .zip(span)
+                    .map(|(&(row, k), i)| value(i, k) * y[row as usize])
+                    .sum();
+                if let Some((d, v)) = diag {
+                    s += d[c] * v[c];
+                }
+                *o = s;
+            });
+    }
+}
+
 /// The normal equations of one step, ready for repeated numeric factorizations.
 pub struct NormalEquations {
     pattern: JacobianPattern,
-    /// Transpose of the pattern: for each column, the (row, position in `cols`) of its entries.
-    col_ptr_t: Vec<usize>,
-    entries_t: Vec<(u32, u32)>,
+    transpose: Transpose,
     /// Lower-triangular pattern of `J^T J` (CSC, rows sorted within a column, diagonal first).
     symbolic: SymbolicSparseColMat<usize>,
     llt: SymbolicLlt<usize>,
@@ -98,29 +191,13 @@ impl NormalEquations {
     /// Analyses the pattern of `J^T J` for `pattern` (done once per offset step).
     pub fn new(pattern: JacobianPattern) -> Result<Self, SolveError> {
         let n = pattern.num_cols;
-        // Column -> rows containing it (the transpose), by counting sort.
-        let mut col_ptr_t = vec![0usize; n + 1];
-        for &c in &pattern.cols {
-            col_ptr_t[c as usize + 1] += 1;
-        }
-        for c in 0..n {
-            col_ptr_t[c + 1] += col_ptr_t[c];
-        }
-        let mut fill = col_ptr_t.clone();
-        let mut entries_t = vec![(0u32, 0u32); pattern.cols.len()];
-        for row in 0..pattern.num_rows() {
-            for k in pattern.row_ptr[row]..pattern.row_ptr[row + 1] {
-                let c = pattern.cols[k] as usize;
-                entries_t[fill[c]] = (row as u32, k as u32);
-                fill[c] += 1;
-            }
-        }
+        let transpose = Transpose::new(&pattern);
         // Column c of the lower triangle holds every column c' >= c sharing a row with c.
         let columns: Vec<Vec<usize>> = (0..n)
             .into_par_iter()
             .map(|c| {
                 let mut rows = vec![c];
-                for &(row, _) in &entries_t[col_ptr_t[c]..col_ptr_t[c + 1]] {
+                for &(row, _) in transpose.column(c) {
                     let r = row as usize;
                     for &c2 in &pattern.cols[pattern.row_ptr[r]..pattern.row_ptr[r + 1]] {
                         if c2 as usize > c {
@@ -146,8 +223,7 @@ impl NormalEquations {
             .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
         Ok(Self {
             pattern,
-            col_ptr_t,
-            entries_t,
+            transpose,
             symbolic,
             llt,
             values,
@@ -177,13 +253,13 @@ impl NormalEquations {
         let col_ptr = self.symbolic.col_ptr();
         let row_idx = self.symbolic.row_idx();
         let p = &self.pattern;
-        let (col_ptr_t, entries_t) = (&self.col_ptr_t, &self.entries_t);
+        let transpose = &self.transpose;
         // Each column writes only its own slots: no races.
         let slices = split_runs(&mut self.values, col_ptr.windows(2).map(|w| w[1] - w[0]));
         slices.into_par_iter().enumerate().for_each(|(c, out)| {
             out.fill(0.0);
             let rows = &row_idx[col_ptr[c]..col_ptr[c + 1]];
-            for &(row, k) in &entries_t[col_ptr_t[c]..col_ptr_t[c + 1]] {
+            for &(row, k) in transpose.column(c) {
                 let jc = jac[k as usize];
                 let r = row as usize;
                 let span = p.row_ptr[r]..p.row_ptr[r + 1];
@@ -208,6 +284,13 @@ impl NormalEquations {
         damping: &[f64],
     ) -> Result<Vec<f64>, SolveError> {
         let n = self.pattern.num_cols;
+        if jac.len() != self.pattern.nnz() {
+            return Err(SolveError::Size {
+                what: "Jacobian values",
+                expected: self.pattern.nnz(),
+                got: jac.len(),
+            });
+        }
         if residuals.len() != self.pattern.num_rows() {
             return Err(SolveError::Size {
                 what: "residuals",
@@ -228,11 +311,10 @@ impl NormalEquations {
             values[col_ptr[c]] += damping[c];
         }
         let mut rhs = vec![0.0; n];
-        let p = &self.pattern;
-        for (row, &r) in residuals.iter().enumerate() {
-            for k in p.row_ptr[row]..p.row_ptr[row + 1] {
-                rhs[p.cols[k] as usize] -= jac[k] * r;
-            }
+        self.transpose
+            .mul_transposed(jac, residuals, &mut rhs, None);
+        for v in &mut rhs {
+            *v = -*v;
         }
         let mat = SparseColMatRef::new(self.symbolic.as_ref(), &values);
         let llt = Llt::try_new_with_symbolic(self.llt.clone(), mat, Side::Lower)

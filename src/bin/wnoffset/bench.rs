@@ -1,11 +1,16 @@
 //! `wnoffset bench`: throughput figures (benchmarks, not tests).
 
-use crate::{BenchFieldArgs, build_field, load};
+use crate::offset::offset_input;
+use crate::{BenchFieldArgs, BenchSolveArgs, build_field, load};
 use anyhow::Result;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
 use wnoffset::field::{ReferenceOptions, reference_value};
+use wnoffset::offset::{
+    CancelToken, Distance, JacobianPattern, LinearSolver, NoProgress, NormalEquations,
+    OffsetParams, Offsetter, Pcg, PcgOptions, Preconditioner, damping_scale,
+};
 
 /// Runs `wnoffset bench field`.
 pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
@@ -63,5 +68,280 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         max_err,
         checked.len()
     );
+    Ok(())
+}
+
+/// The solvers `bench solve` compares, by name.
+fn solver_configs(a: &BenchSolveArgs) -> Vec<(String, LinearSolver)> {
+    let pcg = |preconditioner, tolerance, warm_start| {
+        LinearSolver::Pcg(PcgOptions {
+            tolerance,
+            max_iterations: a.pcg_max_iterations,
+            preconditioner,
+            warm_start,
+        })
+    };
+    let mut out = vec![("faer LLT".to_string(), LinearSolver::Cholesky)];
+    for &tol in &a.pcg_tolerance {
+        out.push((
+            format!("PCG Jacobi tol {tol:.0e}"),
+            pcg(Preconditioner::Jacobi, tol, false),
+        ));
+        out.push((
+            format!("PCG block tol {tol:.0e}"),
+            pcg(Preconditioner::BlockJacobi, tol, false),
+        ));
+        out.push((
+            format!("PCG block warm {tol:.0e}"),
+            pcg(Preconditioner::BlockJacobi, tol, true),
+        ));
+    }
+    if !a.only.is_empty() {
+        out.retain(|(name, _)| a.only.iter().any(|o| name.contains(o.as_str())));
+    }
+    out
+}
+
+fn median(mut t: Vec<f64>) -> f64 {
+    t.sort_by(f64::total_cmp);
+    t.get(t.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// `|(J^T J + D) dx + J^T r| / |J^T r|` computed directly (not from CG's recursion).
+fn relative_residual(p: &JacobianPattern, jac: &[f64], r: &[f64], d: &[f64], dx: &[f64]) -> f64 {
+    let mut g: Vec<f64> = d.iter().zip(dx).map(|(d, x)| d * x).collect();
+    let mut b = vec![0.0; p.num_cols];
+    for (row, &rr) in r.iter().enumerate().take(p.num_rows()) {
+        let span = p.row_ptr[row]..p.row_ptr[row + 1];
+        let jdx: f64 = p.cols[span.clone()]
+            .iter()
+            .zip(&jac[span.clone()])
+            .map(|(&c, j)| j * dx[c as usize])
+            .sum();
+        for k in span {
+            g[p.cols[k] as usize] += jac[k] * (jdx + rr);
+            b[p.cols[k] as usize] += jac[k] * rr;
+        }
+    }
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    norm(&g) / norm(&b)
+}
+
+/// `m(0) - m(dx)` of `m(dx) = |r + J dx|^2 + dx^T D dx`, directly.
+fn model_decrease(p: &JacobianPattern, jac: &[f64], r: &[f64], d: &[f64], dx: &[f64]) -> f64 {
+    let mut dec: f64 = -d.iter().zip(dx).map(|(d, x)| d * x * x).sum::<f64>();
+    for (row, &rr) in r.iter().enumerate().take(p.num_rows()) {
+        let span = p.row_ptr[row]..p.row_ptr[row + 1];
+        let jdx: f64 = p.cols[span.clone()]
+            .iter()
+            .zip(&jac[span])
+            .map(|(&c, j)| j * dx[c as usize])
+            .sum();
+        dec += rr * rr - (rr + jdx).powi(2);
+    }
+    dec
+}
+
+/// Runs `wnoffset bench solve`: the first offset step's damped normal equations
+/// on MESH, solved by each solver, then a full step with each.
+pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
+    let loaded = load(&a.mesh, &a.load.options())?;
+    // The mesh `wnoffset offset` would offset (prepared when unsuitable).
+    let (input, _) = offset_input(&loaded, &a.mesh, a.sigma, 30.0, a.no_prepare)?;
+    let mesh = &input;
+    let params = OffsetParams {
+        distance: Distance::parse(&a.distance).map_err(anyhow::Error::msg)?,
+        sigma: a.sigma,
+        ..OffsetParams::default()
+    };
+    println!(
+        "mesh            {} ({} vertices, {} faces)",
+        a.mesh.display(),
+        mesh.num_vertices(),
+        mesh.num_faces()
+    );
+    println!("threads         {}", rayon::current_num_threads());
+    let run = Offsetter::new(mesh, &params)?;
+    let t = Instant::now();
+    let Some(mut system) = run.next_system()? else {
+        anyhow::bail!("the offset plan has no step (distance 0?)");
+    };
+    let build = t.elapsed().as_secs_f64();
+    let pattern = system.problem.pattern();
+    let n = pattern.num_cols;
+    let mut r = Vec::new();
+    let mut jac = Vec::new();
+    let t = Instant::now();
+    system.problem.residuals(&system.start, &mut r);
+    let t_res = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    system.problem.jacobian(&system.start, &mut jac);
+    let t_jac = t.elapsed().as_secs_f64();
+    let e0: f64 = r.iter().map(|v| v * v).sum();
+    let scale = damping_scale(&pattern, &jac, system.problem.damping_rows());
+    println!(
+        "system          {} rows ({} field), {} unknowns, {} Jacobian nonzeros; built in {:.2} s, residuals {:.2} s, Jacobian {:.2} s",
+        pattern.num_rows(),
+        system.problem.damping_rows(),
+        n,
+        pattern.nnz(),
+        build,
+        t_res,
+        t_jac
+    );
+    println!(
+        "start           energy {e0:.6e}, field RMS {:.4e}, damping scale {scale:.4e}",
+        system.problem.field_error_rms(&r).unwrap_or(f64::NAN)
+    );
+    println!(
+        "sprs-ldl        not built (LGPL, no fill-reducing ordering); ECOSYSTEM.md: 11-14 s per factorization at 30k unknowns vs faer 0.35-0.7 s"
+    );
+    let lambdas = [
+        system.lm_options.lambda,
+        system.lm_options.lambda / a.lambda_divisor,
+    ];
+    let repeat = a.repeat.max(1);
+    let mut trial = vec![0.0; n];
+    let mut r_trial = Vec::new();
+    for &lambda in &lambdas {
+        let damping = vec![lambda * scale; n];
+        println!("\nlambda {lambda:.3e} (damping {:.3e})", lambda * scale);
+        println!(
+            "  {:<24} {:>10} {:>10} {:>11} {:>7} {:>11} {:>12} {:>9}",
+            "solver",
+            "setup s",
+            "assemble s",
+            "solve s",
+            "iters",
+            "rel. resid",
+            "model decr.",
+            "gain"
+        );
+        for (name, solver) in solver_configs(a) {
+            let (setup, assemble, times, iters, dx) = match solver {
+                LinearSolver::Cholesky => {
+                    let t = Instant::now();
+                    let mut ne = NormalEquations::new(pattern.clone())?;
+                    let setup = t.elapsed().as_secs_f64();
+                    let t = Instant::now();
+                    ne.assemble(&jac)?;
+                    let assemble = t.elapsed().as_secs_f64();
+                    let mut times = Vec::new();
+                    let mut dx = Vec::new();
+                    for _ in 0..repeat {
+                        let t = Instant::now();
+                        dx = ne.solve(&jac, &r, &damping)?;
+                        times.push(t.elapsed().as_secs_f64());
+                    }
+                    (setup, assemble, times, "-".to_string(), dx)
+                }
+                LinearSolver::Pcg(o) => {
+                    let t = Instant::now();
+                    let mut pcg = Pcg::new(pattern.clone())?;
+                    let setup = t.elapsed().as_secs_f64();
+                    let t = Instant::now();
+                    pcg.assemble(&jac)?;
+                    let assemble = t.elapsed().as_secs_f64();
+                    let mut times = Vec::new();
+                    let mut dx = Vec::new();
+                    let mut its = 0;
+                    for _ in 0..repeat {
+                        let t = Instant::now();
+                        let (x, rep) = pcg.solve(&jac, &r, &damping, &o)?;
+                        times.push(t.elapsed().as_secs_f64());
+                        dx = x.to_vec();
+                        its = rep.iterations;
+                    }
+                    (setup, assemble, times, its.to_string(), dx)
+                }
+            };
+            if a.probe && solver == LinearSolver::Cholesky {
+                // Is the linear model right near x? Actual energy along t dx vs the model.
+                for t in [1e-3, 1e-2, 1e-1] {
+                    for ((tr, x), d) in trial.iter_mut().zip(&system.start).zip(&dx) {
+                        *tr = x + t * d;
+                    }
+                    system.problem.residuals(&trial, &mut r_trial);
+                    let e_t: f64 = r_trial.iter().map(|v| v * v).sum();
+                    let scaled: Vec<f64> = dx.iter().map(|d| t * d).collect();
+                    let zero = vec![0.0; n];
+                    let m_t = e0 - model_decrease(&pattern, &jac, &r, &zero, &scaled);
+                    println!(
+                        "  probe t {t:.0e}: energy {e_t:.6e}, linear model {m_t:.6e}, |t dx|_max {:.3e}",
+                        scaled.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+                    );
+                }
+            }
+            let resid = relative_residual(&pattern, &jac, &r, &damping, &dx);
+            let pred = model_decrease(&pattern, &jac, &r, &damping, &dx);
+            // Actual over predicted decrease: the gain ratio of the step.
+            for ((t, x), d) in trial.iter_mut().zip(&system.start).zip(&dx) {
+                *t = x + d;
+            }
+            system.problem.residuals(&trial, &mut r_trial);
+            let e1: f64 = r_trial.iter().map(|v| v * v).sum();
+            println!(
+                "  {:<24} {:>10.3} {:>10.3} {:>11.4} {:>7} {:>11.3e} {:>12.4e} {:>9.3}",
+                name,
+                setup,
+                assemble,
+                median(times),
+                iters,
+                resid,
+                pred,
+                (e0 - e1) / pred
+            );
+        }
+    }
+    drop(system);
+    if a.no_step {
+        return Ok(());
+    }
+    println!(
+        "\nfull steps (LM) with each solver, from the input (#k: step k; energies of its last iterate)"
+    );
+    println!(
+        "  {:<24} {:>5} {:>4} {:>8} {:>13} {:>11} {:>9} {:>8} {:>8} {:>8} {:>8}",
+        "solver",
+        "LM it",
+        "acc",
+        "CG it",
+        "final energy",
+        "field RMS",
+        "converged",
+        "step s",
+        "solve s",
+        "resid s",
+        "jac s"
+    );
+    for (name, solver) in solver_configs(a) {
+        let params = OffsetParams {
+            linear_solver: solver,
+            ..params.clone()
+        };
+        let mut run = Offsetter::new(mesh, &params)?;
+        for k in 1..=a.steps.max(1) {
+            let Some(step) = run.step(&mut NoProgress, &CancelToken::new())? else {
+                break;
+            };
+            let s = step.seconds;
+            // An accepted iterate changes the energy (a rejected one repeats it).
+            let accepted = step.energies.windows(2).filter(|w| w[1] != w[0]).count();
+            println!(
+                "  {:<24} {:>5} {:>4} {:>8} {:>13.6e} {:>11.4e} {:>9} {:>8.2} {:>8.2} {:>8.2} {:>8.2}",
+                format!("{name} #{k}"),
+                step.iterations,
+                accepted,
+                step.linear_iterations,
+                step.energies.last().copied().unwrap_or(f64::NAN),
+                step.field_rms,
+                step.converged,
+                s.total,
+                s.solve,
+                s.residuals,
+                s.jacobian
+            );
+        }
+    }
     Ok(())
 }

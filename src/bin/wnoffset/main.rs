@@ -51,6 +51,10 @@ enum Command {
 enum BenchCommand {
     /// Evaluates W at every face barycentre and reports evaluations per second.
     Field(BenchFieldArgs),
+    /// Builds the first offset step's damped normal equations on a mesh and times
+    /// faer's sparse Cholesky against PCG (Jacobi and 3x3 block Jacobi), then runs
+    /// that step with each solver.
+    Solve(BenchSolveArgs),
 }
 
 /// How a mesh file is read and repaired.
@@ -202,6 +206,48 @@ struct BenchFieldArgs {
     load: LoadArgs,
 }
 
+#[derive(Args)]
+struct BenchSolveArgs {
+    /// Mesh file (OBJ, PLY, STL, OFF).
+    mesh: PathBuf,
+    /// Signed offset distance (sets the first step's direction): model units or `2%`.
+    #[arg(long, default_value = "2%", allow_hyphen_values = true)]
+    distance: String,
+    /// Gaussian width of the field, relative to the major axis.
+    #[arg(long, default_value_t = 0.005)]
+    sigma: f64,
+    /// Timed repetitions of each solve; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// The solves are also timed at the first LM damping divided by this (later iterations).
+    #[arg(long, default_value_t = 16.0)]
+    lambda_divisor: f64,
+    /// CG relative-residual tolerances to compare (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = [1e-2, 1e-3])]
+    pcg_tolerance: Vec<f64>,
+    /// CG iteration cap per solve.
+    #[arg(long, default_value_t = wnoffset::offset::PcgOptions::default().max_iterations)]
+    pcg_max_iterations: usize,
+    /// Only the solvers whose name (as printed) contains one of these (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
+    /// Offset steps run with each solver (from the input), each reported.
+    #[arg(long, default_value_t = 1)]
+    steps: usize,
+    /// Only the linear solves, no full LM step per solver.
+    #[arg(long)]
+    no_step: bool,
+    /// Also print the energy along fractions of the Cholesky step against the
+    /// linear model (checks the Jacobian; costs three residual evaluations per damping).
+    #[arg(long)]
+    probe: bool,
+    /// Benchmark the mesh as is even when `wnoffset offset` would prepare it first.
+    #[arg(long)]
+    no_prepare: bool,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -212,6 +258,7 @@ fn main() -> Result<()> {
         Command::Slice(a) => slice::slice(&a),
         Command::Check(a) => check::check(&a),
         Command::Bench(BenchCommand::Field(a)) => bench::bench_field(&a),
+        Command::Bench(BenchCommand::Solve(a)) => bench::bench_solve(&a),
     }
 }
 

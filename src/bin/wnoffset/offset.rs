@@ -4,10 +4,13 @@ use crate::{LoadArgs, load};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
-use wnoffset::mesh::{PrepareOptions, prepare, save_mesh, suitability};
+use std::path::{Path, PathBuf};
+use wnoffset::mesh::{LoadedMesh, PrepareOptions, TriMesh, prepare, save_mesh, suitability};
 use wnoffset::metrics::{MetricsOptions, compute_report};
-use wnoffset::offset::{CancelToken, Distance, OffsetParams, Offsetter, ProgressEvent, Scheme};
+use wnoffset::offset::{
+    CancelToken, Distance, LinearSolver, OffsetParams, Offsetter, PcgOptions, Preconditioner,
+    ProgressEvent, Scheme,
+};
 
 /// Arguments of `wnoffset offset`.
 #[derive(Args)]
@@ -47,6 +50,9 @@ pub(crate) struct OffsetArgs {
     /// Start each step from the previous mesh instead of its mitered displacement.
     #[arg(long)]
     no_mitered_start: bool,
+    /// Linear solver of each LM iteration (default: the library's, see `bench solve`).
+    #[arg(long, value_enum)]
+    linear_solver: Option<LinearSolverArg>,
     /// Never remesh automatically, even when the input is unsuitable for the field.
     #[arg(long)]
     no_prepare: bool,
@@ -69,6 +75,33 @@ pub(crate) enum SchemeArg {
     Forward,
 }
 
+/// `--linear-solver` values.
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum LinearSolverArg {
+    /// faer's sparse Cholesky (exact).
+    Cholesky,
+    /// Conjugate gradients with the 3x3 block-Jacobi preconditioner.
+    Pcg,
+    /// Conjugate gradients with the Jacobi preconditioner.
+    PcgJacobi,
+}
+
+impl LinearSolverArg {
+    fn solver(self) -> LinearSolver {
+        let pcg = |preconditioner| {
+            LinearSolver::Pcg(PcgOptions {
+                preconditioner,
+                ..PcgOptions::default()
+            })
+        };
+        match self {
+            LinearSolverArg::Cholesky => LinearSolver::Cholesky,
+            LinearSolverArg::Pcg => pcg(Preconditioner::BlockJacobi),
+            LinearSolverArg::PcgJacobi => pcg(Preconditioner::Jacobi),
+        }
+    }
+}
+
 /// Runs `wnoffset offset`.
 pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     if same_file(&a.input, &a.output) {
@@ -79,35 +112,8 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     }
     let distance = Distance::parse(&a.distance).map_err(anyhow::Error::msg)?;
     let loaded = load(&a.input, &a.load.options())?;
-    // Raw CAD tessellations (needles, part-long edges) do not resolve the Gaussian:
-    // prepare them first, and say so; the output then has the prepared connectivity.
-    let sigma_abs = a.sigma * loaded.mesh.major_axis();
-    let fit = suitability(&loaded.mesh, sigma_abs);
-    let mut prepared_summary = None;
-    let input = if fit.suitable || a.no_prepare {
-        if !fit.suitable {
-            eprintln!(
-                "warning: the input is unsuitable for the field ({}); offsetting it as is (--no-prepare)",
-                fit.reasons.join("; ")
-            );
-        }
-        loaded.mesh.clone()
-    } else {
-        eprintln!(
-            "preparing the input first (disable with --no-prepare): {}",
-            fit.reasons.join("; ")
-        );
-        let options = PrepareOptions {
-            sigma: a.sigma,
-            feature_angle: a.feature_angle,
-            source: a.input.clone(),
-            ..PrepareOptions::default()
-        };
-        let prepared = prepare(&loaded.mesh, &options)?;
-        eprintln!("{}", prepared.report);
-        prepared_summary = Some(prepared.report.to_string());
-        prepared.mesh
-    };
+    let (input, prepared_summary) =
+        offset_input(&loaded, &a.input, a.sigma, a.feature_angle, a.no_prepare)?;
     let params = OffsetParams {
         distance,
         sigma: a.sigma,
@@ -122,6 +128,9 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         },
         compensate: !a.no_compensate,
         mitered_start: !a.no_mitered_start,
+        linear_solver: a
+            .linear_solver
+            .map_or_else(LinearSolver::default, LinearSolverArg::solver),
         ..OffsetParams::default()
     };
     let mut run = Offsetter::new(&input, &params)?;
@@ -185,6 +194,43 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
     }
     Ok(())
+}
+
+/// The mesh `wnoffset offset` works on: `loaded` itself, or, when it is
+/// unsuitable for the field at `sigma` (relative) and `no_prepare` is off, its
+/// prepared remesh, with the preparation's summary.
+pub(crate) fn offset_input(
+    loaded: &LoadedMesh,
+    path: &Path,
+    sigma: f64,
+    feature_angle: f64,
+    no_prepare: bool,
+) -> Result<(TriMesh, Option<String>)> {
+    // Raw CAD tessellations (needles, part-long edges) do not resolve the Gaussian:
+    // prepare them first, and say so; the output then has the prepared connectivity.
+    let fit = suitability(&loaded.mesh, sigma * loaded.mesh.major_axis());
+    if fit.suitable || no_prepare {
+        if !fit.suitable {
+            eprintln!(
+                "warning: the input is unsuitable for the field ({}); offsetting it as is (--no-prepare)",
+                fit.reasons.join("; ")
+            );
+        }
+        return Ok((loaded.mesh.clone(), None));
+    }
+    eprintln!(
+        "preparing the input first (disable with --no-prepare): {}",
+        fit.reasons.join("; ")
+    );
+    let options = PrepareOptions {
+        sigma,
+        feature_angle,
+        source: path.to_path_buf(),
+        ..PrepareOptions::default()
+    };
+    let prepared = prepare(&loaded.mesh, &options)?;
+    eprintln!("{}", prepared.report);
+    Ok((prepared.mesh, Some(prepared.report.to_string())))
 }
 
 fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
