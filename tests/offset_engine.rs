@@ -3,7 +3,9 @@
 
 use glam::DVec3;
 use wnoffset::mesh::{Topology, TriMesh, box_mesh, dihedral_angle, icosphere};
-use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, Scheme, offset};
+use wnoffset::offset::{
+    CancelToken, Distance, LinearSolver, NoProgress, OffsetParams, PcgOptions, Scheme, offset,
+};
 
 fn run(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
     let (out, report) = offset(mesh, params, &mut NoProgress, &CancelToken::new()).unwrap();
@@ -55,6 +57,43 @@ fn icosphere_offset_stays_a_sphere() {
             radius + d
         );
     }
+}
+
+#[test]
+fn icosphere_offset_is_the_same_with_the_pcg_solver() {
+    let mesh = icosphere(3, 0.5);
+    let d = 0.04;
+    let mut means = Vec::new();
+    for linear_solver in [
+        LinearSolver::Cholesky,
+        LinearSolver::Pcg(PcgOptions::default()),
+    ] {
+        let params = OffsetParams {
+            distance: Distance::Absolute(d),
+            sigma: 0.01,
+            linear_solver,
+            // The miter is exact on a sphere: without it LM has to do the work.
+            mitered_start: false,
+            ..OffsetParams::default()
+        };
+        let out = run(&mesh, &params);
+        let radii: Vec<f64> = out.positions.iter().map(|p| p.length()).collect();
+        let mean = radii.iter().sum::<f64>() / radii.len() as f64;
+        let (lo, hi) = radii
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+        eprintln!(
+            "{linear_solver:?}: mean radius {mean:.6}, spread {:.2e}",
+            hi - lo
+        );
+        assert!(hi - lo <= 0.01 * d, "{linear_solver:?}: spread {}", hi - lo);
+        assert!(
+            (mean - (0.5 + d)).abs() <= 0.01 * d,
+            "{linear_solver:?}: {mean}"
+        );
+        means.push(mean);
+    }
+    assert!((means[0] - means[1]).abs() <= 0.002 * d, "{means:?}");
 }
 
 /// Largest |dihedral(out) - dihedral(in)| over the input's edges sharper than 30 degrees.
