@@ -46,8 +46,9 @@ pub struct PcgOptions {
     /// Start from the previous solve's solution when that lowers the model (after a
     /// rejected LM step the system differs only in its damping). Default false:
     /// inside LM it defeats the damping, since CG, started from the rejected long
-    /// step, stops at once near it, so LM is rejected again (fandisk: 4 rejections
-    /// and no progress, where cold starts make 10 accepted iterations).
+    /// step, stops at once near it, so LM is rejected again (fandisk without
+    /// preparation, step 1: 4 rejections and no progress, where cold starts make
+    /// 10 accepted iterations).
     pub warm_start: bool,
 }
 
