@@ -16,7 +16,7 @@ pub use quadrature::{DUNAVANT_6, DUNAVANT_7, MAX_GAUSS_ORDER, TriangleRule, gaus
 pub use reference::{
     ReferenceOptions, closest_point_on_triangle, point_triangle_distance, reference_value,
 };
-pub use slice::{Axis, SliceGrid, slice_axis_aligned};
+pub use slice::{Axis, SliceGrid, slice_axis_aligned, slice_plane};
 pub use swn::{
     FieldError, FieldOptions, FieldSample, FieldWorkspace, SmoothedWindingNumber, solid_angle,
 };

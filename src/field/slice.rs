@@ -156,3 +156,165 @@ pub fn slice_axis_aligned(
         values,
     }
 }
+
+/// Samples `field` on the plane with normal `normal` (any direction, need not
+/// be unit) at fraction `at` (0..=1) of the box `(lo, hi)`'s extent along the
+/// normal. The image covers the projection of the box padded by `pad`
+/// (fraction of its largest side); its horizontal axis is the image axis of
+/// the normal's dominant [`Axis`] projected into the plane, so an
+/// axis-aligned normal gives the same samples as [`slice_axis_aligned`].
+/// The grid's `axis` is that dominant axis and its `offset` the plane's
+/// signed distance from the origin along the unit normal. `None` for a zero
+/// or non-finite normal.
+pub fn slice_plane(
+    field: &SmoothedWindingNumber,
+    lo: DVec3,
+    hi: DVec3,
+    normal: DVec3,
+    at: f64,
+    res: usize,
+    pad: f64,
+) -> Option<SliceGrid> {
+    let n = normal.try_normalize()?;
+    let res = res.max(2);
+    let a = n.abs();
+    let axis = if a.x >= a.y && a.x >= a.z {
+        Axis::X
+    } else if a.y >= a.z {
+        Axis::Y
+    } else {
+        Axis::Z
+    };
+    let (iu, iv) = axis.image_axes();
+    let mut eu = DVec3::ZERO;
+    eu[iu] = 1.0;
+    let u = (eu - eu.dot(n) * n).normalize();
+    let mut v = n.cross(u);
+    if v[iv] < 0.0 {
+        v = -v;
+    }
+    let corners = |lo: DVec3, hi: DVec3| {
+        (0..8).map(move |i| {
+            DVec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+    };
+    let (s0, s1) = corners(lo, hi).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| {
+        (a.min(n.dot(c)), b.max(n.dot(c)))
+    });
+    let offset = s0 + at * (s1 - s0);
+    let margin = DVec3::splat(pad * (hi - lo).max_element());
+    let (mut u0, mut u1, mut v0, mut v1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for c in corners(lo - margin, hi + margin) {
+        (u0, u1) = (u0.min(u.dot(c)), u1.max(u.dot(c)));
+        (v0, v1) = (v0.min(v.dot(c)), v1.max(v.dot(c)));
+    }
+    let longest = (u1 - u0).max(v1 - v0).max(f64::MIN_POSITIVE);
+    let h = longest / res as f64;
+    let width = (((u1 - u0) / h).round() as usize).max(1);
+    let height = (((v1 - v0) / h).round() as usize).max(1);
+    let origin = offset * n + (u0 + 0.5 * h) * u + (v0 + 0.5 * h) * v;
+    let (step_u, step_v) = (h * u, h * v);
+    let points: Vec<DVec3> = (0..height)
+        .flat_map(|r| (0..width).map(move |c| origin + c as f64 * step_u + r as f64 * step_v))
+        .collect();
+    let values = field.values(&points);
+    Some(SliceGrid {
+        axis,
+        offset,
+        width,
+        height,
+        origin,
+        step_u,
+        step_v,
+        values,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::FieldOptions;
+    use crate::mesh::icosphere;
+
+    fn field() -> (SmoothedWindingNumber, DVec3, DVec3) {
+        let mesh = icosphere(2, 1.0);
+        let (lo, hi) = mesh.bounding_box().unwrap();
+        let f = SmoothedWindingNumber::new(&mesh, 0.05, FieldOptions::default()).unwrap();
+        (f, lo, hi)
+    }
+
+    #[test]
+    fn axis_normal_matches_axis_aligned_slice() {
+        let (f, lo, hi) = field();
+        for (axis, n) in [
+            (Axis::X, DVec3::X),
+            (Axis::Y, DVec3::Y),
+            (Axis::Z, DVec3::Z),
+        ] {
+            let a = slice_axis_aligned(&f, lo, hi, axis, 0.3, 40, 0.1);
+            let b = slice_plane(&f, lo, hi, 2.0 * n, 0.3, 40, 0.1).unwrap();
+            assert_eq!((a.width, a.height, a.axis), (b.width, b.height, b.axis));
+            assert!((a.offset - b.offset).abs() < 1e-12);
+            for (r, c) in [(0, 0), (a.height - 1, a.width - 1), (7, 11)] {
+                assert!((a.point(c, r) - b.point(c, r)).length() < 1e-12, "{axis:?}");
+            }
+            assert!(
+                a.values
+                    .iter()
+                    .zip(&b.values)
+                    .all(|(x, y)| (x - y).abs() < 1e-12)
+            );
+        }
+    }
+
+    #[test]
+    fn tilted_plane_samples_lie_on_it_and_cover_the_box() {
+        let (f, lo, hi) = field();
+        let n = DVec3::new(1.0, 2.0, -0.5);
+        let g = slice_plane(&f, lo, hi, n, 0.5, 64, 0.05).unwrap();
+        let unit = n.normalize();
+        assert_eq!(g.axis, Axis::Y);
+        assert!(g.width.max(g.height) == 64);
+        // Through the sphere's centre (a symmetric box, halfway).
+        assert!(g.offset.abs() < 1e-12);
+        for (c, r) in [(0, 0), (g.width - 1, 0), (3, g.height - 1)] {
+            assert!((unit.dot(g.point(c, r)) - g.offset).abs() < 1e-12);
+        }
+        // Square pixels, orthogonal axes, and the box's shadow inside the image.
+        assert!((g.step_u.length() - g.step_v.length()).abs() < 1e-12);
+        assert!(g.step_u.dot(g.step_v).abs() < 1e-12 && g.step_u.dot(unit).abs() < 1e-12);
+        let (u, v) = (g.step_u.normalize(), g.step_v.normalize());
+        let half = 0.5 * g.step_u.length();
+        let a = g.origin - half * (u + v);
+        let umax = (g.width as f64 - 0.5) * g.step_u.length() + half;
+        let vmax = (g.height as f64 - 0.5) * g.step_v.length() + half;
+        for i in 0..8 {
+            let c = DVec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            );
+            let (pu, pv) = ((c - a).dot(u), (c - a).dot(v));
+            assert!(pu > 0.0 && pu < umax + 1e-9 && pv > 0.0 && pv < vmax + 1e-9);
+        }
+        // Inside near the centre, outside at the corners.
+        let mut ws = crate::field::FieldWorkspace::new();
+        let mid = g.value(g.width / 2, g.height / 2);
+        assert!(mid > 0.9, "{mid}");
+        assert!(g.value(0, 0) < 0.1);
+        // The batch (far field by expansions) agrees with single evaluations.
+        let p = g.point(5, 9);
+        let d = (f.value(p, &mut ws) - g.value(5, 9)).abs();
+        assert!(d < 1e-5, "{d}");
+        assert!(slice_plane(&f, lo, hi, DVec3::ZERO, 0.5, 64, 0.0).is_none());
+    }
+}

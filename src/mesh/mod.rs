@@ -7,7 +7,9 @@ pub mod io;
 mod normalize;
 mod prepare;
 pub mod project;
+mod raycast;
 mod remesh;
+mod segment;
 mod shapes;
 mod topology;
 mod trimesh;
@@ -23,7 +25,9 @@ pub use prepare::{
     PrepareOptions, PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG,
     SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg, prepare, suitability,
 };
+pub use raycast::{RayCaster, RayHit, ray_triangle};
 pub use remesh::{RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh};
+pub use segment::segment_by_features;
 pub use shapes::{box_mesh, icosphere};
 pub use topology::Topology;
 pub use trimesh::TriMesh;
