@@ -1,17 +1,20 @@
 //! The editor driven by egui_kittest with the wgpu renderer (lavapipe on CI):
 //! open a gallery model, run two offset steps on the worker, change the
-//! slice, and check the state and the rendered pixels.
+//! slice, pick and paint patches, and check the state and the rendered pixels.
 
 use eframe::egui;
 use eframe::egui_wgpu;
 use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
 use egui_kittest::wgpu::{WgpuTestRenderer, create_render_state, default_wgpu_setup};
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use wnoffset::app::state::{ParamsUi, SideTab};
-use wnoffset::app::worker::{Command, SliceSource};
-use wnoffset::app::{EditorApp, StartOptions};
+use wnoffset::app::state::{ParamsUi, PatchTool, Settings, SideTab};
+use wnoffset::app::worker::{Command, SlicePlane, SliceSource};
+use wnoffset::app::{EditorApp, StartOptions, patch_color};
 use wnoffset::field::Axis;
+use wnoffset::mesh::{Topology, segment_by_features};
 
 fn gallery(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -252,5 +255,366 @@ fn bad_file_is_an_error_in_the_window() {
         Duration::from_secs(10),
         "the no-mesh error",
         |a| a.document().errors.len() >= 2,
+    );
+}
+
+/// Renders the window into [`Pixels`].
+fn render(harness: &mut Harness<'_, EditorApp>) -> Pixels {
+    let image = harness
+        .render()
+        .expect("the wgpu renderer draws the window");
+    let (width, height) = image.dimensions();
+    Pixels {
+        width,
+        height,
+        rgba: image.as_raw().clone(),
+    }
+}
+
+/// Pixels inside `rect` that differ (by more than a rounding step) between two frames,
+/// and the same count over the rest of `outer`.
+fn changed(a: &Pixels, b: &Pixels, rect: egui::Rect, outer: egui::Rect) -> (usize, usize) {
+    let (mut inside, mut outside) = (0, 0);
+    for y in outer.min.y as u32..(outer.max.y as u32).min(a.height) {
+        for x in outer.min.x as u32..(outer.max.x as u32).min(a.width) {
+            let i = 4 * (y * a.width + x) as usize;
+            let d = (0..3).any(|k| (a.rgba[i + k] as i32 - b.rgba[i + k] as i32).abs() > 3);
+            if d {
+                if rect.contains(egui::pos2(x as f32, y as f32)) {
+                    inside += 1;
+                } else {
+                    outside += 1;
+                }
+            }
+        }
+    }
+    (inside, outside)
+}
+
+/// Press and release the primary button at `pos`, one frame each.
+fn click_at(harness: &mut Harness<'_, EditorApp>, pos: egui::Pos2) {
+    harness.hover_at(pos);
+    harness.step();
+    for pressed in [true, false] {
+        harness.event(egui::Event::PointerButton {
+            pos,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
+        harness.step();
+    }
+    // Actions apply after the panels are drawn: one more frame shows their result.
+    harness.step();
+}
+
+fn faces_per_patch(patches: &[u32]) -> HashMap<u32, usize> {
+    let mut n = HashMap::new();
+    for &p in patches {
+        *n.entry(p).or_default() += 1;
+    }
+    n
+}
+
+#[test]
+fn pick_paint_segment_and_free_slice() {
+    let render_state = create_render_state(
+        default_wgpu_setup(),
+        egui_wgpu::RendererOptions::PREDICTABLE,
+    );
+    let options = StartOptions {
+        open: Some(gallery("trimesh__groups.obj")),
+        tab: Some(SideTab::Patches),
+        fresh: true,
+        ..StartOptions::default()
+    };
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        Some(&render_state),
+        None,
+        options,
+    );
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1400.0, 800.0))
+        .renderer(WgpuTestRenderer::from_render_state(render_state))
+        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    wait_for(
+        &mut harness,
+        Duration::from_secs(20),
+        "the model to load",
+        |a| a.document().caster.is_some(),
+    );
+    assert!(harness.state().settings().view.patch_colors);
+    let viewport = harness.state().viewport_rect().expect("a viewport");
+    let centre = viewport.center();
+    let patch_of = |app: &EditorApp, pos: egui::Pos2| {
+        let f = app.face_at(pos)?;
+        app.document().patches.as_ref().map(|p| p[f])
+    };
+
+    // Select: a click on the model selects the patch under it, one on the background none.
+    let a = patch_of(harness.state(), centre).expect("the model fills the viewport centre");
+    click_at(&mut harness, centre);
+    assert_eq!(harness.state().document().selected_patch, Some(a));
+    let corner = viewport.min + egui::vec2(5.0, 5.0);
+    assert!(harness.state().face_at(corner).is_none());
+    click_at(&mut harness, corner);
+    assert_eq!(harness.state().document().selected_patch, None);
+    click_at(&mut harness, centre);
+    assert_eq!(harness.state().document().selected_patch, Some(a));
+
+    // Mark it for quadric regularization.
+    harness.get_by_label("quadric regularization").click();
+    harness.step();
+    assert!(harness.state().document().quadric_patches.contains(&a));
+    // The table's own checkbox unmarks and marks it again.
+    let row = format!("quadric regularization of patch {a}");
+    harness.get_by_label(&row).click();
+    harness.step();
+    assert!(harness.state().document().quadric_patches.is_empty());
+    harness.get_by_label(&row).click();
+    harness.step();
+    assert_eq!(harness.state().document().quadric_patches.len(), 1);
+
+    // Paint: a brush stroke over another patch moves faces into the selected one.
+    harness.get_by_label("brush").click();
+    harness.step();
+    assert_eq!(harness.state().settings().patch.tool, PatchTool::Brush);
+    let radius = harness.state().settings().patch.brush_radius;
+    let start = (1..12)
+        .flat_map(|i| (1..12).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            viewport.min
+                + egui::vec2(
+                    viewport.width() * i as f32 / 12.0,
+                    viewport.height() * j as f32 / 12.0,
+                )
+        })
+        .find(|&p| {
+            let app = harness.state();
+            let other = |q: egui::Pos2| patch_of(app, q).is_some_and(|b| b != a);
+            other(p) && other(p + egui::vec2(40.0, 0.0))
+        })
+        .expect("a spot of another patch in view");
+    let before = harness.state().document().patches.clone().expect("patches");
+    let features_before = harness.state().document().feature_edges.clone();
+    harness.remove_cursor();
+    harness.step();
+    let pixels_before = render(&mut harness);
+    harness.hover_at(start);
+    harness.step();
+    harness.drag_at(start);
+    harness.step();
+    for k in 1..=10 {
+        harness.hover_at(start + egui::vec2(4.0 * k as f32, 0.0));
+        harness.step();
+    }
+    let end = start + egui::vec2(40.0, 0.0);
+    harness.drop_at(end);
+    harness.step();
+    let doc = harness.state().document();
+    let after = doc.patches.clone().expect("patches");
+    let moved: Vec<usize> = (0..after.len())
+        .filter(|&f| after[f] != before[f])
+        .collect();
+    assert!(moved.len() >= 3, "faces painted: {}", moved.len());
+    assert!(moved.iter().all(|&f| after[f] == a && before[f] != a));
+    assert_eq!(
+        faces_per_patch(&after)[&a],
+        faces_per_patch(&before)[&a] + moved.len()
+    );
+    assert_eq!(doc.selected_patch, Some(a));
+    // The worker takes the new patches: their boundaries are the feature edges now.
+    wait_for(
+        &mut harness,
+        Duration::from_secs(10),
+        "the new feature edges",
+        |app| {
+            let d = app.document();
+            d.patches_sent == d.patches_version && d.feature_edges != features_before
+        },
+    );
+    harness.remove_cursor();
+    harness.step();
+    let pixels_after = render(&mut harness);
+    let stroke = egui::Rect::from_min_max(start, end).expand(radius + 4.0);
+    let (inside, outside) = changed(&pixels_before, &pixels_after, stroke, viewport);
+    assert!(
+        inside > 200,
+        "pixels changed under the stroke: {inside} (outside {outside})"
+    );
+    assert!(
+        outside < inside / 4,
+        "pixels changed away from the stroke: {outside} (under it {inside})"
+    );
+    // Under the stroke the painted faces take the selected patch's colour (shading
+    // scales all channels alike, so compare chromaticity).
+    let c = patch_color(a);
+    let chroma = |r: f32, g: f32, b: f32| {
+        let s = (r + g + b).max(1e-6);
+        (r / s, g / s)
+    };
+    let want = chroma(c[0], c[1], c[2]);
+    let like_a = |p: [u8; 4]| {
+        let got = chroma(p[0] as f32, p[1] as f32, p[2] as f32);
+        (got.0 - want.0).abs() < 0.03 && (got.1 - want.1).abs() < 0.03 && p[0].max(p[1]) > 40
+    };
+    let a_before = count(&pixels_before, stroke, like_a);
+    let a_after = count(&pixels_after, stroke, like_a);
+    assert!(
+        a_after > a_before + 150,
+        "pixels of patch {a}'s colour under the stroke: {a_before} -> {a_after}"
+    );
+
+    // Auto-segment by feature edges replaces the patches (and their marks).
+    harness.get_by_label("Auto-segment").click();
+    harness.step();
+    assert!(harness.state().document().segment_pending);
+    wait_for(
+        &mut harness,
+        Duration::from_secs(20),
+        "the segmentation",
+        |app| !app.document().segment_pending,
+    );
+    let doc = harness.state().document();
+    let input = doc.input.as_ref().expect("input");
+    let angle = harness.state().settings().patch.segment_angle;
+    let want = segment_by_features(input, &Topology::new(input), angle);
+    assert!(
+        doc.patches.as_ref() == Some(&want),
+        "the editor's patches are the library's segmentation"
+    );
+    assert!(faces_per_patch(&want).len() > 1);
+    assert!(doc.quadric_patches.is_empty() && doc.selected_patch.is_none());
+    assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
+
+    // A free slice plane: computed on the worker, drawn in the scene and the panel.
+    harness.get_by_label("Field slice").click();
+    harness.step();
+    harness
+        .state_mut()
+        .set_free_slice([1.0, 1.0, 0.0], 0.5, false);
+    wait_for(
+        &mut harness,
+        Duration::from_secs(30),
+        "the free slice",
+        |app| {
+            let d = app.document();
+            !d.slice_pending
+                && d.slice
+                    .as_ref()
+                    .is_some_and(|s| s.result.plane == SlicePlane::Free([1.0, 1.0, 0.0]))
+        },
+    );
+    let grid = &harness
+        .state()
+        .document()
+        .slice
+        .as_ref()
+        .expect("slice")
+        .result
+        .grid;
+    assert!(
+        grid.width.max(grid.height) >= 256,
+        "{}x{}",
+        grid.width,
+        grid.height
+    );
+    let n = glam::DVec3::new(1.0, 1.0, 0.0).normalize();
+    for (c, r) in [
+        (0, 0),
+        (grid.width - 1, grid.height - 1),
+        (grid.width / 3, 7),
+    ] {
+        assert!((n.dot(grid.point(c, r)) - grid.offset).abs() < 1e-9);
+    }
+    assert!(grid.values.iter().any(|&w| w > 0.9) && grid.values.iter().any(|&w| w < 0.1));
+    harness.state_mut().settings_mut().view.show_plane = false;
+    harness.step();
+    let without = render(&mut harness);
+    harness.state_mut().settings_mut().view.show_plane = true;
+    harness.step();
+    let with = render(&mut harness);
+    let (plane, _) = changed(&without, &with, viewport, viewport);
+    let area = (viewport.width() * viewport.height()) as usize;
+    assert!(
+        plane > area / 50,
+        "pixels the plane changed: {plane} of {area}"
+    );
+    let side = egui::Rect::from_min_max(
+        egui::pos2(viewport.max.x + 1.0, viewport.min.y),
+        egui::pos2(1400.0, viewport.max.y),
+    );
+    let (red, blue) = (count(&with, side, reddish), count(&with, side, bluish));
+    assert!(
+        red > 500 && blue > 500,
+        "slice pixels: red {red}, blue {blue}"
+    );
+    if let Ok(dir) = std::env::var("WNOFFSET_EDITOR_SNAPSHOT") {
+        let _ = harness
+            .render()
+            .map(|i| i.save(Path::new(&dir).join("editor_patches_test.png")));
+    }
+}
+
+/// eframe storage in memory.
+#[derive(Default)]
+struct MemoryStorage(HashMap<String, String>);
+
+impl eframe::Storage for MemoryStorage {
+    fn get_string(&self, key: &str) -> Option<String> {
+        self.0.get(key).cloned()
+    }
+    fn set_string(&mut self, key: &str, value: String) {
+        self.0.insert(key.to_string(), value);
+    }
+    fn remove_string(&mut self, key: &str) {
+        self.0.remove(key);
+    }
+    fn flush(&mut self) {}
+}
+
+#[test]
+fn settings_persist_through_eframe_storage() {
+    use eframe::App;
+    let mut saved = Settings::default();
+    saved.patch.tool = PatchTool::Brush;
+    saved.patch.brush_radius = 31.0;
+    saved.slice.free = true;
+    saved.slice.normal = [0.0, 1.0, 2.0];
+    saved.params.sigma = 0.0123;
+    saved.tab = SideTab::Metrics;
+    let mut storage = MemoryStorage::default();
+    eframe::set_value(&mut storage, eframe::APP_KEY, &saved);
+    let start = |fresh: bool, storage: &MemoryStorage| {
+        EditorApp::with_context(
+            &egui::Context::default(),
+            None,
+            Some(storage),
+            StartOptions {
+                open: Some(gallery("does-not-exist.obj")),
+                fresh,
+                ..StartOptions::default()
+            },
+        )
+    };
+    // A normal start restores them; a scripted (fresh) one ignores them.
+    let mut app = start(false, &storage);
+    assert_eq!(app.settings(), &saved);
+    assert_eq!(start(true, &storage).settings(), &Settings::default());
+    // What the user changes is written back on save.
+    app.settings_mut().patch.brush_radius = 12.5;
+    app.settings_mut().slice.at = 0.25;
+    let mut out = MemoryStorage::default();
+    app.save(&mut out);
+    let back: Settings = eframe::get_value(&out, eframe::APP_KEY).expect("settings saved");
+    assert_eq!(&back, app.settings());
+    assert_eq!(back.patch.brush_radius, 12.5);
+    let mut fresh = start(true, &storage);
+    let mut none = MemoryStorage::default();
+    fresh.save(&mut none);
+    assert!(
+        none.0.is_empty(),
+        "a scripted run leaves the saved settings alone"
     );
 }

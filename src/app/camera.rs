@@ -1,6 +1,6 @@
 //! Orbit camera: the only transforms the editor computes itself.
 
-use glam::{Mat4, Vec3};
+use glam::{DVec3, Mat4, Vec3};
 
 /// A camera orbiting a target point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -79,10 +79,67 @@ impl OrbitCamera {
         self.distance = (self.distance * factor).clamp(self.radius * 0.01, self.radius * 100.0);
     }
 
+    /// The viewing ray through the point `(x, y)` of the image in normalized
+    /// device coordinates (-1..1, y up) of a view with this `aspect`:
+    /// `(origin, direction)`, the direction scaled so that its component
+    /// along the view axis is 1 (a hit at ray parameter `t` lies at depth `t`).
+    pub fn ray(&self, x: f32, y: f32, aspect: f32) -> (DVec3, DVec3) {
+        let back = self.back().as_dvec3();
+        let right = DVec3::Z.cross(back).normalize_or_zero();
+        let up = back.cross(right);
+        let tan = (0.5 * self.fov_y as f64).tan();
+        let dir =
+            -back + (x as f64 * tan * aspect.max(1e-3) as f64) * right + (y as f64 * tan) * up;
+        (self.eye().as_dvec3(), dir)
+    }
+
+    /// Model units one point of a view `height` points tall spans at `depth`
+    /// in front of the eye.
+    pub fn world_per_point(&self, depth: f64, height: f32) -> f64 {
+        2.0 * depth * (0.5 * self.fov_y as f64).tan() / height.max(1.0) as f64
+    }
+
     /// Frames the box `(lo, hi)`.
     pub fn fit(&mut self, lo: Vec3, hi: Vec3) {
         self.target = 0.5 * (lo + hi);
         self.radius = (0.5 * (hi - lo).length()).max(1e-6);
         self.distance = self.radius / (0.5 * self.fov_y).sin() * 1.05;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ray_projects_back_to_its_pixel() {
+        let cam = OrbitCamera {
+            target: Vec3::new(0.3, -0.2, 0.1),
+            distance: 4.0,
+            yaw: 1.1,
+            pitch: -0.4,
+            ..OrbitCamera::default()
+        };
+        let aspect = 1.6;
+        let m = cam.view_proj(aspect);
+        for (x, y) in [(0.0, 0.0), (0.5, -0.3), (-0.9, 0.8)] {
+            let (o, d) = cam.ray(x, y, aspect);
+            for t in [1.0, 3.5] {
+                let p = (o + t * d).as_vec3();
+                let clip = m * p.extend(1.0);
+                let ndc = clip.truncate() / clip.w;
+                assert!(
+                    (ndc.x - x).abs() < 1e-4 && (ndc.y - y).abs() < 1e-4,
+                    "{ndc}"
+                );
+                // Depth along the view axis is the ray parameter.
+                let depth = (p - cam.eye()).dot(-cam.back());
+                assert!((depth - t as f32).abs() < 1e-4);
+            }
+        }
+        // One point at the target's depth: the view height over the point count.
+        let h = cam.world_per_point(cam.distance as f64, 500.0);
+        let full = 2.0 * cam.distance as f64 * (0.5 * cam.fov_y as f64).tan();
+        assert!((h * 500.0 - full).abs() < 1e-9);
     }
 }

@@ -2,7 +2,7 @@
 
 use super::camera::OrbitCamera;
 use super::panels::{self, Action};
-use super::state::{Document, Settings, SideTab, SliceView};
+use super::state::{Document, PatchRow, PatchTool, Settings, SideTab, SliceView};
 use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCallback};
 use super::worker::{Command, Message, SliceRequest, SliceResult, Worker};
 use crate::field::{Axis, SliceGrid};
@@ -10,7 +10,7 @@ use crate::mesh::{TriMesh, save_mesh};
 use crate::offset::OffsetParams;
 use eframe::egui;
 use eframe::egui_wgpu;
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -34,6 +34,13 @@ pub struct StartOptions {
     pub screenshot: Option<PathBuf>,
     /// Slice plane `(axis 0..3, position 0..1)` to show.
     pub slice: Option<(usize, f64)>,
+    /// Normal of a free slice plane (its position from `slice`, else 0.5).
+    pub slice_normal: Option<[f64; 3]>,
+    /// Auto-segment the mesh by feature edges before the screenshot.
+    pub auto_segment: bool,
+    /// Paint a brush stroke into a new patch before the screenshot, centred at
+    /// this point of the viewport (fractions of its width and height).
+    pub paint: Option<[f32; 2]>,
     /// Side-panel tab to show.
     pub tab: Option<SideTab>,
     /// Offset parameters to start with (instead of the saved ones).
@@ -110,6 +117,8 @@ struct Script {
     steps_sent: bool,
     slice_sent: bool,
     metrics_sent: bool,
+    segment_sent: bool,
+    painted: bool,
     settle_frames: usize,
     screenshot_requested: bool,
     finished: bool,
@@ -165,6 +174,10 @@ pub struct EditorApp {
     colorbar: Option<egui::TextureHandle>,
     metrics_version: u64,
     viewport_rect: Option<egui::Rect>,
+    /// Patch id the brush stroke in progress paints into.
+    stroke: Option<u32>,
+    /// The patch table and the versions it was built from.
+    patch_rows: Option<((u64, u64, usize), Vec<PatchRow>)>,
 }
 
 impl EditorApp {
@@ -200,8 +213,19 @@ impl EditorApp {
             settings.slice.axis = axis.min(2);
             settings.slice.at = at.clamp(0.0, 1.0);
         }
+        if let Some(n) = options.slice_normal {
+            settings.slice.free = true;
+            settings.slice.normal = n;
+        }
         if let Some(tab) = options.tab {
             settings.tab = tab;
+            if tab == SideTab::Patches {
+                settings.view.patch_colors = true;
+                // A scripted patch view needs no slice plane across the model.
+                if options.fresh {
+                    settings.view.show_plane = false;
+                }
+            }
         }
         if let Some(rs) = render_state {
             viewport::install(rs);
@@ -238,6 +262,8 @@ impl EditorApp {
             colorbar: None,
             metrics_version: 0,
             viewport_rect: None,
+            stroke: None,
+            patch_rows: None,
         }
     }
 
@@ -271,6 +297,32 @@ impl EditorApp {
         self.request_slice();
     }
 
+    /// Shows the slice on the free plane with normal `normal` at `at` (0..1
+    /// along it) of `W` of the current mesh or the input.
+    pub fn set_free_slice(&mut self, normal: [f64; 3], at: f64, of_current: bool) {
+        let s = &mut self.settings.slice;
+        s.free = true;
+        s.normal = normal;
+        s.at = at.clamp(0.0, 1.0);
+        s.of_current = of_current;
+        self.request_slice();
+    }
+
+    /// The viewing ray through `pos` (points) of the last viewport, as
+    /// `(origin, direction)`; `None` before a viewport was drawn.
+    pub fn ray_at(&self, pos: egui::Pos2) -> Option<(DVec3, DVec3)> {
+        let rect = self.viewport_rect?;
+        let x = (pos.x - rect.center().x) / (0.5 * rect.width()).max(1.0);
+        let y = -(pos.y - rect.center().y) / (0.5 * rect.height()).max(1.0);
+        Some(self.camera.ray(x, y, rect.width() / rect.height().max(1.0)))
+    }
+
+    /// The input face under `pos` (points) of the viewport, through the library's ray cast.
+    pub fn face_at(&self, pos: egui::Pos2) -> Option<usize> {
+        let (o, d) = self.ray_at(pos)?;
+        self.doc.caster.as_ref()?.cast(o, d).map(|h| h.face)
+    }
+
     /// Where the 3D viewport was drawn in the last frame (points).
     pub fn viewport_rect(&self) -> Option<egui::Rect> {
         self.viewport_rect
@@ -299,18 +351,29 @@ impl EditorApp {
                     mesh,
                     feature_edges,
                     warnings,
+                    caster,
+                    face_areas,
                 } => {
                     self.settings.push_recent(path.clone());
+                    let version = self.doc.input_version + 1;
                     self.doc = Document {
                         path: Some(path),
                         history: vec![Arc::new(mesh.positions.clone())],
+                        patches: mesh.patches.clone(),
                         input: Some(mesh),
                         feature_edges,
                         warnings,
-                        input_version: self.doc.input_version + 1,
+                        input_version: version,
+                        // Versions only grow, so caches keyed on them never alias.
+                        patches_version: version << 32,
+                        patches_sent: version << 32,
+                        features_version: version << 32,
+                        caster: Some(caster),
+                        face_areas,
                         errors: std::mem::take(&mut self.doc.errors),
                         ..Document::default()
                     };
+                    self.stroke = None;
                     self.doc.slice = None;
                     self.fit_pending = true;
                     self.request_slice();
@@ -351,6 +414,25 @@ impl EditorApp {
                     self.doc.running = false;
                     self.doc.done = done;
                 }
+                Message::FeatureEdges { version, edges } => {
+                    // Older answers are superseded by a later SetPatches.
+                    if version == self.doc.patches_sent {
+                        self.doc.feature_edges = edges;
+                        self.doc.features_version += 1;
+                    }
+                }
+                Message::Segmented { ids, edges } => {
+                    self.doc.segment_pending = false;
+                    self.doc.patches = Some(ids.as_ref().clone());
+                    self.doc.patches_version += 1;
+                    self.doc.patches_sent = self.doc.patches_version;
+                    self.doc.feature_edges = edges;
+                    self.doc.features_version += 1;
+                    // Old ids mean nothing in the new segmentation.
+                    self.doc.selected_patch = None;
+                    self.doc.quadric_patches.clear();
+                    self.stroke = None;
+                }
                 Message::Slice(r) => self.show_slice(ctx, *r),
                 Message::Metrics(m) => {
                     self.doc.metrics_pending = false;
@@ -361,6 +443,7 @@ impl EditorApp {
                     // A failed slice or metric would otherwise stay "pending" forever.
                     self.doc.slice_pending = false;
                     self.doc.metrics_pending = false;
+                    self.doc.segment_pending = false;
                     eprintln!("wnoffset-editor: {e}");
                     self.doc.errors.push(e);
                 }
@@ -390,7 +473,7 @@ impl EditorApp {
         let rgba = g.to_rgba(&contours);
         let image = egui::ColorImage::from_rgba_unmultiplied([g.width, g.height], &rgba);
         let texture = ctx.load_texture("wnoffset-slice", image, egui::TextureOptions::NEAREST);
-        let stale = r.grid.axis != self.settings.slice.field_axis()
+        let stale = r.plane != self.settings.slice.plane()
             || r.at != self.settings.slice.at
             || r.source != self.settings.slice.source();
         self.doc.slice = Some(SliceView { result: r, texture });
@@ -411,7 +494,7 @@ impl EditorApp {
         let positions = self.doc.history.get(self.doc.shown_step).cloned();
         self.doc.slice_pending = true;
         self.worker.send(Command::ComputeSlice(SliceRequest {
-            axis: s.field_axis(),
+            plane: s.plane(),
             at: s.at,
             resolution: s.resolution,
             source: s.source(),
@@ -515,7 +598,77 @@ impl EditorApp {
             Action::FitView => self.fit_pending = true,
             Action::RefreshSlice => self.request_slice(),
             Action::ComputeMetrics => self.request_metrics(),
+            Action::SelectAt { origin, direction } => {
+                let hit = self
+                    .doc
+                    .caster
+                    .as_ref()
+                    .and_then(|c| c.cast(origin, direction));
+                self.doc.selected_patch = hit.and_then(|h| {
+                    self.doc
+                        .patches
+                        .as_ref()
+                        .and_then(|p| p.get(h.face).copied())
+                });
+            }
+            Action::PaintAt {
+                origin,
+                direction,
+                radius_per_depth,
+            } => self.paint(origin, direction, radius_per_depth),
+            Action::EndStroke => {
+                self.stroke = None;
+                if self.doc.patches_version != self.doc.patches_sent
+                    && let Some(p) = &self.doc.patches
+                {
+                    self.doc.patches_sent = self.doc.patches_version;
+                    self.worker.send(Command::SetPatches {
+                        ids: Arc::new(p.clone()),
+                        version: self.doc.patches_version,
+                    });
+                }
+            }
+            Action::AutoSegment => {
+                if self.doc.input.is_some() {
+                    self.doc.segment_pending = true;
+                    self.worker.send(Command::AutoSegment {
+                        angle_deg: self.settings.patch.segment_angle,
+                    });
+                }
+            }
+            Action::PlaneFromView => {
+                let s = &mut self.settings.slice;
+                s.free = true;
+                s.normal = self.camera.back().as_dvec3().to_array();
+                self.request_slice();
+            }
             Action::Quit => ctx.send_viewport_cmd(egui::ViewportCommand::Close),
+        }
+    }
+
+    /// One brush dab: the faces within the brush of the ray's hit go to the
+    /// stroke's patch (the selected one, or a new one for a fresh stroke).
+    fn paint(&mut self, origin: DVec3, direction: DVec3, radius_per_depth: f64) {
+        let Some(caster) = self.doc.caster.clone() else {
+            return;
+        };
+        let Some(hit) = caster.cast(origin, direction) else {
+            return;
+        };
+        let faces = self.doc.input.as_ref().map_or(0, |m| m.num_faces());
+        let patches = self.doc.patches.get_or_insert_with(|| vec![0; faces]);
+        let target = *self.stroke.get_or_insert_with(|| {
+            self.doc
+                .selected_patch
+                .unwrap_or_else(|| patches.iter().max().map_or(0, |m| m + 1))
+        });
+        self.doc.selected_patch = Some(target);
+        let mut changed = false;
+        for f in caster.faces_within(hit.point, radius_per_depth * hit.t) {
+            changed |= self.doc.paint_face(f, target);
+        }
+        if changed {
+            self.doc.patches_version += 1;
         }
     }
 
@@ -579,7 +732,46 @@ impl EditorApp {
         if !idle && !failed {
             return;
         }
-        if self.options.slice.is_some() && !self.script.slice_sent {
+        if self.options.auto_segment && !self.script.segment_sent {
+            self.script.segment_sent = true;
+            self.apply_action(ctx, Action::AutoSegment);
+        }
+        if self.doc.segment_pending {
+            return;
+        }
+        if let Some([fx, fy]) = self.options.paint
+            && !self.script.painted
+        {
+            // The same actions a mouse stroke emits, across a tenth of the view.
+            let Some(rect) = self.viewport_rect else {
+                return;
+            };
+            self.script.painted = true;
+            self.settings.patch.tool = PatchTool::Brush;
+            self.doc.selected_patch = None;
+            let k = self.brush_radius_per_depth(rect);
+            for i in 0..=8 {
+                let pos = rect.min
+                    + egui::vec2(
+                        (fx + 0.1 * (i as f32 / 8.0 - 0.5)) * rect.width(),
+                        fy * rect.height(),
+                    );
+                if let Some((origin, direction)) = self.ray_at(pos) {
+                    self.apply_action(
+                        ctx,
+                        Action::PaintAt {
+                            origin,
+                            direction,
+                            radius_per_depth: k,
+                        },
+                    );
+                }
+            }
+            self.apply_action(ctx, Action::EndStroke);
+        }
+        if (self.options.slice.is_some() || self.options.slice_normal.is_some())
+            && !self.script.slice_sent
+        {
             self.script.slice_sent = true;
             self.settings.slice.of_current = self.doc.has_offset();
             self.doc.slice_pending = false;
@@ -645,16 +837,16 @@ impl EditorApp {
         let input = self.doc.input.clone()?;
         let view = &self.settings.view;
         let v = self.doc.input_version;
-        let patch_mode = view.patch_colors && input.patches.is_some();
+        let patch_mode = view.patch_colors && self.doc.patches.is_some();
         let selected = self.doc.selected_patch;
+        let patches = self.doc.patches.as_deref().filter(|_| patch_mode);
         let face_color = |base: [f32; 4]| {
-            let patches = input.patches.clone();
-            move |f: usize| match (&patches, patch_mode) {
+            move |f: usize| match (patches, patch_mode) {
                 (Some(p), true) => {
                     let id = p.get(f).copied().unwrap_or(0);
                     let c = patch_color(id);
                     if selected.is_some_and(|s| s != id) {
-                        [c[0] * 0.4, c[1] * 0.4, c[2] * 0.4, 1.0]
+                        [c[0] * 0.55, c[1] * 0.55, c[2] * 0.55, 1.0]
                     } else {
                         c
                     }
@@ -662,7 +854,16 @@ impl EditorApp {
                 _ => base,
             }
         };
-        let key_input = hash(&[v, patch_mode as u64, selected.map_or(u64::MAX, u64::from)]);
+        let key_input = hash(&[
+            v,
+            patch_mode as u64,
+            selected.map_or(u64::MAX, u64::from),
+            if patch_mode {
+                self.doc.patches_version
+            } else {
+                0
+            },
+        ]);
         if self
             .cache
             .input
@@ -721,7 +922,7 @@ impl EditorApp {
             );
             self.cache.offset = Some((key_offset, Arc::new(g)));
         }
-        let key_features = hash(&[v, 7]);
+        let key_features = hash(&[v, 7, self.doc.features_version]);
         if self
             .cache
             .features
@@ -737,16 +938,18 @@ impl EditorApp {
             self.cache.features = Some((key_features, Arc::new(g)));
         }
         let plane = if view.show_plane {
-            let (corners, key) = plane_corners(
+            let corners = plane_corners(
                 &input,
-                self.doc.slice.as_ref().map(|s| &s.result.grid),
+                self.doc.slice.as_ref().map(|s| &s.result),
                 &self.settings.slice,
             );
-            if self.cache.plane.as_ref().is_none_or(|(k, _)| *k != key) {
-                let g = viewport::quad_geometry(key, corners, [0.2, 0.8, 0.3, 0.25]);
-                self.cache.plane = Some((key, Arc::new(g)));
-            }
-            self.cache.plane.as_ref().map(|(_, g)| g.clone())
+            corners.and_then(|(corners, key)| {
+                if self.cache.plane.as_ref().is_none_or(|(k, _)| *k != key) {
+                    let g = viewport::quad_geometry(key, corners, [0.2, 0.8, 0.3, 0.25]);
+                    self.cache.plane = Some((key, Arc::new(g)));
+                }
+                self.cache.plane.as_ref().map(|(_, g)| g.clone())
+            })
         } else {
             None
         };
@@ -773,7 +976,12 @@ impl EditorApp {
         })
     }
 
-    fn viewport_ui(&mut self, ui: &mut egui::Ui) {
+    /// Brush radius in model units per unit of depth, in a viewport `rect`.
+    fn brush_radius_per_depth(&self, rect: egui::Rect) -> f64 {
+        self.settings.patch.brush_radius as f64 * self.camera.world_per_point(1.0, rect.height())
+    }
+
+    fn viewport_ui(&mut self, ui: &mut egui::Ui, actions: &mut Vec<Action>) {
         let rect = ui.available_rect_before_wrap();
         let response = ui.allocate_rect(rect, egui::Sense::click_and_drag());
         self.viewport_rect = Some(rect);
@@ -783,10 +991,17 @@ impl EditorApp {
             self.camera.fit(lo.as_vec3(), hi.as_vec3());
             self.fit_pending = false;
         }
+        let brush = self.settings.patch.tool == PatchTool::Brush;
         let delta = response.drag_delta();
-        if response.dragged_by(egui::PointerButton::Primary) {
+        // The brush takes the primary button; the camera moves with the others.
+        let orbit_button = if brush {
+            egui::PointerButton::Secondary
+        } else {
+            egui::PointerButton::Primary
+        };
+        if response.dragged_by(orbit_button) {
             self.camera.orbit(delta.x, delta.y);
-        } else if response.dragged_by(egui::PointerButton::Secondary)
+        } else if (!brush && response.dragged_by(egui::PointerButton::Secondary))
             || response.dragged_by(egui::PointerButton::Middle)
         {
             self.camera.pan(delta.x, delta.y, rect.height());
@@ -799,6 +1014,35 @@ impl EditorApp {
         }
         if response.double_clicked() {
             self.fit_pending = true;
+        }
+        let pointer = response.interact_pointer_pos().or(response.hover_pos());
+        let ray = pointer.and_then(|p| self.ray_at(p));
+        if brush {
+            let painting = response.dragged_by(egui::PointerButton::Primary)
+                || response.clicked_by(egui::PointerButton::Primary);
+            if painting && let Some((origin, direction)) = ray {
+                actions.push(Action::PaintAt {
+                    origin,
+                    direction,
+                    radius_per_depth: self.brush_radius_per_depth(rect),
+                });
+            }
+            if response.drag_stopped_by(egui::PointerButton::Primary)
+                || response.clicked_by(egui::PointerButton::Primary)
+            {
+                actions.push(Action::EndStroke);
+            }
+            if let Some(p) = response.hover_pos().or(response.interact_pointer_pos()) {
+                ui.painter().circle_stroke(
+                    p,
+                    self.settings.patch.brush_radius,
+                    egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 220, 60)),
+                );
+            }
+        } else if response.clicked_by(egui::PointerButton::Primary)
+            && let Some((origin, direction)) = ray
+        {
+            actions.push(Action::SelectAt { origin, direction });
         }
         if !self.has_viewport {
             ui.painter().text(
@@ -824,7 +1068,11 @@ impl EditorApp {
         ui.painter().text(
             rect.left_bottom() + egui::vec2(8.0, -8.0),
             egui::Align2::LEFT_BOTTOM,
-            "left drag: orbit · right/middle drag: pan · wheel: zoom · double-click: fit",
+            if brush {
+                "brush: left drag paints · right drag: orbit · middle drag: pan · wheel: zoom"
+            } else {
+                "left drag: orbit · click: select patch · right/middle drag: pan · wheel: zoom · double-click: fit"
+            },
             egui::FontId::proportional(11.0),
             ui.visuals().weak_text_color(),
         );
@@ -903,11 +1151,26 @@ impl EditorApp {
                     }
                     SideTab::Metrics => panels::metrics_ui(ui, &self.doc, &mut actions),
                     SideTab::Patches => {
-                        panels::patches_ui(ui, &mut self.doc, &mut self.settings.view)
+                        let key = (
+                            self.doc.patches_version,
+                            self.metrics_version,
+                            self.doc.shown_step,
+                        );
+                        if self.patch_rows.as_ref().is_none_or(|(k, _)| *k != key) {
+                            self.patch_rows = Some((key, self.doc.patch_rows()));
+                        }
+                        let rows = self.patch_rows.as_ref().map_or(&[][..], |(_, r)| r);
+                        panels::patches_ui(
+                            ui,
+                            &mut self.doc,
+                            rows,
+                            &mut self.settings,
+                            &mut actions,
+                        )
                     }
                 }
             });
-        egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));
+        egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui, &mut actions));
         for a in actions {
             self.apply_action(&ctx, a);
         }
@@ -938,35 +1201,43 @@ impl EditorApp {
     }
 }
 
-/// Corners of the slice plane: the slice grid's extent, or the padded box before one exists.
+/// Corners of the slice plane and a key of them: the extent of the slice
+/// grid when it shows the requested plane, else (while it is computed) the
+/// box for an axis-aligned plane and the previous grid for a free one.
 fn plane_corners(
     mesh: &TriMesh,
-    grid: Option<&SliceGrid>,
+    shown: Option<&SliceResult>,
     s: &super::state::SliceSettings,
-) -> ([[f32; 3]; 4], u64) {
-    let axis = s.field_axis();
-    let (iu, iv) = axis.image_axes();
-    let (lo, hi) = mesh.bounding_box().unwrap_or((DVec3::ZERO, DVec3::ONE));
-    let (mut a, mut b) = (lo, hi);
-    let mut offset = lo[axis.index()] + s.at * (hi - lo)[axis.index()];
-    if let Some(g) = grid.filter(|g| g.axis == axis) {
-        a = g.origin - 0.5 * (g.step_u + g.step_v);
-        b = g.point(g.width - 1, g.height - 1) + 0.5 * (g.step_u + g.step_v);
-        offset = g.offset;
-    }
-    let corner = |u: f64, v: f64| {
-        let mut p = DVec3::ZERO;
-        p[axis.index()] = offset;
-        p[iu] = u;
-        p[iv] = v;
-        Vec3::new(p.x as f32, p.y as f32, p.z as f32).to_array()
+) -> Option<([[f32; 3]; 4], u64)> {
+    let current = shown.filter(|r| r.plane == s.plane());
+    let corners = match current.or(shown.filter(|_| s.free)) {
+        Some(r) => {
+            let g = &r.grid;
+            let a = g.origin - 0.5 * (g.step_u + g.step_v);
+            let (u, v) = (g.width as f64 * g.step_u, g.height as f64 * g.step_v);
+            [a, a + u, a + u + v, a + v]
+        }
+        None if s.free => return None,
+        None => {
+            let axis = s.field_axis();
+            let (iu, iv) = axis.image_axes();
+            let (lo, hi) = mesh.bounding_box().unwrap_or((DVec3::ZERO, DVec3::ONE));
+            let corner = |u: f64, v: f64| {
+                let mut p = DVec3::ZERO;
+                p[axis.index()] = lo[axis.index()] + s.at * (hi - lo)[axis.index()];
+                p[iu] = u;
+                p[iv] = v;
+                p
+            };
+            [
+                corner(lo[iu], lo[iv]),
+                corner(hi[iu], lo[iv]),
+                corner(hi[iu], hi[iv]),
+                corner(lo[iu], hi[iv]),
+            ]
+        }
     };
-    let corners = [
-        corner(a[iu], a[iv]),
-        corner(b[iu], a[iv]),
-        corner(b[iu], b[iv]),
-        corner(a[iu], b[iv]),
-    ];
+    let corners = corners.map(|p| p.as_vec3().to_array());
     let key = hash(
         &corners
             .iter()
@@ -974,7 +1245,7 @@ fn plane_corners(
             .map(|x| x.to_bits() as u64)
             .collect::<Vec<_>>(),
     );
-    (corners, key)
+    Some((corners, key))
 }
 
 fn hash(values: &[u64]) -> u64 {

@@ -1,10 +1,14 @@
 //! The editor's panels. Each `*_ui` function draws one part of the window
 //! and pushes what the user asked for onto `actions`; nothing here computes.
 
-use super::state::{Document, MeshStyle, ParamsUi, Settings, SideTab, SliceSettings, ViewSettings};
+use super::state::{
+    Document, MeshStyle, ParamsUi, PatchRow, PatchTool, Settings, SideTab, SliceSettings,
+    ViewSettings,
+};
 use super::worker::{Command, MIN_SLICE_RESOLUTION};
 use eframe::egui;
 use egui_plot::{Bar, BarChart, Line, Plot, PlotPoints, VLine};
+use glam::DVec3;
 use std::path::PathBuf;
 
 /// Something a panel asks the app to do.
@@ -28,6 +32,30 @@ pub enum Action {
     RefreshSlice,
     /// Measure the shown step.
     ComputeMetrics,
+    /// Select the patch under the viewing ray `origin + t * direction`
+    /// (none when it hits nothing).
+    SelectAt {
+        /// Ray origin (the eye).
+        origin: DVec3,
+        /// Ray direction, unit component along the view axis.
+        direction: DVec3,
+    },
+    /// Paint the faces under the brush into the stroke's patch: those within
+    /// `radius_per_depth * depth` of where the ray hits.
+    PaintAt {
+        /// Ray origin (the eye).
+        origin: DVec3,
+        /// Ray direction, unit component along the view axis.
+        direction: DVec3,
+        /// Brush radius in model units per unit of depth.
+        radius_per_depth: f64,
+    },
+    /// The brush was released: hand the painted patches to the worker.
+    EndStroke,
+    /// Split the input into patches at its feature edges.
+    AutoSegment,
+    /// Make the free slice plane face the camera.
+    PlaneFromView,
     /// Close the window.
     Quit,
 }
@@ -295,10 +323,42 @@ pub fn slice_controls_ui(
     ui.horizontal(|ui| {
         ui.label("plane");
         for (i, name) in ["x", "y", "z"].into_iter().enumerate() {
-            ui.selectable_value(&mut s.axis, i, name);
+            if ui.selectable_label(!s.free && s.axis == i, name).clicked() {
+                s.axis = i;
+                s.free = false;
+            }
         }
-        ui.add(egui::Slider::new(&mut s.at, 0.0..=1.0).text("position"));
+        ui.selectable_value(&mut s.free, true, "free");
+        let id = ui.label("position").id;
+        ui.add(egui::Slider::new(&mut s.at, 0.0..=1.0))
+            .labelled_by(id);
     });
+    if s.free {
+        ui.horizontal(|ui| {
+            ui.label("normal");
+            for (i, name) in ["nx", "ny", "nz"].into_iter().enumerate() {
+                ui.add(
+                    egui::DragValue::new(&mut s.normal[i])
+                        .speed(0.01)
+                        .range(-1.0..=1.0)
+                        .prefix(format!("{name} ")),
+                );
+            }
+            if ui
+                .button("from view")
+                .on_hover_text("the plane faces the camera")
+                .clicked()
+            {
+                actions.push(Action::PlaneFromView);
+            }
+        });
+        if s.normal.iter().all(|&c| c == 0.0) {
+            ui.colored_label(
+                egui::Color32::from_rgb(255, 90, 90),
+                "the normal needs a direction",
+            );
+        }
+    }
     ui.horizontal(|ui| {
         ui.label("W of");
         ui.selectable_value(&mut s.of_current, false, "input");
@@ -316,7 +376,7 @@ pub fn slice_controls_ui(
             actions.push(Action::RefreshSlice);
         }
     });
-    *s != before
+    *s != before && s.normal.iter().any(|&c| c != 0.0)
 }
 
 /// The slice image, its colour bar and the value under the cursor.
@@ -462,33 +522,118 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
         });
 }
 
-/// Patch table: faces per patch; clicking a row selects the patch.
-pub fn patches_ui(ui: &mut egui::Ui, doc: &mut Document, view: &mut ViewSettings) {
-    ui.checkbox(&mut view.patch_colors, "show patch colours");
-    let Some(input) = &doc.input else {
+/// Patch tools (select, brush, auto-segment), quadric marks and the patch
+/// table; clicking a row selects its patch.
+pub fn patches_ui(
+    ui: &mut egui::Ui,
+    doc: &mut Document,
+    rows: &[PatchRow],
+    settings: &mut Settings,
+    actions: &mut Vec<Action>,
+) {
+    let p = &mut settings.patch;
+    ui.horizontal(|ui| {
+        ui.label("tool");
+        let tool_before = p.tool;
+        ui.selectable_value(&mut p.tool, PatchTool::Select, "select")
+            .on_hover_text("click a face to select its patch");
+        ui.selectable_value(&mut p.tool, PatchTool::Brush, "brush")
+            .on_hover_text("drag to paint faces into the selected patch (right drag orbits)");
+        if p.tool != tool_before {
+            settings.view.patch_colors = true;
+        }
+        let id = ui.label("radius").id;
+        ui.add(
+            egui::DragValue::new(&mut p.brush_radius)
+                .range(2.0..=200.0)
+                .suffix(" pt"),
+        )
+        .labelled_by(id);
+    });
+    ui.horizontal(|ui| {
+        if ui
+            .add_enabled(
+                doc.input.is_some() && !doc.segment_pending,
+                egui::Button::new("Auto-segment"),
+            )
+            .on_hover_text("patches = faces connected across edges flatter than the angle")
+            .clicked()
+        {
+            actions.push(Action::AutoSegment);
+        }
+        let id = ui.label("at").id;
+        ui.add(egui::Slider::new(&mut p.segment_angle, 1.0..=90.0).suffix("°"))
+            .labelled_by(id);
+        if doc.segment_pending {
+            ui.spinner();
+        }
+    });
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut settings.view.patch_colors, "show patch colours");
+        if ui
+            .button("New patch")
+            .on_hover_text("the brush paints into a new patch")
+            .clicked()
+        {
+            doc.selected_patch = None;
+        }
+    });
+    if doc.input.is_none() {
         ui.label("no mesh open");
         return;
-    };
-    let Some(patches) = &input.patches else {
-        ui.label("this mesh has no patch ids (OBJ groups or a .faceid file)");
-        return;
-    };
-    let mut counts = std::collections::BTreeMap::<u32, usize>::new();
-    for &p in patches {
-        *counts.entry(p).or_default() += 1;
     }
-    ui.label(format!("{} patches; click one to select it.", counts.len()));
-    ui.small("Quadric regularization (coming in the engine) will apply to the selected patches.");
+    if doc.patches.is_none() {
+        ui.label("this mesh has no patch ids yet: auto-segment, or paint with the brush");
+        return;
+    }
+    match doc.selected_patch {
+        Some(id) => {
+            ui.horizontal(|ui| {
+                ui.label(format!("patch {id} selected"));
+                let mut marked = doc.quadric_patches.contains(&id);
+                if ui.checkbox(&mut marked, "quadric regularization").changed() {
+                    set_quadric(doc, id, marked);
+                }
+            });
+        }
+        None => {
+            ui.label("no patch selected: the brush starts a new one");
+        }
+    }
+    ui.horizontal(|ui| {
+        ui.label(format!(
+            "{} patches, {} marked for quadric regularization",
+            rows.len(),
+            doc.quadric_patches.len()
+        ));
+        if ui
+            .add_enabled(
+                doc.has_offset() && !doc.metrics_pending,
+                egui::Button::new("measure"),
+            )
+            .on_hover_text("distances of the shown step (metrics)")
+            .clicked()
+        {
+            actions.push(Action::ComputeMetrics);
+        }
+    });
+    ui.small(
+        "Quadric type and residual need the engine's quadric fits (not there yet): \
+         shown as –. Distance: median of the patch's offset vertices, from the metrics.",
+    );
     egui::ScrollArea::vertical().show(ui, |ui| {
         egui::Grid::new("patches")
             .striped(true)
-            .num_columns(3)
+            .num_columns(7)
             .show(ui, |ui| {
-                ui.strong("patch");
-                ui.strong("faces");
-                ui.strong("quadric");
+                for h in [
+                    "patch", "faces", "area", "type", "residual", "distance", "quadric",
+                ] {
+                    ui.strong(h);
+                }
                 ui.end_row();
-                for (&id, &n) in &counts {
+                for row in rows {
+                    let id = row.id;
                     let selected = doc.selected_patch == Some(id);
                     let color = super::editor::patch_color(id);
                     let label =
@@ -500,12 +645,31 @@ pub fn patches_ui(ui: &mut egui::Ui, doc: &mut Document, view: &mut ViewSettings
                     if ui.selectable_label(selected, label).clicked() {
                         doc.selected_patch = if selected { None } else { Some(id) };
                     }
-                    ui.label(n.to_string());
-                    ui.label(if selected { "yes" } else { "-" });
+                    ui.label(row.faces.to_string());
+                    ui.label(format!("{:.4}", row.area));
+                    ui.label("–");
+                    ui.label("–");
+                    ui.label(row.distance.map_or("–".into(), |d| format!("{d:.5}")));
+                    let mut marked = doc.quadric_patches.contains(&id);
+                    if ui
+                        .add(egui::Checkbox::without_text(&mut marked))
+                        .on_hover_text(format!("quadric regularization of patch {id}"))
+                        .changed()
+                    {
+                        set_quadric(doc, id, marked);
+                    }
                     ui.end_row();
                 }
             });
     });
+}
+
+fn set_quadric(doc: &mut Document, id: u32, marked: bool) {
+    if marked {
+        doc.quadric_patches.insert(id);
+    } else {
+        doc.quadric_patches.remove(&id);
+    }
 }
 
 /// Errors (dismissable) and the status line.

@@ -1,13 +1,14 @@
 //! The editor's document (what is open, what the worker produced) and the
 //! settings that persist between sessions.
 
-use super::worker::{MetricsResult, SliceResult, SliceSource};
+use super::worker::{MetricsResult, SlicePlane, SliceResult, SliceSource};
 use crate::field::Axis;
-use crate::mesh::TriMesh;
+use crate::mesh::{RayCaster, TriMesh};
 use crate::offset::{Distance, OffsetParams, OffsetReport, ProgressEvent, Scheme};
 use eframe::egui;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -138,9 +139,13 @@ impl Default for ViewSettings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SliceSettings {
-    /// Plane normal axis: 0 = x, 1 = y, 2 = z.
+    /// Plane normal axis: 0 = x, 1 = y, 2 = z (when not `free`).
     pub axis: usize,
-    /// Plane position as a fraction of the bounding box along the axis.
+    /// A free plane with normal `normal` instead of an axis-aligned one.
+    pub free: bool,
+    /// Normal of the free plane (any length).
+    pub normal: [f64; 3],
+    /// Plane position as a fraction of the bounding box along the normal.
     pub at: f64,
     /// W of the current offset mesh (true) or of the input.
     pub of_current: bool,
@@ -152,6 +157,8 @@ impl Default for SliceSettings {
     fn default() -> Self {
         Self {
             axis: 2,
+            free: false,
+            normal: [1.0, 1.0, 1.0],
             at: 0.5,
             of_current: false,
             resolution: 256,
@@ -166,6 +173,15 @@ impl SliceSettings {
             0 => Axis::X,
             1 => Axis::Y,
             _ => Axis::Z,
+        }
+    }
+
+    /// The plane's orientation as the worker takes it.
+    pub fn plane(&self) -> SlicePlane {
+        if self.free {
+            SlicePlane::Free(self.normal)
+        } else {
+            SlicePlane::Axis(self.field_axis())
         }
     }
 
@@ -190,6 +206,38 @@ pub enum SideTab {
     Patches,
 }
 
+/// What a primary click or drag in the viewport does to patches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PatchTool {
+    /// A click selects the patch under the cursor; a drag orbits.
+    Select,
+    /// A drag paints faces under the brush into the selected patch (a new
+    /// one when none is selected); the right button orbits.
+    Brush,
+}
+
+/// Patch tools (persisted).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PatchSettings {
+    /// The viewport's patch tool.
+    pub tool: PatchTool,
+    /// Brush radius in screen points.
+    pub brush_radius: f32,
+    /// Dihedral angle (degrees) above which auto-segmentation splits patches.
+    pub segment_angle: f64,
+}
+
+impl Default for PatchSettings {
+    fn default() -> Self {
+        Self {
+            tool: PatchTool::Select,
+            brush_radius: 18.0,
+            segment_angle: 30.0,
+        }
+    }
+}
+
 /// Everything that persists between sessions (eframe storage).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -204,6 +252,8 @@ pub struct Settings {
     pub recent: Vec<PathBuf>,
     /// The open side-panel tab.
     pub tab: SideTab,
+    /// Patch picking and painting.
+    pub patch: PatchSettings,
 }
 
 impl Default for Settings {
@@ -214,6 +264,7 @@ impl Default for Settings {
             slice: SliceSettings::default(),
             recent: Vec::new(),
             tab: SideTab::Slice,
+            patch: PatchSettings::default(),
         }
     }
 }
@@ -330,6 +381,24 @@ pub struct Document {
     pub input_version: u64,
     /// The selected patch, if any.
     pub selected_patch: Option<u32>,
+    /// Patch id of every input face (loaded, auto-segmented or painted);
+    /// `None` when the mesh has none yet.
+    pub patches: Option<Vec<u32>>,
+    /// Bumped whenever `patches` changes.
+    pub patches_version: u64,
+    /// The `patches_version` the worker last received.
+    pub patches_sent: u64,
+    /// Bumped whenever `feature_edges` changes.
+    pub features_version: u64,
+    /// Patches marked for quadric regularization (kept here until the engine
+    /// takes them).
+    pub quadric_patches: BTreeSet<u32>,
+    /// Ray casts against the input (built on the worker).
+    pub caster: Option<Arc<RayCaster>>,
+    /// Area of every input face.
+    pub face_areas: Arc<Vec<f64>>,
+    /// Whether an auto-segmentation is being computed.
+    pub segment_pending: bool,
 }
 
 impl Document {
@@ -340,10 +409,89 @@ impl Document {
         Some(TriMesh {
             positions: positions.as_ref().clone(),
             faces: input.faces.clone(),
-            patches: input.patches.clone(),
+            patches: self.patches.clone(),
         })
     }
 
+    /// Gives face `face` patch `id`; returns whether it changed.
+    pub fn paint_face(&mut self, face: usize, id: u32) -> bool {
+        let Some(p) = self.patches.as_mut().and_then(|p| p.get_mut(face)) else {
+            return false;
+        };
+        let changed = *p != id;
+        *p = id;
+        changed
+    }
+
+    /// One row per patch, ascending id: faces and area, and the median signed
+    /// distance of its vertices when metrics of the shown step exist.
+    pub fn patch_rows(&self) -> Vec<PatchRow> {
+        let Some(patches) = &self.patches else {
+            return Vec::new();
+        };
+        let input = self.input.as_deref();
+        let distances = self
+            .metrics
+            .as_ref()
+            .filter(|m| m.step == self.shown_step)
+            .map(|m| m.signed_distances.clone());
+        let mut rows = BTreeMap::<u32, (PatchRow, Vec<u32>)>::new();
+        for (f, &id) in patches.iter().enumerate() {
+            let (row, verts) = rows.entry(id).or_insert_with(|| {
+                (
+                    PatchRow {
+                        id,
+                        faces: 0,
+                        area: 0.0,
+                        distance: None,
+                    },
+                    Vec::new(),
+                )
+            });
+            row.faces += 1;
+            row.area += self.face_areas.get(f).copied().unwrap_or(0.0);
+            if distances.is_some()
+                && let Some(face) = input.and_then(|m| m.faces.get(f))
+            {
+                verts.extend_from_slice(face);
+            }
+        }
+        rows.into_values()
+            .map(|(mut row, mut verts)| {
+                if let Some(d) = &distances {
+                    verts.sort_unstable();
+                    verts.dedup();
+                    let mut v: Vec<f64> = verts
+                        .iter()
+                        .filter_map(|&i| d.get(i as usize).copied())
+                        .filter(|x| x.is_finite())
+                        .collect();
+                    if !v.is_empty() {
+                        v.sort_by(f64::total_cmp);
+                        row.distance = Some(v[v.len() / 2]);
+                    }
+                }
+                row
+            })
+            .collect()
+    }
+}
+
+/// One line of the patch table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatchRow {
+    /// Patch id.
+    pub id: u32,
+    /// Faces in the patch.
+    pub faces: usize,
+    /// Total face area, model units squared.
+    pub area: f64,
+    /// Median signed distance of the patch's offset vertices to the input
+    /// (from the metrics of the shown step), model units.
+    pub distance: Option<f64>,
+}
+
+impl Document {
     /// Number of completed steps.
     pub fn steps_done(&self) -> usize {
         self.history.len().saturating_sub(1)

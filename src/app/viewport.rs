@@ -225,6 +225,13 @@ impl GpuBuffer {
             return;
         }
         let bytes: Vec<u8> = data.iter().flat_map(|x| x.to_ne_bytes()).collect();
+        // Same size (new colours while painting, a new step's positions): refill in place.
+        if let Some(b) = &self.buffer
+            && b.size() == bytes.len() as u64
+        {
+            queue.write_buffer(b, 0, &bytes);
+            return;
+        }
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("wnoffset vertices"),
             size: bytes.len() as u64,

@@ -5,8 +5,12 @@
 //! another, and every message is followed by `ctx.request_repaint()` so the UI
 //! wakes up to show it.
 
-use crate::field::{Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned};
-use crate::mesh::{LoadOptions, Topology, TriMesh, feature_edges, load_mesh};
+use crate::field::{
+    Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned, slice_plane,
+};
+use crate::mesh::{
+    LoadOptions, RayCaster, Topology, TriMesh, feature_edges, load_mesh, segment_by_features,
+};
 use crate::metrics::{
     Histogram, angle_quality, dihedral_deviation, flipped_faces, self_intersections,
     vertex_distances,
@@ -28,12 +32,21 @@ pub enum SliceSource {
     Current,
 }
 
+/// Orientation of a slice plane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SlicePlane {
+    /// Perpendicular to a coordinate axis.
+    Axis(Axis),
+    /// Perpendicular to this normal (any length).
+    Free([f64; 3]),
+}
+
 /// A slice request.
 #[derive(Clone, Debug)]
 pub struct SliceRequest {
-    /// Plane normal.
-    pub axis: Axis,
-    /// Plane position, fraction of the input's bounding box.
+    /// Plane orientation.
+    pub plane: SlicePlane,
+    /// Plane position, fraction of the input's bounding box along the normal.
     pub at: f64,
     /// Samples along the longer side (raised to 256 if lower).
     pub resolution: usize,
@@ -54,7 +67,9 @@ pub struct SliceResult {
     pub source: SliceSource,
     /// W level of the target offset surface (plane approximation).
     pub target_level: f64,
-    /// Fraction of the box along the axis it was asked for.
+    /// The plane it was asked for.
+    pub plane: SlicePlane,
+    /// Fraction of the box along the normal it was asked for.
     pub at: f64,
 }
 
@@ -85,6 +100,8 @@ pub struct MetricsResult {
     pub smooth_histogram: Histogram,
     /// Distance histogram of feature vertices (same bins).
     pub feature_histogram: Histogram,
+    /// Signed distance of every offset vertex to the input (NaN where unused).
+    pub signed_distances: Arc<Vec<f64>>,
 }
 
 /// Something the UI asks the worker to do.
@@ -114,6 +131,20 @@ pub enum Command {
         /// Positions of that step.
         positions: Arc<Vec<DVec3>>,
     },
+    /// Use these patch ids (one per input face) from now on: for the feature
+    /// edges at once, for the offset at the next Reset (or at once before the
+    /// first step).
+    SetPatches {
+        /// Patch id of every input face.
+        ids: Arc<Vec<u32>>,
+        /// The UI's version of them, echoed in [`Message::FeatureEdges`].
+        version: u64,
+    },
+    /// Split the input into patches at edges sharper than `angle_deg` and use them.
+    AutoSegment {
+        /// Dihedral angle threshold, degrees.
+        angle_deg: f64,
+    },
     /// Leave the thread.
     Shutdown,
 }
@@ -131,6 +162,24 @@ pub enum Message {
         feature_edges: Arc<Vec<[u32; 2]>>,
         /// Load warnings.
         warnings: Vec<String>,
+        /// Ray casts against the mesh (picking, the brush).
+        caster: Arc<RayCaster>,
+        /// Area of every face.
+        face_areas: Arc<Vec<f64>>,
+    },
+    /// Feature edges after a [`Command::SetPatches`].
+    FeatureEdges {
+        /// The version of the patches they follow.
+        version: u64,
+        /// Feature edges (vertex pairs).
+        edges: Arc<Vec<[u32; 2]>>,
+    },
+    /// An auto-segmentation finished; the worker uses its patches already.
+    Segmented {
+        /// Patch id of every input face.
+        ids: Arc<Vec<u32>>,
+        /// Feature edges (the new patch boundaries).
+        edges: Arc<Vec<[u32; 2]>>,
     },
     /// The run was reset to the input.
     Reset,
@@ -188,6 +237,7 @@ impl Worker {
                     },
                     cancel: shared,
                     input: None,
+                    topo: None,
                     params: OffsetParams::default(),
                     offsetter: None,
                     running: false,
@@ -266,6 +316,8 @@ struct WorkerState {
     out: Outbox,
     cancel: Arc<Mutex<CancelToken>>,
     input: Option<Arc<TriMesh>>,
+    /// Connectivity of `input` (patch changes keep it).
+    topo: Option<Arc<Topology>>,
     params: OffsetParams,
     offsetter: Option<Offsetter>,
     running: bool,
@@ -316,6 +368,25 @@ impl WorkerState {
             }
             Command::ComputeSlice(req) => self.spawn_slice(req),
             Command::ComputeMetrics { step, positions } => self.spawn_metrics(step, positions),
+            Command::SetPatches { ids, version } => {
+                if let Some(edges) = self.set_patches(ids.as_ref().clone()) {
+                    self.out.send(Message::FeatureEdges { version, edges });
+                }
+            }
+            Command::AutoSegment { angle_deg } => {
+                let (Some(input), Some(topo)) = (&self.input, &self.topo) else {
+                    self.out
+                        .send(Message::Error("No mesh is open to segment.".into()));
+                    return;
+                };
+                let ids = segment_by_features(input, topo, angle_deg);
+                if let Some(edges) = self.set_patches(ids.clone()) {
+                    self.out.send(Message::Segmented {
+                        ids: Arc::new(ids),
+                        edges,
+                    });
+                }
+            }
             Command::Shutdown => {}
         }
     }
@@ -330,24 +401,56 @@ impl WorkerState {
         }
     }
 
+    /// Replaces the input's patch ids; returns the new feature edges, or
+    /// `None` (after reporting why) when they do not fit the input.
+    fn set_patches(&mut self, ids: Vec<u32>) -> Option<Arc<Vec<[u32; 2]>>> {
+        let (Some(input), Some(topo)) = (&self.input, &self.topo) else {
+            self.out
+                .send(Message::Error("No mesh is open for patches.".into()));
+            return None;
+        };
+        if ids.len() != input.num_faces() {
+            self.out.send(Message::Error(format!(
+                "Patch ids for {} faces do not fit the mesh's {} faces.",
+                ids.len(),
+                input.num_faces()
+            )));
+            return None;
+        }
+        let mesh = TriMesh {
+            positions: input.positions.clone(),
+            faces: input.faces.clone(),
+            patches: Some(ids),
+        };
+        let edges = feature_vertex_pairs(&mesh, topo, self.params.feature_angle);
+        self.input = Some(Arc::new(mesh));
+        if self.offsetter.as_ref().is_some_and(|o| o.steps_done() == 0) {
+            self.offsetter = None;
+        }
+        Some(edges)
+    }
+
     fn load(&mut self, path: PathBuf) {
         self.stop();
         match load_mesh(&path, &LoadOptions::default()) {
             Ok(loaded) => {
                 let mesh = loaded.mesh;
                 let topo = Topology::new(&mesh);
-                let edges: Vec<[u32; 2]> = feature_edges(&mesh, &topo, self.params.feature_angle)
-                    .into_iter()
-                    .map(|e| topo.edge(e as usize))
-                    .collect();
+                let edges = feature_vertex_pairs(&mesh, &topo, self.params.feature_angle);
+                let caster = Arc::new(RayCaster::new(&mesh));
+                let face_areas =
+                    Arc::new((0..mesh.num_faces()).map(|f| mesh.face_area(f)).collect());
                 let mesh = Arc::new(mesh);
                 self.input = Some(mesh.clone());
+                self.topo = Some(Arc::new(topo));
                 self.offsetter = None;
                 self.out.send(Message::Loaded {
                     path,
                     mesh,
-                    feature_edges: Arc::new(edges),
+                    feature_edges: edges,
                     warnings: loaded.warnings.iter().map(|w| w.to_string()).collect(),
+                    caster,
+                    face_areas,
                 });
             }
             Err(e) => self.out.send(Message::Error(format!(
@@ -464,6 +567,16 @@ impl WorkerState {
     }
 }
 
+/// Feature edges of `mesh` (patch boundaries, or sharp edges without patches) as vertex pairs.
+fn feature_vertex_pairs(mesh: &TriMesh, topo: &Topology, angle_deg: f64) -> Arc<Vec<[u32; 2]>> {
+    Arc::new(
+        feature_edges(mesh, topo, angle_deg)
+            .into_iter()
+            .map(|e| topo.edge(e as usize))
+            .collect(),
+    )
+}
+
 /// The smallest slice resolution the editor computes.
 pub const MIN_SLICE_RESOLUTION: usize = 256;
 
@@ -486,15 +599,20 @@ fn compute_slice(input: &TriMesh, req: &SliceRequest) -> Result<SliceResult, Str
         .ok_or_else(|| "The mesh has no vertices to slice.".to_string())?;
     let pad =
         (req.params.distance.absolute(major).abs() / major.max(f64::MIN_POSITIVE)).max(0.0) + 0.1;
-    let grid = slice_axis_aligned(
-        &field,
-        lo,
-        hi,
-        req.axis,
+    let (at, res) = (
         req.at.clamp(0.0, 1.0),
         req.resolution.max(MIN_SLICE_RESOLUTION),
-        pad,
     );
+    let grid = match req.plane {
+        SlicePlane::Axis(axis) => slice_axis_aligned(&field, lo, hi, axis, at, res, pad),
+        SlicePlane::Free(n) => slice_plane(&field, lo, hi, DVec3::from_array(n), at, res, pad)
+            .ok_or_else(|| {
+                format!(
+                    "The slice plane's normal ({}, {}, {}) has no direction.",
+                    n[0], n[1], n[2]
+                )
+            })?,
+    };
     // Plane approximation: at signed distance d outside, W = 1/2 - erf(d/(sqrt2 s))/2.
     let target = req.params.distance.absolute(major);
     let target_level = match req.source {
@@ -507,6 +625,7 @@ fn compute_slice(input: &TriMesh, req: &SliceRequest) -> Result<SliceResult, Str
         grid,
         source: req.source,
         target_level,
+        plane: req.plane,
         at: req.at,
     })
 }
@@ -546,5 +665,6 @@ fn compute_metrics(
         smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),
         smooth_histogram: distances.smooth.histogram,
         feature_histogram: distances.feature.histogram,
+        signed_distances: Arc::new(distances.signed),
     })
 }

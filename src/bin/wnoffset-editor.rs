@@ -9,28 +9,57 @@ use wnoffset::app::{EditorApp, StartOptions, default_model_path};
 
 const HELP: &str = "wnoffset-editor [--open MESH] [--run-steps N] [--screenshot OUT.png]
                 [--slice AXIS=POS] [--tab slice|metrics|patches] [--size WxH]
-                [--distance D%|D] [--sigma S]
+                [--distance D%|D] [--sigma S] [--auto-segment] [--paint X,Y]
 
 Opens the editor on MESH (default: the last file, or the bundled model).
   --run-steps N        run N offset steps right away
   --screenshot OUT     once the steps (and slice/metrics) are done, save a
                        window screenshot as PNG and exit (0 on success)
   --slice z=0.5        show the field slice on that plane (of the offset mesh
-                       once steps ran)
+                       once steps ran); a free plane by its normal: 1,1,0=0.5
   --tab metrics        open that side tab (metrics are computed for screenshots)
   --size 1280x800      window size in points
   --distance 2%        offset distance (percent of the major axis, or model units)
-  --sigma 0.005        kernel width relative to the major axis";
+  --sigma 0.005        kernel width relative to the major axis
+  --auto-segment       with --screenshot: first split the mesh into patches
+                       at its feature edges
+  --paint 0.5,0.5      with --screenshot: first paint a brush stroke into a new
+                       patch there (fractions of the viewport's width and
+                       height); shows the patches tab";
 
-fn parse_slice(text: &str) -> Result<(usize, f64)> {
+/// Where a `--slice` plane lies.
+enum SliceArg {
+    /// Axis 0..3 and position.
+    Axis(usize, f64),
+    /// Free plane normal and position.
+    Free([f64; 3], f64),
+}
+
+fn parse_slice(text: &str) -> Result<SliceArg> {
     let (axis, at) = text
         .split_once('=')
         .ok_or_else(|| anyhow!("--slice wants AXIS=POS like z=0.5, not `{text}`"))?;
+    let normal = if axis.contains(',') {
+        let n: Vec<f64> = axis
+            .split(',')
+            .map(|c| c.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| anyhow!("--slice normal `{axis}` is not three numbers NX,NY,NZ"))?;
+        match n[..] {
+            [x, y, z] if [x, y, z].iter().all(|c| c.is_finite()) && [x, y, z] != [0.0; 3] => {
+                Some([x, y, z])
+            }
+            _ => bail!("--slice normal `{axis}` is not three numbers, not all zero"),
+        }
+    } else {
+        None
+    };
     let axis = match axis.trim() {
+        _ if normal.is_some() => 0,
         "x" | "X" => 0,
         "y" | "Y" => 1,
         "z" | "Z" => 2,
-        other => bail!("--slice axis `{other}` is not x, y or z"),
+        other => bail!("--slice axis `{other}` is not x, y, z or a normal NX,NY,NZ"),
     };
     let at: f64 = at
         .trim()
@@ -39,7 +68,21 @@ fn parse_slice(text: &str) -> Result<(usize, f64)> {
     if !(0.0..=1.0).contains(&at) {
         bail!("--slice position {at} is outside [0, 1]");
     }
-    Ok((axis, at))
+    Ok(match normal {
+        Some(n) => SliceArg::Free(n, at),
+        None => SliceArg::Axis(axis, at),
+    })
+}
+
+fn parse_point(text: &str) -> Result<[f32; 2]> {
+    let bad = || anyhow!("--paint wants X,Y fractions of the viewport like 0.5,0.4, not `{text}`");
+    let (x, y) = text.split_once(',').ok_or_else(bad)?;
+    let x: f32 = x.trim().parse().map_err(|_| bad())?;
+    let y: f32 = y.trim().parse().map_err(|_| bad())?;
+    if !((0.0..=1.0).contains(&x) && (0.0..=1.0).contains(&y)) {
+        return Err(bad());
+    }
+    Ok([x, y])
 }
 
 fn parse_size(text: &str) -> Result<[f32; 2]> {
@@ -76,7 +119,18 @@ fn main() -> Result<()> {
             Some("--screenshot") => {
                 options.screenshot = Some(PathBuf::from(value(&mut args, "--screenshot")?))
             }
-            Some("--slice") => options.slice = Some(parse_slice(&value(&mut args, "--slice")?)?),
+            Some("--slice") => match parse_slice(&value(&mut args, "--slice")?)? {
+                SliceArg::Axis(axis, at) => options.slice = Some((axis, at)),
+                SliceArg::Free(n, at) => {
+                    options.slice = Some((2, at));
+                    options.slice_normal = Some(n);
+                }
+            },
+            Some("--auto-segment") => options.auto_segment = true,
+            Some("--paint") => {
+                options.paint = Some(parse_point(&value(&mut args, "--paint")?)?);
+                options.tab.get_or_insert(SideTab::Patches);
+            }
             Some("--size") => size = parse_size(&value(&mut args, "--size")?)?,
             Some("--tab") => {
                 options.tab = Some(match value(&mut args, "--tab")?.as_str() {
