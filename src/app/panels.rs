@@ -586,6 +586,9 @@ pub fn patches_ui(
         ui.label("this mesh has no patch ids yet: auto-segment, or paint with the brush");
         return;
     }
+    if doc.steps_done() > 0 {
+        ui.small("Patch changes reach the offset after Reset (the feature edges follow at once).");
+    }
     match doc.selected_patch {
         Some(id) => {
             ui.horizontal(|ui| {
