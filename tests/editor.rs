@@ -29,6 +29,10 @@ fn wait_for(
     what: &str,
     done: impl Fn(&EditorApp) -> bool,
 ) {
+    // The limits are guards against a hung worker, not performance checks:
+    // a loaded 2-core runner with software rendering takes several times
+    // longer than an idle one.
+    let limit = limit * 4;
     let start = Instant::now();
     while !done(harness.state()) {
         assert!(
