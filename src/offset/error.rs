@@ -18,6 +18,9 @@ pub enum OffsetError {
     /// The linear solver failed.
     #[error("linear solve: {0}")]
     Solve(#[from] SolveError),
+    /// The self-intersection check failed (malformed mesh).
+    #[error("self-intersection check: {0}")]
+    Metrics(#[from] crate::metrics::MetricsError),
     /// The optimisation produced non-finite coordinates.
     #[error(
         "step {step} produced non-finite vertex positions; try a smaller --o-hat or a larger --sigma"

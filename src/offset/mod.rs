@@ -10,6 +10,7 @@ mod progress;
 mod relax;
 mod schedule;
 mod sparse_solve;
+mod untangle;
 
 pub use error::OffsetError;
 pub use lm::{LeastSquares, LmIteration, LmOptions, LmReport, levenberg_marquardt};
@@ -19,3 +20,4 @@ pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
 pub use relax::{VertexRole, relax, vertex_roles};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
+pub use untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};

@@ -11,6 +11,7 @@ use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{VertexRole, relax, vertex_roles};
 use super::schedule::{compensation, plan_steps, plane_step};
 use super::sparse_solve::JacobianPattern;
+use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::{EdgeKind, Normalization, SurfaceLocator, Topology, TriMesh, classify_edges};
 use glam::DVec3;
@@ -44,6 +45,8 @@ pub struct StepReport {
     pub field_rms: f64,
     /// Seconds: whole step, field residuals, Jacobians, linear algebra, relaxation.
     pub seconds: StepTimes,
+    /// The self-intersection repair after the step.
+    pub untangle: UntangleReport,
 }
 
 /// Where a step's time went.
@@ -59,6 +62,8 @@ pub struct StepTimes {
     pub solve: f64,
     /// Tangential relaxation.
     pub relax: f64,
+    /// Self-intersection checks and repair.
+    pub untangle: f64,
 }
 
 /// The whole run.
@@ -94,6 +99,8 @@ pub struct Offsetter {
     compensations: usize,
     target_unit: f64,
     lambda: f64,
+    /// Intersecting pairs that are not a step's fault (the input's own).
+    allowed: AllowedPairs,
     report: OffsetReport,
 }
 
@@ -111,6 +118,11 @@ impl Offsetter {
         let kinds = classify_edges(&unit, &topo, params.feature_angle);
         let is_feature: Vec<bool> = kinds.iter().map(|k| *k != EdgeKind::Smooth).collect();
         let roles = vertex_roles(&topo, &is_feature);
+        let allowed = if params.untangle {
+            AllowedPairs::of(&unit, &topo)?
+        } else {
+            AllowedPairs::default()
+        };
         let hinges = sharp::hinges(&unit, &topo, params.sharp_residual);
         let target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
         let plan = plan_steps(target_unit, params.sigma, params.o_hat);
@@ -131,6 +143,7 @@ impl Offsetter {
             topo,
             hinges,
             roles,
+            allowed,
             history: vec![unit.positions],
             plan,
             compensations: 0,
@@ -318,6 +331,22 @@ impl Offsetter {
             relax(&mut mesh, &self.topo, &self.roles);
         }
         let relax_time = t_relax.elapsed().as_secs_f64();
+        let t_untangle = Instant::now();
+        let untangled = if self.params.untangle {
+            let start = &self.history[self.steps_done()];
+            let (report, pairs) = untangle(
+                start,
+                &mut mesh,
+                &self.topo,
+                &self.allowed,
+                &UntangleOptions::default(),
+            )?;
+            self.allowed.advance(&pairs);
+            report
+        } else {
+            UntangleReport::default()
+        };
+        let untangle_time = t_untangle.elapsed().as_secs_f64();
         self.history.push(mesh.positions);
         let report = StepReport {
             step,
@@ -335,7 +364,9 @@ impl Offsetter {
                 jacobian: lm.time_jacobian,
                 solve: lm.time_solve,
                 relax: relax_time,
+                untangle: untangle_time,
             },
+            untangle: untangled,
         };
         progress.event(&ProgressEvent::StepFinished {
             step,

@@ -98,6 +98,9 @@ pub struct OffsetParams {
     /// (ours) instead of the previous positions; LM then only corrects, which
     /// saves most iterations. Default true.
     pub mitered_start: bool,
+    /// After each step, shorten the step around any new self-intersection until
+    /// none is left (ours, `untangle.rs`). Default true.
+    pub untangle: bool,
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
     pub forward_stability: f64,
@@ -119,6 +122,7 @@ impl Default for OffsetParams {
             jacobian_vertices: 8,
             compensate: true,
             mitered_start: true,
+            untangle: true,
             forward_stability: 0.05,
         }
     }

@@ -47,6 +47,9 @@ pub(crate) struct OffsetArgs {
     /// Start each step from the previous mesh instead of its mitered displacement.
     #[arg(long)]
     no_mitered_start: bool,
+    /// Keep self-intersections a step creates instead of shortening the step around them
+    #[arg(long)]
+    no_untangle: bool,
     /// Never remesh automatically, even when the input is unsuitable for the field.
     #[arg(long)]
     no_prepare: bool,
@@ -122,6 +125,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         },
         compensate: !a.no_compensate,
         mitered_start: !a.no_mitered_start,
+        untangle: !a.no_untangle,
         ..OffsetParams::default()
     };
     let mut run = Offsetter::new(&input, &params)?;

@@ -1,0 +1,299 @@
+//! Removing the self-intersections an offset step created (ours: the paper only
+//! penalises them through the field and admits shallow ones remain, Sec. VII).
+//!
+//! After a step, the face pairs that intersect (exact predicates, BVH) and were
+//! not allowed at the step's start are found; the vertices of those faces and
+//! their one-ring then take only part of the step, `x = x_k + t (x_new - x_k)`,
+//! with `t` halved each round while the held region grows by a ring. Why this
+//! and not a barrier term: the step-start mesh `x_k` has no new intersections
+//! (by induction from the input), so the blend is guaranteed to terminate — in
+//! the worst case a region keeps its start position, and the next step moves it
+//! again with a field that now sees its neighbours. Everything else keeps its
+//! full step, so the shape terms' result stands wherever nothing collided.
+
+use crate::mesh::{Topology, TriMesh};
+use crate::metrics::{MetricsError, self_intersections};
+use glam::DVec3;
+use serde::Serialize;
+use std::collections::HashSet;
+
+/// Tuning of [`untangle`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UntangleOptions {
+    /// Rounds of halving before the held region falls back to its start
+    /// positions outright. Default 6 (the step shrinks to 1/64 first).
+    pub max_rounds: usize,
+    /// Factor applied to the held vertices' share of the step each round. Default 0.5.
+    pub shrink: f64,
+}
+
+impl Default for UntangleOptions {
+    fn default() -> Self {
+        Self {
+            max_rounds: 6,
+            shrink: 0.5,
+        }
+    }
+}
+
+/// What [`untangle`] did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct UntangleReport {
+    /// New intersecting face pairs the step produced (before any repair).
+    pub new_pairs: usize,
+    /// Rounds of shrinking run (0 when the step was clean).
+    pub rounds: usize,
+    /// Vertices whose step was shortened.
+    pub held_vertices: usize,
+    /// Smallest share of its step a vertex kept (1 when nothing was held).
+    pub min_share: f64,
+    /// New pairs left at the end (0 unless the step start itself had them).
+    pub remaining_pairs: usize,
+}
+
+/// Which intersecting face pairs are not the step's fault.
+#[derive(Clone, Debug, Default)]
+pub struct AllowedPairs {
+    /// Face pairs (sorted, smaller id first) that intersected at the step start.
+    faces: HashSet<[u32; 2]>,
+    /// Component pairs (sorted) that intersected in the input: an assembly's
+    /// interpenetrating parts may keep touching wherever their faces move.
+    components: HashSet<[u32; 2]>,
+}
+
+impl AllowedPairs {
+    /// The pairs of `mesh` that intersect now: they are allowed from here on, and
+    /// so is any future pair between two components that intersect now.
+    pub fn of(mesh: &TriMesh, topo: &Topology) -> Result<Self, MetricsError> {
+        let found = self_intersections(mesh, topo, None)?;
+        let comp = topo.face_components();
+        let mut allowed = Self::default();
+        for &[a, b] in &found.pairs {
+            allowed.faces.insert(sorted(a, b));
+            let (ca, cb) = (comp[a as usize], comp[b as usize]);
+            if ca != cb {
+                allowed.components.insert(sorted(ca, cb));
+            }
+        }
+        Ok(allowed)
+    }
+
+    /// Replaces the face pairs by `pairs`, those intersecting at the next step's
+    /// start, keeping the input's component pairs.
+    pub fn advance(&mut self, pairs: &[[u32; 2]]) {
+        self.faces = pairs.iter().map(|&[a, b]| sorted(a, b)).collect();
+    }
+
+    /// Number of allowed face pairs.
+    pub fn num_face_pairs(&self) -> usize {
+        self.faces.len()
+    }
+
+    fn allows(&self, a: u32, b: u32, comp: &[u32]) -> bool {
+        let (ca, cb) = (comp[a as usize], comp[b as usize]);
+        self.faces.contains(&sorted(a, b))
+            || (ca != cb && self.components.contains(&sorted(ca, cb)))
+    }
+}
+
+fn sorted(a: u32, b: u32) -> [u32; 2] {
+    if a <= b { [a, b] } else { [b, a] }
+}
+
+/// Shortens the step `start -> mesh.positions` around every new intersecting
+/// face pair until none is left (see the module documentation).
+///
+/// `start`: positions at the step start, one per vertex of `mesh`; `mesh`: the
+/// stepped mesh, repaired in place (connectivity untouched); `allowed`: pairs
+/// that do not count. Returns what was done and every intersecting pair of the
+/// repaired mesh (allowed ones included, for [`AllowedPairs::advance`]).
+/// Errors only for malformed meshes (bad indices, NaN).
+pub fn untangle(
+    start: &[DVec3],
+    mesh: &mut TriMesh,
+    topo: &Topology,
+    allowed: &AllowedPairs,
+    options: &UntangleOptions,
+) -> Result<(UntangleReport, Vec<[u32; 2]>), MetricsError> {
+    let comp = topo.face_components();
+    let mut all = Vec::new();
+    let mut new_pairs = |m: &TriMesh| -> Result<Vec<[u32; 2]>, MetricsError> {
+        all = self_intersections(m, topo, None)?.pairs;
+        Ok(all
+            .iter()
+            .copied()
+            .filter(|&[a, b]| !allowed.allows(a, b, comp))
+            .collect())
+    };
+    let mut pairs = new_pairs(mesh)?;
+    let mut report = UntangleReport {
+        new_pairs: pairs.len(),
+        min_share: 1.0,
+        ..UntangleReport::default()
+    };
+    if pairs.is_empty() || start.len() != mesh.positions.len() {
+        report.remaining_pairs = pairs.len();
+        return Ok((report, all));
+    }
+    let full: Vec<DVec3> = mesh.positions.clone();
+    let mut share = vec![1.0f64; full.len()];
+    let mut held = vec![false; full.len()];
+    let mut round = 0;
+    // One extra round after the last halving sets the held region to its start.
+    while !pairs.is_empty() && round <= options.max_rounds {
+        round += 1;
+        let mut hit = vec![false; full.len()];
+        for &[a, b] in &pairs {
+            for f in [a, b] {
+                for &v in &mesh.faces[f as usize] {
+                    hit[v as usize] = true;
+                }
+            }
+        }
+        // Grow by one ring so the shortened step blends into its surroundings.
+        let core: Vec<usize> = (0..hit.len()).filter(|&v| hit[v]).collect();
+        for v in core {
+            for &u in topo.vertex_neighbors(v) {
+                hit[u as usize] = true;
+            }
+        }
+        for v in 0..full.len() {
+            held[v] |= hit[v];
+            if hit[v] {
+                share[v] = if round > options.max_rounds {
+                    0.0
+                } else {
+                    share[v] * options.shrink
+                };
+                mesh.positions[v] = start[v] + share[v] * (full[v] - start[v]);
+            }
+        }
+        pairs = new_pairs(mesh)?;
+    }
+    if !pairs.is_empty() {
+        // Still tangled after holding the region at its start: the region was
+        // too small (a long collision front); give the whole step back.
+        mesh.positions.copy_from_slice(start);
+        share.fill(0.0);
+        held.fill(true);
+        pairs = new_pairs(mesh)?;
+    }
+    report.rounds = round;
+    report.held_vertices = held.iter().filter(|&&h| h).count();
+    report.min_share = share.iter().copied().fold(1.0, f64::min);
+    report.remaining_pairs = pairs.len();
+    Ok((report, all))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::box_mesh;
+
+    /// Two boxes side by side with a gap; the "step" pushes the left one's
+    /// right face through the right box.
+    fn colliding() -> (Vec<DVec3>, TriMesh, Topology) {
+        let mut a = box_mesh(DVec3::new(-1.0, 0.0, 0.0), DVec3::new(-0.05, 1.0, 1.0), 3);
+        let b = box_mesh(DVec3::new(0.05, 0.0, 0.0), DVec3::new(1.0, 1.0, 1.0), 3);
+        let offset = a.positions.len() as u32;
+        a.positions.extend(&b.positions);
+        a.faces
+            .extend(b.faces.iter().map(|f| f.map(|i| i + offset)));
+        let topo = Topology::new(&a);
+        let start = a.positions.clone();
+        for (v, p) in a.positions.iter_mut().enumerate() {
+            if (v as u32) < offset && p.x > -0.06 {
+                p.x += 0.3;
+            }
+            // Far from the collision, the left face moves away.
+            if (v as u32) < offset && p.x < -0.99 {
+                p.x -= 0.1;
+            }
+        }
+        (start, a, topo)
+    }
+
+    #[test]
+    fn a_step_into_a_neighbour_is_shortened_until_clean() {
+        let (start, mut mesh, topo) = colliding();
+        let before = Topology::new(&mesh);
+        let input = TriMesh {
+            positions: start.clone(),
+            ..mesh.clone()
+        };
+        let allowed = AllowedPairs::of(&input, &topo).unwrap();
+        assert_eq!(allowed.num_face_pairs(), 0);
+        let report = untangle(
+            &start,
+            &mut mesh,
+            &topo,
+            &allowed,
+            &UntangleOptions::default(),
+        )
+        .unwrap()
+        .0;
+        assert!(report.new_pairs > 0, "the step must have collided");
+        assert_eq!(report.remaining_pairs, 0);
+        assert_eq!(
+            self_intersections(&mesh, &before, None).unwrap().num_pairs,
+            0
+        );
+        // The moved face advanced as far as it could: the gap is 0.1, so a share
+        // of 1/4 (0.075) is clean and 1/2 (0.15) is not.
+        assert!(
+            report.min_share > 0.0 && report.min_share < 0.5,
+            "{report:?}"
+        );
+        // Vertices away from the collision keep their full step.
+        let far: Vec<usize> = (0..start.len()).filter(|&v| start[v].x < -0.99).collect();
+        assert!(!far.is_empty());
+        for v in far {
+            assert_eq!(mesh.positions[v].x, start[v].x - 0.1, "vertex {v}");
+        }
+    }
+
+    #[test]
+    fn a_clean_step_is_left_alone() {
+        let (start, mut mesh, topo) = colliding();
+        for (p, s) in mesh.positions.iter_mut().zip(&start) {
+            *p = *s + DVec3::new(0.0, 0.0, 0.01);
+        }
+        let moved = mesh.positions.clone();
+        let allowed = AllowedPairs::default();
+        let report = untangle(
+            &start,
+            &mut mesh,
+            &topo,
+            &allowed,
+            &UntangleOptions::default(),
+        )
+        .unwrap()
+        .0;
+        assert_eq!(report.new_pairs, 0);
+        assert_eq!(report.rounds, 0);
+        assert_eq!(mesh.positions, moved);
+    }
+
+    #[test]
+    fn pairs_between_parts_that_touched_in_the_input_are_allowed() {
+        // Overlapping boxes: every pair between them is the input's own.
+        let mut a = box_mesh(DVec3::ZERO, DVec3::ONE, 2);
+        let b = box_mesh(DVec3::splat(0.5), DVec3::splat(1.5), 2);
+        let offset = a.positions.len() as u32;
+        a.positions.extend(&b.positions);
+        a.faces
+            .extend(b.faces.iter().map(|f| f.map(|i| i + offset)));
+        let topo = Topology::new(&a);
+        let allowed = AllowedPairs::of(&a, &topo).unwrap();
+        assert!(allowed.num_face_pairs() > 0);
+        let start = a.positions.clone();
+        // Grow both boxes a little: new face pairs between the same two parts.
+        for p in a.positions.iter_mut() {
+            *p *= 1.02;
+        }
+        let report = untangle(&start, &mut a, &topo, &allowed, &UntangleOptions::default())
+            .unwrap()
+            .0;
+        assert_eq!(report.new_pairs, 0, "{report:?}");
+    }
+}
