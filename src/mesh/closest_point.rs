@@ -26,33 +26,39 @@ pub struct ClosestPoint {
     pub face: usize,
 }
 
+/// A BVH over the valid faces of `mesh` (faces with out-of-range indices are
+/// skipped) whose `order` holds original face ids, and the triangles in leaf order.
+pub(crate) fn face_bvh(mesh: &TriMesh) -> (Bvh, Vec<[DVec3; 3]>) {
+    let faces: Vec<usize> = (0..mesh.num_faces())
+        .filter(|&f| {
+            mesh.faces[f]
+                .iter()
+                .all(|&i| (i as usize) < mesh.num_vertices())
+        })
+        .collect();
+    let boxes: Vec<(DVec3, DVec3)> = faces
+        .iter()
+        .map(|&f| {
+            let [a, b, c] = mesh.triangle(f);
+            (a.min(b).min(c), a.max(b).max(c))
+        })
+        .collect();
+    let mut bvh = Bvh::build(&boxes, 4);
+    for slot in bvh.order.iter_mut() {
+        *slot = faces[*slot as usize] as u32;
+    }
+    let triangles = bvh
+        .order
+        .iter()
+        .map(|&f| mesh.triangle(f as usize))
+        .collect();
+    (bvh, triangles)
+}
+
 impl SurfaceLocator {
     /// Indexes every face of `mesh` (faces with out-of-range indices are skipped).
     pub fn new(mesh: &TriMesh) -> Self {
-        let faces: Vec<usize> = (0..mesh.num_faces())
-            .filter(|&f| {
-                mesh.faces[f]
-                    .iter()
-                    .all(|&i| (i as usize) < mesh.num_vertices())
-            })
-            .collect();
-        let boxes: Vec<(DVec3, DVec3)> = faces
-            .iter()
-            .map(|&f| {
-                let [a, b, c] = mesh.triangle(f);
-                (a.min(b).min(c), a.max(b).max(c))
-            })
-            .collect();
-        let mut bvh = Bvh::build(&boxes, 4);
-        // Store original face ids in `order`, triangles in leaf order.
-        for slot in bvh.order.iter_mut() {
-            *slot = faces[*slot as usize] as u32;
-        }
-        let triangles = bvh
-            .order
-            .iter()
-            .map(|&f| mesh.triangle(f as usize))
-            .collect();
+        let (bvh, triangles) = face_bvh(mesh);
         Self { bvh, triangles }
     }
 

@@ -2,6 +2,7 @@
 //! face boxes (the editor's picking and brush use these).
 
 use super::TriMesh;
+use super::closest_point::face_bvh;
 use crate::field::{Bvh, closest_point_on_triangle};
 use glam::DVec3;
 
@@ -68,29 +69,7 @@ fn ray_box(origin: DVec3, inv_dir: DVec3, lo: DVec3, hi: DVec3) -> Option<(f64, 
 impl RayCaster {
     /// Indexes every face of `mesh` (faces with out-of-range indices are skipped).
     pub fn new(mesh: &TriMesh) -> Self {
-        let faces: Vec<usize> = (0..mesh.num_faces())
-            .filter(|&f| {
-                mesh.faces[f]
-                    .iter()
-                    .all(|&i| (i as usize) < mesh.num_vertices())
-            })
-            .collect();
-        let boxes: Vec<(DVec3, DVec3)> = faces
-            .iter()
-            .map(|&f| {
-                let [a, b, c] = mesh.triangle(f);
-                (a.min(b).min(c), a.max(b).max(c))
-            })
-            .collect();
-        let mut bvh = Bvh::build(&boxes, 4);
-        for slot in bvh.order.iter_mut() {
-            *slot = faces[*slot as usize] as u32;
-        }
-        let triangles = bvh
-            .order
-            .iter()
-            .map(|&f| mesh.triangle(f as usize))
-            .collect();
+        let (bvh, triangles) = face_bvh(mesh);
         Self { bvh, triangles }
     }
 

@@ -190,6 +190,17 @@ mod tests {
     use super::*;
     use crate::mesh::box_mesh;
 
+    fn run(
+        start: &[DVec3],
+        mesh: &mut TriMesh,
+        topo: &Topology,
+        allowed: &AllowedPairs,
+    ) -> UntangleReport {
+        untangle(start, mesh, topo, allowed, &UntangleOptions::default())
+            .unwrap()
+            .0
+    }
+
     /// Two boxes side by side with a gap; the "step" pushes the left one's
     /// right face through the right box.
     fn colliding() -> (Vec<DVec3>, TriMesh, Topology) {
@@ -223,15 +234,7 @@ mod tests {
         };
         let allowed = AllowedPairs::of(&input, &topo).unwrap();
         assert_eq!(allowed.num_face_pairs(), 0);
-        let report = untangle(
-            &start,
-            &mut mesh,
-            &topo,
-            &allowed,
-            &UntangleOptions::default(),
-        )
-        .unwrap()
-        .0;
+        let report = run(&start, &mut mesh, &topo, &allowed);
         assert!(report.new_pairs > 0, "the step must have collided");
         assert_eq!(report.remaining_pairs, 0);
         assert_eq!(
@@ -260,15 +263,7 @@ mod tests {
         }
         let moved = mesh.positions.clone();
         let allowed = AllowedPairs::default();
-        let report = untangle(
-            &start,
-            &mut mesh,
-            &topo,
-            &allowed,
-            &UntangleOptions::default(),
-        )
-        .unwrap()
-        .0;
+        let report = run(&start, &mut mesh, &topo, &allowed);
         assert_eq!(report.new_pairs, 0);
         assert_eq!(report.rounds, 0);
         assert_eq!(mesh.positions, moved);
