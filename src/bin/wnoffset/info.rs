@@ -3,7 +3,8 @@
 use crate::InfoArgs;
 use anyhow::{Result, bail};
 use glam::DVec3;
-use wnoffset::mesh::{EdgeKind, Topology, classify_edges, load_mesh};
+use wnoffset::mesh::patches::{classify_patches, segment};
+use wnoffset::mesh::{EdgeKind, Topology, TriMesh, classify_edges, load_mesh};
 
 /// Runs `wnoffset info`.
 pub fn info(a: &InfoArgs) -> Result<()> {
@@ -11,10 +12,11 @@ pub fn info(a: &InfoArgs) -> Result<()> {
     let mut options = a.load.options();
     options.validate.allow_non_manifold = true;
     options.validate.allow_cracks = true;
-    let loaded = match load_mesh(&a.mesh, &options) {
+    let mut loaded = match load_mesh(&a.mesh, &options) {
         Ok(l) => l,
         Err(e) => bail!("{e}"),
     };
+    a.patches.apply(&mut loaded, a.feature_angle, false)?;
     let mesh = &loaded.mesh;
     let topo = Topology::new(mesh);
     let kinds = classify_edges(mesh, &topo, a.feature_angle);
@@ -69,6 +71,13 @@ pub fn info(a: &InfoArgs) -> Result<()> {
         }
     );
     println!("signed volume   {:.6e}", mesh.signed_volume());
+    // Segment for the table when the file has no patches, without changing the
+    // feature-edge count above (which then follows the dihedral angle).
+    let ids = match &mesh.patches {
+        Some(p) => p.clone(),
+        None => segment(mesh, &topo, a.feature_angle),
+    };
+    print_patch_table(mesh, &ids, a.classify_tolerance, mesh.patches.is_none());
     let mut problems = Vec::new();
     if !topo.non_manifold_edges().is_empty() {
         problems.push(format!(
@@ -101,4 +110,32 @@ pub fn info(a: &InfoArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// One line per patch: id, size, fitted kind and RMS residual relative to the major axis.
+fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: bool) {
+    let infos = classify_patches(mesh, ids, tolerance);
+    println!(
+        "patch fits      {} patches{} (RMS distance / major axis; kinds up to {tolerance:.0e} taken as exact)",
+        infos.len(),
+        if segmented {
+            ", segmented by feature angle"
+        } else {
+            ""
+        }
+    );
+    let mut counts = std::collections::BTreeMap::new();
+    for p in &infos {
+        let (kind, rms) = match (&p.fit, p.relative_rms) {
+            (Some(f), Some(r)) => (f.shape.kind().name(), format!("{r:.2e}")),
+            _ => ("-", "too small to fit".to_string()),
+        };
+        *counts.entry(kind).or_insert(0usize) += 1;
+        println!(
+            "  patch {:>5}  faces {:>6}  vertices {:>6}  {:<8}  rms {rms}",
+            p.id, p.faces, p.vertices, kind
+        );
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    println!("patch kinds     {}", summary.join(", "));
 }

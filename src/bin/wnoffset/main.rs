@@ -110,7 +110,50 @@ struct InfoArgs {
     #[arg(long, default_value_t = 30.0)]
     feature_angle: f64,
     #[command(flatten)]
+    patches: PatchArgs,
+    /// RMS residual (fraction of the major axis) up to which a patch counts as
+    /// exactly its simplest fitted kind (plane, sphere, cylinder, cone, quadric).
+    #[arg(long, default_value_t = wnoffset::mesh::patches::DEFAULT_CLASSIFY_TOLERANCE)]
+    classify_tolerance: f64,
+    #[command(flatten)]
     load: LoadArgs,
+}
+
+/// Where patch ids come from, besides the file itself.
+#[derive(Args, Clone)]
+pub(crate) struct PatchArgs {
+    /// Patch ids from FILE: one non-negative integer per line, one line per
+    /// triangle of the input file (replaces the file's own patches).
+    #[arg(long, value_name = "FILE", conflicts_with = "segment")]
+    patches: Option<PathBuf>,
+    /// Segment into patches bounded by feature edges (dihedral angle above
+    /// --feature-angle), replacing the file's own patches.
+    #[arg(long)]
+    segment: bool,
+}
+
+impl PatchArgs {
+    /// Applies `--patches` or `--segment` to the loaded mesh; with neither,
+    /// meshes without patches are segmented only when `segment_if_none`.
+    pub(crate) fn apply(
+        &self,
+        loaded: &mut LoadedMesh,
+        feature_angle: f64,
+        segment_if_none: bool,
+    ) -> Result<()> {
+        if let Some(path) = &self.patches {
+            let ids = wnoffset::mesh::io::read_id_sidecar(path)?;
+            loaded.mesh.patches = Some(loaded.face_ids_from_file(&ids, path)?);
+        } else if self.segment || (segment_if_none && loaded.mesh.patches.is_none()) {
+            let topo = wnoffset::mesh::Topology::new(&loaded.mesh);
+            loaded.mesh.patches = Some(wnoffset::mesh::patches::segment(
+                &loaded.mesh,
+                &topo,
+                feature_angle,
+            ));
+        }
+        Ok(())
+    }
 }
 
 #[derive(Args)]

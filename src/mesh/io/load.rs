@@ -69,6 +69,18 @@ pub struct LoadedMesh {
     /// For each face, its 0-based triangle index in the file (after polygon
     /// splitting), so per-face data stored elsewhere can follow the repairs.
     pub source_faces: Vec<u32>,
+    /// Number of triangles the file held (after polygon splitting, before repairs).
+    pub file_faces: usize,
+}
+
+impl LoadedMesh {
+    /// Per-face ids given for the file's triangles (a `.partid` or a
+    /// `--patches` list read from `source`) carried through the repairs onto
+    /// the loaded faces; fails unless there is exactly one id per file triangle.
+    pub fn face_ids_from_file(&self, ids: &[u32], source: &Path) -> Result<Vec<u32>, MeshError> {
+        check_count(ids, self.file_faces, source)?;
+        Ok(self.source_faces.iter().map(|&f| ids[f as usize]).collect())
+    }
 }
 
 /// Reads the bytes of `path`, refusing files over `max_bytes` and empty files.
@@ -135,28 +147,22 @@ pub fn load_mesh(path: impl AsRef<Path>, options: &LoadOptions) -> Result<Loaded
     let file_faces = mesh.num_faces();
     let validated = validate_tracked(&mut mesh, path, &options.validate)?;
     warnings.extend(validated.warnings);
-    let mut parts = None;
+    let mut loaded = LoadedMesh {
+        mesh,
+        warnings,
+        source: path.to_path_buf(),
+        parts: None,
+        source_faces: validated.face_origin,
+        file_faces,
+    };
     if options.read_sidecars {
         let partid = sidecar_path(path, "partid");
         if partid.is_file() {
             let ids = read_id_sidecar(&partid)?;
-            check_count(&ids, file_faces, &partid)?;
-            parts = Some(
-                validated
-                    .face_origin
-                    .iter()
-                    .map(|&f| ids[f as usize])
-                    .collect(),
-            );
+            loaded.parts = Some(loaded.face_ids_from_file(&ids, &partid)?);
         }
     }
-    Ok(LoadedMesh {
-        mesh,
-        warnings,
-        source: path.to_path_buf(),
-        parts,
-        source_faces: validated.face_origin,
-    })
+    Ok(loaded)
 }
 
 /// Saves `mesh` by extension: OBJ (with patch groups), PLY (binary, with a
