@@ -25,6 +25,56 @@ pub trait LeastSquares {
     }
 }
 
+/// `inner` with some unknowns held where they are: their Jacobian columns are
+/// zeroed, so the damped normal equations decouple them and give them an
+/// increment of exactly 0 (the damping keeps the system definite).
+pub struct FixedUnknowns<'a> {
+    inner: &'a mut dyn LeastSquares,
+    /// Positions in the Jacobian values whose column is fixed.
+    zeroed: Vec<usize>,
+}
+
+impl<'a> FixedUnknowns<'a> {
+    /// Wraps `inner`; `fixed[c]` says whether unknown `c` stays (missing entries: free).
+    pub fn new(inner: &'a mut dyn LeastSquares, fixed: &[bool]) -> Self {
+        let pattern = inner.pattern();
+        let zeroed = pattern
+            .cols
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| fixed.get(**c as usize).copied().unwrap_or(false))
+            .map(|(k, _)| k)
+            .collect();
+        Self { inner, zeroed }
+    }
+}
+
+impl LeastSquares for FixedUnknowns<'_> {
+    fn pattern(&self) -> JacobianPattern {
+        self.inner.pattern()
+    }
+    fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        self.inner.residuals(x, out);
+    }
+    fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        self.inner.jacobian(x, out);
+        for &k in &self.zeroed {
+            if let Some(v) = out.get_mut(k) {
+                *v = 0.0;
+            }
+        }
+    }
+    fn damping_rows(&self) -> usize {
+        self.inner.damping_rows()
+    }
+    fn converged(&self, residuals: &[f64]) -> bool {
+        self.inner.converged(residuals)
+    }
+    fn field_error_rms(&self, residuals: &[f64]) -> Option<f64> {
+        self.inner.field_error_rms(residuals)
+    }
+}
+
 /// Options of the solver, with the paper's update rule as defaults.
 #[derive(Clone, Copy, Debug)]
 pub struct LmOptions {
@@ -260,6 +310,34 @@ mod tests {
         fn converged(&self, r: &[f64]) -> bool {
             energy(r) < 1e-20
         }
+    }
+
+    #[test]
+    fn fixed_unknowns_do_not_move_at_all() {
+        let mut x: Vec<f64> = (0..10)
+            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
+            .collect();
+        let start = x.clone();
+        let options = LmOptions {
+            max_iterations: 200,
+            min_decrease: 0.0,
+            ..Default::default()
+        };
+        let mut problem = Rosenbrock(5);
+        let fixed = [false, false, true, true, false, true];
+        let mut pinned = FixedUnknowns::new(&mut problem, &fixed);
+        levenberg_marquardt(&mut pinned, &mut x, &options, &mut |_| true).unwrap();
+        for (i, (a, b)) in x.iter().zip(&start).enumerate() {
+            if fixed.get(i).copied().unwrap_or(false) {
+                assert_eq!(a.to_bits(), b.to_bits(), "unknown {i} moved");
+            }
+        }
+        // The free pairs still reach the minimum; pair 1 is pinned, pair 2 half pinned.
+        assert!(
+            (x[0] - 1.0).abs() < 1e-9 && (x[1] - 1.0).abs() < 1e-9,
+            "{x:?}"
+        );
+        assert!(x[6..].iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The offset engine (paper III, IV-B, supp. A.2, A.4, A.5): one Levenberg–Marquardt
 //! solve per step over the vertex positions, tangential relaxation, distance control.
 
+mod controls;
 pub mod energy;
 mod error;
 mod lm;
@@ -11,10 +12,14 @@ mod relax;
 mod schedule;
 mod sparse_solve;
 
+pub use controls::{Controls, parse_distance_map};
 pub use error::OffsetError;
-pub use lm::{LeastSquares, LmIteration, LmOptions, LmReport, levenberg_marquardt};
+pub use lm::{FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, levenberg_marquardt};
 pub use offsetter::{OffsetReport, Offsetter, StepReport, StepTimes, offset};
-pub use params::{Distance, OffsetParams, Scheme, SharpResidual};
+pub use params::{
+    AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, OffsetParams, QuadricPatches,
+    Scheme, SharpResidual,
+};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
 pub use relax::{VertexRole, relax, vertex_roles};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};

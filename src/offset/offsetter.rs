@@ -1,27 +1,33 @@
 //! The step loop of Algorithm 1: plan steps from the target distance, run one
 //! Levenberg–Marquardt solve per step, relax, measure, compensate.
 
+use super::controls::Controls;
 use super::energy::backward::BackwardField;
 use super::energy::forward::ForwardField;
+use super::energy::quadric::{QuadricPatch, QuadricTerm, select_patches};
 use super::energy::sharp::{self, Hinge};
 use super::error::OffsetError;
-use super::lm::{LeastSquares, LmOptions, levenberg_marquardt};
+use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use super::params::{OffsetParams, Scheme, SharpResidual};
 use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{VertexRole, relax, vertex_roles};
-use super::schedule::{compensation, plan_steps, plane_step};
+use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sparse_solve::JacobianPattern;
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::{EdgeKind, Normalization, SurfaceLocator, Topology, TriMesh, classify_edges};
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// Gauss–Legendre order of the angular quadrature in Jacobians.
 const JACOBIAN_ORDER: usize = 4;
 /// At most this many compensating steps are added after the plan.
 const MAX_COMPENSATIONS: usize = 2;
+/// A step with quadric patches converges once their vertices are within this
+/// many sigma (RMS) of their quadrics.
+const QUADRIC_TOLERANCE_SIGMAS: f64 = 1e-3;
 /// Compensate while the smooth-region median misses the target by more than this fraction.
 const COMPENSATE_ABOVE: f64 = 0.003;
 
@@ -74,6 +80,11 @@ pub struct OffsetReport {
     pub steps: Vec<StepReport>,
     /// Median distance of smooth-region vertices to the input after each measurement (model units).
     pub measured: Vec<f64>,
+    /// With per-group control: each group's target (model units, signed; fixed groups absent).
+    pub group_targets: BTreeMap<u32, f64>,
+    /// With per-group control: each group's median distance to its own input
+    /// faces after each measurement (model units, signed like its target).
+    pub measured_groups: Vec<BTreeMap<u32, f64>>,
     /// Whether the run was cancelled before finishing.
     pub cancelled: bool,
 }
@@ -87,10 +98,16 @@ pub struct Offsetter {
     topo: Topology,
     hinges: Vec<Hinge>,
     roles: Vec<VertexRole>,
+    /// Patches held on a quadric, with their vertices.
+    quadric_patches: Vec<QuadricPatch>,
     locator: SurfaceLocator,
     /// Positions (normalised units) after each completed step; entry 0 is the input.
     history: Vec<Vec<DVec3>>,
     plan: Vec<f64>,
+    /// Per planned step, each group's share of the step's offset (`None`: uniform).
+    plan_shares: Vec<Option<BTreeMap<u32, f64>>>,
+    /// Per-group control: group of each face, targets (normalised units), measurement.
+    groups: Option<GroupControl>,
     compensations: usize,
     target_unit: f64,
     lambda: f64,
@@ -100,7 +117,24 @@ pub struct Offsetter {
 impl Offsetter {
     /// Prepares a run on `mesh` (model units) with `params`.
     pub fn new(mesh: &TriMesh, params: &OffsetParams) -> Result<Self, OffsetError> {
+        Self::with_controls(mesh, params, &Controls::default())
+    }
+
+    /// Prepares a run with per-group distances and fixed groups.
+    pub fn with_controls(
+        mesh: &TriMesh,
+        params: &OffsetParams,
+        controls: &Controls,
+    ) -> Result<Self, OffsetError> {
         params.validate().map_err(OffsetError::InvalidParams)?;
+        controls
+            .validate(mesh.num_faces())
+            .map_err(OffsetError::InvalidParams)?;
+        if controls.is_active() && params.scheme != Scheme::Backward {
+            return Err(OffsetError::InvalidParams(
+                "per-part distances and fixed parts need the backward scheme".into(),
+            ));
+        }
         if mesh.faces.is_empty() {
             return Err(OffsetError::EmptyMesh);
         }
@@ -110,16 +144,37 @@ impl Offsetter {
         let topo = Topology::new(&unit);
         let kinds = classify_edges(&unit, &topo, params.feature_angle);
         let is_feature: Vec<bool> = kinds.iter().map(|k| *k != EdgeKind::Smooth).collect();
-        let roles = vertex_roles(&topo, &is_feature);
+        let mut roles = vertex_roles(&topo, &is_feature);
         let hinges = sharp::hinges(&unit, &topo, params.sharp_residual);
-        let target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
+        let quadric_patches =
+            select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
+        let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
+        let groups = controls
+            .is_active()
+            .then(|| GroupControl::new(mesh, &unit, controls, target_unit, norm.scale));
+        if let Some(g) = &groups {
+            for (v, role) in roles.iter_mut().enumerate() {
+                if g.fixed_vertex[v] {
+                    *role = VertexRole::Fixed;
+                }
+            }
+            target_unit = g.reference();
+        }
         let plan = plan_steps(target_unit, params.sigma, params.o_hat);
+        let plan_shares = vec![groups.as_ref().map(|g| g.shares(target_unit)); plan.len()];
         let report = OffsetReport {
             params: params.clone(),
             target: target_unit * norm.scale,
             sigma: params.sigma * norm.scale,
             steps: Vec::new(),
             measured: Vec::new(),
+            group_targets: groups.as_ref().map_or_else(BTreeMap::new, |g| {
+                g.targets
+                    .iter()
+                    .map(|(k, t)| (*k, t * norm.scale))
+                    .collect()
+            }),
+            measured_groups: Vec::new(),
             cancelled: false,
         };
         Ok(Self {
@@ -131,13 +186,21 @@ impl Offsetter {
             topo,
             hinges,
             roles,
+            quadric_patches,
             history: vec![unit.positions],
             plan,
+            plan_shares,
+            groups,
             compensations: 0,
             target_unit,
             lambda: LmOptions::default().lambda,
             report,
         })
+    }
+
+    /// Ids of the patches held on a quadric.
+    pub fn quadric_patch_ids(&self) -> Vec<u32> {
+        self.quadric_patches.iter().map(|p| p.id).collect()
     }
 
     /// Steps planned so far (grows when a compensating step is added).
@@ -169,6 +232,15 @@ impl Offsetter {
             patches: self.patches.clone(),
         };
         self.norm.undo(&mut m);
+        // Fixed vertices get their input coordinates back bit for bit (the
+        // normalisation round trip would perturb the last digit).
+        if let Some(g) = &self.groups {
+            for (v, p) in m.positions.iter_mut().enumerate() {
+                if g.fixed_vertex[v] {
+                    *p = g.input[v];
+                }
+            }
+        }
         Some(m)
     }
 
@@ -202,7 +274,47 @@ impl Offsetter {
         d[mid] * self.target_unit.signum()
     }
 
+    /// Measures the current mesh: the smooth-region median, and per group.
+    fn record_measurement(&mut self) {
+        let m = self.measure();
+        self.report.measured.push(m * self.norm.scale);
+        if let Some(g) = &self.groups {
+            let x = &self.history[self.steps_done()];
+            let per = g.measure(x, &self.roles, &self.topo);
+            self.report
+                .measured_groups
+                .push(per.iter().map(|(k, d)| (*k, d * self.norm.scale)).collect());
+        }
+    }
+
+    /// With groups: each group's shortfall `target - measured` (normalised units).
+    fn group_shortfalls(&self) -> Option<BTreeMap<u32, f64>> {
+        let g = self.groups.as_ref()?;
+        let last = self.report.measured_groups.last()?;
+        Some(
+            g.targets
+                .iter()
+                .map(|(k, t)| {
+                    (
+                        *k,
+                        t - last.get(k).copied().unwrap_or(0.0) / self.norm.scale,
+                    )
+                })
+                .collect(),
+        )
+    }
+
     fn wants_compensation(&self) -> bool {
+        if let Some(short) = self.group_shortfalls() {
+            let targets = self.groups.as_ref().map(|g| &g.targets);
+            return self.params.compensate
+                && self.compensations < MAX_COMPENSATIONS
+                && self.steps_done() >= self.plan.len()
+                && short.iter().any(|(k, c)| {
+                    let t = targets.and_then(|t| t.get(k)).copied().unwrap_or(0.0);
+                    t != 0.0 && c.abs() > COMPENSATE_ABOVE * t.abs()
+                });
+        }
         self.params.compensate
             && self.compensations < MAX_COMPENSATIONS
             && self.steps_done() >= self.plan.len()
@@ -221,15 +333,32 @@ impl Offsetter {
     ) -> Result<Option<StepReport>, OffsetError> {
         if self.steps_done() >= self.plan.len() {
             if self.report.measured.is_empty() && self.params.compensate {
-                let m = self.measure();
-                self.report.measured.push(m * self.norm.scale);
+                self.record_measurement();
             }
             if !self.wants_compensation() {
                 return Ok(None);
             }
-            let m = self.report.measured.last().copied().unwrap_or(0.0) / self.norm.scale;
-            let o = compensation(self.target_unit, m, self.params.sigma, self.params.o_hat);
-            self.plan.push(o);
+            if let Some(short) = self.group_shortfalls() {
+                // One step for every group: the largest shortfall sets the step,
+                // the others take their share of it.
+                let (_, reference) = short
+                    .iter()
+                    .map(|(k, c)| (*k, *c))
+                    .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                    .unwrap_or((0, 0.0));
+                let o = compensation(reference, 0.0, self.params.sigma, self.params.o_hat);
+                let shares = short
+                    .iter()
+                    .map(|(k, c)| (*k, if reference != 0.0 { c / reference } else { 0.0 }))
+                    .collect();
+                self.plan.push(o);
+                self.plan_shares.push(Some(shares));
+            } else {
+                let m = self.report.measured.last().copied().unwrap_or(0.0) / self.norm.scale;
+                let o = compensation(self.target_unit, m, self.params.sigma, self.params.o_hat);
+                self.plan.push(o);
+                self.plan_shares.push(None);
+            }
             self.compensations += 1;
         }
         let step = self.steps_done() + 1;
@@ -255,12 +384,21 @@ impl Offsetter {
         } else {
             &[]
         };
+        let quadric = (!self.quadric_patches.is_empty()).then(|| {
+            QuadricTerm::new(
+                self.quadric_patches.clone(),
+                mesh_k.num_vertices(),
+                mean_area,
+                self.params.quadric_weight,
+            )
+        });
+        let num_vertices = mesh_k.num_vertices();
         let mut problem: Box<dyn LeastSquares> = match self.params.scheme {
             Scheme::Backward => Box::new(BackwardProblem {
-                field: BackwardField::new(
+                field: BackwardField::with_offsets(
                     &mesh_k,
                     &field_k,
-                    o_hat,
+                    &|f| self.face_o_hat(step - 1, f, o_hat),
                     self.params.jacobian_vertices,
                     10.0 * sigma,
                 ),
@@ -271,6 +409,9 @@ impl Offsetter {
                 kind: self.params.sharp_residual,
                 sigma,
                 tolerance: 0.02 * o_hat.abs() + 1e-4,
+                quadric: quadric.clone(),
+                quadric_rms: 0.0,
+                quadric_tolerance: QUADRIC_TOLERANCE_SIGMAS * sigma,
             }),
             Scheme::Forward => Box::new(ForwardProblem {
                 field: ForwardField::new(&mesh_k, &field_k, o_hat, self.params.forward_stability),
@@ -282,19 +423,39 @@ impl Offsetter {
             }),
         };
         // Start from the mitered displacement of every vertex (ours): LM then only corrects.
-        let start = if self.params.mitered_start {
+        let mut start = if self.params.mitered_start {
             mitered_guess(&mesh_k, &self.topo, plane_step(sigma, o_hat))
         } else {
             mesh_k.positions.clone()
         };
+        if let Some(g) = &self.groups {
+            // Groups offset by a share of the step start from their share of the miter.
+            let shares = self.plan_shares[step - 1].as_ref();
+            for (v, (p, old)) in start.iter_mut().zip(&mesh_k.positions).enumerate() {
+                let share = if g.fixed_vertex[v] {
+                    0.0
+                } else {
+                    shares.map_or(1.0, |s| g.vertex_share(v, s, &self.topo))
+                };
+                *p = *old + (*p - *old) * share;
+            }
+        }
         let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
+        // Quadric parameters follow the positions, fitted to the start positions.
+        if let Some(q) = &quadric {
+            x.extend(q.initial_params(&start));
+        }
         let options = LmOptions {
             max_iterations: self.params.max_lm_iterations,
             lambda: self.lambda,
             ..LmOptions::default()
         };
         let mut cancelled = false;
-        let lm = levenberg_marquardt(problem.as_mut(), &mut x, &options, &mut |it| {
+        let fixed_columns: Vec<bool> = self.groups.as_ref().map_or_else(Vec::new, |g| {
+            g.fixed_vertex.iter().flat_map(|&f| [f; 3]).collect()
+        });
+        let mut pinned = FixedUnknowns::new(problem.as_mut(), &fixed_columns);
+        let lm = levenberg_marquardt(&mut pinned, &mut x, &options, &mut |it| {
             progress.event(&ProgressEvent::Iteration {
                 step,
                 iteration: it.iteration,
@@ -308,11 +469,13 @@ impl Offsetter {
         // Warm start, but never from a value so small the next step starts undamped.
         self.lambda = lm.lambda.clamp(1e-6, 1e2);
         let mut mesh = mesh_k;
-        mesh.positions = positions(&x);
+        mesh.positions = positions(&x[..3 * num_vertices]);
         if mesh.positions.iter().any(|p| !p.is_finite()) {
             return Err(OffsetError::NonFinite { step });
         }
         let field_rms = problem.field_error_rms(&lm.residuals).unwrap_or(f64::NAN);
+        // The problem borrows the run's hinges; the measurement below needs the run.
+        drop(problem);
         let t_relax = Instant::now();
         if self.params.relax {
             relax(&mut mesh, &self.topo, &self.roles);
@@ -344,8 +507,7 @@ impl Offsetter {
         });
         self.report.steps.push(report.clone());
         if self.steps_done() >= self.plan.len() && self.params.compensate {
-            let m = self.measure();
-            self.report.measured.push(m * self.norm.scale);
+            self.record_measurement();
         }
         if cancelled {
             self.report.cancelled = true;
@@ -370,9 +532,162 @@ impl Offsetter {
         Ok(())
     }
 
+    /// Expected offset of face `f`'s sample in planned step `k` of reference `o_hat`.
+    fn face_o_hat(&self, k: usize, f: usize, o_hat: f64) -> f64 {
+        let (Some(g), Some(Some(shares))) = (&self.groups, self.plan_shares.get(k)) else {
+            return o_hat;
+        };
+        let share = shares.get(&g.face_group[f]).copied().unwrap_or(0.0);
+        if share == 1.0 {
+            o_hat
+        } else {
+            let sigma = self.params.sigma;
+            o_hat_for(sigma, plane_step(sigma, o_hat) * share)
+        }
+    }
+
     /// Distance one full step moves a plane, model units.
     pub fn step_distance(&self) -> f64 {
         plane_step(self.params.sigma, self.params.o_hat) * self.norm.scale
+    }
+}
+
+/// Per-group targets and measurement.
+struct GroupControl {
+    /// Group of each face.
+    face_group: Vec<u32>,
+    /// Target per non-fixed group, normalised units (signed).
+    targets: BTreeMap<u32, f64>,
+    /// Vertices touching a fixed group.
+    fixed_vertex: Vec<bool>,
+    /// Input positions, model units (fixed vertices are written back from them).
+    input: Vec<DVec3>,
+    /// Per non-fixed group: a locator over its own input faces and the vertices
+    /// measured against it (those with all faces in the group).
+    locators: Vec<(u32, SurfaceLocator, Vec<u32>)>,
+}
+
+impl GroupControl {
+    fn new(
+        mesh: &TriMesh,
+        unit: &TriMesh,
+        controls: &Controls,
+        default_target: f64,
+        scale: f64,
+    ) -> Self {
+        let face_group = controls.groups.clone().unwrap_or_default();
+        let mut targets = BTreeMap::new();
+        for &g in &face_group {
+            if controls.fixed.contains(&g) {
+                continue;
+            }
+            let t = controls
+                .distances
+                .get(&g)
+                .map_or(default_target, |d| d.absolute(mesh.major_axis()) / scale);
+            targets.insert(g, t);
+        }
+        let mut fixed_vertex = vec![false; mesh.num_vertices()];
+        let mut all_in: Vec<Option<u32>> = vec![None; mesh.num_vertices()];
+        let mut mixed = vec![false; mesh.num_vertices()];
+        for (face, &g) in mesh.faces.iter().zip(&face_group) {
+            for &v in face {
+                let v = v as usize;
+                fixed_vertex[v] |= controls.fixed.contains(&g);
+                match all_in[v] {
+                    None => all_in[v] = Some(g),
+                    Some(h) if h != g => mixed[v] = true,
+                    _ => {}
+                }
+            }
+        }
+        let locators = targets
+            .keys()
+            .map(|&g| {
+                let faces: Vec<[u32; 3]> = unit
+                    .faces
+                    .iter()
+                    .zip(&face_group)
+                    .filter(|(_, h)| **h == g)
+                    .map(|(f, _)| *f)
+                    .collect();
+                let sub = TriMesh::new(unit.positions.clone(), faces);
+                let verts = (0..mesh.num_vertices() as u32)
+                    .filter(|&v| all_in[v as usize] == Some(g) && !mixed[v as usize])
+                    .collect();
+                (g, SurfaceLocator::new(&sub), verts)
+            })
+            .collect();
+        Self {
+            face_group,
+            targets,
+            fixed_vertex,
+            input: mesh.positions.clone(),
+            locators,
+        }
+    }
+
+    /// The reference distance of the plan: the group target of largest magnitude.
+    fn reference(&self) -> f64 {
+        self.targets
+            .values()
+            .copied()
+            .max_by(|a, b| a.abs().total_cmp(&b.abs()))
+            .unwrap_or(0.0)
+    }
+
+    /// Each group's share of a step planned for `reference`.
+    fn shares(&self, reference: f64) -> BTreeMap<u32, f64> {
+        self.targets
+            .iter()
+            .map(|(k, t)| (*k, if reference != 0.0 { t / reference } else { 0.0 }))
+            .collect()
+    }
+
+    /// A vertex's share: the mean over its faces' groups (fixed groups count 0).
+    fn vertex_share(&self, v: usize, shares: &BTreeMap<u32, f64>, topo: &Topology) -> f64 {
+        let faces = topo.vertex_faces(v);
+        if faces.is_empty() {
+            return 0.0;
+        }
+        faces
+            .iter()
+            .map(|&f| {
+                shares
+                    .get(&self.face_group[f as usize])
+                    .copied()
+                    .unwrap_or(0.0)
+            })
+            .sum::<f64>()
+            / faces.len() as f64
+    }
+
+    /// Median distance (normalised, signed like each target) of each group's
+    /// vertices to its own input faces; smooth-region vertices when it has any.
+    fn measure(&self, x: &[DVec3], roles: &[VertexRole], topo: &Topology) -> BTreeMap<u32, f64> {
+        self.locators
+            .par_iter()
+            .filter_map(|(g, locator, verts)| {
+                let free: Vec<u32> = verts
+                    .iter()
+                    .copied()
+                    .filter(|&v| roles[v as usize] == VertexRole::Free)
+                    .collect();
+                let pick = if free.is_empty() { verts } else { &free };
+                let mut d: Vec<f64> = pick
+                    .iter()
+                    .filter(|&&v| !topo.vertex_faces(v as usize).is_empty())
+                    .filter_map(|&v| locator.closest(x[v as usize]).map(|c| c.distance))
+                    .collect();
+                if d.is_empty() {
+                    return None;
+                }
+                let mid = d.len() / 2;
+                d.select_nth_unstable_by(mid, f64::total_cmp);
+                let sign = self.targets.get(g).copied().unwrap_or(1.0).signum();
+                Some((*g, d[mid] * sign))
+            })
+            .collect()
     }
 }
 
@@ -476,27 +791,48 @@ struct BackwardProblem<'a> {
     kind: SharpResidual,
     sigma: f64,
     tolerance: f64,
+    /// Quadric rows; their parameters follow the `3 |V|` coordinates in `x`.
+    quadric: Option<QuadricTerm>,
+    /// RMS distance of the quadric patches to their quadrics at the last
+    /// residual evaluation (LM tests convergence right after evaluating).
+    quadric_rms: f64,
+    /// The solve has converged only once `quadric_rms` is at most this.
+    quadric_tolerance: f64,
 }
 
 impl BackwardProblem<'_> {
+    /// `x` split into vertex coordinates and quadric parameters.
+    fn split<'x>(&self, x: &'x [f64]) -> (&'x [f64], &'x [f64]) {
+        x.split_at((3 * self.mesh.num_vertices()).min(x.len()))
+    }
+
+    fn quadric_rows(&self) -> usize {
+        self.quadric.as_ref().map_or(0, QuadricTerm::num_rows)
+    }
+
     fn field_of(&mut self, x: &[f64]) -> Option<SmoothedWindingNumber> {
-        self.mesh.positions = positions(x);
+        self.mesh.positions = positions(self.split(x).0);
         SmoothedWindingNumber::new(&self.mesh, self.sigma, FieldOptions::default()).ok()
     }
 }
 
 impl LeastSquares for BackwardProblem<'_> {
     fn pattern(&self) -> JacobianPattern {
-        let mut p = JacobianPattern::new(3 * self.mesh.num_vertices());
+        let extra = self.quadric.as_ref().map_or(0, QuadricTerm::num_params);
+        let mut p = JacobianPattern::new(3 * self.mesh.num_vertices() + extra);
         self.field.push_pattern(&mut p);
         push_sharp_pattern(&mut p, self.hinges);
+        if let Some(q) = &self.quadric {
+            q.push_pattern(&mut p);
+        }
         p
     }
 
     fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
         let rows = self.field.num_rows();
+        let sharp_end = rows + self.hinges.len();
         out.clear();
-        out.resize(rows + self.hinges.len(), f64::NAN);
+        out.resize(sharp_end + self.quadric_rows(), f64::NAN);
         if let Some(f) = self.field_of(x) {
             self.field.residuals(&f, &mut out[..rows]);
         }
@@ -505,15 +841,22 @@ impl LeastSquares for BackwardProblem<'_> {
             &self.mesh.positions,
             self.sharp_weight,
             self.kind,
-            &mut out[rows..],
+            &mut out[rows..sharp_end],
         );
+        if let Some(q) = &self.quadric {
+            let params = self.split(x).1;
+            q.residuals(&self.mesh.positions, params, &mut out[sharp_end..]);
+            self.quadric_rms = q.distance_rms(&self.mesh.positions, params);
+        }
     }
 
     fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
         let nnz = self.field.nnz();
+        let sharp_end = nnz + 12 * self.hinges.len();
+        let quadric_nnz = self.quadric.as_ref().map_or(0, QuadricTerm::nnz);
         out.clear();
-        out.resize(nnz + 12 * self.hinges.len(), 0.0);
-        self.mesh.positions = positions(x);
+        out.resize(sharp_end + quadric_nnz, 0.0);
+        self.mesh.positions = positions(self.split(x).0);
         self.field.jacobian(
             &self.mesh.positions,
             self.topo,
@@ -527,8 +870,11 @@ impl LeastSquares for BackwardProblem<'_> {
             &self.mesh.positions,
             self.sharp_weight,
             self.kind,
-            &mut out[nnz..],
+            &mut out[nnz..sharp_end],
         );
+        if let Some(q) = &self.quadric {
+            q.jacobian(&self.mesh.positions, self.split(x).1, &mut out[sharp_end..]);
+        }
     }
 
     fn damping_rows(&self) -> usize {
@@ -536,8 +882,11 @@ impl LeastSquares for BackwardProblem<'_> {
     }
 
     fn converged(&self, r: &[f64]) -> bool {
+        // Without the quadric test a good mitered start would end the solve
+        // before the quadric rows had any say.
         self.field_error_rms(r)
             .is_some_and(|rms| rms < self.tolerance)
+            && (self.quadric.is_none() || self.quadric_rms <= self.quadric_tolerance)
     }
 
     fn field_error_rms(&self, r: &[f64]) -> Option<f64> {

@@ -22,6 +22,26 @@ pub enum SharpResidual {
     Cosine,
 }
 
+/// Which patches the quadric regularizer (paper VI-D1) holds on a quadric.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub enum QuadricPatches {
+    /// No quadric regularization.
+    #[default]
+    None,
+    /// Every curved patch that is a quadric already: at least
+    /// [`AUTO_QUADRIC_MIN_VERTICES`] vertices, not planar (the sharp term keeps
+    /// planes), and whose best fit (sphere, cylinder, cone or general quadric)
+    /// has an RMS residual of at most [`AUTO_QUADRIC_TOLERANCE`] of the major axis.
+    Auto,
+    /// These patch ids.
+    Ids(Vec<u32>),
+}
+
+/// `--quadric auto` takes patches whose fit residual is at most this fraction of the major axis.
+pub const AUTO_QUADRIC_TOLERANCE: f64 = 1e-4;
+/// `--quadric auto` skips patches with fewer vertices (too few to pin 10 parameters).
+pub const AUTO_QUADRIC_MIN_VERTICES: usize = 20;
+
 /// A signed offset distance: absolute (model units) or relative to the major axis.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum Distance {
@@ -101,6 +121,10 @@ pub struct OffsetParams {
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
     pub forward_stability: f64,
+    /// Patches held on a quadric (E_qpos + E_qreg, backward scheme only). Default none.
+    pub quadric: QuadricPatches,
+    /// Multiplier of both quadric weights (1 = the paper's). Default 1.
+    pub quadric_weight: f64,
 }
 
 impl Default for OffsetParams {
@@ -120,6 +144,8 @@ impl Default for OffsetParams {
             compensate: true,
             mitered_start: true,
             forward_stability: 0.05,
+            quadric: QuadricPatches::None,
+            quadric_weight: 1.0,
         }
     }
 }
@@ -146,6 +172,15 @@ impl OffsetParams {
                 "feature angle = {} must be in [0, 180] degrees",
                 self.feature_angle
             ));
+        }
+        if !(self.quadric_weight.is_finite() && self.quadric_weight > 0.0) {
+            return Err(format!(
+                "quadric weight = {} must be > 0",
+                self.quadric_weight
+            ));
+        }
+        if self.quadric != QuadricPatches::None && self.scheme != Scheme::Backward {
+            return Err("quadric regularization needs the backward scheme".into());
         }
         if self.max_lm_iterations == 0 {
             return Err("at least one Levenberg–Marquardt iteration is needed".into());

@@ -4,6 +4,7 @@ use crate::InfoArgs;
 use anyhow::{Result, bail};
 use glam::DVec3;
 use wnoffset::mesh::patches::{classify_patches, segment};
+use wnoffset::mesh::quadric_fit::Shape;
 use wnoffset::mesh::{EdgeKind, Topology, TriMesh, classify_edges, load_mesh};
 
 /// Runs `wnoffset info`.
@@ -126,16 +127,33 @@ fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: boo
     );
     let mut counts = std::collections::BTreeMap::new();
     for p in &infos {
-        let (kind, rms) = match (&p.fit, p.relative_rms) {
-            (Some(f), Some(r)) => (f.shape.kind().name(), format!("{r:.2e}")),
-            _ => ("-", "too small to fit".to_string()),
+        let (kind, rms, shape) = match (&p.fit, p.relative_rms) {
+            (Some(f), Some(r)) => (
+                f.shape.kind().name(),
+                format!("{r:.2e}"),
+                describe(&f.shape),
+            ),
+            _ => ("-", "too small to fit".to_string(), String::new()),
         };
         *counts.entry(kind).or_insert(0usize) += 1;
         println!(
-            "  patch {:>5}  faces {:>6}  vertices {:>6}  {:<8}  rms {rms}",
+            "  patch {:>5}  faces {:>6}  vertices {:>6}  {:<8}  rms {rms}{shape}",
             p.id, p.faces, p.vertices, kind
         );
     }
     let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
     println!("patch kinds     {}", summary.join(", "));
+}
+
+/// The size parameters of a fitted shape, model units.
+fn describe(shape: &Shape) -> String {
+    match *shape {
+        Shape::Sphere { radius, .. } | Shape::Cylinder { radius, .. } => {
+            format!("  radius {radius:.6}")
+        }
+        Shape::Cone { half_angle, .. } => {
+            format!("  half-angle {:.4} deg", half_angle.to_degrees())
+        }
+        Shape::Plane { .. } | Shape::Quadric(_) => String::new(),
+    }
 }

@@ -7,7 +7,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use wnoffset::mesh::{PrepareOptions, prepare, save_mesh, suitability};
 use wnoffset::metrics::{MetricsOptions, compute_report};
-use wnoffset::offset::{CancelToken, Distance, OffsetParams, Offsetter, ProgressEvent, Scheme};
+use wnoffset::offset::{
+    CancelToken, Controls, Distance, OffsetParams, Offsetter, ProgressEvent, QuadricPatches,
+    Scheme, parse_distance_map,
+};
 
 /// Arguments of `wnoffset offset`.
 #[derive(Args)]
@@ -50,6 +53,30 @@ pub(crate) struct OffsetArgs {
     /// Never remesh automatically, even when the input is unsuitable for the field.
     #[arg(long)]
     no_prepare: bool,
+    /// Hold patches on a quadric (paper VI-D1): comma-separated patch ids, or
+    /// `auto` for every curved patch whose sphere/cylinder/cone/quadric fit has
+    /// an RMS residual of at most 1e-4 of the major axis (and 20+ vertices).
+    /// A mesh without patch ids is segmented by --feature-angle first.
+    #[arg(long, value_name = "IDS|auto")]
+    quadric: Option<String>,
+    /// Multiplier of the quadric weights (1 = the paper's w_qpos and w_qreg).
+    #[arg(long, default_value_t = 1.0)]
+    quadric_weight: f64,
+    #[command(flatten)]
+    patches: crate::PatchArgs,
+    /// Per-group distances: lines `id distance` (model units or `2%`); groups
+    /// not listed offset by --distance. Ids are part ids (.partid) or patch
+    /// ids, see --groups.
+    #[arg(long, value_name = "FILE")]
+    distance_map: Option<PathBuf>,
+    /// Comma-separated group ids (parts or patches, see --groups) whose
+    /// vertices keep their input positions exactly.
+    #[arg(long, value_name = "IDS")]
+    fix: Option<String>,
+    /// What the ids of --distance-map and --fix name (default: parts when a
+    /// .partid file exists, else patches).
+    #[arg(long, value_enum)]
+    groups: Option<GroupsArg>,
     /// Write parameters, per-step energies, iterations and timings as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -58,6 +85,15 @@ pub(crate) struct OffsetArgs {
     quiet: bool,
     #[command(flatten)]
     load: LoadArgs,
+}
+
+/// `--groups` values.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum GroupsArg {
+    /// Part ids from the `.partid` sidecar.
+    Part,
+    /// Patch ids (groups, colours, `.faceid`, --patches, --segment).
+    Patch,
 }
 
 /// `--scheme` values.
@@ -78,7 +114,20 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         );
     }
     let distance = Distance::parse(&a.distance).map_err(anyhow::Error::msg)?;
-    let loaded = load(&a.input, &a.load.options())?;
+    let quadric = match a.quadric.as_deref() {
+        None => QuadricPatches::None,
+        Some(text) => parse_quadric(text)?,
+    };
+    let mut loaded = load(&a.input, &a.load.options())?;
+    let segment_if_none = quadric != QuadricPatches::None;
+    if segment_if_none && loaded.mesh.patches.is_none() && a.patches.patches.is_none() {
+        eprintln!(
+            "the input has no patch ids: segmenting it by the {} degree feature angle for --quadric",
+            a.feature_angle
+        );
+    }
+    a.patches
+        .apply(&mut loaded, a.feature_angle, segment_if_none)?;
     // Raw CAD tessellations (needles, part-long edges) do not resolve the Gaussian:
     // prepare them first, and say so; the output then has the prepared connectivity.
     let sigma_abs = a.sigma * loaded.mesh.major_axis();
@@ -122,9 +171,16 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         },
         compensate: !a.no_compensate,
         mitered_start: !a.no_mitered_start,
+        quadric,
+        quadric_weight: a.quadric_weight,
         ..OffsetParams::default()
     };
-    let mut run = Offsetter::new(&input, &params)?;
+    let controls = controls(a, &loaded, &input, prepared_summary.is_some())?;
+    let mut run = Offsetter::with_controls(&input, &params, &controls)?;
+    if params.quadric != QuadricPatches::None {
+        let ids: Vec<String> = run.quadric_patch_ids().iter().map(u32::to_string).collect();
+        eprintln!("quadric regularization on patches: {}", ids.join(", "));
+    }
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
@@ -153,6 +209,26 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     save_mesh(&a.output, &mesh).with_context(|| format!("saving {}", a.output.display()))?;
     let report = run.report();
     let total: f64 = report.steps.iter().map(|s| s.seconds.total).sum();
+    if let Some(last) = report.measured_groups.last() {
+        for (g, t) in &report.group_targets {
+            let m = last.get(g).copied().unwrap_or(f64::NAN);
+            eprintln!(
+                "  group {g}: target {t:.6}, median {m:.6} ({:+.2}%)",
+                100.0 * (m - t) / t.abs().max(f64::MIN_POSITIVE)
+            );
+        }
+    }
+    if !controls.fixed.is_empty() {
+        let moved = input
+            .positions
+            .iter()
+            .zip(&mesh.positions)
+            .zip(fixed_vertices(&input, &controls))
+            .filter(|(_, f)| *f)
+            .map(|((p, q), _)| p.distance(*q))
+            .fold(0.0, f64::max);
+        eprintln!("  fixed groups: max vertex displacement {moved:e}");
+    }
     eprintln!(
         "offset {} -> {}: {} steps in {:.1} s, target {:.6}, smooth-region median {}",
         a.input.display(),
@@ -185,6 +261,99 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
     }
     Ok(())
+}
+
+/// `--distance-map`, `--fix` and `--groups` as controls over `input`'s faces.
+fn controls(
+    a: &OffsetArgs,
+    loaded: &wnoffset::mesh::LoadedMesh,
+    input: &wnoffset::mesh::TriMesh,
+    prepared: bool,
+) -> Result<Controls> {
+    if a.distance_map.is_none() && a.fix.is_none() {
+        return Ok(Controls::default());
+    }
+    let by = a.groups.unwrap_or(if loaded.parts.is_some() {
+        GroupsArg::Part
+    } else {
+        GroupsArg::Patch
+    });
+    let groups = match by {
+        GroupsArg::Part => {
+            let Some(parts) = &loaded.parts else {
+                bail!("--groups part needs a .partid file next to the input");
+            };
+            if prepared {
+                bail!(
+                    "part ids do not survive the automatic preparation; rerun with --no-prepare (or --groups patch)"
+                );
+            }
+            parts.clone()
+        }
+        GroupsArg::Patch => match &input.patches {
+            Some(p) => p.clone(),
+            None => bail!(
+                "--distance-map/--fix by patch need patch ids (.faceid, OBJ groups, --patches or --segment)"
+            ),
+        },
+    };
+    let distances = match &a.distance_map {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            parse_distance_map(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        }
+        None => Default::default(),
+    };
+    let fixed = match &a.fix {
+        Some(text) => text
+            .split(',')
+            .map(|t| {
+                t.trim()
+                    .parse::<u32>()
+                    .with_context(|| format!("--fix {text:?}: {t:?} is not an id"))
+            })
+            .collect::<Result<_>>()?,
+        None => Default::default(),
+    };
+    Ok(Controls {
+        groups: Some(groups),
+        distances,
+        fixed,
+    })
+}
+
+/// Which vertices of `mesh` touch a fixed group.
+fn fixed_vertices(mesh: &wnoffset::mesh::TriMesh, c: &Controls) -> Vec<bool> {
+    let mut out = vec![false; mesh.num_vertices()];
+    if let Some(groups) = &c.groups {
+        for (face, g) in mesh.faces.iter().zip(groups) {
+            if c.fixed.contains(g) {
+                for &v in face {
+                    out[v as usize] = true;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// `--quadric` text: `auto` or comma-separated patch ids.
+fn parse_quadric(text: &str) -> Result<QuadricPatches> {
+    if text.trim().eq_ignore_ascii_case("auto") {
+        return Ok(QuadricPatches::Auto);
+    }
+    let ids = text
+        .split(',')
+        .map(|t| {
+            t.trim().parse::<u32>().with_context(|| {
+                format!(
+                    "--quadric {text:?}: {t:?} is not a patch id (use ids like 3,5,7 or `auto`)"
+                )
+            })
+        })
+        .collect::<Result<Vec<u32>>>()?;
+    Ok(QuadricPatches::Ids(ids))
 }
 
 fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {

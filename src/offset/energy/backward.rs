@@ -41,6 +41,18 @@ impl BackwardField {
         max_vertices: usize,
         radius: f64,
     ) -> Self {
+        Self::with_offsets(mesh, field, &|_| o_hat, max_vertices, radius)
+    }
+
+    /// As [`BackwardField::new`], with the expected offset of the sample of face
+    /// `f` given by `o_hat(f)` (per-part or per-patch distances, 0 for fixed parts).
+    pub fn with_offsets(
+        mesh: &TriMesh,
+        field: &SmoothedWindingNumber,
+        o_hat: &(dyn Fn(usize) -> f64 + Sync),
+        max_vertices: usize,
+        radius: f64,
+    ) -> Self {
         let samples: Vec<DVec3> = (0..mesh.num_faces())
             .map(|f| mesh.face_centroid(f))
             .collect();
@@ -50,7 +62,8 @@ impl BackwardField {
         let targets = field
             .values(&samples)
             .into_iter()
-            .map(|w| offset_target(w, o_hat))
+            .enumerate()
+            .map(|(f, w)| offset_target(w, o_hat(f)))
             .collect();
         let boxes: Vec<(DVec3, DVec3)> = mesh.positions.iter().map(|p| (*p, *p)).collect();
         let bvh = Bvh::build(&boxes, 8);

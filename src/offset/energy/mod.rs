@@ -2,4 +2,5 @@
 
 pub mod backward;
 pub mod forward;
+pub mod quadric;
 pub mod sharp;

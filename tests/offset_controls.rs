@@ -1,0 +1,114 @@
+//! Per-part control: fixed parts do not move at all, the others reach their
+//! own distances (through the per-sample expected offsets o_i).
+
+use glam::DVec3;
+use std::collections::BTreeMap;
+use wnoffset::mesh::{SurfaceLocator, TriMesh, box_mesh};
+use wnoffset::offset::{CancelToken, Controls, Distance, NoProgress, OffsetParams, Offsetter};
+
+/// Two boxes side by side, part 0 on the left, part 1 on the right.
+fn two_boxes() -> (TriMesh, Vec<u32>) {
+    let a = box_mesh(DVec3::new(-0.5, -0.2, -0.2), DVec3::new(-0.1, 0.2, 0.2), 8);
+    let b = box_mesh(DVec3::new(0.1, -0.2, -0.2), DVec3::new(0.5, 0.2, 0.2), 8);
+    let n = a.num_vertices() as u32;
+    let mut mesh = a.clone();
+    mesh.positions.extend(&b.positions);
+    mesh.faces.extend(b.faces.iter().map(|f| f.map(|v| v + n)));
+    let parts = (0..mesh.num_faces())
+        .map(|f| u32::from(f >= a.num_faces()))
+        .collect();
+    (mesh, parts)
+}
+
+/// Median distance of part `p`'s vertices to part `p` of the input.
+fn median_distance(input: &TriMesh, out: &TriMesh, parts: &[u32], p: u32) -> f64 {
+    let faces: Vec<[u32; 3]> = input
+        .faces
+        .iter()
+        .zip(parts)
+        .filter(|(_, q)| **q == p)
+        .map(|(f, _)| *f)
+        .collect();
+    let sub = TriMesh::new(input.positions.clone(), faces.clone());
+    let locator = SurfaceLocator::new(&sub);
+    let mut verts: Vec<u32> = faces.iter().flatten().copied().collect();
+    verts.sort_unstable();
+    verts.dedup();
+    let mut d: Vec<f64> = verts
+        .iter()
+        .filter_map(|&v| {
+            locator
+                .closest(out.positions[v as usize])
+                .map(|c| c.distance)
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
+}
+
+fn run(
+    mesh: &TriMesh,
+    controls: &Controls,
+    distance: f64,
+) -> (TriMesh, wnoffset::offset::OffsetReport) {
+    let params = OffsetParams {
+        distance: Distance::Absolute(distance),
+        sigma: 0.025,
+        ..OffsetParams::default()
+    };
+    let mut run = Offsetter::with_controls(mesh, &params, controls).unwrap();
+    run.run(&mut NoProgress, &CancelToken::new()).unwrap();
+    eprintln!(
+        "targets {:?}, measured {:?}",
+        run.report().group_targets,
+        run.report().measured_groups
+    );
+    (run.mesh(), run.report().clone())
+}
+
+#[test]
+fn a_fixed_part_stays_bit_for_bit_while_the_other_offsets() {
+    let (mesh, parts) = two_boxes();
+    let d = 0.04;
+    let controls = Controls {
+        groups: Some(parts.clone()),
+        fixed: [0].into(),
+        ..Controls::default()
+    };
+    let (out, _) = run(&mesh, &controls, d);
+    for (f, face) in mesh.faces.iter().enumerate() {
+        if parts[f] == 0 {
+            for &v in face {
+                let (p, q) = (mesh.positions[v as usize], out.positions[v as usize]);
+                assert_eq!(
+                    p.to_array().map(f64::to_bits),
+                    q.to_array().map(f64::to_bits)
+                );
+            }
+        }
+    }
+    let m = median_distance(&mesh, &out, &parts, 1);
+    eprintln!("part 1 median {m:.6} for {d}");
+    assert!((m - d).abs() < 0.02 * d, "part 1 median {m}");
+}
+
+#[test]
+fn each_part_reaches_its_own_distance() {
+    let (mesh, parts) = two_boxes();
+    let controls = Controls {
+        groups: Some(parts.clone()),
+        distances: BTreeMap::from([(0, Distance::Absolute(0.02)), (1, Distance::Absolute(0.05))]),
+        ..Controls::default()
+    };
+    let (out, report) = run(&mesh, &controls, 0.0);
+    for (p, d) in [(0, 0.02), (1, 0.05)] {
+        let m = median_distance(&mesh, &out, &parts, p);
+        eprintln!("part {p} median {m:.6} for {d}");
+        assert!((m - d).abs() < 0.02 * d, "part {p} median {m} for {d}");
+        let reported = report.measured_groups.last().unwrap()[&p];
+        assert!(
+            (reported - m).abs() < 1e-3 * d,
+            "reported {reported} vs {m}"
+        );
+    }
+}

@@ -1,0 +1,168 @@
+//! Quadric regularization (paper VI-D1): a patch that is a quadric stays one
+//! through the offset. Fast cases on procedural shapes; the gallery cylinders
+//! (the acceptance figures) are ignored by default, being slow.
+
+mod common;
+
+use glam::DVec3;
+use wnoffset::mesh::patches::{
+    DEFAULT_CLASSIFY_TOLERANCE, classify_patches, patch_members, patch_samples,
+};
+use wnoffset::mesh::quadric_fit::{Shape, SurfaceKind, fit_cylinder, fit_sphere};
+use wnoffset::mesh::{LoadOptions, TriMesh, icosphere, load_mesh};
+use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, QuadricPatches, offset};
+
+fn run(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
+    let (out, report) = offset(mesh, params, &mut NoProgress, &CancelToken::new()).unwrap();
+    assert_eq!(out.faces, mesh.faces);
+    eprintln!(
+        "{} steps, iterations {:?}, measured {:?}",
+        report.steps.len(),
+        report
+            .steps
+            .iter()
+            .map(|s| s.iterations)
+            .collect::<Vec<_>>(),
+        report.measured
+    );
+    out
+}
+
+/// Radius and RMS residual of the best sphere through the vertices.
+fn sphere_of(mesh: &TriMesh) -> (f64, f64) {
+    let f = fit_sphere(&mesh.positions).unwrap();
+    let Shape::Sphere { radius, .. } = f.shape else {
+        unreachable!()
+    };
+    (radius, f.rms)
+}
+
+#[test]
+fn a_sphere_patch_stays_a_sphere_of_the_offset_radius() {
+    // A coarse sphere at a wide sigma, started from the old positions (no
+    // miter) and without relaxation, so that LM has to move the vertices and
+    // the quadric parameters together (from the mitered start it has nothing
+    // to do). The plain run is the reference.
+    let radius = 0.5;
+    let mut mesh = icosphere(2, radius);
+    mesh.patches = Some(vec![0; mesh.num_faces()]);
+    let d = 0.04;
+    for quadric in [QuadricPatches::Ids(vec![0]), QuadricPatches::None] {
+        let params = OffsetParams {
+            distance: Distance::Absolute(d),
+            sigma: 0.03,
+            mitered_start: false,
+            relax: false,
+            quadric: quadric.clone(),
+            ..OffsetParams::default()
+        };
+        let out = run(&mesh, &params);
+        let (r, e) = sphere_of(&out);
+        eprintln!(
+            "{quadric:?}: radius {r:.6} (expect {:.6}), rms {e:.2e}",
+            radius + d
+        );
+        assert!((r - (radius + d)).abs() < 0.01 * d, "radius {r}");
+        assert!(e < 1e-6 * radius, "rms {e}");
+    }
+}
+
+#[test]
+fn bad_quadric_selections_are_refused() {
+    let mesh = icosphere(2, 0.5);
+    let params = OffsetParams {
+        quadric: QuadricPatches::Auto,
+        ..OffsetParams::default()
+    };
+    let err = wnoffset::offset::Offsetter::new(&mesh, &params)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("patch ids"), "{err}");
+    let mut mesh = mesh;
+    mesh.patches = Some(vec![3; mesh.num_faces()]);
+    let params = OffsetParams {
+        quadric: QuadricPatches::Ids(vec![4]),
+        ..OffsetParams::default()
+    };
+    let err = wnoffset::offset::Offsetter::new(&mesh, &params)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("patch 4 does not exist"), "{err}");
+}
+
+/// Radius and RMS residual (model units) of the least-squares cylinder of a
+/// patch's vertices.
+fn cylinder_of(mesh: &TriMesh, id: u32) -> (f64, f64) {
+    let members = patch_members(mesh, mesh.patches.as_deref().unwrap());
+    let (faces, verts) = &members[&id];
+    let s = patch_samples(mesh, faces, verts);
+    let fit = fit_cylinder(&s.points, &s.normals).unwrap();
+    let Shape::Cylinder { radius, .. } = fit.shape else {
+        unreachable!()
+    };
+    (radius, fit.rms)
+}
+
+/// The acceptance check: every cylinder patch of radius r, offset by d,
+/// is a cylinder of radius r +- d (within 1% of d) with RMS residual below 1e-3
+/// of the major axis. Prints the same figures without the regularizer.
+#[test]
+#[ignore = "slow: two gallery offsets per model (minutes)"]
+fn gallery_cylinders_stay_cylinders() {
+    for file in [
+        "gallery/NH-Rep__00000006.obj",
+        "gallery/NH-Rep__00007974_5.obj",
+    ] {
+        let path = common::data_dir().join(file);
+        let mesh = load_mesh(&path, &LoadOptions::default()).unwrap().mesh;
+        let major = mesh.major_axis();
+        let d = 0.01 * major;
+        let ids = mesh.patches.clone().unwrap();
+        let cylinders: Vec<(u32, f64, bool)> =
+            classify_patches(&mesh, &ids, DEFAULT_CLASSIFY_TOLERANCE)
+                .into_iter()
+                .filter(|p| {
+                    p.fit
+                        .is_some_and(|f| f.shape.kind() == SurfaceKind::Cylinder)
+                })
+                .map(|p| {
+                    let (r, _) = cylinder_of(&mesh, p.id);
+                    // Convex (a boss) when the outward normals point away from the axis.
+                    let Some(Shape::Cylinder { point, axis, .. }) = p.fit.map(|f| f.shape) else {
+                        unreachable!()
+                    };
+                    let members = patch_members(&mesh, &ids);
+                    let f = members[&p.id].0[0] as usize;
+                    let c = mesh.face_centroid(f) - point;
+                    let radial = c - axis * c.dot(axis);
+                    (p.id, r, mesh.face_normal(f).dot(radial) > 0.0)
+                })
+                .collect();
+        let mut failures = Vec::new();
+        for quadric in [QuadricPatches::Auto, QuadricPatches::None] {
+            let params = OffsetParams {
+                distance: Distance::Relative(0.01),
+                quadric: quadric.clone(),
+                ..OffsetParams::default()
+            };
+            let out = run(&mesh, &params);
+            for &(id, r, convex) in &cylinders {
+                let expect = if convex { r + d } else { r - d };
+                let (r2, rms) = cylinder_of(&out, id);
+                let miss = (r2 - expect).abs() / d;
+                let rel = rms / major;
+                eprintln!(
+                    "{file} {quadric:?} patch {id}: r {r:.6} -> {r2:.6} (expect {expect:.6}, miss {:.2}% of d), rms {rel:.2e} of the major axis",
+                    100.0 * miss
+                );
+                if quadric != QuadricPatches::None && (miss > 0.01 || rel > 1e-3) {
+                    failures.push(format!(
+                        "{file} patch {id}: miss {miss:.4} d, rms {rel:.2e}"
+                    ));
+                }
+            }
+        }
+        assert!(failures.is_empty(), "{failures:#?}");
+    }
+    let _ = DVec3::ZERO;
+}
