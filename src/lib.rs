@@ -3,11 +3,13 @@
 //!
 //! - [`mesh`]: the triangle mesh, its connectivity, file IO and validation.
 //! - [`field`]: the Gaussian-smoothed winding number and its gradients.
+//! - [`layer`]: the padding (prism / hexahedron) layer between a surface and its offsets.
 //! - [`metrics`]: self-intersections, distances, dihedral deviation, quality, reports.
 //! - [`app`]: the desktop editor (used by the `wnoffset-editor` binary).
 
 pub mod app;
 pub mod field;
+pub mod layer;
 pub mod mesh;
 pub mod metrics;
 pub mod offset;

@@ -5,6 +5,7 @@ mod bench;
 mod check;
 mod field;
 mod info;
+mod layer;
 mod offset;
 mod prepare;
 mod slice;
@@ -42,6 +43,9 @@ enum Command {
     /// Metrics of an offset against its input (or of one mesh): self-intersections,
     /// flipped faces, dihedral deviation, distances, min angle, Hausdorff.
     Check(CheckArgs),
+    /// Padding layer: offsets in --layers sub-steps (no relaxation) and writes
+    /// prisms (triangles) or hexahedra (quads) as a legacy VTK unstructured grid.
+    Layer(layer::LayerArgs),
     /// Benchmarks (not tests): prints throughput figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -250,6 +254,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Info(a) => info::info(&a),
         Command::Offset(a) => offset::offset(&a),
+        Command::Layer(a) => layer::layer(&a),
         Command::Prepare(a) => prepare::prepare_cmd(&a),
         Command::Field(a) => field::field(&a),
         Command::Slice(a) => slice::slice(&a),

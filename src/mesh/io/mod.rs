@@ -12,7 +12,7 @@ mod stl;
 
 pub use atomic::{temp_path, write_atomic};
 pub use load::{LoadOptions, LoadedMesh, MeshFormat, load_mesh, read_mesh, save_mesh};
-pub use obj::{parse_obj, write_obj};
+pub use obj::{parse_obj, parse_obj_with_polygons, write_obj};
 pub use off::{parse_off, write_off};
 pub use ply::{PlyEncoding, parse_ply, write_ply};
 pub use sidecar::{parse_id_sidecar, read_faceid, read_id_sidecar, read_partid, sidecar_path};

@@ -35,6 +35,15 @@ fn numbered_patch(name: &str) -> Option<u32> {
 /// `o` names, else from `usemtl`; faces before the first statement form their
 /// own group. Equal names are one group wherever they reappear.
 pub fn parse_obj(text: &str, path: &Path) -> Result<(TriMesh, Vec<Warning>), MeshError> {
+    parse_obj_with_polygons(text, path).map(|(mesh, warnings, _)| (mesh, warnings))
+}
+
+/// A parsed OBJ: the triangulated mesh, warnings, and the file's polygons.
+pub type ObjWithPolygons = (TriMesh, Vec<Warning>, Vec<Vec<u32>>);
+
+/// As [`parse_obj`], also returning the file's polygons (quads kept) over the
+/// same vertex numbering as the triangulated mesh.
+pub fn parse_obj_with_polygons(text: &str, path: &Path) -> Result<ObjWithPolygons, MeshError> {
     let mut soup = PolygonSoup::new();
     // Group keys for the three kinds of grouping statements; each face records
     // all three, the kind to use is decided at the end.
@@ -184,6 +193,7 @@ pub fn parse_obj(text: &str, path: &Path) -> Result<(TriMesh, Vec<Warning>), Mes
             };
         }
     }
+    let polygons = soup.polygons();
     let (mesh, mut warnings) = soup.into_mesh(path, keep)?;
     if ignored_elements > 0 {
         warnings.push(Warning::Ignored {
@@ -191,7 +201,7 @@ pub fn parse_obj(text: &str, path: &Path) -> Result<(TriMesh, Vec<Warning>), Mes
             count: ignored_elements,
         });
     }
-    Ok((mesh, warnings))
+    Ok((mesh, warnings, polygons))
 }
 
 /// Writes `mesh` as OBJ to `path` (via a temporary file), with `g patch_<id>`

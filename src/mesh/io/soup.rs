@@ -59,6 +59,14 @@ impl PolygonSoup {
         self.patches.push(patch);
     }
 
+    /// The polygons as recorded (before triangulation), as vertex index lists.
+    pub fn polygons(&self) -> Vec<Vec<u32>> {
+        self.starts
+            .windows(2)
+            .map(|w| self.corners[w[0]..w[1]].to_vec())
+            .collect()
+    }
+
     /// Replaces the per-polygon patch ids (e.g. after renumbering groups).
     pub fn patches_mut(&mut self) -> &mut [u32] {
         &mut self.patches
