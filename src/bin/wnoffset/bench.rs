@@ -20,11 +20,26 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         .collect();
     let mut times = Vec::new();
     let mut values = Vec::new();
+    let cpu = || -> f64 {
+        let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+        let f: Vec<&str> = s
+            .rsplit(')')
+            .next()
+            .unwrap_or("")
+            .split_whitespace()
+            .collect();
+        (f[11].parse::<f64>().unwrap_or(0.0) + f[12].parse::<f64>().unwrap_or(0.0)) / 100.0
+    };
+    let c0 = cpu();
     for _ in 0..a.repeat.max(1) {
         let t = Instant::now();
         values = field.values(&points);
         times.push(t.elapsed().as_secs_f64());
     }
+    println!(
+        "cpu_us_per_query {:.2}",
+        (cpu() - c0) * 1e6 / (points.len() * a.repeat.max(1)) as f64
+    );
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     let stride = (points.len() / a.check.max(1)).max(1);
