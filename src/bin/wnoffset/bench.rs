@@ -20,17 +20,7 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         .collect();
     let mut times = Vec::new();
     let mut values = Vec::new();
-    let cpu = || -> f64 {
-        let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-        let f: Vec<&str> = s
-            .rsplit(')')
-            .next()
-            .unwrap_or("")
-            .split_whitespace()
-            .collect();
-        (f[11].parse::<f64>().unwrap_or(0.0) + f[12].parse::<f64>().unwrap_or(0.0)) / 100.0
-    };
-    let c0 = cpu();
+    let cpu0 = process_cpu_seconds();
     for _ in 0..a.repeat.max(1) {
         let t = Instant::now();
         values = field.values(&points);
@@ -73,10 +63,29 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         "throughput      {:.0} evaluations/s",
         points.len() as f64 / median
     );
+    if let Some(c) = cpu {
+        // CPU time is what a loaded machine does not distort.
+        println!(
+            "cpu time        {:.1} us per evaluation (all threads)",
+            c * 1e6 / (points.len() * a.repeat.max(1)) as f64
+        );
+    }
     println!(
         "max |W - ref|   {:.3e} over {} barycentres",
         max_err,
         checked.len()
     );
     Ok(())
+}
+
+/// User + system CPU seconds of this process so far (Linux `/proc/self/stat`;
+/// `None` elsewhere), at the kernel's clock-tick resolution.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are the 12th and 13th.
+    let rest = stat.rsplit(')').next()?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // The USER_HZ of every Linux ABI.
+    Some(ticks / 100.0)
 }
