@@ -26,10 +26,7 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         values = field.values(&points);
         times.push(t.elapsed().as_secs_f64());
     }
-    println!(
-        "cpu_us_per_query {:.2}",
-        (cpu() - c0) * 1e6 / (points.len() * a.repeat.max(1)) as f64
-    );
+    let cpu = process_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     let stride = (points.len() / a.check.max(1)).max(1);
