@@ -14,6 +14,7 @@ use wnoffset::app::state::{ParamsUi, PatchTool, Settings, SideTab};
 use wnoffset::app::worker::{Command, SlicePlane, SliceSource};
 use wnoffset::app::{EditorApp, StartOptions, patch_color};
 use wnoffset::field::Axis;
+use wnoffset::mesh::patches::classify_patches;
 use wnoffset::mesh::{Topology, segment_by_features};
 
 fn gallery(name: &str) -> PathBuf {
@@ -491,6 +492,31 @@ fn pick_paint_segment_and_free_slice() {
     assert!(faces_per_patch(&want).len() > 1);
     assert!(doc.quadric_patches.is_empty() && doc.selected_patch.is_none());
     assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
+    let input = input.clone();
+
+    // The patch table shows the library's surface fits of the new patches.
+    wait_for(
+        &mut harness,
+        Duration::from_secs(20),
+        "the patch fits",
+        |app| app.document().patch_rows().iter().any(|r| r.kind.is_some()),
+    );
+    let fits = classify_patches(&input, &want, 1e-4);
+    for row in harness.state().document().patch_rows() {
+        let lib = fits.iter().find(|f| f.id == row.id).and_then(|f| f.fit);
+        assert_eq!(
+            row.kind,
+            lib.map(|f| f.shape.kind().name()),
+            "patch {}",
+            row.id
+        );
+        assert_eq!(
+            row.residual,
+            fits.iter()
+                .find(|f| f.id == row.id)
+                .and_then(|f| f.relative_rms)
+        );
+    }
 
     // A free slice plane: computed on the worker, drawn in the scene and the panel.
     harness.get_by_label("Field slice").click();

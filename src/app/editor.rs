@@ -7,7 +7,7 @@ use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCall
 use super::worker::{Command, Message, SliceRequest, SliceResult, Worker};
 use crate::field::{Axis, SliceGrid};
 use crate::mesh::{TriMesh, save_mesh};
-use crate::offset::OffsetParams;
+use crate::offset::{OffsetParams, QuadricPatches};
 use eframe::egui;
 use eframe::egui_wgpu;
 use glam::DVec3;
@@ -178,6 +178,8 @@ pub struct EditorApp {
     stroke: Option<u32>,
     /// The patch table and the versions it was built from.
     patch_rows: Option<((u64, u64, usize), Vec<PatchRow>)>,
+    /// Bumped when the worker's patch fits arrive (part of the table's cache key).
+    fits_version: u64,
 }
 
 impl EditorApp {
@@ -264,6 +266,7 @@ impl EditorApp {
             viewport_rect: None,
             stroke: None,
             patch_rows: None,
+            fits_version: 0,
         }
     }
 
@@ -421,6 +424,17 @@ impl EditorApp {
                         self.doc.features_version += 1;
                     }
                 }
+                Message::PatchFits { faces, fits } => {
+                    if self
+                        .doc
+                        .input
+                        .as_ref()
+                        .is_some_and(|m| m.num_faces() == faces)
+                    {
+                        self.doc.patch_fits = fits;
+                        self.fits_version += 1;
+                    }
+                }
                 Message::Segmented { ids, edges } => {
                     self.doc.segment_pending = false;
                     self.doc.patches = Some(ids.as_ref().clone());
@@ -499,8 +513,18 @@ impl EditorApp {
             resolution: s.resolution,
             source: s.source(),
             positions,
-            params: self.settings.params.to_params(),
+            params: self.engine_params(),
         }));
+    }
+
+    /// The engine's parameters: the panel's settings plus the patches marked
+    /// for quadric regularization.
+    fn engine_params(&self) -> OffsetParams {
+        let mut p = self.settings.params.to_params();
+        if !self.doc.quadric_patches.is_empty() {
+            p.quadric = QuadricPatches::Ids(self.doc.quadric_patches.iter().copied().collect());
+        }
+        p
     }
 
     fn request_metrics(&mut self) {
@@ -1113,12 +1137,12 @@ impl EditorApp {
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| {
                     ui.heading("Offset");
-                    if panels::parameters_ui(ui, &mut self.settings.params) {
-                        let p = self.settings.params.to_params();
-                        if self.sent_params.as_ref() != Some(&p) {
-                            self.sent_params = Some(p.clone());
-                            actions.push(Action::Worker(Command::SetParams(p)));
-                        }
+                    panels::parameters_ui(ui, &mut self.settings.params);
+                    // Compared every frame: the quadric marks live in the patch tab.
+                    let p = self.engine_params();
+                    if self.sent_params.as_ref() != Some(&p) {
+                        self.sent_params = Some(p.clone());
+                        actions.push(Action::Worker(Command::SetParams(p)));
                     }
                     ui.separator();
                     panels::run_controls_ui(ui, &self.doc, &mut actions);
@@ -1153,7 +1177,7 @@ impl EditorApp {
                     SideTab::Patches => {
                         let key = (
                             self.doc.patches_version,
-                            self.metrics_version,
+                            self.metrics_version + (self.fits_version << 32),
                             self.doc.shown_step,
                         );
                         if self.patch_rows.as_ref().is_none_or(|(k, _)| *k != key) {

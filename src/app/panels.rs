@@ -621,8 +621,10 @@ pub fn patches_ui(
         }
     });
     ui.small(
-        "Quadric type and residual need the engine's quadric fits (not there yet): \
-         shown as –. Distance: median of the patch's offset vertices, from the metrics.",
+        "Type: the simplest of plane / sphere / cylinder / cone / quadric within 1e-4 of \
+         the major axis (residual: RMS / major axis). Marked patches are held on their \
+         quadric (E_qpos, E_qreg) from the next Reset. Distance: median of the patch's \
+         offset vertices, from the metrics.",
     );
     egui::ScrollArea::vertical().show(ui, |ui| {
         egui::Grid::new("patches")
@@ -650,8 +652,8 @@ pub fn patches_ui(
                     }
                     ui.label(row.faces.to_string());
                     ui.label(format!("{:.4}", row.area));
-                    ui.label("–");
-                    ui.label("–");
+                    ui.label(row.kind.unwrap_or("–"));
+                    ui.label(row.residual.map_or("–".into(), |r| format!("{r:.1e}")));
                     ui.label(row.distance.map_or("–".into(), |d| format!("{d:.5}")));
                     let mut marked = doc.quadric_patches.contains(&id);
                     if ui

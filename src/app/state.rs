@@ -3,6 +3,7 @@
 
 use super::worker::{MetricsResult, SlicePlane, SliceResult, SliceSource};
 use crate::field::Axis;
+use crate::mesh::patches::PatchInfo;
 use crate::mesh::{RayCaster, TriMesh};
 use crate::offset::{Distance, OffsetParams, OffsetReport, ProgressEvent, Scheme};
 use eframe::egui;
@@ -386,6 +387,8 @@ pub struct Document {
     pub patches: Option<Vec<u32>>,
     /// Bumped whenever `patches` changes.
     pub patches_version: u64,
+    /// Surface fits of the patches (worker), ascending id; empty until they arrive.
+    pub patch_fits: Arc<Vec<PatchInfo>>,
     /// The `patches_version` the worker last received.
     pub patches_sent: u64,
     /// Bumped whenever `feature_edges` changes.
@@ -444,6 +447,8 @@ impl Document {
                         faces: 0,
                         area: 0.0,
                         distance: None,
+                        kind: None,
+                        residual: None,
                     },
                     Vec::new(),
                 )
@@ -458,6 +463,10 @@ impl Document {
         }
         rows.into_values()
             .map(|(mut row, mut verts)| {
+                if let Some(fit) = self.patch_fits.iter().find(|p| p.id == row.id) {
+                    row.kind = fit.fit.map(|f| f.shape.kind().name());
+                    row.residual = fit.relative_rms;
+                }
                 if let Some(d) = &distances {
                     verts.sort_unstable();
                     verts.dedup();
@@ -489,6 +498,10 @@ pub struct PatchRow {
     /// Median signed distance of the patch's offset vertices to the input
     /// (from the metrics of the shown step), model units.
     pub distance: Option<f64>,
+    /// Simplest surface kind that fits the patch (from the library's fits).
+    pub kind: Option<&'static str>,
+    /// RMS residual of that fit, relative to the major axis.
+    pub residual: Option<f64>,
 }
 
 impl Document {

@@ -9,7 +9,9 @@ use crate::field::{
     Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned, slice_plane,
 };
 use crate::mesh::{
-    LoadOptions, RayCaster, Topology, TriMesh, feature_edges, load_mesh, segment_by_features,
+    LoadOptions, RayCaster, Topology, TriMesh, feature_edges, load_mesh,
+    patches::{PatchInfo, classify_patches},
+    segment_by_features,
 };
 use crate::metrics::{
     Histogram, angle_quality, dihedral_deviation, flipped_faces, self_intersections,
@@ -22,6 +24,10 @@ use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
+
+/// RMS residual, relative to the major axis, within which a patch counts as its
+/// fitted kind in the patch table (the CLI's `info` default).
+const PATCH_FIT_TOLERANCE: f64 = 1e-4;
 
 /// Which mesh a slice samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -180,6 +186,14 @@ pub enum Message {
         ids: Arc<Vec<u32>>,
         /// Feature edges (the new patch boundaries).
         edges: Arc<Vec<[u32; 2]>>,
+    },
+    /// Per-patch surface fits of the input's current patches (type and residual
+    /// for the patch table), computed after every load or patch change.
+    PatchFits {
+        /// Number of faces the patches cover (to drop answers for another mesh).
+        faces: usize,
+        /// One entry per patch, ascending id.
+        fits: Arc<Vec<PatchInfo>>,
     },
     /// The run was reset to the input.
     Reset,
@@ -427,7 +441,19 @@ impl WorkerState {
         if self.offsetter.as_ref().is_some_and(|o| o.steps_done() == 0) {
             self.offsetter = None;
         }
+        self.send_patch_fits();
         Some(edges)
+    }
+
+    /// Fits every patch of the input (if it has patches) and reports the fits.
+    fn send_patch_fits(&self) {
+        let Some(input) = &self.input else { return };
+        let Some(ids) = &input.patches else { return };
+        let fits = classify_patches(input, ids, PATCH_FIT_TOLERANCE);
+        self.out.send(Message::PatchFits {
+            faces: input.num_faces(),
+            fits: Arc::new(fits),
+        });
     }
 
     fn load(&mut self, path: PathBuf) {
@@ -452,6 +478,7 @@ impl WorkerState {
                     caster,
                     face_areas,
                 });
+                self.send_patch_fits();
             }
             Err(e) => self.out.send(Message::Error(format!(
                 "Could not open {}: {e}",
