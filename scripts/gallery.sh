@@ -33,6 +33,7 @@ for m in $(ls $data/assembly/*.obj | grep -E "$filter" || true); do
   tag="$name@1%"
   [ -f "$out/$tag.json" ] || { "$bin" offset "$m" -o "$out/$tag.obj" --distance=1% --quiet --report "$out/$tag.json.tmp" 2> "$out/$tag.log" && mv "$out/$tag.json.tmp" "$out/$tag.json" || echo "FAILED $tag"; }
 done
+mkdir -p docs
 python3 - "$out" > docs/RESULTS.md <<'PY'
 import json, sys, glob, os
 out = sys.argv[1]
