@@ -5,11 +5,24 @@
 mod common;
 
 use common::load_unit;
+use wnoffset::mesh::{PrepareOptions, prepare, suitability};
 use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, offset};
 
 fn check(rel: &str, distance: f64) {
-    let mesh = load_unit(rel);
+    let raw = load_unit(rel);
+    // As `wnoffset offset` does: raw CAD tessellations (needles) are prepared
+    // first, and connectivity is then kept from the prepared mesh.
+    let sigma = OffsetParams::default().sigma;
+    let mesh = if suitability(&raw, sigma * raw.major_axis()).suitable {
+        raw
+    } else {
+        let options = PrepareOptions {
+            sigma,
+            ..PrepareOptions::default()
+        };
+        prepare(&raw, &options).unwrap().mesh
+    };
     let params = OffsetParams {
         distance: Distance::Relative(distance),
         ..OffsetParams::default()
@@ -34,6 +47,7 @@ fn check(rel: &str, distance: f64) {
         m.self_intersections.num_faces
     );
     assert_eq!(m.flipped_faces.count, 0, "flipped faces");
+    assert_eq!(m.self_intersections.num_faces, 0, "self-intersecting faces");
     assert!(
         m.dihedral.mean_deg < 1.0,
         "dihedral deviation mean {}",
