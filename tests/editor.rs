@@ -648,3 +648,57 @@ fn settings_persist_through_eframe_storage() {
         "a scripted run leaves the saved settings alone"
     );
 }
+
+#[test]
+fn unsuitable_mesh_is_offered_preparation() {
+    // At the default sigma (0.005) trimesh's groups has edges of 7.7 sigma:
+    // the field cannot resolve them, and the offset panel says so.
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        None,
+        None,
+        StartOptions {
+            open: Some(gallery("trimesh__groups.obj")),
+            fresh: true,
+            ..StartOptions::default()
+        },
+    );
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1100.0, 800.0))
+        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
+        a.document().input.is_some()
+    });
+    let doc = harness.state().document();
+    let before = doc.input.as_ref().map_or(0, |m| m.num_faces());
+    assert!(
+        doc.unsuitable.iter().any(|r| r.contains("sigma")),
+        "reasons: {:?}",
+        doc.unsuitable
+    );
+    harness.get_by_label("Prepare").click();
+    wait_for(
+        &mut harness,
+        Duration::from_secs(60),
+        "the prepared mesh",
+        |a| {
+            a.document()
+                .input
+                .as_ref()
+                .is_some_and(|m| m.num_faces() != before)
+        },
+    );
+    let doc = harness.state().document();
+    let input = doc.input.as_ref().expect("prepared input");
+    assert!(
+        input.num_faces() > before,
+        "remeshed to edges of a few sigma"
+    );
+    assert!(
+        doc.unsuitable.is_empty(),
+        "still unsuitable: {:?}",
+        doc.unsuitable
+    );
+    assert!(doc.warnings.iter().any(|w| w.starts_with("prepared")));
+    assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
+}

@@ -356,6 +356,7 @@ impl EditorApp {
                     warnings,
                     caster,
                     face_areas,
+                    unsuitable,
                 } => {
                     self.settings.push_recent(path.clone());
                     let version = self.doc.input_version + 1;
@@ -373,6 +374,7 @@ impl EditorApp {
                         features_version: version << 32,
                         caster: Some(caster),
                         face_areas,
+                        unsuitable,
                         errors: std::mem::take(&mut self.doc.errors),
                         ..Document::default()
                     };
@@ -1137,6 +1139,7 @@ impl EditorApp {
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| {
                     ui.heading("Offset");
+                    panels::suitability_ui(ui, &self.doc, &mut actions);
                     panels::parameters_ui(ui, &mut self.settings.params);
                     // Compared every frame: the quadric marks live in the patch tab.
                     let p = self.engine_params();

@@ -204,6 +204,32 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
     *p != before
 }
 
+/// The banner offering `mesh::prepare` when the input is unsuitable, with why.
+pub fn suitability_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) {
+    if doc.input.is_none() || doc.unsuitable.is_empty() {
+        return;
+    }
+    ui.group(|ui| {
+        ui.colored_label(
+            egui::Color32::from_rgb(230, 160, 40),
+            "This mesh is unsuitable for the field:",
+        );
+        for reason in &doc.unsuitable {
+            ui.label(format!("• {reason}"));
+        }
+        if ui
+            .add_enabled(!doc.running, egui::Button::new("Prepare"))
+            .on_hover_text(
+                "weld, orient, and remesh to edges of 3 sigma keeping feature edges and \
+                 corners (as `wnoffset prepare`); resets the run",
+            )
+            .clicked()
+        {
+            actions.push(Action::Worker(Command::Prepare));
+        }
+    });
+}
+
 /// Run / Step / Pause / Cancel / Reset.
 pub fn run_controls_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) {
     let has_mesh = doc.input.is_some();

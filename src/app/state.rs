@@ -356,6 +356,9 @@ pub struct Document {
     pub feature_edges: Arc<Vec<[u32; 2]>>,
     /// Load warnings of the input.
     pub warnings: Vec<String>,
+    /// Why the input is unsuitable for the field at the sigma it was loaded with
+    /// (empty: suitable); the offset panel then offers to prepare it.
+    pub unsuitable: Vec<String>,
     /// Positions after each completed step; entry 0 is the input.
     pub history: Vec<Arc<Vec<DVec3>>>,
     /// The step the viewport shows (index into `history`).

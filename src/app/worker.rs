@@ -9,9 +9,9 @@ use crate::field::{
     Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned, slice_plane,
 };
 use crate::mesh::{
-    LoadOptions, RayCaster, Topology, TriMesh, feature_edges, load_mesh,
+    LoadOptions, PrepareOptions, RayCaster, Topology, TriMesh, feature_edges, load_mesh,
     patches::{PatchInfo, classify_patches},
-    segment_by_features,
+    prepare, segment_by_features, suitability,
 };
 use crate::metrics::{
     Histogram, angle_quality, dihedral_deviation, flipped_faces, self_intersections,
@@ -151,6 +151,9 @@ pub enum Command {
         /// Dihedral angle threshold, degrees.
         angle_deg: f64,
     },
+    /// Replace the input by its preparation (weld, orient, feature-preserving
+    /// remeshing to edges of a few sigma; `mesh::prepare`), resetting the run.
+    Prepare,
     /// Leave the thread.
     Shutdown,
 }
@@ -172,6 +175,9 @@ pub enum Message {
         caster: Arc<RayCaster>,
         /// Area of every face.
         face_areas: Arc<Vec<f64>>,
+        /// Why the mesh is unsuitable for the field at the current sigma (empty
+        /// when it is fine): the editor then offers [`Command::Prepare`].
+        unsuitable: Vec<String>,
     },
     /// Feature edges after a [`Command::SetPatches`].
     FeatureEdges {
@@ -252,6 +258,7 @@ impl Worker {
                     cancel: shared,
                     input: None,
                     topo: None,
+                    path: None,
                     params: OffsetParams::default(),
                     offsetter: None,
                     running: false,
@@ -332,6 +339,8 @@ struct WorkerState {
     input: Option<Arc<TriMesh>>,
     /// Connectivity of `input` (patch changes keep it).
     topo: Option<Arc<Topology>>,
+    /// The file `input` came from.
+    path: Option<PathBuf>,
     params: OffsetParams,
     offsetter: Option<Offsetter>,
     running: bool,
@@ -401,6 +410,7 @@ impl WorkerState {
                     });
                 }
             }
+            Command::Prepare => self.prepare_input(),
             Command::Shutdown => {}
         }
     }
@@ -460,30 +470,68 @@ impl WorkerState {
         self.stop();
         match load_mesh(&path, &LoadOptions::default()) {
             Ok(loaded) => {
-                let mesh = loaded.mesh;
-                let topo = Topology::new(&mesh);
-                let edges = feature_vertex_pairs(&mesh, &topo, self.params.feature_angle);
-                let caster = Arc::new(RayCaster::new(&mesh));
-                let face_areas =
-                    Arc::new((0..mesh.num_faces()).map(|f| mesh.face_area(f)).collect());
-                let mesh = Arc::new(mesh);
-                self.input = Some(mesh.clone());
-                self.topo = Some(Arc::new(topo));
-                self.offsetter = None;
-                self.out.send(Message::Loaded {
-                    path,
-                    mesh,
-                    feature_edges: edges,
-                    warnings: loaded.warnings.iter().map(|w| w.to_string()).collect(),
-                    caster,
-                    face_areas,
-                });
-                self.send_patch_fits();
+                let warnings = loaded.warnings.iter().map(|w| w.to_string()).collect();
+                self.publish(path, loaded.mesh, warnings);
             }
             Err(e) => self.out.send(Message::Error(format!(
                 "Could not open {}: {e}",
                 path.display()
             ))),
+        }
+    }
+
+    /// Makes `mesh` the input (a fresh run) and tells the UI.
+    fn publish(&mut self, path: PathBuf, mesh: TriMesh, warnings: Vec<String>) {
+        let topo = Topology::new(&mesh);
+        let edges = feature_vertex_pairs(&mesh, &topo, self.params.feature_angle);
+        let caster = Arc::new(RayCaster::new(&mesh));
+        let face_areas = Arc::new((0..mesh.num_faces()).map(|f| mesh.face_area(f)).collect());
+        let fit = suitability(&mesh, self.params.sigma * mesh.major_axis());
+        let mesh = Arc::new(mesh);
+        self.input = Some(mesh.clone());
+        self.topo = Some(Arc::new(topo));
+        self.offsetter = None;
+        self.path = Some(path.clone());
+        self.out.send(Message::Loaded {
+            path,
+            mesh,
+            feature_edges: edges,
+            warnings,
+            caster,
+            face_areas,
+            unsuitable: fit.reasons,
+        });
+        self.send_patch_fits();
+    }
+
+    /// Replaces the input by its preparation (see [`Command::Prepare`]).
+    fn prepare_input(&mut self) {
+        self.stop();
+        let (Some(input), Some(path)) = (self.input.clone(), self.path.clone()) else {
+            self.out
+                .send(Message::Error("No mesh is open to prepare.".into()));
+            return;
+        };
+        let options = PrepareOptions {
+            sigma: self.params.sigma,
+            feature_angle: self.params.feature_angle,
+            source: path.clone(),
+            ..PrepareOptions::default()
+        };
+        match prepare(&input, &options) {
+            Ok(prepared) => {
+                let note = format!(
+                    "prepared for sigma {}: {} -> {} faces, min angle {:.1} deg",
+                    self.params.sigma,
+                    input.num_faces(),
+                    prepared.mesh.num_faces(),
+                    angle_quality(&prepared.mesh).map_or(f64::NAN, |q| q.min_angle_deg)
+                );
+                self.publish(path, prepared.mesh, vec![note]);
+            }
+            Err(e) => self
+                .out
+                .send(Message::Error(format!("Could not prepare the mesh: {e}"))),
         }
     }
 
