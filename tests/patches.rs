@@ -4,8 +4,9 @@
 mod common;
 
 use std::collections::BTreeMap;
-use wnoffset::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches, segment};
+use wnoffset::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
 use wnoffset::mesh::quadric_fit::SurfaceKind;
+use wnoffset::mesh::segment_by_features;
 use wnoffset::mesh::{Topology, TriMesh};
 
 fn kinds(mesh: &TriMesh, ids: &[u32]) -> BTreeMap<SurfaceKind, usize> {
@@ -51,7 +52,7 @@ fn feature_segmentation_recovers_the_nut_faces() {
     let mut mesh = common::load_unit("gallery/NH-Rep__00000006.obj");
     let truth = mesh.patches.take().expect("a .faceid sidecar");
     let topo = Topology::new(&mesh);
-    let ids = segment(&mesh, &topo, 30.0);
+    let ids = segment_by_features(&mesh, &topo, 30.0);
     let mut map = BTreeMap::new();
     for (a, b) in ids.iter().zip(&truth) {
         assert_eq!(

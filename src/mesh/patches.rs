@@ -1,54 +1,19 @@
 //! Patches: regions of faces that are offered as one analytic surface to the
 //! quadric regularizer. They come from the file (groups, colours, `.faceid`),
-//! from a per-face id list, or from [`segment`]: regions bounded by feature edges.
+//! from a per-face id list, or from [`super::segment_by_features`]: regions
+//! bounded by feature edges.
 
 use std::collections::BTreeMap;
 
 use glam::DVec3;
 use rayon::prelude::*;
 
+use super::TriMesh;
 use super::quadric_fit::{Classification, PatchSamples, SurfaceFit, classify};
-use super::{Topology, TriMesh, dihedral_angle};
 
 /// Default RMS residual (fraction of the major axis) below which a patch is
 /// taken as exactly its simplest fitted kind.
 pub const DEFAULT_CLASSIFY_TOLERANCE: f64 = 1e-4;
-
-/// Splits the surface into regions bounded by edges whose dihedral angle
-/// exceeds `angle_deg`, by boundary edges and by non-manifold edges; returns
-/// a dense patch id per face, numbered in order of each region's first face.
-/// Existing patch ids are ignored.
-pub fn segment(mesh: &TriMesh, topo: &Topology, angle_deg: f64) -> Vec<u32> {
-    let mut ids = vec![u32::MAX; mesh.num_faces()];
-    let mut next = 0u32;
-    let mut stack = Vec::new();
-    for seed in 0..mesh.num_faces() {
-        if ids[seed] != u32::MAX {
-            continue;
-        }
-        ids[seed] = next;
-        stack.push(seed as u32);
-        while let Some(f) = stack.pop() {
-            for e in topo.face_edges(f as usize) {
-                let e = e as usize;
-                let [a, b] = topo.edge_faces(e) else {
-                    continue;
-                };
-                // A degenerate face has no angle: keep it with its neighbours.
-                if dihedral_angle(mesh, topo, e).is_some_and(|d| d > angle_deg) {
-                    continue;
-                }
-                let g = if *a == f { *b } else { *a };
-                if ids[g as usize] == u32::MAX {
-                    ids[g as usize] = next;
-                    stack.push(g);
-                }
-            }
-        }
-        next += 1;
-    }
-    ids
-}
 
 /// A patch's faces and vertices.
 pub type Members = (Vec<u32>, Vec<u32>);
@@ -131,13 +96,13 @@ pub fn classify_patches(mesh: &TriMesh, patches: &[u32], tolerance: f64) -> Vec<
 mod tests {
     use super::*;
     use crate::mesh::quadric_fit::SurfaceKind;
-    use crate::mesh::{box_mesh, icosphere};
+    use crate::mesh::{Topology, box_mesh, icosphere, segment_by_features};
 
     #[test]
     fn a_box_has_six_plane_patches_and_a_sphere_one() {
         let cube = box_mesh(DVec3::ZERO, DVec3::new(1.0, 2.0, 3.0), 3);
         let topo = Topology::new(&cube);
-        let ids = segment(&cube, &topo, 30.0);
+        let ids = segment_by_features(&cube, &topo, 30.0);
         let infos = classify_patches(&cube, &ids, DEFAULT_CLASSIFY_TOLERANCE);
         assert_eq!(infos.len(), 6);
         for p in &infos {
@@ -156,7 +121,7 @@ mod tests {
             }
         }
         let ball = icosphere(3, 2.0);
-        let ids = segment(&ball, &Topology::new(&ball), 30.0);
+        let ids = segment_by_features(&ball, &Topology::new(&ball), 30.0);
         let infos = classify_patches(&ball, &ids, DEFAULT_CLASSIFY_TOLERANCE);
         assert_eq!(infos.len(), 1);
         assert_eq!(infos[0].fit.unwrap().shape.kind(), SurfaceKind::Sphere);

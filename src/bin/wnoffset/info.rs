@@ -3,8 +3,9 @@
 use crate::InfoArgs;
 use anyhow::{Result, bail};
 use glam::DVec3;
-use wnoffset::mesh::patches::{classify_patches, segment};
+use wnoffset::mesh::patches::classify_patches;
 use wnoffset::mesh::quadric_fit::Shape;
+use wnoffset::mesh::segment_by_features;
 use wnoffset::mesh::{EdgeKind, Topology, TriMesh, classify_edges, load_mesh};
 
 /// Runs `wnoffset info`.
@@ -76,7 +77,7 @@ pub fn info(a: &InfoArgs) -> Result<()> {
     // feature-edge count above (which then follows the dihedral angle).
     let ids = match &mesh.patches {
         Some(p) => p.clone(),
-        None => segment(mesh, &topo, a.feature_angle),
+        None => segment_by_features(mesh, &topo, a.feature_angle),
     };
     print_patch_table(mesh, &ids, a.classify_tolerance, mesh.patches.is_none());
     let mut problems = Vec::new();

@@ -150,7 +150,7 @@ impl PatchArgs {
             loaded.mesh.patches = Some(loaded.face_ids_from_file(&ids, path)?);
         } else if self.segment || (segment_if_none && loaded.mesh.patches.is_none()) {
             let topo = wnoffset::mesh::Topology::new(&loaded.mesh);
-            loaded.mesh.patches = Some(wnoffset::mesh::patches::segment(
+            loaded.mesh.patches = Some(wnoffset::mesh::segment_by_features(
                 &loaded.mesh,
                 &topo,
                 feature_angle,
