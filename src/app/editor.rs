@@ -7,6 +7,7 @@ use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCall
 use super::worker::{Command, Message, SliceRequest, SliceResult, Worker};
 use crate::field::{Axis, SliceGrid};
 use crate::mesh::{TriMesh, save_mesh};
+use crate::layer::build_layer;
 use crate::offset::{OffsetParams, QuadricPatches};
 use eframe::egui;
 use eframe::egui_wgpu;
@@ -578,6 +579,36 @@ impl EditorApp {
                 self.save_dialog("offset.obj", &["obj", "ply"], move |path| {
                     save_mesh(&path, &mesh)
                         .map(|_| format!("saved {}", path.display()))
+                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
+                });
+            }
+            Action::SaveLayer => {
+                let (Some(input), true) = (&self.doc.input, self.doc.has_offset()) else {
+                    return;
+                };
+                let last = self.doc.shown_step.max(1).min(self.doc.steps_done());
+                let surfaces: Vec<Vec<DVec3>> = self.doc.history[..=last]
+                    .iter()
+                    .map(|p| p.as_ref().clone())
+                    .collect();
+                let polygons: Vec<Vec<u32>> = input.faces.iter().map(|f| f.to_vec()).collect();
+                let outward = self.settings.params.outward;
+                self.save_dialog("layer.vtk", &["vtk"], move |path| {
+                    let layer = build_layer(&surfaces, &polygons, outward)
+                        .map_err(|e| format!("Could not build the layer: {e}"))?;
+                    let q = layer.quality();
+                    layer
+                        .write_vtk(&path)
+                        .map(|_| {
+                            format!(
+                                "saved {} ({} cells; corner scaled Jacobian min {:.3}, mean {:.3}, {} inverted)",
+                                path.display(),
+                                layer.cells.len(),
+                                q.min,
+                                q.mean,
+                                q.inverted
+                            )
+                        })
                         .map_err(|e| format!("Could not save {}: {e}", path.display()))
                 });
             }

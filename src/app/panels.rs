@@ -24,6 +24,8 @@ pub enum Action {
     SaveMesh,
     /// Show the dialog to save the run's report as JSON.
     SaveReport,
+    /// Save the padding layer between the input and the shown step (VTK).
+    SaveLayer,
     /// Show the dialog to save a screenshot.
     SaveScreenshot,
     /// Frame the scene.
@@ -88,6 +90,16 @@ pub fn menu_bar_ui(
                 .clicked()
             {
                 actions.push(Action::SaveMesh);
+            }
+            if ui
+                .add_enabled(doc.has_offset(), egui::Button::new("Save padding layer VTK…"))
+                .on_hover_text(
+                    "prisms between consecutive steps, input to the shown step \
+                     (one cell layer per step; hexahedra need a quad input)",
+                )
+                .clicked()
+            {
+                actions.push(Action::SaveLayer);
             }
             if ui
                 .add_enabled(doc.report.is_some(), egui::Button::new("Save report JSON…"))
