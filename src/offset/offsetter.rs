@@ -461,7 +461,6 @@ impl Offsetter {
         let options = LmOptions {
             max_iterations: self.params.max_lm_iterations,
             lambda: self.lambda,
-            max_step: MAX_STEP_SIGMAS * sigma,
             ..LmOptions::default()
         };
         let mut cancelled = false;
@@ -740,11 +739,6 @@ pub fn offset(
 /// the least-squares solution of `n_f . d = delta` over its faces (area
 /// weighted), regularised towards `delta` times the vertex normal so edges and
 /// flat regions stay determined. A corner of a cube gets the exact miter.
-/// Longest move of a coordinate in one LM trial step, in sigmas (ours): the
-/// field's linear model holds over a fraction of sigma; measured on joint, the
-/// uncapped Gauss-Newton steps (up to 8 sigma) were all rejected.
-const MAX_STEP_SIGMAS: f64 = 0.5;
-
 fn mitered_guess(mesh: &TriMesh, topo: &Topology, delta: f64) -> Vec<DVec3> {
     const REGULARISE: f64 = 1e-3;
     (0..mesh.num_vertices())
