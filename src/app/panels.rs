@@ -92,7 +92,10 @@ pub fn menu_bar_ui(
                 actions.push(Action::SaveMesh);
             }
             if ui
-                .add_enabled(doc.has_offset(), egui::Button::new("Save padding layer VTK…"))
+                .add_enabled(
+                    doc.has_offset(),
+                    egui::Button::new("Save padding layer VTK…"),
+                )
                 .on_hover_text(
                     "prisms between consecutive steps, input to the shown step \
                      (one cell layer per step; hexahedra need a quad input)",
