@@ -141,20 +141,14 @@ pub fn slice_axis_aligned(
     step_u[iu] = h;
     let mut step_v = DVec3::ZERO;
     step_v[iv] = h;
-    let points: Vec<DVec3> = (0..height)
-        .flat_map(|r| (0..width).map(move |c| origin + c as f64 * step_u + r as f64 * step_v))
-        .collect();
-    let values = field.values(&points);
-    SliceGrid {
+    sample_grid(
+        field,
         axis,
         offset,
-        width,
-        height,
+        [width, height],
         origin,
-        step_u,
-        step_v,
-        values,
-    }
+        [step_u, step_v],
+    )
 }
 
 /// Samples `field` on the plane with normal `normal` (any direction, need not
@@ -223,11 +217,31 @@ pub fn slice_plane(
     let height = (((v1 - v0) / h).round() as usize).max(1);
     let origin = offset * n + (u0 + 0.5 * h) * u + (v0 + 0.5 * h) * v;
     let (step_u, step_v) = (h * u, h * v);
+    Some(sample_grid(
+        field,
+        axis,
+        offset,
+        [width, height],
+        origin,
+        [step_u, step_v],
+    ))
+}
+
+/// `W` at the `width x height` cell centres `origin + c step_u + r step_v`
+/// (row-major), as a [`SliceGrid`].
+fn sample_grid(
+    field: &SmoothedWindingNumber,
+    axis: Axis,
+    offset: f64,
+    [width, height]: [usize; 2],
+    origin: DVec3,
+    [step_u, step_v]: [DVec3; 2],
+) -> SliceGrid {
     let points: Vec<DVec3> = (0..height)
         .flat_map(|r| (0..width).map(move |c| origin + c as f64 * step_u + r as f64 * step_v))
         .collect();
     let values = field.values(&points);
-    Some(SliceGrid {
+    SliceGrid {
         axis,
         offset,
         width,
@@ -236,7 +250,7 @@ pub fn slice_plane(
         step_u,
         step_v,
         values,
-    })
+    }
 }
 
 #[cfg(test)]
