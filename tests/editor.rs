@@ -23,6 +23,28 @@ fn gallery(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// A fresh (no stored settings) editor on `open`, without a renderer: for tests
+/// that check state, not pixels.
+fn scripted_without_renderer(
+    open: PathBuf,
+    width: f32,
+    height: f32,
+) -> Harness<'static, EditorApp> {
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        None,
+        None,
+        StartOptions {
+            open: Some(open),
+            fresh: true,
+            ..StartOptions::default()
+        },
+    );
+    Harness::builder()
+        .with_size(egui::vec2(width, height))
+        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app)
+}
+
 /// Steps the harness until `done` holds, failing after `limit`.
 fn wait_for(
     harness: &mut Harness<'_, EditorApp>,
@@ -226,20 +248,7 @@ fn two_steps_slice_and_pixels() {
 
 #[test]
 fn bad_file_is_an_error_in_the_window() {
-    let missing = gallery("does-not-exist.obj");
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        None,
-        None,
-        StartOptions {
-            open: Some(missing),
-            fresh: true,
-            ..StartOptions::default()
-        },
-    );
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(900.0, 600.0))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    let mut harness = scripted_without_renderer(gallery("does-not-exist.obj"), 900.0, 600.0);
     wait_for(
         &mut harness,
         Duration::from_secs(10),
@@ -653,19 +662,7 @@ fn settings_persist_through_eframe_storage() {
 fn unsuitable_mesh_is_offered_preparation() {
     // At the default sigma (0.005) trimesh's groups has edges of 7.7 sigma:
     // the field cannot resolve them, and the offset panel says so.
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        None,
-        None,
-        StartOptions {
-            open: Some(gallery("trimesh__groups.obj")),
-            fresh: true,
-            ..StartOptions::default()
-        },
-    );
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1100.0, 800.0))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    let mut harness = scripted_without_renderer(gallery("trimesh__groups.obj"), 1100.0, 800.0);
     wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
         a.document().input.is_some()
     });
