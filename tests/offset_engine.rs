@@ -1,27 +1,12 @@
 //! The offset engine on procedural shapes with known answers: a sphere stays a
 //! sphere, a cube stays a mitered cube, two touching boxes separate.
 
+mod common;
+
+use common::run_offset as run;
 use glam::DVec3;
 use wnoffset::mesh::{Topology, TriMesh, box_mesh, dihedral_angle, icosphere};
-use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, Scheme, offset};
-
-fn run(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
-    let (out, report) = offset(mesh, params, &mut NoProgress, &CancelToken::new()).unwrap();
-    assert_eq!(out.faces, mesh.faces, "connectivity must be kept");
-    assert!(out.positions.iter().all(|p| p.is_finite()));
-    eprintln!(
-        "{} steps, iterations {:?}, measured {:?}, target {}",
-        report.steps.len(),
-        report
-            .steps
-            .iter()
-            .map(|s| s.iterations)
-            .collect::<Vec<_>>(),
-        report.measured,
-        report.target
-    );
-    out
-}
+use wnoffset::offset::{Distance, OffsetParams, Scheme};
 
 #[test]
 fn icosphere_offset_stays_a_sphere() {

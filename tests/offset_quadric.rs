@@ -4,29 +4,15 @@
 
 mod common;
 
+use common::run_offset as run;
+
 use glam::DVec3;
 use wnoffset::mesh::patches::{
     DEFAULT_CLASSIFY_TOLERANCE, classify_patches, patch_members, patch_samples,
 };
 use wnoffset::mesh::quadric_fit::{Shape, SurfaceKind, fit_cylinder, fit_sphere};
 use wnoffset::mesh::{LoadOptions, TriMesh, icosphere, load_mesh};
-use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, QuadricPatches, offset};
-
-fn run(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
-    let (out, report) = offset(mesh, params, &mut NoProgress, &CancelToken::new()).unwrap();
-    assert_eq!(out.faces, mesh.faces);
-    eprintln!(
-        "{} steps, iterations {:?}, measured {:?}",
-        report.steps.len(),
-        report
-            .steps
-            .iter()
-            .map(|s| s.iterations)
-            .collect::<Vec<_>>(),
-        report.measured
-    );
-    out
-}
+use wnoffset::offset::{Distance, OffsetParams, QuadricPatches};
 
 /// Radius and RMS residual of the best sphere through the vertices.
 fn sphere_of(mesh: &TriMesh) -> (f64, f64) {

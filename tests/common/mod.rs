@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use wnoffset::mesh::{LoadOptions, Normalization, TriMesh, load_mesh};
+use wnoffset::offset::{CancelToken, NoProgress, OffsetParams, offset};
 
 /// The shared test data folder; a missing folder is a setup error, not a skip.
 pub fn data_dir() -> PathBuf {
@@ -33,4 +34,24 @@ pub fn load_unit(rel: &str) -> TriMesh {
     let mut mesh = loaded.mesh;
     Normalization::from_mesh(&mesh).apply(&mut mesh);
     mesh
+}
+
+/// Offsets `mesh` to the end, checks that connectivity is kept and no coordinate
+/// is NaN, and prints steps, LM iterations, measured distances and the target.
+pub fn run_offset(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
+    let (out, report) = offset(mesh, params, &mut NoProgress, &CancelToken::new()).unwrap();
+    assert_eq!(out.faces, mesh.faces, "connectivity must be kept");
+    assert!(out.positions.iter().all(|p| p.is_finite()));
+    eprintln!(
+        "{} steps, iterations {:?}, measured {:?}, target {}",
+        report.steps.len(),
+        report
+            .steps
+            .iter()
+            .map(|s| s.iterations)
+            .collect::<Vec<_>>(),
+        report.measured,
+        report.target
+    );
+    out
 }
