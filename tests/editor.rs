@@ -60,7 +60,10 @@ fn wait_for(
     while !done(harness.state()) {
         assert!(
             start.elapsed() < limit,
-            "timed out after {limit:?} waiting for {what}; errors: {:?}",
+            "timed out after {limit:?} waiting for {what}: {} steps done, running {}, done {}; errors: {:?}",
+            harness.state().document().steps_done(),
+            harness.state().document().running,
+            harness.state().document().done,
             harness.state().document().errors
         );
         harness.step();

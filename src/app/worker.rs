@@ -574,9 +574,12 @@ impl WorkerState {
                     report,
                 });
                 self.steps_wanted = self.steps_wanted.saturating_sub(1);
-                if token.is_cancelled() || done {
-                    self.stop();
-                } else if !self.running && self.steps_wanted == 0 {
+                // The UI hears "stopped" exactly once per run, also when the
+                // step just served was both the last one asked for and the
+                // last one planned.
+                if token.is_cancelled() || done || (!self.running && self.steps_wanted == 0) {
+                    self.running = false;
+                    self.steps_wanted = 0;
                     self.out.send(Message::Stopped { done });
                 }
             }

@@ -89,6 +89,10 @@ pub struct LmOptions {
     pub min_decrease: f64,
     /// Stop after this many rejected trial points in a row. Default 4.
     pub max_rejections: usize,
+    /// Largest change of any unknown in one trial step; a longer step is scaled
+    /// down along its direction. Default infinity (no cap); the offsetter
+    /// passes half a sigma.
+    pub max_step: f64,
 }
 
 impl Default for LmOptions {
@@ -99,6 +103,7 @@ impl Default for LmOptions {
             accept: 1.05,
             min_decrease: 0.02,
             max_rejections: 4,
+            max_step: f64::INFINITY,
         }
     }
 }
@@ -206,8 +211,17 @@ pub fn levenberg_marquardt(
             Err(err) => return Err(err),
         };
         report.time_solve += t.elapsed().as_secs_f64();
+        // A step capped in length (ours): the undamped Gauss-Newton step of an
+        // offset moved vertices by up to 8 sigma where the linear model holds for
+        // a fraction of that, and four rejections at x3 did not damp it enough.
+        let longest = dx.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+        let shrink = if longest > options.max_step {
+            options.max_step / longest
+        } else {
+            1.0
+        };
         for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
-            *t = xi + d;
+            *t = xi + shrink * d;
         }
         let t = Instant::now();
         problem.residuals(&trial, &mut r_trial);

@@ -461,6 +461,7 @@ impl Offsetter {
         let options = LmOptions {
             max_iterations: self.params.max_lm_iterations,
             lambda: self.lambda,
+            max_step: MAX_STEP_SIGMAS * sigma,
             ..LmOptions::default()
         };
         let mut cancelled = false;
@@ -734,6 +735,11 @@ pub fn offset(
     run.run(progress, cancel)?;
     Ok((run.mesh(), run.report().clone()))
 }
+
+/// Longest move of a coordinate in one LM trial step, in sigmas (ours): the
+/// field's linear model holds over a fraction of sigma; measured on joint, the
+/// uncapped Gauss-Newton steps (up to 8 sigma) were all rejected.
+const MAX_STEP_SIGMAS: f64 = 0.5;
 
 /// Each vertex moved so that its incident face planes move by `delta` (signed):
 /// the least-squares solution of `n_f . d = delta` over its faces (area
