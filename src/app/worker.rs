@@ -5,8 +5,14 @@
 //! another, and every message is followed by `ctx.request_repaint()` so the UI
 //! wakes up to show it.
 
-use crate::field::{Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned};
-use crate::mesh::{LoadOptions, Topology, TriMesh, feature_edges, load_mesh};
+use crate::field::{
+    Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned, slice_plane,
+};
+use crate::mesh::{
+    LoadOptions, PrepareOptions, RayCaster, Topology, TriMesh, feature_edges, load_mesh,
+    patches::{PatchInfo, classify_patches},
+    prepare, segment_by_features, suitability,
+};
 use crate::metrics::{
     Histogram, angle_quality, dihedral_deviation, flipped_faces, self_intersections,
     vertex_distances,
@@ -19,6 +25,10 @@ use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
+/// RMS residual, relative to the major axis, within which a patch counts as its
+/// fitted kind in the patch table (the CLI's `info` default).
+const PATCH_FIT_TOLERANCE: f64 = 1e-4;
+
 /// Which mesh a slice samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SliceSource {
@@ -28,12 +38,21 @@ pub enum SliceSource {
     Current,
 }
 
+/// Orientation of a slice plane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SlicePlane {
+    /// Perpendicular to a coordinate axis.
+    Axis(Axis),
+    /// Perpendicular to this normal (any length).
+    Free([f64; 3]),
+}
+
 /// A slice request.
 #[derive(Clone, Debug)]
 pub struct SliceRequest {
-    /// Plane normal.
-    pub axis: Axis,
-    /// Plane position, fraction of the input's bounding box.
+    /// Plane orientation.
+    pub plane: SlicePlane,
+    /// Plane position, fraction of the input's bounding box along the normal.
     pub at: f64,
     /// Samples along the longer side (raised to 256 if lower).
     pub resolution: usize,
@@ -54,7 +73,9 @@ pub struct SliceResult {
     pub source: SliceSource,
     /// W level of the target offset surface (plane approximation).
     pub target_level: f64,
-    /// Fraction of the box along the axis it was asked for.
+    /// The plane it was asked for.
+    pub plane: SlicePlane,
+    /// Fraction of the box along the normal it was asked for.
     pub at: f64,
 }
 
@@ -85,6 +106,8 @@ pub struct MetricsResult {
     pub smooth_histogram: Histogram,
     /// Distance histogram of feature vertices (same bins).
     pub feature_histogram: Histogram,
+    /// Signed distance of every offset vertex to the input (NaN where unused).
+    pub signed_distances: Arc<Vec<f64>>,
 }
 
 /// Something the UI asks the worker to do.
@@ -114,6 +137,23 @@ pub enum Command {
         /// Positions of that step.
         positions: Arc<Vec<DVec3>>,
     },
+    /// Use these patch ids (one per input face) from now on: for the feature
+    /// edges at once, for the offset at the next Reset (or at once before the
+    /// first step).
+    SetPatches {
+        /// Patch id of every input face.
+        ids: Arc<Vec<u32>>,
+        /// The UI's version of them, echoed in [`Message::FeatureEdges`].
+        version: u64,
+    },
+    /// Split the input into patches at edges sharper than `angle_deg` and use them.
+    AutoSegment {
+        /// Dihedral angle threshold, degrees.
+        angle_deg: f64,
+    },
+    /// Replace the input by its preparation (weld, orient, feature-preserving
+    /// remeshing to edges of a few sigma; `mesh::prepare`), resetting the run.
+    Prepare,
     /// Leave the thread.
     Shutdown,
 }
@@ -131,6 +171,35 @@ pub enum Message {
         feature_edges: Arc<Vec<[u32; 2]>>,
         /// Load warnings.
         warnings: Vec<String>,
+        /// Ray casts against the mesh (picking, the brush).
+        caster: Arc<RayCaster>,
+        /// Area of every face.
+        face_areas: Arc<Vec<f64>>,
+        /// Why the mesh is unsuitable for the field at the current sigma (empty
+        /// when it is fine): the editor then offers [`Command::Prepare`].
+        unsuitable: Vec<String>,
+    },
+    /// Feature edges after a [`Command::SetPatches`].
+    FeatureEdges {
+        /// The version of the patches they follow.
+        version: u64,
+        /// Feature edges (vertex pairs).
+        edges: Arc<Vec<[u32; 2]>>,
+    },
+    /// An auto-segmentation finished; the worker uses its patches already.
+    Segmented {
+        /// Patch id of every input face.
+        ids: Arc<Vec<u32>>,
+        /// Feature edges (the new patch boundaries).
+        edges: Arc<Vec<[u32; 2]>>,
+    },
+    /// Per-patch surface fits of the input's current patches (type and residual
+    /// for the patch table), computed after every load or patch change.
+    PatchFits {
+        /// Number of faces the patches cover (to drop answers for another mesh).
+        faces: usize,
+        /// One entry per patch, ascending id.
+        fits: Arc<Vec<PatchInfo>>,
     },
     /// The run was reset to the input.
     Reset,
@@ -188,6 +257,8 @@ impl Worker {
                     },
                     cancel: shared,
                     input: None,
+                    topo: None,
+                    path: None,
                     params: OffsetParams::default(),
                     offsetter: None,
                     running: false,
@@ -266,6 +337,10 @@ struct WorkerState {
     out: Outbox,
     cancel: Arc<Mutex<CancelToken>>,
     input: Option<Arc<TriMesh>>,
+    /// Connectivity of `input` (patch changes keep it).
+    topo: Option<Arc<Topology>>,
+    /// The file `input` came from.
+    path: Option<PathBuf>,
     params: OffsetParams,
     offsetter: Option<Offsetter>,
     running: bool,
@@ -316,6 +391,26 @@ impl WorkerState {
             }
             Command::ComputeSlice(req) => self.spawn_slice(req),
             Command::ComputeMetrics { step, positions } => self.spawn_metrics(step, positions),
+            Command::SetPatches { ids, version } => {
+                if let Some(edges) = self.set_patches(ids.as_ref().clone()) {
+                    self.out.send(Message::FeatureEdges { version, edges });
+                }
+            }
+            Command::AutoSegment { angle_deg } => {
+                let (Some(input), Some(topo)) = (&self.input, &self.topo) else {
+                    self.out
+                        .send(Message::Error("No mesh is open to segment.".into()));
+                    return;
+                };
+                let ids = segment_by_features(input, topo, angle_deg);
+                if let Some(edges) = self.set_patches(ids.clone()) {
+                    self.out.send(Message::Segmented {
+                        ids: Arc::new(ids),
+                        edges,
+                    });
+                }
+            }
+            Command::Prepare => self.prepare_input(),
             Command::Shutdown => {}
         }
     }
@@ -330,30 +425,113 @@ impl WorkerState {
         }
     }
 
+    /// Replaces the input's patch ids; returns the new feature edges, or
+    /// `None` (after reporting why) when they do not fit the input.
+    fn set_patches(&mut self, ids: Vec<u32>) -> Option<Arc<Vec<[u32; 2]>>> {
+        let (Some(input), Some(topo)) = (&self.input, &self.topo) else {
+            self.out
+                .send(Message::Error("No mesh is open for patches.".into()));
+            return None;
+        };
+        if ids.len() != input.num_faces() {
+            self.out.send(Message::Error(format!(
+                "Patch ids for {} faces do not fit the mesh's {} faces.",
+                ids.len(),
+                input.num_faces()
+            )));
+            return None;
+        }
+        let mesh = TriMesh {
+            positions: input.positions.clone(),
+            faces: input.faces.clone(),
+            patches: Some(ids),
+        };
+        let edges = feature_vertex_pairs(&mesh, topo, self.params.feature_angle);
+        self.input = Some(Arc::new(mesh));
+        if self.offsetter.as_ref().is_some_and(|o| o.steps_done() == 0) {
+            self.offsetter = None;
+        }
+        self.send_patch_fits();
+        Some(edges)
+    }
+
+    /// Fits every patch of the input (if it has patches) and reports the fits.
+    fn send_patch_fits(&self) {
+        let Some(input) = &self.input else { return };
+        let Some(ids) = &input.patches else { return };
+        let fits = classify_patches(input, ids, PATCH_FIT_TOLERANCE);
+        self.out.send(Message::PatchFits {
+            faces: input.num_faces(),
+            fits: Arc::new(fits),
+        });
+    }
+
     fn load(&mut self, path: PathBuf) {
         self.stop();
         match load_mesh(&path, &LoadOptions::default()) {
             Ok(loaded) => {
-                let mesh = loaded.mesh;
-                let topo = Topology::new(&mesh);
-                let edges: Vec<[u32; 2]> = feature_edges(&mesh, &topo, self.params.feature_angle)
-                    .into_iter()
-                    .map(|e| topo.edge(e as usize))
-                    .collect();
-                let mesh = Arc::new(mesh);
-                self.input = Some(mesh.clone());
-                self.offsetter = None;
-                self.out.send(Message::Loaded {
-                    path,
-                    mesh,
-                    feature_edges: Arc::new(edges),
-                    warnings: loaded.warnings.iter().map(|w| w.to_string()).collect(),
-                });
+                let warnings = loaded.warnings.iter().map(|w| w.to_string()).collect();
+                self.publish(path, loaded.mesh, warnings);
             }
             Err(e) => self.out.send(Message::Error(format!(
                 "Could not open {}: {e}",
                 path.display()
             ))),
+        }
+    }
+
+    /// Makes `mesh` the input (a fresh run) and tells the UI.
+    fn publish(&mut self, path: PathBuf, mesh: TriMesh, warnings: Vec<String>) {
+        let topo = Topology::new(&mesh);
+        let edges = feature_vertex_pairs(&mesh, &topo, self.params.feature_angle);
+        let caster = Arc::new(RayCaster::new(&mesh));
+        let face_areas = Arc::new((0..mesh.num_faces()).map(|f| mesh.face_area(f)).collect());
+        let fit = suitability(&mesh, self.params.sigma * mesh.major_axis());
+        let mesh = Arc::new(mesh);
+        self.input = Some(mesh.clone());
+        self.topo = Some(Arc::new(topo));
+        self.offsetter = None;
+        self.path = Some(path.clone());
+        self.out.send(Message::Loaded {
+            path,
+            mesh,
+            feature_edges: edges,
+            warnings,
+            caster,
+            face_areas,
+            unsuitable: fit.reasons,
+        });
+        self.send_patch_fits();
+    }
+
+    /// Replaces the input by its preparation (see [`Command::Prepare`]).
+    fn prepare_input(&mut self) {
+        self.stop();
+        let (Some(input), Some(path)) = (self.input.clone(), self.path.clone()) else {
+            self.out
+                .send(Message::Error("No mesh is open to prepare.".into()));
+            return;
+        };
+        let options = PrepareOptions {
+            sigma: self.params.sigma,
+            feature_angle: self.params.feature_angle,
+            source: path.clone(),
+            ..PrepareOptions::default()
+        };
+        match prepare(&input, &options) {
+            Ok(prepared) => {
+                let note = format!(
+                    "prepared for sigma {}: {} -> {} faces, min angle {:.1} deg",
+                    self.params.sigma,
+                    input.num_faces(),
+                    prepared.mesh.num_faces(),
+                    angle_quality(&prepared.mesh).map_or(f64::NAN, |q| q.min_angle_deg)
+                );
+                self.publish(path, prepared.mesh, vec![note]);
+            }
+            Err(e) => self
+                .out
+                .send(Message::Error(format!("Could not prepare the mesh: {e}"))),
         }
     }
 
@@ -396,9 +574,12 @@ impl WorkerState {
                     report,
                 });
                 self.steps_wanted = self.steps_wanted.saturating_sub(1);
-                if token.is_cancelled() || done {
-                    self.stop();
-                } else if !self.running && self.steps_wanted == 0 {
+                // The UI hears "stopped" exactly once per run, also when the
+                // step just served was both the last one asked for and the
+                // last one planned.
+                if token.is_cancelled() || done || (!self.running && self.steps_wanted == 0) {
+                    self.running = false;
+                    self.steps_wanted = 0;
                     self.out.send(Message::Stopped { done });
                 }
             }
@@ -464,6 +645,16 @@ impl WorkerState {
     }
 }
 
+/// Feature edges of `mesh` (patch boundaries, or sharp edges without patches) as vertex pairs.
+fn feature_vertex_pairs(mesh: &TriMesh, topo: &Topology, angle_deg: f64) -> Arc<Vec<[u32; 2]>> {
+    Arc::new(
+        feature_edges(mesh, topo, angle_deg)
+            .into_iter()
+            .map(|e| topo.edge(e as usize))
+            .collect(),
+    )
+}
+
 /// The smallest slice resolution the editor computes.
 pub const MIN_SLICE_RESOLUTION: usize = 256;
 
@@ -486,15 +677,20 @@ fn compute_slice(input: &TriMesh, req: &SliceRequest) -> Result<SliceResult, Str
         .ok_or_else(|| "The mesh has no vertices to slice.".to_string())?;
     let pad =
         (req.params.distance.absolute(major).abs() / major.max(f64::MIN_POSITIVE)).max(0.0) + 0.1;
-    let grid = slice_axis_aligned(
-        &field,
-        lo,
-        hi,
-        req.axis,
+    let (at, res) = (
         req.at.clamp(0.0, 1.0),
         req.resolution.max(MIN_SLICE_RESOLUTION),
-        pad,
     );
+    let grid = match req.plane {
+        SlicePlane::Axis(axis) => slice_axis_aligned(&field, lo, hi, axis, at, res, pad),
+        SlicePlane::Free(n) => slice_plane(&field, lo, hi, DVec3::from_array(n), at, res, pad)
+            .ok_or_else(|| {
+                format!(
+                    "The slice plane's normal ({}, {}, {}) has no direction.",
+                    n[0], n[1], n[2]
+                )
+            })?,
+    };
     // Plane approximation: at signed distance d outside, W = 1/2 - erf(d/(sqrt2 s))/2.
     let target = req.params.distance.absolute(major);
     let target_level = match req.source {
@@ -507,6 +703,7 @@ fn compute_slice(input: &TriMesh, req: &SliceRequest) -> Result<SliceResult, Str
         grid,
         source: req.source,
         target_level,
+        plane: req.plane,
         at: req.at,
     })
 }
@@ -546,5 +743,6 @@ fn compute_metrics(
         smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),
         smooth_histogram: distances.smooth.histogram,
         feature_histogram: distances.feature.histogram,
+        signed_distances: Arc::new(distances.signed),
     })
 }

@@ -5,9 +5,13 @@ mod error;
 mod features;
 pub mod io;
 mod normalize;
+pub mod patches;
 mod prepare;
 pub mod project;
+pub mod quadric_fit;
+mod raycast;
 mod remesh;
+mod segment;
 mod shapes;
 mod topology;
 mod trimesh;
@@ -23,7 +27,9 @@ pub use prepare::{
     PrepareOptions, PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG,
     SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg, prepare, suitability,
 };
+pub use raycast::{RayCaster, RayHit, ray_triangle};
 pub use remesh::{RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh};
+pub use segment::segment_by_features;
 pub use shapes::{box_mesh, icosphere};
 pub use topology::Topology;
 pub use trimesh::TriMesh;

@@ -26,6 +26,56 @@ pub trait LeastSquares {
     }
 }
 
+/// `inner` with some unknowns held where they are: their Jacobian columns are
+/// zeroed, so the damped normal equations decouple them and give them an
+/// increment of exactly 0 (the damping keeps the system definite).
+pub struct FixedUnknowns<'a> {
+    inner: &'a mut dyn LeastSquares,
+    /// Positions in the Jacobian values whose column is fixed.
+    zeroed: Vec<usize>,
+}
+
+impl<'a> FixedUnknowns<'a> {
+    /// Wraps `inner`; `fixed[c]` says whether unknown `c` stays (missing entries: free).
+    pub fn new(inner: &'a mut dyn LeastSquares, fixed: &[bool]) -> Self {
+        let pattern = inner.pattern();
+        let zeroed = pattern
+            .cols
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| fixed.get(**c as usize).copied().unwrap_or(false))
+            .map(|(k, _)| k)
+            .collect();
+        Self { inner, zeroed }
+    }
+}
+
+impl LeastSquares for FixedUnknowns<'_> {
+    fn pattern(&self) -> JacobianPattern {
+        self.inner.pattern()
+    }
+    fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        self.inner.residuals(x, out);
+    }
+    fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        self.inner.jacobian(x, out);
+        for &k in &self.zeroed {
+            if let Some(v) = out.get_mut(k) {
+                *v = 0.0;
+            }
+        }
+    }
+    fn damping_rows(&self) -> usize {
+        self.inner.damping_rows()
+    }
+    fn converged(&self, residuals: &[f64]) -> bool {
+        self.inner.converged(residuals)
+    }
+    fn field_error_rms(&self, residuals: &[f64]) -> Option<f64> {
+        self.inner.field_error_rms(residuals)
+    }
+}
+
 /// Options of the solver, with the paper's update rule as defaults.
 #[derive(Clone, Copy, Debug)]
 pub struct LmOptions {
@@ -42,6 +92,10 @@ pub struct LmOptions {
     pub max_rejections: usize,
     /// Solver of the damped normal equations. Default [`LinearSolver::default`].
     pub linear_solver: LinearSolver,
+    /// Largest change of any unknown in one trial step; a longer step is scaled
+    /// down along its direction. Default infinity (no cap); the offsetter
+    /// passes half a sigma.
+    pub max_step: f64,
 }
 
 impl Default for LmOptions {
@@ -53,6 +107,7 @@ impl Default for LmOptions {
             min_decrease: 0.02,
             max_rejections: 4,
             linear_solver: LinearSolver::default(),
+            max_step: f64::INFINITY,
         }
     }
 }
@@ -163,8 +218,17 @@ pub fn levenberg_marquardt(
             Err(err) => return Err(err),
         }
         report.time_solve += t.elapsed().as_secs_f64();
+        // A step capped in length (ours): the undamped Gauss-Newton step of an
+        // offset moved vertices by up to 8 sigma where the linear model holds for
+        // a fraction of that, and four rejections at x3 did not damp it enough.
+        let longest = dx.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+        let shrink = if longest > options.max_step {
+            options.max_step / longest
+        } else {
+            1.0
+        };
         for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
-            *t = xi + d;
+            *t = xi + shrink * d;
         }
         let t = Instant::now();
         problem.residuals(&trial, &mut r_trial);
@@ -271,6 +335,34 @@ mod tests {
         fn converged(&self, r: &[f64]) -> bool {
             energy(r) < 1e-20
         }
+    }
+
+    #[test]
+    fn fixed_unknowns_do_not_move_at_all() {
+        let mut x: Vec<f64> = (0..10)
+            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
+            .collect();
+        let start = x.clone();
+        let options = LmOptions {
+            max_iterations: 200,
+            min_decrease: 0.0,
+            ..Default::default()
+        };
+        let mut problem = Rosenbrock(5);
+        let fixed = [false, false, true, true, false, true];
+        let mut pinned = FixedUnknowns::new(&mut problem, &fixed);
+        levenberg_marquardt(&mut pinned, &mut x, &options, &mut |_| true).unwrap();
+        for (i, (a, b)) in x.iter().zip(&start).enumerate() {
+            if fixed.get(i).copied().unwrap_or(false) {
+                assert_eq!(a.to_bits(), b.to_bits(), "unknown {i} moved");
+            }
+        }
+        // The free pairs still reach the minimum; pair 1 is pinned, pair 2 half pinned.
+        assert!(
+            (x[0] - 1.0).abs() < 1e-9 && (x[1] - 1.0).abs() < 1e-9,
+            "{x:?}"
+        );
+        assert!(x[6..].iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
     }
 
     #[test]
