@@ -8,6 +8,16 @@ use glam::DVec3;
 use wnoffset::mesh::{Topology, TriMesh, box_mesh, dihedral_angle, icosphere};
 use wnoffset::offset::{Distance, LinearSolver, OffsetParams, PcgOptions, Scheme};
 
+/// Mean distance of the vertices to the origin, and max minus min of it.
+fn radius_mean_and_spread(mesh: &TriMesh) -> (f64, f64) {
+    let radii: Vec<f64> = mesh.positions.iter().map(|p| p.length()).collect();
+    let mean = radii.iter().sum::<f64>() / radii.len() as f64;
+    let (lo, hi) = radii
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+    (mean, hi - lo)
+}
+
 #[test]
 fn icosphere_offset_stays_a_sphere() {
     let radius = 0.5;
@@ -19,20 +29,16 @@ fn icosphere_offset_stays_a_sphere() {
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);
-        let radii: Vec<f64> = out.positions.iter().map(|p| p.length()).collect();
-        let mean = radii.iter().sum::<f64>() / radii.len() as f64;
-        let (lo, hi) = radii
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+        let (mean, spread) = radius_mean_and_spread(&out);
         eprintln!(
             "d {d}: mean radius {mean:.6} (expect {:.6}), spread {:.2e}",
             radius + d,
-            hi - lo
+            spread
         );
         assert!(
-            hi - lo <= 0.01 * d.abs(),
+            spread <= 0.01 * d.abs(),
             "radial spread {} > 1% of {d}",
-            hi - lo
+            spread
         );
         assert!(
             (mean - (radius + d)).abs() <= 0.01 * d.abs(),
@@ -60,16 +66,12 @@ fn icosphere_offset_is_the_same_with_the_pcg_solver() {
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);
-        let radii: Vec<f64> = out.positions.iter().map(|p| p.length()).collect();
-        let mean = radii.iter().sum::<f64>() / radii.len() as f64;
-        let (lo, hi) = radii
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+        let (mean, spread) = radius_mean_and_spread(&out);
         eprintln!(
             "{linear_solver:?}: mean radius {mean:.6}, spread {:.2e}",
-            hi - lo
+            spread
         );
-        assert!(hi - lo <= 0.01 * d, "{linear_solver:?}: spread {}", hi - lo);
+        assert!(spread <= 0.01 * d, "{linear_solver:?}: spread {}", spread);
         assert!(
             (mean - (0.5 + d)).abs() <= 0.01 * d,
             "{linear_solver:?}: {mean}"
