@@ -115,6 +115,8 @@ pub struct Offsetter {
     patches: Option<Vec<u32>>,
     topo: Topology,
     hinges: Vec<Hinge>,
+    /// Per hinge: on an input feature edge (its rest angle stays the input's).
+    feature_hinge: Vec<bool>,
     roles: Vec<VertexRole>,
     /// Patches held on a quadric, with their vertices.
     quadric_patches: Vec<QuadricPatch>,
@@ -171,6 +173,10 @@ impl Offsetter {
             AllowedPairs::default()
         };
         let hinges = sharp::hinges(&unit, &topo, params.sharp_residual);
+        let feature_hinge = hinges
+            .iter()
+            .map(|h| topo.find_edge(h.a, h.b).is_some_and(|e| is_feature[e]))
+            .collect();
         let quadric_patches =
             select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
         let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
@@ -210,6 +216,7 @@ impl Offsetter {
             locator: SurfaceLocator::new(&unit),
             topo,
             hinges,
+            feature_hinge,
             roles,
             allowed,
             quadric_patches,
@@ -397,6 +404,9 @@ impl Offsetter {
         });
         let t_step = Instant::now();
         let mesh_k = self.current_unit();
+        if self.params.relax && step > 1 {
+            self.follow_smooth_hinges(&mesh_k);
+        }
         let num_vertices = mesh_k.num_vertices();
         let StepSystem {
             mut problem,
@@ -497,6 +507,21 @@ impl Offsetter {
         let mesh_k = self.current_unit();
         self.build_system(self.steps_done() + 1, &mesh_k, o_hat)
             .map(Some)
+    }
+
+    /// Smooth (non-feature) hinges take their rest angle from the step-start
+    /// mesh (ours). Relaxation slides vertices along curved surfaces, which
+    /// changes the dihedral angles of smooth edges legitimately; holding them at
+    /// the input's values made every step after the first start at a sharp
+    /// energy hundreds of times the field's and spend its LM iterations
+    /// undoing the relaxation. Feature edges keep the input's angles.
+    fn follow_smooth_hinges(&mut self, mesh_k: &TriMesh) {
+        let kind = self.params.sharp_residual;
+        for (h, &feature) in self.hinges.iter_mut().zip(&self.feature_hinge) {
+            if !feature {
+                h.rest = sharp::value(h, &mesh_k.positions, kind);
+            }
+        }
     }
 
     /// Builds planned step `step`'s problem (from 1) on `mesh_k` (normalised
@@ -1034,5 +1059,44 @@ impl LeastSquares for ForwardProblem<'_> {
 
     fn converged(&self, _r: &[f64]) -> bool {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::box_mesh;
+    use crate::offset::{Distance, NoProgress};
+
+    #[test]
+    fn feature_hinges_keep_the_input_angle_and_smooth_ones_follow_the_step() {
+        let cube = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 6);
+        let params = OffsetParams {
+            distance: Distance::Absolute(0.06),
+            sigma: 0.03,
+            ..OffsetParams::default()
+        };
+        let mut run = Offsetter::new(&cube, &params).unwrap();
+        let input_rests: Vec<f64> = run.hinges.iter().map(|h| h.rest).collect();
+        let features = run.feature_hinge.iter().filter(|&&f| f).count();
+        // 12 cube edges of 6 segments each.
+        assert_eq!(features, 12 * 6);
+        for _ in 0..2 {
+            run.step(&mut NoProgress, &CancelToken::new()).unwrap();
+        }
+        let kind = params.sharp_residual;
+        // Step 2 took its smooth rests from the mesh after step 1.
+        let after_one = run.history[1].clone();
+        let mut moved = 0;
+        for ((h, &feature), rest) in run.hinges.iter().zip(&run.feature_hinge).zip(&input_rests) {
+            if feature {
+                assert_eq!(h.rest.to_bits(), rest.to_bits(), "a feature hinge moved");
+            } else {
+                let want = sharp::value(h, &after_one, kind);
+                assert!((h.rest - want).abs() < 1e-12, "{} vs {want}", h.rest);
+                moved += usize::from(h.rest != *rest);
+            }
+        }
+        assert!(moved > 0, "relaxation changed no smooth dihedral");
     }
 }
