@@ -4,48 +4,19 @@
 mod common;
 
 use glam::DVec3;
-use std::collections::HashMap;
 use wnoffset::layer::{Cell, build_layer, offset_surfaces};
-use wnoffset::mesh::TriMesh;
+use wnoffset::mesh::{TriMesh, box_quads};
 use wnoffset::offset::OffsetParams;
 
-/// The box `[-h, h]^3` with every side split into `n x n` quads (outward,
-/// counter-clockwise), plus its triangulation for the field.
+/// The box `[-h, h]^3` with every side split into `n x n` quads (outward),
+/// plus its triangulation for the field.
 fn quad_box(h: f64, n: u32) -> (TriMesh, Vec<Vec<u32>>) {
-    let mut index: HashMap<[u32; 3], u32> = HashMap::new();
-    let mut positions = Vec::new();
-    let mut vertex = |l: [u32; 3], positions: &mut Vec<DVec3>| -> u32 {
-        *index.entry(l).or_insert_with(|| {
-            let c = |k: usize| -h + 2.0 * h * f64::from(l[k]) / f64::from(n);
-            positions.push(DVec3::new(c(0), c(1), c(2)));
-            (positions.len() - 1) as u32
-        })
-    };
-    let mut quads = Vec::new();
-    for d in 0..3 {
-        let (u, v) = ((d + 1) % 3, (d + 2) % 3);
-        for side in [0, n] {
-            for a in 0..n {
-                for b in 0..n {
-                    let mut q = [[0u32; 3]; 4];
-                    for (k, (da, db)) in [(0, 0), (1, 0), (1, 1), (0, 1)].into_iter().enumerate() {
-                        q[k][d] = side;
-                        q[k][u] = a + da;
-                        q[k][v] = b + db;
-                    }
-                    let mut ids: Vec<u32> = q.iter().map(|l| vertex(*l, &mut positions)).collect();
-                    if side == 0 {
-                        ids.reverse();
-                    }
-                    quads.push(ids);
-                }
-            }
-        }
-    }
+    let (positions, quads) = box_quads(DVec3::splat(-h), DVec3::splat(h), n);
     let faces = quads
         .iter()
         .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
         .collect();
+    let quads = quads.iter().map(|q| q.to_vec()).collect();
     (TriMesh::new(positions, faces), quads)
 }
 

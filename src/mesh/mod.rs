@@ -30,7 +30,7 @@ pub use prepare::{
 pub use raycast::{RayCaster, RayHit, ray_triangle};
 pub use remesh::{RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh};
 pub use segment::segment_by_features;
-pub use shapes::{box_mesh, icosphere};
+pub use shapes::{box_mesh, box_quads, icosphere};
 pub use topology::Topology;
 pub use trimesh::TriMesh;
 pub use validation::{ValidateOptions, validate};

@@ -79,6 +79,29 @@ pub fn icosphere(subdivisions: u32, radius: f64) -> TriMesh {
 /// The box `[min, max]` with each side split into `subdivisions` x
 /// `subdivisions` quads, two triangles each (`subdivisions` 0 counts as 1).
 pub fn box_mesh(min: DVec3, max: DVec3, subdivisions: u32) -> TriMesh {
+    let (positions, quads) = box_quads(min, max, subdivisions);
+    let per_side = quads.len() / 6;
+    let faces = quads
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &[q0, q1, q2, q3])| {
+            // Sides come in (min, max) pairs; a min side lists its second
+            // triangle first, the order this box has always had.
+            if (i / per_side) % 2 == 0 {
+                [[q0, q2, q3], [q0, q1, q2]]
+            } else {
+                [[q0, q1, q2], [q0, q2, q3]]
+            }
+        })
+        .collect();
+    TriMesh::new(positions, faces)
+}
+
+/// The quads of [`box_mesh`]: positions and, per side in the order
+/// (-x, +x, -y, +y, -z, +z), `subdivisions`^2 outward-wound quads `[q0, q1,
+/// q2, q3]` (`subdivisions` 0 counts as 1). A quad splits into `[q0, q1, q2]`
+/// and `[q0, q2, q3]`.
+pub fn box_quads(min: DVec3, max: DVec3, subdivisions: u32) -> (Vec<DVec3>, Vec<[u32; 4]>) {
     let n = subdivisions.max(1);
     // Vertices are identified by integer lattice coordinates, so the sides
     // share their edge and corner vertices exactly.
@@ -97,7 +120,7 @@ pub fn box_mesh(min: DVec3, max: DVec3, subdivisions: u32) -> TriMesh {
             (positions.len() - 1) as u32
         })
     };
-    let mut faces = Vec::with_capacity(12 * (n * n) as usize);
+    let mut quads = Vec::with_capacity(6 * (n * n) as usize);
     for d in 0..3 {
         // (u, v, d) is a cyclic permutation, so e_u x e_v = +e_d.
         let (u, v) = ((d + 1) % 3, (d + 2) % 3);
@@ -111,17 +134,15 @@ pub fn box_mesh(min: DVec3, max: DVec3, subdivisions: u32) -> TriMesh {
                         q[k][v] = b + db;
                     }
                     let [p0, p1, p2, p3] = q.map(|l| vertex(l, &mut positions));
-                    if side == n {
-                        faces.push([p0, p1, p2]);
-                        faces.push([p0, p2, p3]);
+                    quads.push(if side == n {
+                        [p0, p1, p2, p3]
                     } else {
                         // The min side faces -e_d: reverse the winding.
-                        faces.push([p0, p2, p1]);
-                        faces.push([p0, p3, p2]);
-                    }
+                        [p0, p3, p2, p1]
+                    });
                 }
             }
         }
     }
-    TriMesh::new(positions, faces)
+    (positions, quads)
 }
