@@ -330,6 +330,19 @@ fn axial(u: DVec3, axis: DVec3) -> (f64, f64) {
     (h, (u - axis * h).length())
 }
 
+/// For `p` about the axis through `c` along unit `a`: `(u = p - c, axial
+/// coordinate h, distance from the axis rho, unit radial direction w)`; `None`
+/// on the axis, where the radial direction (and the fits' Jacobians) are undefined.
+#[inline]
+fn radial(p: DVec3, c: DVec3, a: DVec3) -> Option<(DVec3, f64, f64, DVec3)> {
+    let u = p - c;
+    let (h, rho) = axial(u, a);
+    if rho == 0.0 {
+        return None;
+    }
+    Some((u, h, rho, (u - a * h) / rho))
+}
+
 fn rms_of(shape: &Shape, points: &[DVec3]) -> f64 {
     if points.is_empty() {
         return 0.0;
@@ -543,12 +556,7 @@ pub fn fit_cylinder(points: &[DVec3], normals: &[DVec3]) -> Option<SurfaceFit> {
             let mut res = Vec::with_capacity(points.len());
             let mut jac = Vec::with_capacity(5 * points.len());
             for p in points {
-                let u = *p - c;
-                let (h, rho) = axial(u, a);
-                if rho == 0.0 {
-                    return None;
-                }
-                let w = (u - a * h) / rho;
+                let (_, h, rho, w) = radial(*p, c, a)?;
                 res.push(rho - r);
                 // d rho / d c = -w; d rho / d a (along e) = -h (w . e).
                 jac.extend([-w.dot(e1), -w.dot(e2), -h * w.dot(e1), -h * w.dot(e2), -1.0]);
@@ -633,12 +641,7 @@ pub fn fit_cone(points: &[DVec3], normals: &[DVec3], centroids: &[DVec3]) -> Opt
             let mut res = Vec::with_capacity(points.len());
             let mut jac = Vec::with_capacity(6 * points.len());
             for p in points {
-                let u = *p - c;
-                let (h, rho) = axial(u, a);
-                if rho == 0.0 {
-                    return None;
-                }
-                let w = (u - a * h) / rho;
+                let (u, h, rho, w) = radial(*p, c, a)?;
                 res.push(rho * co - h * s);
                 // r = rho cos t - h sin t; d rho/dc = -w, dh/dc = -a;
                 // d rho/da_e = -h (w.e), dh/da_e = u.e.

@@ -55,6 +55,10 @@ pub struct StepReport {
     pub seconds: StepTimes,
     /// The self-intersection repair after the step.
     pub untangle: UntangleReport,
+    /// A compensating step that left the distance further from its target than
+    /// before it was given back: the mesh after it is the mesh before it, and
+    /// compensation stops there.
+    pub given_back: bool,
 }
 
 /// Where a step's time went.
@@ -96,7 +100,9 @@ pub struct OffsetReport {
     pub sigma: f64,
     /// Every step.
     pub steps: Vec<StepReport>,
-    /// Median distance of smooth-region vertices to the input after each measurement (model units).
+    /// Median distance of smooth-region vertices to the input after each measurement (model units):
+    /// at the end of the plan, after each compensating step, and once more after a
+    /// step that was given back (then equal to the one before it).
     pub measured: Vec<f64>,
     /// With per-group control: each group's target (model units, signed; fixed groups absent).
     pub group_targets: BTreeMap<u32, f64>,
@@ -129,6 +135,8 @@ pub struct Offsetter {
     /// Per-group control: group of each face, targets (normalised units), measurement.
     groups: Option<GroupControl>,
     compensations: usize,
+    /// A compensating step made things worse: no further compensation.
+    compensation_stopped: bool,
     target_unit: f64,
     lambda: f64,
     /// Intersecting pairs that are not a step's fault (the input's own).
@@ -225,6 +233,7 @@ impl Offsetter {
             plan_shares,
             groups,
             compensations: 0,
+            compensation_stopped: false,
             target_unit,
             lambda: LmOptions::default().lambda,
             report,
@@ -337,7 +346,51 @@ impl Offsetter {
         )
     }
 
+    /// How far measurement `i` is from its target, relative to it: the worst
+    /// group's with per-group control, else the smooth-region median's.
+    fn relative_miss(&self, i: usize) -> Option<f64> {
+        if let Some(g) = &self.groups {
+            let measured = self.report.measured_groups.get(i)?;
+            return g
+                .targets
+                .iter()
+                .filter(|(_, t)| **t != 0.0)
+                .map(|(k, t)| {
+                    let m = measured.get(k).copied().unwrap_or(0.0) / self.norm.scale;
+                    ((t - m) / t).abs()
+                })
+                .reduce(f64::max);
+        }
+        let m = self.report.measured.get(i)? / self.norm.scale;
+        (self.target_unit != 0.0).then(|| ((self.target_unit - m) / self.target_unit).abs())
+    }
+
+    /// Whether the last measurement (after a compensating step) is further from
+    /// the target than the one before it.
+    fn last_compensation_made_it_worse(&self) -> bool {
+        let n = self.report.measured.len();
+        n >= 2
+            && matches!(
+                (self.relative_miss(n - 1), self.relative_miss(n - 2)),
+                (Some(now), Some(before)) if now > before
+            )
+    }
+
+    /// Undoes the last step (its mesh becomes the one before it), measures
+    /// again and stops compensating.
+    fn give_back_last_step(&mut self) {
+        let n = self.history.len();
+        if n >= 2 {
+            self.history[n - 1] = self.history[n - 2].clone();
+        }
+        self.compensation_stopped = true;
+        self.record_measurement();
+    }
+
     fn wants_compensation(&self) -> bool {
+        if self.compensation_stopped {
+            return false;
+        }
         if let Some(short) = self.group_shortfalls() {
             let targets = self.groups.as_ref().map(|g| &g.targets);
             return self.params.compensate
@@ -461,7 +514,7 @@ impl Offsetter {
         };
         let untangle_time = t_untangle.elapsed().as_secs_f64();
         self.history.push(mesh.positions);
-        let report = StepReport {
+        let mut report = StepReport {
             step,
             o_hat,
             compensating,
@@ -481,16 +534,24 @@ impl Offsetter {
                 untangle: untangle_time,
             },
             untangle: untangled,
+            given_back: false,
         };
         progress.event(&ProgressEvent::StepFinished {
             step,
             iterations: lm.iterations,
             energy: lm.final_energy,
         });
-        self.report.steps.push(report.clone());
         if self.steps_done() >= self.plan.len() && self.params.compensate {
             self.record_measurement();
+            // A compensating step is a small correction; on coarse or crowded
+            // parts the step's own noise (relaxation, LM) can exceed it. Never
+            // keep one that made the distance worse (ours).
+            if compensating && self.last_compensation_made_it_worse() {
+                self.give_back_last_step();
+                report.given_back = true;
+            }
         }
+        self.report.steps.push(report.clone());
         if cancelled {
             self.report.cancelled = true;
         }
@@ -1098,5 +1159,34 @@ mod tests {
             }
         }
         assert!(moved > 0, "relaxation changed no smooth dihedral");
+    }
+
+    #[test]
+    fn a_compensation_that_misses_by_more_is_given_back() {
+        let cube = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 4);
+        let params = OffsetParams {
+            distance: Distance::Absolute(0.03),
+            sigma: 0.03,
+            ..OffsetParams::default()
+        };
+        let mut run = Offsetter::new(&cube, &params).unwrap();
+        let t = run.report.target;
+        run.report.measured = vec![0.99 * t, 0.98 * t];
+        assert!(run.last_compensation_made_it_worse(), "1% -> 2% short");
+        run.report.measured = vec![0.98 * t, 1.01 * t];
+        assert!(!run.last_compensation_made_it_worse(), "2% short -> 1% over");
+        run.report.measured = vec![0.98 * t];
+        assert!(!run.last_compensation_made_it_worse(), "nothing to compare");
+
+        run.report.measured.clear();
+        run.step(&mut NoProgress, &CancelToken::new()).unwrap();
+        let before = run.history[0].clone();
+        assert_ne!(run.history[1], before, "the step moved nothing");
+        run.give_back_last_step();
+        assert_eq!(run.history[1], before);
+        assert_eq!(run.steps_done(), 1);
+        assert!(!run.wants_compensation());
+        let remeasured = run.report.measured.last().copied().unwrap() / run.norm.scale;
+        assert!(remeasured.abs() < 1e-12, "the input is at distance 0: {remeasured}");
     }
 }

@@ -219,6 +219,9 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     save_mesh(&a.output, &mesh).with_context(|| format!("saving {}", a.output.display()))?;
     let report = run.report();
     let total: f64 = report.steps.iter().map(|s| s.seconds.total).sum();
+    for s in report.steps.iter().filter(|s| s.given_back) {
+        eprintln!("  step {}: a compensating step that moved the distance away from the target, given back", s.step);
+    }
     if let Some(last) = report.measured_groups.last() {
         for (g, t) in &report.group_targets {
             let m = last.get(g).copied().unwrap_or(f64::NAN);

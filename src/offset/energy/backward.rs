@@ -23,10 +23,22 @@ pub struct BackwardField {
     vertices: Vec<u32>,
 }
 
-/// `o_i = clamp(W_k(s_i) + o_hat, 0.05, 0.95) - W_k(s_i)` (paper A.14): the target stays in
-/// (0, 1), where an embedded surface's field lives.
+/// The target field value `W_k(s_i) + o_i` at a sample whose step-start field is
+/// `w`, for expected offset `o_hat` (signed).
+///
+/// The paper (A.14) clamps `w + o_hat` to `[0.05, 0.95]`, where the field of an
+/// embedded surface lives. A face buried in another part of an interpenetrating
+/// assembly sees `w` near 1.5, not 0.5: that clamp would ask for a change of
+/// -0.55 there and drag the part inward. So the clamp is taken within the
+/// sample's own layer `[n + 0.05, n + 0.95]`, `n = floor(w)`; for a single
+/// embedded surface (`0 <= w < 1`) this is exactly the paper's rule.
 pub fn offset_target(w: f64, o_hat: f64) -> f64 {
-    (w + o_hat).clamp(0.05, 0.95)
+    if !w.is_finite() {
+        // `clamp` panics on NaN bounds; a non-finite field is reported upstream.
+        return w;
+    }
+    let layer = w.floor();
+    (w + o_hat).clamp(layer + 0.05, layer + 0.95)
 }
 
 impl BackwardField {
@@ -212,5 +224,23 @@ impl BackwardField {
                     }
                 }
             });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::offset_target;
+
+    #[test]
+    fn targets_stay_in_the_samples_own_layer() {
+        // A single embedded surface: the paper's rule.
+        assert!((offset_target(0.5, 0.2) - 0.7).abs() < 1e-15);
+        assert!((offset_target(0.9, 0.2) - 0.95).abs() < 1e-15);
+        assert!((offset_target(0.1, -0.2) - 0.05).abs() < 1e-15);
+        // Buried in a second part: the same step, one layer up, not a pull to 0.95.
+        assert!((offset_target(1.5, 0.2) - 1.7).abs() < 1e-15);
+        assert!((offset_target(1.5, -0.2) - 1.3).abs() < 1e-15);
+        assert!((offset_target(1.9, 0.2) - 1.95).abs() < 1e-15);
+        assert!(offset_target(f64::NAN, 0.2).is_nan());
     }
 }

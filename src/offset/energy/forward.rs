@@ -3,6 +3,7 @@
 //! stability term `|V - V_k|^2` without which the problem is under-constrained.
 
 use crate::field::SmoothedWindingNumber;
+use crate::offset::energy::backward::offset_target;
 use crate::mesh::TriMesh;
 use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
@@ -19,7 +20,8 @@ pub struct ForwardField {
 
 impl ForwardField {
     /// For step-start `mesh` with field `field`: barycentres must move to
-    /// `clamp(W_k(s) - o_hat, 0.05, 0.95)` of the old field (lower W is outward).
+    /// `W_k(s) - o_hat` of the old field, clamped within the sample's layer as
+    /// [`offset_target`] does (lower W is outward).
     /// `stability` weighs `|V - V_k|^2` relative to the field rows' typical scale.
     pub fn new(mesh: &TriMesh, field: &SmoothedWindingNumber, o_hat: f64, stability: f64) -> Self {
         let samples: Vec<DVec3> = (0..mesh.num_faces())
@@ -31,7 +33,7 @@ impl ForwardField {
         let targets = field
             .values(&samples)
             .into_iter()
-            .map(|w| (w - o_hat).clamp(0.05, 0.95))
+            .map(|w| offset_target(w, -o_hat))
             .collect();
         // Field rows have Jacobian entries ~ sqrt(area) g(0) / 3 with g(0) = 1 / (sqrt(2 pi) sigma).
         let mean_w = weights.iter().sum::<f64>() / weights.len().max(1) as f64;
