@@ -36,15 +36,23 @@ for m in $(ls $data/assembly/*.obj | grep -E "$filter" || true); do
   [ -f "$out/$tag.json" ] || { "$bin" offset "$m" -o "$out/$tag.obj" --distance=1% --quiet --report "$out/$tag.json.tmp" 2> "$out/$tag.log" && mv "$out/$tag.json.tmp" "$out/$tag.json" || echo "FAILED $tag"; }
 done
 fi
+# The assemblies' own intersections (the input checked against itself), to tell
+# new part-part intersections from those the input already had.
+for m in $data/assembly/*.obj; do
+  name=$(basename "${m%.*}")
+  [ -f "$out/$name.input-check.json" ] || "$bin" check "$m" "$m" --json "$out/$name.input-check.json" > /dev/null
+done
 mkdir -p docs
 python3 - "$out" $data/gallery/*.{obj,off,stl} $data/open/*.obj > docs/RESULTS.md <<'PY'
 import json, sys, glob, os
 out = sys.argv[1]
 wanted = [os.path.splitext(os.path.basename(m))[0] + d for m in sys.argv[2:] for d in ("@2%", "@-2%")]
 rows = []
-for f in sorted(glob.glob(os.path.join(out, "*.json"))):
+for tag in wanted:
+    f = os.path.join(out, tag + ".json")
+    if not os.path.exists(f):
+        continue
     r = json.load(open(f)); o, m = r["offset"], r["metrics"]
-    tag = os.path.basename(f)[:-5]
     si = m["self_intersections"]; dist = m["distance"]["smooth"]; dh = m["dihedral"]
     rel = dist.get("relative") or {}
     t = sum(s["seconds"]["total"] for s in o["steps"])
@@ -64,5 +72,23 @@ missing = [t for t in wanted if t not in done]
 if missing:
     print("\nNot run yet (no report in the output folder): " + ", ".join(missing) + ".")
 print("\nFor negative targets the relative distances are distance / target, so p05 and p95 swap sides of 1.")
+asm = sorted(glob.glob(os.path.join(out, "*.input-check.json")))
+if asm:
+    print("\n## Assemblies\n")
+    print("Part pairs whose faces touch or cross (exact predicates), in the input and after the offset; parts are the `.partid` groups, else the connected components.\n")
+    print("| model @ distance | parts | touching/crossing part pairs in the input | in the output | new pairs | self-int. faces in / out | flipped | time (s) |")
+    print("|---|---|---|---|---|---|---|---|")
+    pairs = lambda si: {tuple(g["groups"]) for g in si["between_groups"]}
+    for f in asm:
+        name = os.path.basename(f)[: -len(".input-check.json")]
+        inp = json.load(open(f))["self_intersections"]
+        rep = os.path.join(out, name + "@1%.json")
+        if not os.path.exists(rep):
+            print(f"| {name}@1% | {inp['num_groups']} | {len(pairs(inp))} | not run | | {inp['num_faces']} / - | | |")
+            continue
+        r = json.load(open(rep)); m = r["metrics"]; si = m["self_intersections"]
+        new = sorted(pairs(si) - pairs(inp))
+        t = sum(s["seconds"]["total"] for s in r["offset"]["steps"])
+        print(f"| {name}@1% | {si['num_groups']} | {len(pairs(inp))} | {len(pairs(si))} | {len(new)}{' ' + str(new) if new else ''} | {inp['num_faces']} / {si['num_faces']} | {m['flipped_faces']['count']} | {t:.0f} |")
 PY
 echo "wrote docs/RESULTS.md"
