@@ -466,3 +466,47 @@ fn cli_prepare_writes_output_and_never_the_input() {
     assert!(loaded.mesh.num_faces() > 1000 && loaded.mesh.patches.is_some());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn cli_offset_welds_a_cracked_input_before_preparing_it() {
+    let exe = env!("CARGO_BIN_EXE_wnoffset");
+    let dir = std::env::temp_dir().join(format!("wnoffset-crack-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A box whose top faces use their own copies of the vertices, 1e-9 away: a crack.
+    let cube = wnoffset::mesh::box_mesh(DVec3::ZERO, DVec3::ONE, 3);
+    let mut text = String::new();
+    for p in &cube.positions {
+        text += &format!("v {} {} {}\n", p.x, p.y, p.z);
+    }
+    for p in &cube.positions {
+        text += &format!("v {} {} {}\n", p.x + 1e-9, p.y, p.z);
+    }
+    let n = cube.positions.len();
+    for f in &cube.faces {
+        let top = f.iter().all(|&v| cube.positions[v as usize].z == 1.0);
+        let shift = if top { n } else { 0 };
+        let [a, b, c] = f.map(|v| v as usize + shift + 1);
+        text += &format!("f {a} {b} {c}\n");
+    }
+    let input = dir.join("cracked.obj");
+    std::fs::write(&input, text).unwrap();
+    let run = |extra: &[&str]| {
+        std::process::Command::new(exe)
+            .args(["offset", input.to_str().unwrap(), "-o"])
+            .arg(dir.join("out.obj"))
+            .args(["--distance=1%", "--sigma", "0.05", "--quiet"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let strict = run(&["--no-prepare"]);
+    let stderr = String::from_utf8_lossy(&strict.stderr);
+    assert!(!strict.status.success() && stderr.contains("--weld"), "{stderr}");
+    let welded = run(&[]);
+    let stderr = String::from_utf8_lossy(&welded.stderr);
+    assert!(welded.status.success(), "{stderr}");
+    assert!(stderr.contains("welding them"), "{stderr}");
+    let out = wnoffset::mesh::load_mesh(&dir.join("out.obj"), &LoadOptions::default()).unwrap();
+    assert!(Topology::new(&out.mesh).is_closed(), "still cracked");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -5,7 +5,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use wnoffset::mesh::{LoadedMesh, PrepareOptions, TriMesh, prepare, save_mesh, suitability};
+use wnoffset::mesh::{LoadedMesh, MeshError, PrepareOptions, TriMesh, prepare, save_mesh, suitability};
 use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{
     CancelToken, Controls, Distance, LinearSolver, OffsetParams, Offsetter, PcgOptions,
@@ -151,7 +151,28 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         None => QuadricPatches::None,
         Some(text) => parse_quadric(text)?,
     };
-    let mut loaded = load(&a.input, &a.load.options())?;
+    let mut loaded = match load(&a.input, &a.load.options()) {
+        Ok(loaded) => loaded,
+        // Preparation welds cracks anyway (as `wnoffset prepare` does); with it
+        // on, a cracked export is welded by just enough to close them.
+        Err(e) if !a.no_prepare => match e.downcast_ref::<MeshError>() {
+            Some(MeshError::Cracks {
+                count,
+                suggested_eps,
+                ..
+            }) => {
+                eprintln!(
+                    "{count} boundary vertices have a near twin: welding them at {suggested_eps:e} \
+                     before preparing (--no-prepare reports the cracks instead)"
+                );
+                let mut options = a.load.options();
+                options.validate.weld = Some(*suggested_eps);
+                load(&a.input, &options)?
+            }
+            _ => return Err(e),
+        },
+        Err(e) => return Err(e),
+    };
     let segment_if_none = quadric != QuadricPatches::None;
     if segment_if_none && loaded.mesh.patches.is_none() && a.patches.patches.is_none() {
         eprintln!(
