@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates docs/RESULTS.md: `wnoffset offset` (+2% and -2% of the major axis,
 # default sigma and o_hat) then the metrics of `wnoffset check` on every model
-# in ../shared/data/gallery and ../shared/data/open, plus the assemblies at +1%.
+# in ../shared/data/gallery and ../shared/data/open, plus the assemblies at +1%
+# (with --no-prepare, so their parts keep their ids).
 # Usage: scripts/gallery.sh [model-filter-regex]   (takes a long time on 2 cores)
 # GALLERY_TABLE_ONLY=1 only rewrites the table from the reports already there.
 set -euo pipefail
@@ -33,7 +34,9 @@ done
 for m in $(ls $data/assembly/*.obj | grep -E "$filter" || true); do
   name=$(basename "${m%.*}")
   tag="$name@1%"
-  [ -f "$out/$tag.json" ] || { "$bin" offset "$m" -o "$out/$tag.obj" --distance=1% --quiet --report "$out/$tag.json.tmp" 2> "$out/$tag.log" && mv "$out/$tag.json.tmp" "$out/$tag.json" || echo "FAILED $tag"; }
+  # --no-prepare: the parts (.partid) and the input's connectivity are kept, so
+  # the part pairs below compare like with like.
+  [ -f "$out/$tag.json" ] || { "$bin" offset "$m" -o "$out/$tag.obj" --distance=1% --no-prepare --quiet --report "$out/$tag.json.tmp" 2> "$out/$tag.log" && mv "$out/$tag.json.tmp" "$out/$tag.json" || echo "FAILED $tag"; }
 done
 fi
 # The assemblies' own intersections (the input checked against itself), to tell
@@ -87,6 +90,9 @@ if asm:
             print(f"| {name}@1% | {inp['num_groups']} | {len(pairs(inp))} | not run | | {inp['num_faces']} / - | | |")
             continue
         r = json.load(open(rep)); m = r["metrics"]; si = m["self_intersections"]
+        if si["grouping"] != inp["grouping"]:
+            print(f"| {name}@1% | {si['num_groups']} | {len(pairs(inp))} ({inp['grouping']}) | {len(pairs(si))} ({si['grouping']}) | not comparable | {inp['num_faces']} / {si['num_faces']} | {m['flipped_faces']['count']} | |")
+            continue
         new = sorted(pairs(si) - pairs(inp))
         t = sum(s["seconds"]["total"] for s in r["offset"]["steps"])
         print(f"| {name}@1% | {si['num_groups']} | {len(pairs(inp))} | {len(pairs(si))} | {len(new)}{' ' + str(new) if new else ''} | {inp['num_faces']} / {si['num_faces']} | {m['flipped_faces']['count']} | {t:.0f} |")
