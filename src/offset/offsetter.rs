@@ -585,6 +585,23 @@ impl Offsetter {
         }
     }
 
+    /// Groups offset by a share of the step start from their share of `start`
+    /// (fixed groups not at all).
+    fn share_start(&self, step: usize, mesh_k: &TriMesh, start: &mut [DVec3]) {
+        let Some(g) = &self.groups else {
+            return;
+        };
+        let shares = self.plan_shares[step - 1].as_ref();
+        for (v, (p, old)) in start.iter_mut().zip(&mesh_k.positions).enumerate() {
+            let share = if g.fixed_vertex[v] {
+                0.0
+            } else {
+                shares.map_or(1.0, |s| g.vertex_share(v, s, &self.topo))
+            };
+            *p = *old + (*p - *old) * share;
+        }
+    }
+
     /// Builds planned step `step`'s problem (from 1) on `mesh_k` (normalised
     /// units) for `o_hat`.
     fn build_system(
@@ -614,7 +631,7 @@ impl Offsetter {
                 self.params.quadric_weight,
             )
         });
-        let problem: Box<dyn LeastSquares + '_> = match self.params.scheme {
+        let mut problem: Box<dyn LeastSquares + '_> = match self.params.scheme {
             Scheme::Backward => Box::new(BackwardProblem {
                 field: BackwardField::with_offsets(
                     mesh_k,
@@ -643,32 +660,46 @@ impl Offsetter {
                 num_vertices: mesh_k.num_vertices(),
             }),
         };
-        // Start from the mitered displacement of every vertex (ours): LM then only corrects.
-        let mut start = if self.params.mitered_start {
+        // Start from the mitered displacement of every vertex (ours): LM then only
+        // corrects. Where the miter turns faces over, an upright variant competes
+        // and the start with the lower energy wins: on the nut at -2% the miter's
+        // inverted hinges cost 9,100 against 590, while on the stepped shaft
+        // LM undoes the few turned slivers and the plain miter ends better.
+        let candidates = if self.params.mitered_start {
             let delta = plane_step(sigma, o_hat);
-            let mut guess = mitered_guess(mesh_k, &self.topo, delta);
-            keep_faces_upright(mesh_k, &self.topo, &mut guess, delta);
-            guess
+            let miter = mitered_guess(mesh_k, &self.topo, delta);
+            let mut upright = miter.clone();
+            keep_faces_upright(mesh_k, &self.topo, &mut upright, delta);
+            if upright == miter {
+                vec![miter]
+            } else {
+                vec![miter, upright]
+            }
         } else {
-            mesh_k.positions.clone()
+            vec![mesh_k.positions.clone()]
         };
-        if let Some(g) = &self.groups {
-            // Groups offset by a share of the step start from their share of the miter.
-            let shares = self.plan_shares[step - 1].as_ref();
-            for (v, (p, old)) in start.iter_mut().zip(&mesh_k.positions).enumerate() {
-                let share = if g.fixed_vertex[v] {
-                    0.0
-                } else {
-                    shares.map_or(1.0, |s| g.vertex_share(v, s, &self.topo))
-                };
-                *p = *old + (*p - *old) * share;
+        let several = candidates.len() > 1;
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        let mut r = Vec::new();
+        for mut start in candidates {
+            self.share_start(step, mesh_k, &mut start);
+            let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
+            // Quadric parameters follow the positions, fitted to the start positions.
+            if let Some(q) = &quadric {
+                x.extend(q.initial_params(&start));
+            }
+            let e = if several {
+                problem.residuals(&x, &mut r);
+                let e: f64 = r.iter().map(|v| v * v).sum();
+                if e.is_finite() { e } else { f64::INFINITY }
+            } else {
+                0.0
+            };
+            if best.as_ref().is_none_or(|(b, _)| e < *b) {
+                best = Some((e, x));
             }
         }
-        let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
-        // Quadric parameters follow the positions, fitted to the start positions.
-        if let Some(q) = &quadric {
-            x.extend(q.initial_params(&start));
-        }
+        let x = best.map(|(_, x)| x).unwrap_or_default();
         let options = LmOptions {
             max_iterations: self.params.max_lm_iterations,
             lambda: self.lambda,
