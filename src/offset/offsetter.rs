@@ -585,23 +585,6 @@ impl Offsetter {
         }
     }
 
-    /// Groups offset by a share of the step start from their share of `start`
-    /// (fixed groups not at all).
-    fn share_start(&self, step: usize, mesh_k: &TriMesh, start: &mut [DVec3]) {
-        let Some(g) = &self.groups else {
-            return;
-        };
-        let shares = self.plan_shares[step - 1].as_ref();
-        for (v, (p, old)) in start.iter_mut().zip(&mesh_k.positions).enumerate() {
-            let share = if g.fixed_vertex[v] {
-                0.0
-            } else {
-                shares.map_or(1.0, |s| g.vertex_share(v, s, &self.topo))
-            };
-            *p = *old + (*p - *old) * share;
-        }
-    }
-
     /// Builds planned step `step`'s problem (from 1) on `mesh_k` (normalised
     /// units) for `o_hat`.
     fn build_system(
@@ -631,7 +614,7 @@ impl Offsetter {
                 self.params.quadric_weight,
             )
         });
-        let mut problem: Box<dyn LeastSquares + '_> = match self.params.scheme {
+        let problem: Box<dyn LeastSquares + '_> = match self.params.scheme {
             Scheme::Backward => Box::new(BackwardProblem {
                 field: BackwardField::with_offsets(
                     mesh_k,
@@ -660,46 +643,29 @@ impl Offsetter {
                 num_vertices: mesh_k.num_vertices(),
             }),
         };
-        // Start from the mitered displacement of every vertex (ours): LM then only
-        // corrects. Where the miter turns faces over, an upright variant competes
-        // and the start with the lower energy wins: on the nut at -2% the miter's
-        // inverted hinges cost 9,100 against 590, while on the stepped shaft
-        // LM undoes the few turned slivers and the plain miter ends better.
-        let candidates = if self.params.mitered_start {
-            let delta = plane_step(sigma, o_hat);
-            let miter = mitered_guess(mesh_k, &self.topo, delta);
-            let mut upright = miter.clone();
-            keep_faces_upright(mesh_k, &self.topo, &mut upright, delta);
-            if upright == miter {
-                vec![miter]
-            } else {
-                vec![miter, upright]
-            }
+        // Start from the mitered displacement of every vertex (ours): LM then only corrects.
+        let mut start = if self.params.mitered_start {
+            mitered_guess(mesh_k, &self.topo, plane_step(sigma, o_hat))
         } else {
-            vec![mesh_k.positions.clone()]
+            mesh_k.positions.clone()
         };
-        let several = candidates.len() > 1;
-        let mut best: Option<(f64, Vec<f64>)> = None;
-        let mut r = Vec::new();
-        for mut start in candidates {
-            self.share_start(step, mesh_k, &mut start);
-            let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
-            // Quadric parameters follow the positions, fitted to the start positions.
-            if let Some(q) = &quadric {
-                x.extend(q.initial_params(&start));
-            }
-            let e = if several {
-                problem.residuals(&x, &mut r);
-                let e: f64 = r.iter().map(|v| v * v).sum();
-                if e.is_finite() { e } else { f64::INFINITY }
-            } else {
-                0.0
-            };
-            if best.as_ref().is_none_or(|(b, _)| e < *b) {
-                best = Some((e, x));
+        if let Some(g) = &self.groups {
+            // Groups offset by a share of the step start from their share of the miter.
+            let shares = self.plan_shares[step - 1].as_ref();
+            for (v, (p, old)) in start.iter_mut().zip(&mesh_k.positions).enumerate() {
+                let share = if g.fixed_vertex[v] {
+                    0.0
+                } else {
+                    shares.map_or(1.0, |s| g.vertex_share(v, s, &self.topo))
+                };
+                *p = *old + (*p - *old) * share;
             }
         }
-        let x = best.map(|(_, x)| x).unwrap_or_default();
+        let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
+        // Quadric parameters follow the positions, fitted to the start positions.
+        if let Some(q) = &quadric {
+            x.extend(q.initial_params(&start));
+        }
         let options = LmOptions {
             max_iterations: self.params.max_lm_iterations,
             lambda: self.lambda,
@@ -953,45 +919,6 @@ fn mitered_guess(mesh: &TriMesh, topo: &Topology, delta: f64) -> Vec<DVec3> {
         .collect()
 }
 
-/// Where the mitered `guess` turns a face of `mesh` over (at a cusp between
-/// nearly tangent feature curves the per-vertex miter is ill-conditioned), its
-/// vertices fall back to the move along their normal by `delta`, and if a face
-/// is still turned, stay where they are. An inverted hinge in the start is a
-/// residual of order pi that LM's local model cannot undo: measured on the nut
-/// at -2%, step 1 started at an energy of 9,100 (2 at +2%) and ended there.
-fn keep_faces_upright(mesh: &TriMesh, topo: &Topology, guess: &mut [DVec3], delta: f64) {
-    let turned = |guess: &[DVec3]| -> Vec<usize> {
-        (0..mesh.num_faces())
-            .filter(|&f| {
-                let [a, b, c] = mesh.faces[f].map(|v| guess[v as usize]);
-                (b - a).cross(c - a).dot(mesh.face_cross(f)) <= 0.0
-            })
-            .collect()
-    };
-    for fallback in 0..2 {
-        let faces = turned(guess);
-        if faces.is_empty() {
-            return;
-        }
-        for f in faces {
-            for v in mesh.faces[f] {
-                let v = v as usize;
-                let p = mesh.positions[v];
-                guess[v] = if fallback == 0 {
-                    let n: DVec3 = topo
-                        .vertex_faces(v)
-                        .iter()
-                        .map(|&g| mesh.face_cross(g as usize))
-                        .sum();
-                    p + n.normalize_or_zero() * delta
-                } else {
-                    p
-                };
-            }
-        }
-    }
-}
-
 fn positions(x: &[f64]) -> Vec<DVec3> {
     x.chunks_exact(3)
         .map(|c| DVec3::new(c[0], c[1], c[2]))
@@ -1232,32 +1159,6 @@ mod tests {
             }
         }
         assert!(moved > 0, "relaxation changed no smooth dihedral");
-    }
-
-    #[test]
-    fn a_start_that_turns_faces_over_falls_back_where_it_does() {
-        let cube = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 4);
-        let topo = Topology::new(&cube);
-        let delta = 0.01;
-        let mut guess = mitered_guess(&cube, &topo, delta);
-        let untouched = guess.clone();
-        // Drag an interior vertex of the top face across its neighbours.
-        let top = (0..cube.num_vertices())
-            .find(|&v| {
-                let p = cube.positions[v];
-                p.z == 0.5 && p.x.abs() < 0.4 && p.y.abs() < 0.4
-            })
-            .unwrap();
-        guess[top].x += 0.6;
-        keep_faces_upright(&cube, &topo, &mut guess, delta);
-        for f in 0..cube.num_faces() {
-            let [a, b, c] = cube.faces[f].map(|v| guess[v as usize]);
-            assert!((b - a).cross(c - a).dot(cube.face_cross(f)) > 0.0, "face {f} turned");
-        }
-        // The pushed vertex moves along its normal; vertices off the turned faces keep the miter.
-        assert!((guess[top] - (cube.positions[top] + DVec3::Z * delta)).length() < 1e-12);
-        let moved = (0..cube.num_vertices()).filter(|&v| guess[v] != untouched[v]).count();
-        assert!((1..=7).contains(&moved), "{moved} vertices fell back");
     }
 
     #[test]
