@@ -24,6 +24,9 @@ use std::time::Instant;
 
 /// Gauss–Legendre order of the angular quadrature in Jacobians.
 const JACOBIAN_ORDER: usize = 4;
+/// A step given back whole is split in halves while its expected offset is
+/// above `o_hat / MAX_STEP_SPLIT` (three halvings).
+const MAX_STEP_SPLIT: f64 = 8.0;
 /// At most this many compensating steps are added after the plan.
 const MAX_COMPENSATIONS: usize = 2;
 /// A step with quadric patches converges once their vertices are within this
@@ -59,6 +62,9 @@ pub struct StepReport {
     /// before it was given back: the mesh after it is the mesh before it, and
     /// compensation stops there.
     pub given_back: bool,
+    /// The untangling gave this step back whole, and the plan now has two half
+    /// steps in its place.
+    pub replanned: bool,
 }
 
 /// Where a step's time went.
@@ -513,6 +519,22 @@ impl Offsetter {
             UntangleReport::default()
         };
         let untangle_time = t_untangle.elapsed().as_secs_f64();
+        // A step that could only be given back whole would be given back again
+        // from the same start: replan it as two half steps (ours; on the nut at
+        // -2% four full steps in a row were given back and the offset stopped at
+        // 0.74 of its target).
+        let replanned = untangled.step_given_back
+            && !compensating
+            && o_hat.abs() > self.params.o_hat.abs() / MAX_STEP_SPLIT;
+        if replanned {
+            let sigma = self.params.sigma;
+            let half = o_hat_for(sigma, 0.5 * plane_step(sigma, o_hat));
+            let shares = self.plan_shares[step - 1].clone();
+            for _ in 0..2 {
+                self.plan.insert(step, half);
+                self.plan_shares.insert(step, shares.clone());
+            }
+        }
         self.history.push(mesh.positions);
         let mut report = StepReport {
             step,
@@ -535,6 +557,7 @@ impl Offsetter {
             },
             untangle: untangled,
             given_back: false,
+            replanned,
         };
         progress.event(&ProgressEvent::StepFinished {
             step,

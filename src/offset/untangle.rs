@@ -49,6 +49,8 @@ pub struct UntangleReport {
     pub min_share: f64,
     /// New pairs left at the end (0 unless the step start itself had them).
     pub remaining_pairs: usize,
+    /// No partial hold cleared the new pairs: the whole step was given back.
+    pub step_given_back: bool,
 }
 
 /// Which intersecting face pairs are not the step's fault.
@@ -176,6 +178,7 @@ pub fn untangle(
         mesh.positions.copy_from_slice(start);
         share.fill(0.0);
         held.fill(true);
+        report.step_given_back = true;
         pairs = new_pairs(mesh)?;
     }
     report.rounds = round;
@@ -237,6 +240,7 @@ mod tests {
         let report = run(&start, &mut mesh, &topo, &allowed);
         assert!(report.new_pairs > 0, "the step must have collided");
         assert_eq!(report.remaining_pairs, 0);
+        assert!(!report.step_given_back, "a local hold was enough");
         assert_eq!(
             self_intersections(&mesh, &before, None).unwrap().num_pairs,
             0

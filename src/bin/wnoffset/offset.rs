@@ -240,6 +240,9 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     save_mesh(&a.output, &mesh).with_context(|| format!("saving {}", a.output.display()))?;
     let report = run.report();
     let total: f64 = report.steps.iter().map(|s| s.seconds.total).sum();
+    for s in report.steps.iter().filter(|s| s.replanned) {
+        eprintln!("  step {}: given back whole to avoid self-intersections, replanned as two half steps", s.step);
+    }
     for s in report.steps.iter().filter(|s| s.given_back) {
         eprintln!("  step {}: a compensating step that moved the distance away from the target, given back", s.step);
     }
