@@ -501,7 +501,10 @@ fn cli_offset_welds_a_cracked_input_before_preparing_it() {
     };
     let strict = run(&["--no-prepare"]);
     let stderr = String::from_utf8_lossy(&strict.stderr);
-    assert!(!strict.status.success() && stderr.contains("--weld"), "{stderr}");
+    assert!(
+        !strict.status.success() && stderr.contains("--weld"),
+        "{stderr}"
+    );
     let welded = run(&[]);
     let stderr = String::from_utf8_lossy(&welded.stderr);
     assert!(welded.status.success(), "{stderr}");

@@ -1197,7 +1197,10 @@ mod tests {
         run.report.measured = vec![0.99 * t, 0.98 * t];
         assert!(run.last_compensation_made_it_worse(), "1% -> 2% short");
         run.report.measured = vec![0.98 * t, 1.01 * t];
-        assert!(!run.last_compensation_made_it_worse(), "2% short -> 1% over");
+        assert!(
+            !run.last_compensation_made_it_worse(),
+            "2% short -> 1% over"
+        );
         run.report.measured = vec![0.98 * t];
         assert!(!run.last_compensation_made_it_worse(), "nothing to compare");
 
@@ -1210,6 +1213,9 @@ mod tests {
         assert_eq!(run.steps_done(), 1);
         assert!(!run.wants_compensation());
         let remeasured = run.report.measured.last().copied().unwrap() / run.norm.scale;
-        assert!(remeasured.abs() < 1e-12, "the input is at distance 0: {remeasured}");
+        assert!(
+            remeasured.abs() < 1e-12,
+            "the input is at distance 0: {remeasured}"
+        );
     }
 }

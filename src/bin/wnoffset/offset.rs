@@ -5,7 +5,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use wnoffset::mesh::{LoadedMesh, MeshError, PrepareOptions, TriMesh, prepare, save_mesh, suitability};
+use wnoffset::mesh::{
+    LoadedMesh, MeshError, PrepareOptions, TriMesh, prepare, save_mesh, suitability,
+};
 use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{
     CancelToken, Controls, Distance, LinearSolver, OffsetParams, Offsetter, PcgOptions,
@@ -241,10 +243,16 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     let report = run.report();
     let total: f64 = report.steps.iter().map(|s| s.seconds.total).sum();
     for s in report.steps.iter().filter(|s| s.replanned) {
-        eprintln!("  step {}: given back whole to avoid self-intersections, replanned as two half steps", s.step);
+        eprintln!(
+            "  step {}: given back whole to avoid self-intersections, replanned as two half steps",
+            s.step
+        );
     }
     for s in report.steps.iter().filter(|s| s.given_back) {
-        eprintln!("  step {}: a compensating step that moved the distance away from the target, given back", s.step);
+        eprintln!(
+            "  step {}: a compensating step that moved the distance away from the target, given back",
+            s.step
+        );
     }
     if let Some(last) = report.measured_groups.last() {
         for (g, t) in &report.group_targets {

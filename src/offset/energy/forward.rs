@@ -3,8 +3,8 @@
 //! stability term `|V - V_k|^2` without which the problem is under-constrained.
 
 use crate::field::SmoothedWindingNumber;
-use crate::offset::energy::backward::offset_target;
 use crate::mesh::TriMesh;
+use crate::offset::energy::backward::offset_target;
 use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
 
