@@ -97,4 +97,6 @@ if asm:
         t = sum(s["seconds"]["total"] for s in r["offset"]["steps"])
         print(f"| {name}@1% | {si['num_groups']} | {len(pairs(inp))} | {len(pairs(si))} | {len(new)}{' ' + str(new) if new else ''} | {inp['num_faces']} / {si['num_faces']} | {m['flipped_faces']['count']} | {t:.0f} |")
 PY
+# Where and how the reports were measured (machine, engine commit, load), if noted.
+[ -f "$out/NOTE.md" ] && { echo; cat "$out/NOTE.md"; } >> docs/RESULTS.md
 echo "wrote docs/RESULTS.md"

@@ -509,7 +509,7 @@ fn cli_offset_welds_a_cracked_input_before_preparing_it() {
     let stderr = String::from_utf8_lossy(&welded.stderr);
     assert!(welded.status.success(), "{stderr}");
     assert!(stderr.contains("welding them"), "{stderr}");
-    let out = wnoffset::mesh::load_mesh(&dir.join("out.obj"), &LoadOptions::default()).unwrap();
+    let out = wnoffset::mesh::load_mesh(dir.join("out.obj"), &LoadOptions::default()).unwrap();
     assert!(Topology::new(&out.mesh).is_closed(), "still cracked");
     std::fs::remove_dir_all(&dir).ok();
 }

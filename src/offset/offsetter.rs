@@ -1152,15 +1152,21 @@ mod tests {
     use crate::mesh::box_mesh;
     use crate::offset::{Distance, NoProgress};
 
-    #[test]
-    fn feature_hinges_keep_the_input_angle_and_smooth_ones_follow_the_step() {
-        let cube = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 6);
+    /// A run on the unit cube of `n` segments per edge, sigma 0.03.
+    fn cube_run(n: u32, distance: f64) -> (OffsetParams, Offsetter) {
+        let cube = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), n);
         let params = OffsetParams {
-            distance: Distance::Absolute(0.06),
+            distance: Distance::Absolute(distance),
             sigma: 0.03,
             ..OffsetParams::default()
         };
-        let mut run = Offsetter::new(&cube, &params).unwrap();
+        let run = Offsetter::new(&cube, &params).unwrap();
+        (params, run)
+    }
+
+    #[test]
+    fn feature_hinges_keep_the_input_angle_and_smooth_ones_follow_the_step() {
+        let (params, mut run) = cube_run(6, 0.06);
         let input_rests: Vec<f64> = run.hinges.iter().map(|h| h.rest).collect();
         let features = run.feature_hinge.iter().filter(|&&f| f).count();
         // 12 cube edges of 6 segments each.
@@ -1186,13 +1192,7 @@ mod tests {
 
     #[test]
     fn a_compensation_that_misses_by_more_is_given_back() {
-        let cube = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 4);
-        let params = OffsetParams {
-            distance: Distance::Absolute(0.03),
-            sigma: 0.03,
-            ..OffsetParams::default()
-        };
-        let mut run = Offsetter::new(&cube, &params).unwrap();
+        let (_, mut run) = cube_run(4, 0.03);
         let t = run.report.target;
         run.report.measured = vec![0.99 * t, 0.98 * t];
         assert!(run.last_compensation_made_it_worse(), "1% -> 2% short");
