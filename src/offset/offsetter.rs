@@ -24,8 +24,9 @@ use std::time::Instant;
 
 /// Gauss–Legendre order of the angular quadrature in Jacobians.
 const JACOBIAN_ORDER: usize = 4;
-/// A step given back whole is split in halves while its expected offset is
-/// above `o_hat / MAX_STEP_SPLIT` (three halvings).
+/// A step given back whole is split into two of half its distance while its
+/// expected offset is above `o_hat / MAX_STEP_SPLIT` (a full default step can
+/// be split four times: 0.2, 0.103, 0.052, 0.026, 0.013).
 const MAX_STEP_SPLIT: f64 = 8.0;
 /// At most this many compensating steps are added after the plan.
 const MAX_COMPENSATIONS: usize = 2;
@@ -337,8 +338,13 @@ impl Offsetter {
 
     /// With groups: each group's shortfall `target - measured` (normalised units).
     fn group_shortfalls(&self) -> Option<BTreeMap<u32, f64>> {
+        self.group_shortfalls_at(self.report.measured_groups.len().checked_sub(1)?)
+    }
+
+    /// With groups: each group's shortfall at measurement `i` (normalised units).
+    fn group_shortfalls_at(&self, i: usize) -> Option<BTreeMap<u32, f64>> {
         let g = self.groups.as_ref()?;
-        let last = self.report.measured_groups.last()?;
+        let last = self.report.measured_groups.get(i)?;
         Some(
             g.targets
                 .iter()
@@ -356,14 +362,12 @@ impl Offsetter {
     /// group's with per-group control, else the smooth-region median's.
     fn relative_miss(&self, i: usize) -> Option<f64> {
         if let Some(g) = &self.groups {
-            let measured = self.report.measured_groups.get(i)?;
-            return g
-                .targets
+            return self
+                .group_shortfalls_at(i)?
                 .iter()
-                .filter(|(_, t)| **t != 0.0)
-                .map(|(k, t)| {
-                    let m = measured.get(k).copied().unwrap_or(0.0) / self.norm.scale;
-                    ((t - m) / t).abs()
+                .filter_map(|(k, short)| {
+                    let t = g.targets.get(k).copied().filter(|t| *t != 0.0)?;
+                    Some((short / t).abs())
                 })
                 .reduce(f64::max);
         }

@@ -154,26 +154,26 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         Some(text) => parse_quadric(text)?,
     };
     let mut loaded = match load(&a.input, &a.load.options()) {
-        Ok(loaded) => loaded,
         // Preparation welds cracks anyway (as `wnoffset prepare` does); with it
         // on, a cracked export is welded by just enough to close them.
-        Err(e) if !a.no_prepare => match e.downcast_ref::<MeshError>() {
-            Some(MeshError::Cracks {
+        Err(e) if !a.no_prepare => {
+            let Some(MeshError::Cracks {
                 count,
                 suggested_eps,
                 ..
-            }) => {
-                eprintln!(
-                    "{count} boundary vertices have a near twin: welding them at {suggested_eps:e} \
-                     before preparing (--no-prepare reports the cracks instead)"
-                );
-                let mut options = a.load.options();
-                options.validate.weld = Some(*suggested_eps);
-                load(&a.input, &options)?
-            }
-            _ => return Err(e),
-        },
-        Err(e) => return Err(e),
+            }) = e.downcast_ref::<MeshError>()
+            else {
+                return Err(e);
+            };
+            eprintln!(
+                "{count} boundary vertices have a near twin: welding them at {suggested_eps:e} \
+                 before preparing (--no-prepare reports the cracks instead)"
+            );
+            let mut options = a.load.options();
+            options.validate.weld = Some(*suggested_eps);
+            load(&a.input, &options)?
+        }
+        loaded => loaded?,
     };
     let segment_if_none = quadric != QuadricPatches::None;
     if segment_if_none && loaded.mesh.patches.is_none() && a.patches.patches.is_none() {
