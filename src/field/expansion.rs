@@ -9,8 +9,8 @@
 //!
 //! `Q_k = sum_{a: k_a >= 1} sum_f n_{f,a} int_f u^(k - e_a) dA / (k - e_a)!`,
 //!
-//! so that `W_S(q) = -sum_k Q_k D^k F(p - q)`: the same second-order expansion
-//! (in `u`) as the treecode's `dipole_value`, written as one scalar potential. For a
+//! so that `W_S(q) = -sum_k Q_k D^k F(p - q)`: a second-order expansion in `u`
+//! (the treecode's `far_field.rs` goes to third order). For a
 //! target centre `c` and `q = c + t`, the local expansion is
 //! `W_S(c + t) = sum_d L_d t^d` with
 //!

@@ -2,6 +2,7 @@
 
 use glam::DVec3;
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
+use std::sync::OnceLock;
 
 /// `1 / sqrt(2 pi)`.
 const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
@@ -22,6 +23,34 @@ pub struct Kernel {
     g0: f64,
     /// `1 / (2 sigma^2)`.
     inv_2s2: f64,
+    /// `TABLE_STEPS / sigma`: distance to table index.
+    to_index: f64,
+    /// The `1/2 - Phi` table (see [`half_erfc_table`]).
+    table: &'static [[f64; 2]],
+}
+
+/// Table nodes per sigma of the `1/2 - Phi` table.
+const TABLE_STEPS: f64 = 64.0;
+
+/// Extent of the table in sigmas; beyond it `1/2 - Phi < 7e-16`.
+const TABLE_SIGMAS: usize = 8;
+
+/// `(erfc(u / sqrt2) / 2, its derivative in index units)` at `u = i / TABLE_STEPS`,
+/// for cubic Hermite interpolation: it errs by less than 1e-10 (tested), and
+/// costs a few multiply-adds where the rational `erfc` costs an `exp` and a
+/// division. Why: `1/2 - Phi` is evaluated at every node of the near-field
+/// quadrature, tens of times per near triangle.
+fn half_erfc_table() -> &'static [[f64; 2]] {
+    static TABLE: OnceLock<Vec<[f64; 2]>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        (0..=TABLE_SIGMAS * TABLE_STEPS as usize + 1)
+            .map(|i| {
+                let u = i as f64 / TABLE_STEPS;
+                let density = INV_SQRT_2PI * (-0.5 * u * u).exp();
+                [0.5 * libm::erfc(u * FRAC_1_SQRT_2), -density / TABLE_STEPS]
+            })
+            .collect()
+    })
 }
 
 impl Kernel {
@@ -32,6 +61,8 @@ impl Kernel {
             erf_scale: FRAC_1_SQRT_2 / sigma,
             g0: INV_SQRT_2PI / sigma,
             inv_2s2: 0.5 / (sigma * sigma),
+            to_index: TABLE_STEPS / sigma,
+            table: half_erfc_table(),
         }
     }
 
@@ -55,10 +86,22 @@ impl Kernel {
         0.5 * libm::erf(r * self.erf_scale)
     }
 
-    /// `1/2 - Phi(r) = erfc(r / (sqrt(2) s)) / 2`, computed without cancellation.
+    /// `1/2 - Phi(r) = erfc(r / (sqrt(2) s)) / 2` for `r >= 0`, computed without
+    /// cancellation (absolute error below 1e-10).
     #[inline]
     pub fn half_erfc(&self, r: f64) -> f64 {
-        0.5 * fast_erfc(r * self.erf_scale)
+        let x = r * self.to_index;
+        // Also false for NaN, which then goes through `fast_erfc`.
+        if (0.0..(TABLE_SIGMAS as f64) * TABLE_STEPS).contains(&x) {
+            let i = x as usize;
+            let t = x - i as f64;
+            let ([f0, d0], [f1, d1]) = (self.table[i], self.table[i + 1]);
+            let c = 3.0 * (f1 - f0) - 2.0 * d0 - d1;
+            let e = 2.0 * (f0 - f1) + d0 + d1;
+            f0 + t * (d0 + t * (c + t * e))
+        } else {
+            0.5 * fast_erfc(r * self.erf_scale)
+        }
     }
 
     /// `exp(-r^2 / (2 s^2))` from `r^2`.
@@ -212,6 +255,18 @@ mod tests {
         let d = x - q;
         let gwn = d / (4.0 * PI * d.length().powi(3));
         assert!((k.x(q, x) - gwn).length() <= 1e-12 * gwn.length());
+    }
+
+    #[test]
+    fn tabulated_half_erfc_matches_libm() {
+        let k = Kernel::new(0.003);
+        let mut worst: f64 = 0.0;
+        for i in 0..=200_000 {
+            let r = 9.0 * k.sigma() * i as f64 / 200_000.0;
+            let exact = 0.5 * libm::erfc(r / (2f64.sqrt() * k.sigma()));
+            worst = worst.max((k.half_erfc(r) - exact).abs());
+        }
+        assert!(worst <= 1e-10, "worst absolute error {worst:e}");
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 mod bvh;
 mod expansion;
+mod far_field;
 mod fmm;
 mod kernel;
 mod quadrature;

@@ -1,12 +1,14 @@
 //! The smoothed winding number field of a triangle mesh: value, spatial
-//! gradient and vertex gradients, accelerated by a BVH with dipole moments.
+//! gradient and vertex gradients, accelerated by a BVH whose nodes carry
+//! far-field expansions (`far_field.rs`).
 
 use super::bvh::{Bvh, morton_order};
 use super::expansion::{Multipole, multipole};
+use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2};
 use super::triangle::{AngularRule, corner_gradients, triangle_integrals};
 use crate::mesh::TriMesh;
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use rayon::prelude::*;
 use std::f64::consts::PI;
 
@@ -14,11 +16,16 @@ use std::f64::consts::PI;
 /// against the adaptive reference on the gallery models (see `tests/field_accuracy.rs`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FieldOptions {
-    /// A cluster is summarised by its multipole expansion when its centre is
-    /// farther than `beta` times its box diagonal. The paper (A.3) uses 1.75 with
-    /// a first-order expansion; measured on fandisk at sigma 0.005 that errs by
-    /// 2.5e-3, the second-order expansion used here by 1.1e-4 at 2.5 and
-    /// 4e-5 at 3. Default 3.0.
+    /// A cluster is summarised by its expansion (`far_field.rs`, fourth order)
+    /// when its centre is farther than `beta` times its radius (the largest
+    /// distance from its centre to its faces). The paper (A.3) uses 1.75 box
+    /// diagonals with a first-order expansion; measured on fandisk at sigma
+    /// 0.005 that errs by 2.5e-3. Measured here with the fourth order: at the
+    /// centre of a cut sphere, where every cluster errs with the same sign,
+    /// 1.3e-5 at 3 and below 1e-5 at 3.5; on joint's barycentres 3.1e-5 at 3.5
+    /// (804 checked). The second order needed 3 box diagonals and took 1.2
+    /// times as long; the third order erred by 1.6e-4 at the sphere's centre
+    /// at 4. Default 3.5.
     pub beta: f64,
     /// Radius, in units of sigma, beyond which the smoothed kernel is replaced by
     /// the plain winding-number kernel (their difference is 1.5e-5 relative at 5,
@@ -46,7 +53,7 @@ pub struct FieldOptions {
 impl Default for FieldOptions {
     fn default() -> Self {
         Self {
-            beta: 3.0,
+            beta: 3.5,
             near_sigmas: 5.0,
             angular_order: 6,
             leaf_size: 4,
@@ -98,18 +105,14 @@ struct Face {
     ids: [u32; 3],
 }
 
-/// Dipole summary of a BVH node (paper A.8, A.12).
+/// Far-field summary of a BVH node.
 #[derive(Clone, Copy, Debug)]
-struct Moments {
-    /// Area-weighted centroid `p`.
-    centre: DVec3,
-    /// `sum |f| n_f`.
-    normal: DVec3,
-    /// `sum |f| n_f (c_f - p)^T`.
-    dipole: DMat3,
-    /// Quadrupole `T_a = sum_f n_f[a] int_f (x - p)(x - p)^T dx`, one matrix per component `a`.
-    quadrupole: [DMat3; 3],
-    diagonal: f64,
+struct Cluster {
+    /// Taylor polynomial of the node's plain winding number about its
+    /// area-weighted centroid.
+    far: FarField,
+    /// Bound on the distance from the expansion centre to the node's faces.
+    radius: f64,
 }
 
 /// Scratch buffers for allocation-free queries; one per thread.
@@ -146,7 +149,7 @@ pub struct SmoothedWindingNumber {
     pub(super) rule: AngularRule,
     pub(super) bvh: Bvh,
     faces: Vec<Face>,
-    moments: Vec<Moments>,
+    clusters: Vec<Cluster>,
     /// Scalar-potential form of the node moments, for the dual-tree batch evaluation.
     pub(super) multipoles: Vec<Multipole>,
     num_vertices: usize,
@@ -203,7 +206,7 @@ impl SmoothedWindingNumber {
             .collect();
         let bvh = Bvh::build(&boxes, options.leaf_size);
         let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
-        let moments = node_moments(&bvh, &faces);
+        let clusters = node_clusters(&bvh, &faces);
         let multipoles = bvh
             .nodes
             .par_iter()
@@ -225,7 +228,7 @@ impl SmoothedWindingNumber {
             rule,
             bvh,
             faces,
-            moments,
+            clusters,
             multipoles,
             num_vertices: mesh.positions.len(),
         })
@@ -381,12 +384,13 @@ impl SmoothedWindingNumber {
             let node = &self.bvh.nodes[i as usize];
             let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
             if gap.length_squared() > near2 {
-                let m = &self.moments[i as usize];
-                let to_box = (glo - m.centre).max(m.centre - ghi).max(DVec3::ZERO);
-                if to_box.length() > self.options.beta * m.diagonal {
+                let c = &self.clusters[i as usize];
+                let to_box = (glo - c.far.centre)
+                    .max(c.far.centre - ghi)
+                    .max(DVec3::ZERO);
+                if to_box.length() > self.options.beta * c.radius {
                     for (q, o) in points.iter().zip(out.iter_mut()) {
-                        let r = m.centre - *q;
-                        o.value += dipole_value(m, r, r.length());
+                        o.value += c.far.value(*q);
                     }
                     continue;
                 }
@@ -398,18 +402,18 @@ impl SmoothedWindingNumber {
             }
             // A leaf the group as a whole is too close to may still be far from
             // most of its points: accept it per point (halves the solid angles).
-            let m = &self.moments[i as usize];
-            let mac2 = (self.options.beta * m.diagonal).powi(2);
+            let c = &self.clusters[i as usize];
+            let mac2 = (self.options.beta * c.radius).powi(2);
             let leaf_faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
             for (q, o) in points.iter().zip(out.iter_mut()) {
-                let r = m.centre - *q;
-                let r2 = r.length_squared();
-                if r2 > mac2 && node.distance_squared(*q) > near2 {
-                    o.value += dipole_value(m, r, r2.sqrt());
+                let r2 = (c.far.centre - *q).length_squared();
+                let leaf_far = node.distance_squared(*q) > near2;
+                if r2 > mac2 && leaf_far {
+                    o.value += c.far.value(*q);
                     continue;
                 }
                 for face in leaf_faces {
-                    if self.is_near(face, *q) {
+                    if !leaf_far && self.is_near(face, *q) {
                         let t = triangle_integrals(
                             &self.kernel,
                             &self.rule,
@@ -442,63 +446,44 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
     2.0 * fast_atan2(det, den)
 }
 
-/// Plain winding number of a cluster from its Taylor expansion about its centre
-/// `p`, `r = p - q`: the monopole and dipole terms of A12, plus (ours) the
-/// second-order term, which the 1e-4 accuracy target needs at moderate `beta`.
-///
-/// With `phi(y) = 1 / (4 pi |y|)` the kernel is `-grad phi`, so the order-k term is
-/// `-(1/k!) sum T_{a b..} d_a d_b.. phi` with the cluster's moment tensors `T`.
-#[inline]
-fn dipole_value(m: &Moments, r: DVec3, dist: f64) -> f64 {
-    let inv = 1.0 / (4.0 * PI * dist * dist * dist);
-    let rh = r / dist;
-    let mono = m.normal.dot(r) * inv;
-    let di =
-        (m.dipole.x_axis.x + m.dipole.y_axis.y + m.dipole.z_axis.z) - 3.0 * rh.dot(m.dipole * rh);
-    let [tx, ty, tz] = &m.quadrupole;
-    let (txr, tyr, tzr) = (*tx * rh, *ty * rh, *tz * rh);
-    let s1 = rh.x * rh.dot(txr) + rh.y * rh.dot(tyr) + rh.z * rh.dot(tzr);
-    let s2 = rh.x * trace(tx) + rh.y * trace(ty) + rh.z * trace(tz);
-    let s3 = txr.x + tyr.y + tzr.z;
-    let quad = (15.0 * s1 - 3.0 * (s2 + 2.0 * s3)) * 0.5 * inv / dist;
-    mono + di * inv + quad
-}
-
-#[inline]
-fn trace(m: &DMat3) -> f64 {
-    m.x_axis.x + m.y_axis.y + m.z_axis.z
-}
-
-fn node_moments(bvh: &Bvh, faces: &[Face]) -> Vec<Moments> {
-    bvh.nodes
-        .par_iter()
-        .map(|node| {
-            let (first, last) = leaf_range(bvh, node);
-            let run = &faces[first..last];
-            let area: f64 = run.iter().map(|f| f.area).sum();
-            let centre = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area;
-            let normal = run.iter().map(|f| f.area * f.n).sum::<DVec3>();
-            // M[a][b] = sum |f| n_a (c - p)_b; glam is column-major: column b holds (c-p)_b n.
-            let dipole = run.iter().fold(DMat3::ZERO, |acc, f| {
-                let d = f.centroid - centre;
-                let an = f.area * f.n;
-                acc + DMat3::from_cols(an * d.x, an * d.y, an * d.z)
-            });
-            let quadrupole = run.iter().fold([DMat3::ZERO; 3], |acc, f| {
-                // int_f d d^T dA = A/12 (sum d_i d_i^T + s s^T), d_i = v_i - p, s = sum d_i.
-                let d = f.v.map(|v| v - centre);
-                let s = d[0] + d[1] + d[2];
-                let outer = |a: DVec3| DMat3::from_cols(a * a.x, a * a.y, a * a.z);
-                let q = (outer(d[0]) + outer(d[1]) + outer(d[2]) + outer(s)) * (f.area / 12.0);
-                [acc[0] + q * f.n.x, acc[1] + q * f.n.y, acc[2] + q * f.n.z]
-            });
-            Moments {
-                centre,
-                normal,
-                dipole,
-                quadrupole,
-                diagonal: node.diagonal(),
-            }
+/// The far fields of every BVH node, children before parents: centres and
+/// moments of the leaves from their faces, of inner nodes by shifting their
+/// children's moments (O(n) in all).
+fn node_clusters(bvh: &Bvh, faces: &[Face]) -> Vec<Cluster> {
+    let n = bvh.nodes.len();
+    let mut area = vec![0.0; n];
+    let mut centre = vec![DVec3::ZERO; n];
+    let mut moments = vec![[0.0; 3 * NUM_FAR_J]; n];
+    let mut radius = vec![0.0f64; n];
+    // Children have larger indices than their parent.
+    for i in (0..n).rev() {
+        let node = &bvh.nodes[i];
+        if node.is_leaf() {
+            let run = &faces[node.first as usize..(node.first + node.count) as usize];
+            area[i] = run.iter().map(|f| f.area).sum();
+            centre[i] = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area[i];
+            moments[i] = face_moments(run.iter().map(|f| (&f.v, f.n, f.area)), centre[i]);
+            radius[i] = run
+                .iter()
+                .flat_map(|f| f.v)
+                .map(|v| (v - centre[i]).length())
+                .fold(0.0, f64::max);
+        } else {
+            let (l, r) = (node.first as usize, node.first as usize + 1);
+            area[i] = area[l] + area[r];
+            centre[i] = (area[l] * centre[l] + area[r] * centre[r]) / area[i];
+            let mut m = [0.0; 3 * NUM_FAR_J];
+            shift_moments(&moments[l], centre[l], centre[i], &mut m);
+            shift_moments(&moments[r], centre[r], centre[i], &mut m);
+            moments[i] = m;
+            radius[i] = ((centre[l] - centre[i]).length() + radius[l])
+                .max((centre[r] - centre[i]).length() + radius[r]);
+        }
+    }
+    (0..n)
+        .map(|i| Cluster {
+            far: FarField::new(centre[i], &moments[i]),
+            radius: radius[i],
         })
         .collect()
 }

@@ -12,11 +12,15 @@
 //!   because `d/du (Phi(u)/u) = (u g(u) - Phi(u)) / u^2`;
 //! - `int G3 dA` and `int G3 (x - p) dA`, which give the vertex gradients (A1).
 //!
-//! What remains is an integral over the angle `phi` along each edge. Its
-//! plain-winding-number part has a closed form (`asin`), so only the smooth,
-//! Gaussian-decaying remainder inside the disc `R < near` is integrated
-//! numerically, with Gauss–Legendre in `phi` close to the foot of the edge and
-//! in `log |t|` (distance along the edge) further out, where `dphi/dt` is peaked.
+//! What remains is an integral over the angle `phi` along each edge. With
+//! `Phi = 1/2 - E` its plain-winding-number part sums, over the three edges,
+//! to the triangle's solid angle plus `sign(h)/2 - Phi(h)` where the foot is
+//! inside (the edges' angles then sum to `2 pi`); so one solid angle replaces
+//! six `asin`s and six `atan2`s per triangle, and only the smooth,
+//! Gaussian-decaying remainder `int (h/R) E(R) dphi` inside the disc `R < near`
+//! is integrated numerically, with Gauss–Legendre in `phi` close to the foot
+//! of the edge and in `log |t|` (distance along the edge) further out, where
+//! `dphi/dt` is peaked.
 
 use super::kernel::{Kernel, fast_atan2};
 use super::quadrature::gauss_legendre;
@@ -118,10 +122,16 @@ pub fn triangle_integrals(
     let near2 = rule.near * rule.near;
     // Beyond this in-plane radius R > near, where E(R) and G3 vanish to ~1e-12.
     let disc2 = near2 - h * h;
-    let phi_h = k.phi(h);
     let grad = grad && disc2 > 0.0;
-    let mut value = 0.0;
-    let mut gauss = 0.0;
+    // Signed angle that each edge subtends at the foot, summed: 2 pi times the
+    // winding number of the boundary about the foot (1 inside, 0 outside).
+    // Only a foot on an edge's line needs the angles themselves.
+    let mut all_inside = true;
+    let mut on_edge_line = false;
+    // (tu, tv, d, sign) of each edge, for those angles.
+    let mut edges = [(0.0, 0.0, 0.0, 0.0); 3];
+    let mut remainder = 0.0;
+    let mut gauss_remainder = 0.0;
     let mut moment = DVec3::ZERO;
     for i in 0..3 {
         let u = tri[i];
@@ -140,21 +150,12 @@ pub fn triangle_integrals(
         let d = signed_d.abs();
         // The foot lies on this edge's line: its sub-triangle has no area.
         if d <= 1e-14 * len {
+            on_edge_line = true;
             continue;
         }
         let s = signed_d.signum();
-        // Plain square roots, not `hypot`: lengths here are far from overflow.
-        let rho_u = (d * d + tu * tu).sqrt();
-        let rho_v = (d * d + tv * tv).sqrt();
-        let (sin_u, sin_v) = (tu / rho_u, tv / rho_v);
-        let (cos_u, cos_v) = (d / rho_u, d / rho_v);
-        let dphi = fast_atan2(tv, d) - fast_atan2(tu, d);
-        let big_d = (h * h + d * d).sqrt();
-        let asin = |x: f64| {
-            let y = (h * x / big_d).clamp(-1.0, 1.0);
-            fast_atan2(y, ((1.0 - y) * (1.0 + y)).sqrt())
-        };
-        let mut edge_value = 0.5 * (asin(sin_v) - asin(sin_u)) - phi_h * dphi;
+        all_inside &= s > 0.0;
+        edges[i] = (tu, tv, d, s);
         let mut sums = DiscSums::default();
         if disc2 > d * d {
             let tc = (disc2 - d * d).sqrt();
@@ -164,20 +165,53 @@ pub fn triangle_integrals(
                 integrate_disc_part(k, rule, h, d, lo, hi, grad, &mut sums);
             }
         }
-        edge_value -= sums.value;
-        value += s * edge_value;
+        remainder += s * sums.value;
         if grad {
-            gauss += s * (dphi - sums.gauss);
+            gauss_remainder += s * sums.gauss;
+            // Plain square roots, not `hypot`: lengths here are far from overflow.
+            let rho_u = (d * d + tu * tu).sqrt();
+            let rho_v = (d * d + tv * tv).sqrt();
+            let (sin_u, sin_v) = (tu / rho_u, tv / rho_v);
+            let (cos_u, cos_v) = (d / rho_u, d / rho_v);
             let wh = w / d;
             let m_inf = k.sigma() * SQRT_PI_2;
             let closed = m_inf * ((sin_v - sin_u) * wh - (cos_v - cos_u) * eh);
             moment += s * (closed - (sums.moment_w * wh + sums.moment_e * eh));
         }
     }
-    let scale = k.g(h) / (2.0 * PI);
+    let winding = if on_edge_line {
+        let angle = |&(tu, tv, d, s): &(f64, f64, f64, f64)| {
+            if s == 0.0 {
+                0.0
+            } else {
+                s * (fast_atan2(tv, d) - fast_atan2(tu, d))
+            }
+        };
+        edges.iter().map(angle).sum::<f64>() / (2.0 * PI)
+    } else if all_inside {
+        1.0
+    } else {
+        0.0
+    };
+    // The plain kernel's part is the solid angle; the smoothed one differs
+    // from it by `E(|h|)` over the foot (where the foot is inside) and by the
+    // remainders near the edges. Over the triangle the solid angle is minus
+    // h's sign times `2 pi winding` less a deficit that vanishes with h, which
+    // keeps its sign right where its determinant rounds to either sign, and a
+    // query on the triangle (h = 0: the part is odd in h) at exactly 0.
+    let omega = super::swn::solid_angle(tri, q);
+    let plain = if winding == 0.0 {
+        omega / (4.0 * PI)
+    } else if h == 0.0 {
+        0.0
+    } else {
+        h.signum() * (0.5 * winding - omega.abs() / (4.0 * PI)) - winding * k.phi(h)
+    };
+    let value = plain - remainder / (2.0 * PI);
+    let scale = if grad { k.g(h) / (2.0 * PI) } else { 0.0 };
     TriangleIntegrals {
-        value: value / (2.0 * PI),
-        gauss: gauss * scale,
+        value,
+        gauss: (2.0 * PI * winding - gauss_remainder) * scale,
         gauss_moment: moment * scale,
         foot,
     }

@@ -20,10 +20,9 @@ use serde::Serialize;
 pub const PLAIN_GWN_SIGMA: f64 = 1e-7;
 
 /// Multipole acceptance ratio of the sign field (see `FieldOptions::beta`):
-/// 2 instead of the default 3 takes 0.57 of the time, and its error
-/// (measured: 3.4e-4 on joint, 21k points up to 1% of the major axis off
-/// the surface) cannot move W across 1/2 away from the surface.
-pub const SIGN_FIELD_BETA: f64 = 2.0;
+/// 1.5 instead of the default 2. Its error (measured: 3.5e-4 at joint's
+/// barycentres, treecode alone) cannot move W across 1/2 away from the surface.
+pub const SIGN_FIELD_BETA: f64 = 1.5;
 
 /// Number of histogram bins of a [`VertexDistances`].
 pub const HISTOGRAM_BINS: usize = 32;

@@ -1,0 +1,374 @@
+//! The plain winding number of a cluster of faces far from the query, as one
+//! polynomial per Taylor order (the treecode's multipole-to-point step).
+//!
+//! With `R = p - q` (cluster centre `p`, query `q`) and `u = x - p` for the
+//! points `x` of the cluster, the winding number is
+//! `W(q) = -1/(4 pi) sum_a int n_a d_a(1/|y|)(R + u) dA`, and its Taylor
+//! expansion in `u` is
+//!
+//! `W(q) = -1/(4 pi) sum_{a, j} Q_{a j} D^(j + e_a)(1/|R|)`,
+//! `Q_{a j} = sum_f n_{f,a} int_f u^j / j! dA`,  `|j| <= FAR_ORDER`.
+//!
+//! Every derivative of `1/|R|` is a homogeneous polynomial over a power of
+//! `|R|`: `D^k (1/|R|) = P_k(R) / |R|^(2|k| + 1)`, with `P_0 = 1` and
+//! `P_(k + e_i) = |R|^2 d_i P_k - (2|k| + 1) R_i P_k`. Summing the moments into
+//! those polynomials once per cluster (`C_n = -1/(4 pi) sum Q_{a j} P_(j + e_a)`,
+//! `n = |j| + 1`) leaves, per query, the monomials of `R` and one dot product:
+//! `W(q) = sum_n C_n(R) / |R|^(2n + 1)`.
+//!
+//! Why (ours): written as symmetric 3x3 matrices (the paper's A.12 form, and
+//! this module's predecessor, to second order), the second-order term alone
+//! costs three matrix-vector products per cluster and query; as a polynomial
+//! every order costs one multiply-add per monomial. Two more orders then let
+//! clusters be accepted closer (see `FieldOptions::beta`), which removes more
+//! work than the extra orders add.
+
+use glam::DVec3;
+use std::collections::HashMap;
+use std::f64::consts::PI;
+use std::sync::OnceLock;
+
+/// Highest power of `u` in the expansion: the truncation errs as
+/// `(r_S / |R|)^(FAR_ORDER + 1)` relative to the cluster's contribution. The
+/// third order at `beta` 4 erred by 1.6e-4 at the centre of a cut sphere
+/// (every cluster's error with the same sign; joint's barycentres in 1.92 s on
+/// one core), the fourth at 3.5 errs below 1e-5 there (2.26 s).
+pub const FAR_ORDER: usize = 4;
+
+/// Number of multi-indices `j` with `|j| <= FAR_ORDER`.
+pub const NUM_FAR_J: usize = num_up_to(FAR_ORDER);
+const NUM_J: usize = NUM_FAR_J;
+
+/// Monomials of `R` of degree `1..=FAR_ORDER + 1`.
+const NUM_MONO: usize = num_up_to(FAR_ORDER + 1) - 1;
+
+/// Number of multi-indices of degree at most `n` in three dimensions.
+const fn num_up_to(n: usize) -> usize {
+    (n + 1) * (n + 2) * (n + 3) / 6
+}
+
+/// Moments `Q_{a j}` of one cluster about its centre, slot `3 j + a`.
+pub type Moments = [f64; 3 * NUM_J];
+
+/// The far field of one cluster: `W(q) = sum_n C_n(p - q) / |p - q|^(2n + 1)`.
+#[derive(Clone, Copy, Debug)]
+pub struct FarField {
+    /// Expansion centre `p`.
+    pub centre: DVec3,
+    /// Coefficients of `C_n` on the monomials of degree `n`, all `n` in order.
+    coef: [f64; NUM_MONO],
+}
+
+struct Tables {
+    /// Multi-indices `|j| <= FAR_ORDER`, by degree.
+    j_list: Vec<[usize; 3]>,
+    /// `1 / j!` per slot.
+    j_inv_fact: Vec<f64>,
+    /// Shift `(u' + s)^j / j! = sum_i u'^i / i! * s^(j - i) / (j - i)!`:
+    /// `(j, i, j - i)` slot triples.
+    shift: Vec<(usize, usize, usize)>,
+    /// For moment slot `3 j + a`: `P_(j + e_a)` as `(monomial slot, coefficient / (-4 pi))`.
+    poly: Vec<Vec<(usize, f64)>>,
+}
+
+fn multi_indices(n: usize) -> impl Iterator<Item = [usize; 3]> {
+    (0..=n)
+        .rev()
+        .flat_map(move |i| (0..=n - i).rev().map(move |j| [i, j, n - i - j]))
+}
+
+fn factorial(n: usize) -> f64 {
+    (1..=n).map(|i| i as f64).product()
+}
+
+type Poly = HashMap<[usize; 3], f64>;
+
+/// `P_(k + e_i)` from `P_k` (degree `n = |k|`).
+fn next_derivative(p: &Poly, n: usize, i: usize) -> Poly {
+    let mut out = Poly::new();
+    for (&e, &c) in p {
+        // |R|^2 d_i P.
+        if e[i] > 0 {
+            let mut d = e;
+            d[i] -= 1;
+            for ax in 0..3 {
+                let mut m = d;
+                m[ax] += 2;
+                *out.entry(m).or_insert(0.0) += c * e[i] as f64;
+            }
+        }
+        // -(2n + 1) R_i P.
+        let mut m = e;
+        m[i] += 1;
+        *out.entry(m).or_insert(0.0) -= c * (2 * n + 1) as f64;
+    }
+    out
+}
+
+fn tables() -> &'static Tables {
+    static TABLES: OnceLock<Tables> = OnceLock::new();
+    TABLES.get_or_init(|| {
+        let j_list: Vec<[usize; 3]> = (0..=FAR_ORDER).flat_map(multi_indices).collect();
+        let j_slot: HashMap<[usize; 3], usize> =
+            j_list.iter().enumerate().map(|(s, &j)| (j, s)).collect();
+        let j_inv_fact = j_list
+            .iter()
+            .map(|j| 1.0 / (factorial(j[0]) * factorial(j[1]) * factorial(j[2])))
+            .collect();
+        let mut shift = Vec::new();
+        for (js, j) in j_list.iter().enumerate() {
+            for (is, i) in j_list.iter().enumerate() {
+                if (0..3).all(|d| i[d] <= j[d]) {
+                    let rest = [j[0] - i[0], j[1] - i[1], j[2] - i[2]];
+                    shift.push((js, is, j_slot[&rest]));
+                }
+            }
+        }
+        let mono: Vec<[usize; 3]> = (1..=FAR_ORDER + 1).flat_map(multi_indices).collect();
+        let mono_slot: HashMap<[usize; 3], usize> =
+            mono.iter().enumerate().map(|(s, &m)| (m, s)).collect();
+        // P_k for every |k| <= FAR_ORDER + 1, by the recurrence.
+        let mut derivative: HashMap<[usize; 3], Poly> = HashMap::new();
+        derivative.insert([0, 0, 0], Poly::from([([0, 0, 0], 1.0)]));
+        for n in 0..=FAR_ORDER {
+            for k in multi_indices(n) {
+                for i in 0..3 {
+                    let mut next = k;
+                    next[i] += 1;
+                    if !derivative.contains_key(&next) {
+                        let p = next_derivative(&derivative[&k], n, i);
+                        derivative.insert(next, p);
+                    }
+                }
+            }
+        }
+        let scale = -1.0 / (4.0 * PI);
+        let mut poly = Vec::with_capacity(3 * j_list.len());
+        for j in &j_list {
+            for a in 0..3 {
+                let mut k = *j;
+                k[a] += 1;
+                let mut terms: Vec<(usize, f64)> = derivative[&k]
+                    .iter()
+                    .filter(|(_, c)| **c != 0.0)
+                    .map(|(m, c)| (mono_slot[m], c * scale))
+                    .collect();
+                terms.sort_by_key(|t| t.0);
+                poly.push(terms);
+            }
+        }
+        Tables {
+            j_list,
+            j_inv_fact,
+            shift,
+            poly,
+        }
+    })
+}
+
+/// Moments of triangles `(corners, unit normal, area)` about `centre`.
+///
+/// The face integrals of `u^j`, `|j| <= 4`, come from a rule exact for degree 4 (Dunavant).
+pub fn face_moments<'a>(
+    faces: impl Iterator<Item = (&'a [DVec3; 3], DVec3, f64)>,
+    centre: DVec3,
+) -> Moments {
+    let t = tables();
+    let rule = super::quadrature::DUNAVANT_6;
+    let mut q = [0.0; 3 * NUM_J];
+    let mut powers = [1.0; NUM_J];
+    for (v, n, area) in faces {
+        for (b, w) in rule.points.iter().zip(rule.weights) {
+            let u = b[0] * v[0] + b[1] * v[1] + b[2] * v[2] - centre;
+            monomials_of(u, t, &mut powers);
+            let wa = w * area;
+            for (s, (p, inv)) in powers.iter().zip(&t.j_inv_fact).enumerate() {
+                let c = wa * p * inv;
+                q[3 * s] += c * n.x;
+                q[3 * s + 1] += c * n.y;
+                q[3 * s + 2] += c * n.z;
+            }
+        }
+    }
+    q
+}
+
+/// `u^j` for every `|j| <= FAR_ORDER`, in the order of `Tables::j_list`.
+fn monomials_of(u: DVec3, t: &Tables, out: &mut [f64; NUM_J]) {
+    let u = u.to_array();
+    for (o, j) in out.iter_mut().zip(&t.j_list) {
+        *o = u[0].powi(j[0] as i32) * u[1].powi(j[1] as i32) * u[2].powi(j[2] as i32);
+    }
+}
+
+/// Adds the moments `child` (about `from`) to `parent` (about `to`) (M2M).
+pub fn shift_moments(child: &Moments, from: DVec3, to: DVec3, parent: &mut Moments) {
+    let t = tables();
+    let mut s = [1.0; NUM_J];
+    monomials_of(from - to, t, &mut s);
+    for &(j, i, rest) in &t.shift {
+        let c = s[rest] * t.j_inv_fact[rest];
+        for a in 0..3 {
+            parent[3 * j + a] += child[3 * i + a] * c;
+        }
+    }
+}
+
+/// The monomials of degree `n + 1` (in `multi_indices` order) from those of
+/// degree `n`: `x` times all of them, `y` times those without `x` (the last
+/// `n + 1`), `z` times the last.
+#[inline(always)]
+fn raise<const A: usize, const B: usize>(prev: &[f64; A], r: DVec3) -> [f64; B] {
+    let mut out = [0.0; B];
+    let tail = B - A - 1;
+    for k in 0..A {
+        out[k] = prev[k] * r.x;
+    }
+    for k in 0..tail {
+        out[A + k] = prev[A - tail + k] * r.y;
+    }
+    out[B - 1] = prev[A - 1] * r.z;
+    out
+}
+
+#[inline(always)]
+fn dot<const N: usize>(a: &[f64], b: &[f64; N]) -> f64 {
+    let mut s = 0.0;
+    for k in 0..N {
+        s += a[k] * b[k];
+    }
+    s
+}
+
+impl FarField {
+    /// The far field of a cluster with moments `q` about `centre`.
+    pub fn new(centre: DVec3, q: &Moments) -> Self {
+        let t = tables();
+        let mut coef = [0.0; NUM_MONO];
+        for (slot, terms) in t.poly.iter().enumerate() {
+            for &(m, c) in terms {
+                coef[m] += q[slot] * c;
+            }
+        }
+        Self { centre, coef }
+    }
+
+    /// `W` of the cluster at `q`, for `q` well outside the cluster.
+    #[inline]
+    pub fn value(&self, q: DVec3) -> f64 {
+        const _: () = assert!(FAR_ORDER == 4, "value() is written out for FAR_ORDER = 4");
+        let r = self.centre - q;
+        let m1 = [r.x, r.y, r.z];
+        let m2: [f64; 6] = raise(&m1, r);
+        let m3: [f64; 10] = raise(&m2, r);
+        let m4: [f64; 15] = raise(&m3, r);
+        let m5: [f64; 21] = raise(&m4, r);
+        let c = &self.coef;
+        let inv_r2 = 1.0 / r.length_squared();
+        // sum_n C_n / |R|^(2n + 1), nested in powers of 1/|R|^2.
+        let poly = dot(&c[..3], &m1)
+            + inv_r2
+                * (dot(&c[3..9], &m2)
+                    + inv_r2
+                        * (dot(&c[9..19], &m3)
+                            + inv_r2 * (dot(&c[19..34], &m4) + inv_r2 * dot(&c[34..55], &m5))));
+        poly * inv_r2 * inv_r2.sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A curved patch of small triangles around the origin.
+    fn patch() -> Vec<([DVec3; 3], DVec3, f64)> {
+        let mut out = Vec::new();
+        let p = |i: f64, j: f64| {
+            let (x, y) = (0.1 * i, 0.1 * j);
+            DVec3::new(x, y, 0.8 * x * x - 0.5 * y * y + 0.3 * x * y)
+        };
+        for i in -2..2 {
+            for j in -2..2 {
+                let (i, j) = (i as f64, j as f64);
+                for v in [
+                    [p(i, j), p(i + 1.0, j), p(i + 1.0, j + 1.0)],
+                    [p(i, j), p(i + 1.0, j + 1.0), p(i, j + 1.0)],
+                ] {
+                    let c = (v[1] - v[0]).cross(v[2] - v[0]);
+                    out.push((v, c.normalize(), 0.5 * c.length()));
+                }
+            }
+        }
+        out
+    }
+
+    fn direct(faces: &[([DVec3; 3], DVec3, f64)], q: DVec3) -> f64 {
+        faces
+            .iter()
+            .map(|(v, _, _)| super::super::swn::solid_angle(v, q) / (4.0 * PI))
+            .sum()
+    }
+
+    fn cluster(faces: &[([DVec3; 3], DVec3, f64)], centre: DVec3) -> FarField {
+        FarField::new(
+            centre,
+            &face_moments(faces.iter().map(|(v, n, a)| (v, *n, *a)), centre),
+        )
+    }
+
+    #[test]
+    fn error_falls_with_the_order_of_the_expansion() {
+        let faces = patch();
+        let centre = DVec3::new(0.01, -0.02, 0.0);
+        let far = cluster(&faces, centre);
+        let dir = DVec3::new(0.3, -0.4, 0.86).normalize();
+        let err = |dist: f64| {
+            let q = centre - dir * dist;
+            (far.value(q) - direct(&faces, q)).abs()
+        };
+        // Truncation after order 4: the error falls as |R|^-(2 + 5) (the value
+        // itself falls as |R|^-2).
+        let (e1, e2) = (err(2.0), err(4.0));
+        assert!(e1 < 1e-6, "error {e1:e} at distance 2");
+        assert!(
+            e2 < e1 / 80.0,
+            "error {e1:e} -> {e2:e} when the distance doubles"
+        );
+    }
+
+    #[test]
+    fn shifted_moments_equal_moments_taken_about_the_new_centre() {
+        let faces = patch();
+        let (a, b) = faces.split_at(faces.len() / 2);
+        let (ca, cb, to) = (
+            DVec3::new(-0.1, 0.0, 0.01),
+            DVec3::new(0.1, 0.05, 0.0),
+            DVec3::new(0.02, 0.01, -0.03),
+        );
+        let moments = |f: &[([DVec3; 3], DVec3, f64)], c: DVec3| {
+            face_moments(f.iter().map(|(v, n, s)| (v, *n, *s)), c)
+        };
+        let mut shifted = [0.0; 3 * NUM_J];
+        shift_moments(&moments(a, ca), ca, to, &mut shifted);
+        shift_moments(&moments(b, cb), cb, to, &mut shifted);
+        let direct = moments(&faces, to);
+        for (s, d) in shifted.iter().zip(&direct) {
+            assert!((s - d).abs() <= 1e-15 + 1e-12 * d.abs(), "{s} vs {d}");
+        }
+    }
+
+    #[test]
+    fn far_value_matches_the_solid_angle_sum() {
+        let faces = patch();
+        let centre = DVec3::new(0.0, 0.0, 0.01);
+        let far = cluster(&faces, centre);
+        for q in [
+            DVec3::new(1.2, 0.3, 0.4),
+            DVec3::new(-0.4, -1.1, -0.8),
+            DVec3::new(0.1, 0.2, 1.5),
+        ] {
+            let (f, d) = (far.value(q), direct(&faces, q));
+            assert!((f - d).abs() <= 1e-3 * d.abs() + 1e-9, "{f} vs {d} at {q}");
+        }
+    }
+}
