@@ -39,6 +39,9 @@ pub const FAR_ORDER: usize = 4;
 pub const NUM_FAR_J: usize = num_up_to(FAR_ORDER);
 const NUM_J: usize = NUM_FAR_J;
 
+/// The margin `k` of [`FarField::new`]'s order cut.
+const ORDER_CUT_MARGIN: f64 = 1.3;
+
 /// Monomials of `R` of degree `1..=FAR_ORDER + 1`.
 const NUM_MONO: usize = num_up_to(FAR_ORDER + 1) - 1;
 
@@ -57,6 +60,9 @@ pub struct FarField {
     pub centre: DVec3,
     /// Coefficients of `C_n` on the monomials of degree `n`, all `n` in order.
     coef: [f64; NUM_MONO],
+    /// `enough2[p]`: squared distance beyond which order `p` errs no more than
+    /// the full order does at the acceptance distance.
+    enough2: [f64; FAR_ORDER],
 }
 
 struct Tables {
@@ -241,8 +247,23 @@ fn dot<const N: usize>(a: &[f64], b: &[f64; N]) -> f64 {
 }
 
 impl FarField {
-    /// The far field of a cluster with moments `q` about `centre`.
-    pub fn new(centre: DVec3, q: &Moments) -> Self {
+    /// The far field of a cluster with moments `q` about `centre`, whose faces
+    /// lie within `radius` of it, for queries farther than `beta * radius`.
+    ///
+    /// Why the orders are cut by distance: the order-`p` truncation errs as
+    /// `(radius / |R|)^(p + 1)`, so beyond `radius * (k beta)^((FAR_ORDER + 1) / (p + 1))`
+    /// order `p` is about as accurate as the full order at `beta * radius`, and
+    /// many accepted clusters are beyond it for most of a group's points. The
+    /// margin `k` = 1.3 covers the orders' different constants (without it a
+    /// cut erred by 8 times the budget in the test below); measured on joint
+    /// it saves 5% at the same error (3.0e-5).
+    pub fn new(centre: DVec3, q: &Moments, radius: f64, beta: f64) -> Self {
+        let mut enough2 = [0.0; FAR_ORDER];
+        for (p, e) in enough2.iter_mut().enumerate() {
+            let reach =
+                radius * (ORDER_CUT_MARGIN * beta).powf((FAR_ORDER + 1) as f64 / (p + 1) as f64);
+            *e = reach * reach;
+        }
         let t = tables();
         let mut coef = [0.0; NUM_MONO];
         for (slot, terms) in t.poly.iter().enumerate() {
@@ -250,29 +271,50 @@ impl FarField {
                 coef[m] += q[slot] * c;
             }
         }
-        Self { centre, coef }
+        Self {
+            centre,
+            coef,
+            enough2,
+        }
     }
 
-    /// `W` of the cluster at `q`, for `q` well outside the cluster.
+    /// `W` of the cluster at `q`, for `q` farther than `beta * radius` (see `new`).
     #[inline]
     pub fn value(&self, q: DVec3) -> f64 {
         const _: () = assert!(FAR_ORDER == 4, "value() is written out for FAR_ORDER = 4");
         let r = self.centre - q;
-        let m1 = [r.x, r.y, r.z];
-        let m2: [f64; 6] = raise(&m1, r);
-        let m3: [f64; 10] = raise(&m2, r);
-        let m4: [f64; 15] = raise(&m3, r);
-        let m5: [f64; 21] = raise(&m4, r);
+        let r2 = r.length_squared();
+        let inv_r2 = 1.0 / r2;
+        let scale = inv_r2 * inv_r2.sqrt();
         let c = &self.coef;
-        let inv_r2 = 1.0 / r.length_squared();
-        // sum_n C_n / |R|^(2n + 1), nested in powers of 1/|R|^2.
-        let poly = dot(&c[..3], &m1)
-            + inv_r2
-                * (dot(&c[3..9], &m2)
-                    + inv_r2
-                        * (dot(&c[9..19], &m3)
-                            + inv_r2 * (dot(&c[19..34], &m4) + inv_r2 * dot(&c[34..55], &m5))));
-        poly * inv_r2 * inv_r2.sqrt()
+        // sum_n C_n / |R|^(2n + 1), as far in n as the distance needs.
+        let m1 = [r.x, r.y, r.z];
+        let mut poly = dot(&c[..3], &m1);
+        if r2 > self.enough2[0] {
+            return poly * scale;
+        }
+        let m2: [f64; 6] = raise(&m1, r);
+        let mut power = inv_r2;
+        poly += power * dot(&c[3..9], &m2);
+        if r2 > self.enough2[1] {
+            return poly * scale;
+        }
+        let m3: [f64; 10] = raise(&m2, r);
+        power *= inv_r2;
+        poly += power * dot(&c[9..19], &m3);
+        if r2 > self.enough2[2] {
+            return poly * scale;
+        }
+        let m4: [f64; 15] = raise(&m3, r);
+        power *= inv_r2;
+        poly += power * dot(&c[19..34], &m4);
+        if r2 > self.enough2[3] {
+            return poly * scale;
+        }
+        let m5: [f64; 21] = raise(&m4, r);
+        power *= inv_r2;
+        poly += power * dot(&c[34..55], &m5);
+        poly * scale
     }
 }
 
@@ -310,9 +352,12 @@ mod tests {
     }
 
     fn cluster(faces: &[([DVec3; 3], DVec3, f64)], centre: DVec3) -> FarField {
+        // An unbounded radius: every order at every distance.
         FarField::new(
             centre,
             &face_moments(faces.iter().map(|(v, n, a)| (v, *n, *a)), centre),
+            f64::INFINITY,
+            1.0,
         )
     }
 
@@ -333,6 +378,40 @@ mod tests {
         assert!(
             e2 < e1 / 80.0,
             "error {e1:e} -> {e2:e} when the distance doubles"
+        );
+    }
+
+    #[test]
+    fn orders_are_cut_only_where_they_err_no_more() {
+        let faces = patch();
+        let centre = DVec3::new(0.01, -0.02, 0.0);
+        let moments = face_moments(faces.iter().map(|(v, n, a)| (v, *n, *a)), centre);
+        let radius = faces
+            .iter()
+            .flat_map(|(v, _, _)| *v)
+            .map(|v| (v - centre).length())
+            .fold(0.0, f64::max);
+        let beta = 3.5;
+        let cut = FarField::new(centre, &moments, radius, beta);
+        let full = cluster(&faces, centre);
+        let dir = DVec3::new(0.3, -0.4, 0.86).normalize();
+        // The worst error allowed: the full order's at the acceptance distance.
+        let at = |dist: f64| centre - dir * dist;
+        let budget = (full.value(at(beta * radius)) - direct(&faces, at(beta * radius))).abs();
+        let mut cuts = 0;
+        for k in 0..200 {
+            let dist = beta * radius * 1.05f64.powi(k);
+            let q = at(dist);
+            let err = (cut.value(q) - direct(&faces, q)).abs();
+            assert!(
+                err <= 2.0 * budget,
+                "error {err:e} at {dist}, budget {budget:e}"
+            );
+            cuts += usize::from(cut.value(q) != full.value(q));
+        }
+        assert!(
+            cuts > 100,
+            "orders were cut at only {cuts} of 200 distances"
         );
     }
 

@@ -206,7 +206,7 @@ impl SmoothedWindingNumber {
             .collect();
         let bvh = Bvh::build(&boxes, options.leaf_size);
         let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
-        let clusters = node_clusters(&bvh, &faces);
+        let clusters = node_clusters(&bvh, &faces, options.beta);
         let multipoles = bvh
             .nodes
             .par_iter()
@@ -449,7 +449,7 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
 /// The far fields of every BVH node, children before parents: centres and
 /// moments of the leaves from their faces, of inner nodes by shifting their
 /// children's moments (O(n) in all).
-fn node_clusters(bvh: &Bvh, faces: &[Face]) -> Vec<Cluster> {
+fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> Vec<Cluster> {
     let n = bvh.nodes.len();
     let mut area = vec![0.0; n];
     let mut centre = vec![DVec3::ZERO; n];
@@ -482,7 +482,7 @@ fn node_clusters(bvh: &Bvh, faces: &[Face]) -> Vec<Cluster> {
     }
     (0..n)
         .map(|i| Cluster {
-            far: FarField::new(centre[i], &moments[i]),
+            far: FarField::new(centre[i], &moments[i], radius[i], beta),
             radius: radius[i],
         })
         .collect()
