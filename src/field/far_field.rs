@@ -66,8 +66,6 @@ pub struct FarField {
 }
 
 struct Tables {
-    /// Multi-indices `|j| <= FAR_ORDER`, by degree.
-    j_list: Vec<[usize; 3]>,
     /// `1 / j!` per slot.
     j_inv_fact: Vec<f64>,
     /// Shift `(u' + s)^j / j! = sum_i u'^i / i! * s^(j - i) / (j - i)!`:
@@ -164,7 +162,6 @@ fn tables() -> &'static Tables {
             }
         }
         Tables {
-            j_list,
             j_inv_fact,
             shift,
             poly,
@@ -186,7 +183,7 @@ pub fn face_moments<'a>(
     for (v, n, area) in faces {
         for (b, w) in rule.points.iter().zip(rule.weights) {
             let u = b[0] * v[0] + b[1] * v[1] + b[2] * v[2] - centre;
-            monomials_of(u, t, &mut powers);
+            monomials_of(u, &mut powers);
             let wa = w * area;
             for (s, (p, inv)) in powers.iter().zip(&t.j_inv_fact).enumerate() {
                 let c = wa * p * inv;
@@ -200,18 +197,27 @@ pub fn face_moments<'a>(
 }
 
 /// `u^j` for every `|j| <= FAR_ORDER`, in the order of `Tables::j_list`.
-fn monomials_of(u: DVec3, t: &Tables, out: &mut [f64; NUM_J]) {
-    let u = u.to_array();
-    for (o, j) in out.iter_mut().zip(&t.j_list) {
-        *o = u[0].powi(j[0] as i32) * u[1].powi(j[1] as i32) * u[2].powi(j[2] as i32);
-    }
+fn monomials_of(u: DVec3, out: &mut [f64; NUM_J]) {
+    const _: () = assert!(
+        FAR_ORDER == 4,
+        "monomials_of() is written out for FAR_ORDER = 4"
+    );
+    let m1 = [u.x, u.y, u.z];
+    let m2: [f64; 6] = raise(&m1, u);
+    let m3: [f64; 10] = raise(&m2, u);
+    let m4: [f64; 15] = raise(&m3, u);
+    out[0] = 1.0;
+    out[1..4].copy_from_slice(&m1);
+    out[4..10].copy_from_slice(&m2);
+    out[10..20].copy_from_slice(&m3);
+    out[20..35].copy_from_slice(&m4);
 }
 
 /// Adds the moments `child` (about `from`) to `parent` (about `to`) (M2M).
 pub fn shift_moments(child: &Moments, from: DVec3, to: DVec3, parent: &mut Moments) {
     let t = tables();
     let mut s = [1.0; NUM_J];
-    monomials_of(from - to, t, &mut s);
+    monomials_of(from - to, &mut s);
     for &(j, i, rest) in &t.shift {
         let c = s[rest] * t.j_inv_fact[rest];
         for a in 0..3 {

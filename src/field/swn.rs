@@ -450,40 +450,50 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
 /// moments of the leaves from their faces, of inner nodes by shifting their
 /// children's moments (O(n) in all).
 fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> Vec<Cluster> {
-    let n = bvh.nodes.len();
-    let mut area = vec![0.0; n];
-    let mut centre = vec![DVec3::ZERO; n];
-    let mut moments = vec![[0.0; 3 * NUM_FAR_J]; n];
-    let mut radius = vec![0.0f64; n];
-    // Children have larger indices than their parent.
-    for i in (0..n).rev() {
-        let node = &bvh.nodes[i];
-        if node.is_leaf() {
+    // Per node: area, centre, moments about the centre, radius.
+    type Summary = (f64, DVec3, [f64; 3 * NUM_FAR_J], f64);
+    let mut summary: Vec<Summary> = bvh
+        .nodes
+        .par_iter()
+        .map(|node| {
+            if !node.is_leaf() {
+                return (0.0, DVec3::ZERO, [0.0; 3 * NUM_FAR_J], 0.0);
+            }
             let run = &faces[node.first as usize..(node.first + node.count) as usize];
-            area[i] = run.iter().map(|f| f.area).sum();
-            centre[i] = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area[i];
-            moments[i] = face_moments(run.iter().map(|f| (&f.v, f.n, f.area)), centre[i]);
-            radius[i] = run
+            let area: f64 = run.iter().map(|f| f.area).sum();
+            let centre = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area;
+            let moments = face_moments(run.iter().map(|f| (&f.v, f.n, f.area)), centre);
+            let radius = run
                 .iter()
                 .flat_map(|f| f.v)
-                .map(|v| (v - centre[i]).length())
+                .map(|v| (v - centre).length())
                 .fold(0.0, f64::max);
-        } else {
-            let (l, r) = (node.first as usize, node.first as usize + 1);
-            area[i] = area[l] + area[r];
-            centre[i] = (area[l] * centre[l] + area[r] * centre[r]) / area[i];
-            let mut m = [0.0; 3 * NUM_FAR_J];
-            shift_moments(&moments[l], centre[l], centre[i], &mut m);
-            shift_moments(&moments[r], centre[r], centre[i], &mut m);
-            moments[i] = m;
-            radius[i] = ((centre[l] - centre[i]).length() + radius[l])
-                .max((centre[r] - centre[i]).length() + radius[r]);
+            (area, centre, moments, radius)
+        })
+        .collect();
+    // Children have larger indices than their parent.
+    for i in (0..bvh.nodes.len()).rev() {
+        let node = &bvh.nodes[i];
+        if node.is_leaf() {
+            continue;
         }
+        let (l, r) = (
+            &summary[node.first as usize],
+            &summary[node.first as usize + 1],
+        );
+        let area = l.0 + r.0;
+        let centre = (l.0 * l.1 + r.0 * r.1) / area;
+        let mut moments = [0.0; 3 * NUM_FAR_J];
+        shift_moments(&l.2, l.1, centre, &mut moments);
+        shift_moments(&r.2, r.1, centre, &mut moments);
+        let radius = ((l.1 - centre).length() + l.3).max((r.1 - centre).length() + r.3);
+        summary[i] = (area, centre, moments, radius);
     }
-    (0..n)
-        .map(|i| Cluster {
-            far: FarField::new(centre[i], &moments[i], radius[i], beta),
-            radius: radius[i],
+    summary
+        .par_iter()
+        .map(|(_, centre, moments, radius)| Cluster {
+            far: FarField::new(*centre, moments, *radius, beta),
+            radius: *radius,
         })
         .collect()
 }
