@@ -28,7 +28,12 @@ fn probe_points(mesh: &TriMesh, count: usize) -> Vec<DVec3> {
 
 /// Largest |fast - reference| over the probes, with the worst point.
 fn max_error(mesh: &TriMesh, points: &[DVec3]) -> (f64, DVec3) {
-    let field = SmoothedWindingNumber::new(mesh, SIGMA, FieldOptions::default()).unwrap();
+    max_error_with(mesh, points, FieldOptions::default())
+}
+
+/// [`max_error`] for the field built with `options`.
+fn max_error_with(mesh: &TriMesh, points: &[DVec3], options: FieldOptions) -> (f64, DVec3) {
+    let field = SmoothedWindingNumber::new(mesh, SIGMA, options).unwrap();
     let fast = field.values(points);
     points
         .par_iter()
@@ -50,6 +55,19 @@ fn fast_field_matches_reference_on_every_gallery_model() {
         let (err, at) = max_error(&mesh, &points);
         eprintln!("{rel}: {} probes, max |W - ref| = {err:.2e}", points.len());
         assert!(err <= TOLERANCE, "{rel}: error {err:.3e} at {at}");
+    }
+}
+
+/// The offset engine's options stay four times inside the
+/// engine's residual tolerance (4e-3 at the default o_hat).
+#[test]
+fn offsetting_options_err_by_less_than_1e_3() {
+    for rel in GALLERY {
+        let mesh = load_unit(rel);
+        let points = probe_points(&mesh, 24);
+        let (err, at) = max_error_with(&mesh, &points, FieldOptions::offsetting());
+        eprintln!("{rel}: offsetting options, max |W - ref| = {err:.2e}");
+        assert!(err <= 1e-3, "{rel}: error {err:.3e} at {at}");
     }
 }
 

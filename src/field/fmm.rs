@@ -13,7 +13,8 @@
 //! Separation: the far field is the plain, harmonic one only when every point
 //! of `T` is beyond the near radius of every face of `S` (box gap), and the
 //! two truncations (multipole in `r_S / |R|`, local in `r_T / |R|`, both of
-//! third order) are small when `|R| > SEPARATION * (r_S + r_T)`.
+//! third order) are small when `|R| > separation * (r_S + r_T)`
+//! (`FieldOptions::separation`).
 
 use super::bvh::{Bvh, morton_order};
 use super::expansion::{Local, NUM_LOCAL, add_local, evaluate_local, shift_local};
@@ -25,11 +26,6 @@ use rayon::prelude::*;
 /// run of Morton-sorted points, so tasks share nothing. Large enough that the
 /// few top-level interactions a task repeats are negligible.
 const CHUNK: usize = 2048;
-
-/// M2L acceptance: `|R| > SEPARATION * (r_S + r_T)`. On joint (41,808 faces,
-/// 804 barycentres, treecode at beta 2) 3.5 errs by 1.3e-4 and 4.5 by 7.2e-5.
-/// (Before the treecode's `beta` fell from 3 to 2 this was `1.5 beta`.)
-const SEPARATION: f64 = 4.5;
 
 impl SmoothedWindingNumber {
     /// Batch evaluation through a target tree; see the module documentation.
@@ -66,7 +62,7 @@ impl SmoothedWindingNumber {
         let radius = |n: usize| 0.5 * targets.nodes[n].diagonal();
         let mut locals: Vec<Local> = vec![[0.0; NUM_LOCAL]; targets.nodes.len()];
         let near2 = self.rule.near * self.rule.near;
-        let mac = SEPARATION;
+        let mac = self.options.separation;
         let mut pairs: Vec<(u32, u32)> = vec![(0, 0)];
         let mut stack = Vec::new();
         while let Some((t, s)) = pairs.pop() {

@@ -48,6 +48,12 @@ pub struct FieldOptions {
     /// The far field is not where the time goes: per query, ~45 near triangles
     /// and ~800 solid angles of faces too close for an expansion remain.
     pub target_leaf_size: usize,
+    /// The batch functions turn a (target node, source cluster) pair into a
+    /// local expansion when their centres are farther apart than `separation`
+    /// times the sum of their radii (`fmm.rs`). On joint (804 barycentres,
+    /// beta 2 with the third-order treecode) 3.5 erred by 1.3e-4 and 4.5 by
+    /// 7.2e-5. Default 4.5.
+    pub separation: f64,
 }
 
 impl Default for FieldOptions {
@@ -58,6 +64,29 @@ impl Default for FieldOptions {
             angular_order: 6,
             leaf_size: 4,
             target_leaf_size: 32,
+            separation: 4.5,
+        }
+    }
+}
+
+impl FieldOptions {
+    /// Options for the offset engine's residuals, a few times less accurate
+    /// than the default and faster: `beta` 2.5, `separation` 3.5, angular order 4.
+    /// Measured: all of joint's barycentres in 0.72 s instead of 1.10 s (2
+    /// threads), max error 1.7e-4 over 402 of them; over the gallery probes of
+    /// `tests/field_accuracy.rs` at most 5.9e-4 (fandisk), elsewhere 5e-5 to 1.3e-4.
+    ///
+    /// Why: the engine accepts a step when its field residuals are within
+    /// `0.02 o_hat + 1e-4` (4e-3 at the default o_hat) of their targets, and
+    /// an error of 1e-3 in W moves the 1/2 level set by about 1e-3 * 2.5 sigma,
+    /// far below the offset distances it controls. The Jacobian (vertex
+    /// gradients, near faces only) does not depend on these options.
+    pub fn offsetting() -> Self {
+        Self {
+            beta: 2.5,
+            separation: 3.5,
+            angular_order: 4,
+            ..Self::default()
         }
     }
 }
@@ -530,6 +559,13 @@ fn check_options(o: &FieldOptions) -> Result<(), FieldError> {
         return Err(FieldError::BadOption {
             name: "leaf_size",
             value: 0.0,
+            expect: ">= 1",
+        });
+    }
+    if !(o.separation.is_finite() && o.separation >= 1.0) {
+        return Err(FieldError::BadOption {
+            name: "separation",
+            value: o.separation,
             expect: ">= 1",
         });
     }

@@ -621,7 +621,7 @@ impl Offsetter {
         o_hat: f64,
     ) -> Result<StepSystem<'_>, OffsetError> {
         let sigma = self.params.sigma;
-        let field_k = SmoothedWindingNumber::new(mesh_k, sigma, FieldOptions::default())?;
+        let field_k = SmoothedWindingNumber::new(mesh_k, sigma, FieldOptions::offsetting())?;
         let mean_area = mesh_k.total_area() / mesh_k.num_faces() as f64;
         let sharp_weight = if self.params.sharp {
             (1e5 * mean_area * self.params.sharp_weight).sqrt()
@@ -1009,7 +1009,7 @@ impl BackwardProblem<'_> {
 
     fn field_of(&mut self, x: &[f64]) -> Option<SmoothedWindingNumber> {
         self.mesh.positions = positions(self.split(x).0);
-        SmoothedWindingNumber::new(&self.mesh, self.sigma, FieldOptions::default()).ok()
+        SmoothedWindingNumber::new(&self.mesh, self.sigma, FieldOptions::offsetting()).ok()
     }
 }
 

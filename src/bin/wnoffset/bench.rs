@@ -1,12 +1,12 @@
 //! `wnoffset bench`: throughput figures (benchmarks, not tests).
 
 use crate::offset::offset_input;
-use crate::{BenchFieldArgs, BenchSolveArgs, build_field, load};
+use crate::{BenchFieldArgs, BenchSolveArgs, build_field_with, load};
 use anyhow::Result;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
-use wnoffset::field::{ReferenceOptions, reference_value};
+use wnoffset::field::{FieldOptions, ReferenceOptions, reference_value};
 use wnoffset::offset::{
     CancelToken, Distance, JacobianPattern, LinearSolver, NoProgress, NormalEquations,
     OffsetParams, Offsetter, Pcg, PcgOptions, Preconditioner, damping_scale,
@@ -18,7 +18,12 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     let mesh = &loaded.mesh;
     let sigma = a.sigma.absolute(mesh.major_axis());
     let t = Instant::now();
-    let field = build_field(&loaded, &a.sigma)?;
+    let options = if a.offsetting {
+        FieldOptions::offsetting()
+    } else {
+        FieldOptions::default()
+    };
+    let field = build_field_with(&loaded, &a.sigma, options)?;
     let build = t.elapsed().as_secs_f64();
     let points: Vec<DVec3> = (0..mesh.num_faces())
         .map(|f| mesh.face_centroid(f))
@@ -53,6 +58,14 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         sigma / mesh.major_axis()
     );
     println!("threads         {}", rayon::current_num_threads());
+    println!(
+        "field options   {}",
+        if a.offsetting {
+            "offsetting"
+        } else {
+            "default"
+        }
+    );
     println!("build           {:.3} s", build);
     println!(
         "evaluation      median {:.3} s over {} runs (min {:.3}, max {:.3})",

@@ -247,6 +247,10 @@ struct BenchFieldArgs {
     /// Barycentres checked against the slow reference.
     #[arg(long, default_value_t = 64)]
     check: usize,
+    /// Use the offset engine's field options (`FieldOptions::offsetting`)
+    /// instead of the default, 1e-4-accurate ones.
+    #[arg(long)]
+    offsetting: bool,
     #[command(flatten)]
     sigma: SigmaArgs,
     #[command(flatten)]
@@ -319,7 +323,16 @@ fn load(path: &Path, options: &LoadOptions) -> Result<LoadedMesh> {
 }
 
 fn build_field(loaded: &LoadedMesh, sigma: &SigmaArgs) -> Result<SmoothedWindingNumber> {
+    build_field_with(loaded, sigma, FieldOptions::default())
+}
+
+/// [`build_field`] with explicit field options.
+fn build_field_with(
+    loaded: &LoadedMesh,
+    sigma: &SigmaArgs,
+    options: FieldOptions,
+) -> Result<SmoothedWindingNumber> {
     let s = sigma.absolute(loaded.mesh.major_axis());
-    SmoothedWindingNumber::new(&loaded.mesh, s, FieldOptions::default())
+    SmoothedWindingNumber::new(&loaded.mesh, s, options)
         .with_context(|| format!("building the field of {}", loaded.source.display()))
 }
