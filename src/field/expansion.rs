@@ -337,12 +337,12 @@ pub fn evaluate_multipole(m: &Multipole, q: DVec3) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::field::solid_angle;
 
     /// A curved patch of triangles (part of a bumpy sheet) around the origin.
-    fn patch() -> Vec<([DVec3; 3], DVec3, f64)> {
+    pub(in crate::field) fn patch() -> Vec<([DVec3; 3], DVec3, f64)> {
         let height = |x: f64, y: f64| 0.3 * (3.0 * x).sin() * (2.0 * y).cos();
         let p = |i: i32, j: i32| {
             let (x, y) = (i as f64 * 0.05, j as f64 * 0.05);
@@ -363,7 +363,7 @@ mod tests {
         out
     }
 
-    fn direct(faces: &[([DVec3; 3], DVec3, f64)], q: DVec3) -> f64 {
+    pub(in crate::field) fn direct(faces: &[([DVec3; 3], DVec3, f64)], q: DVec3) -> f64 {
         faces.iter().map(|(v, _, _)| solid_angle(v, q)).sum::<f64>() / (4.0 * PI)
     }
 

@@ -328,34 +328,7 @@ impl FarField {
 mod tests {
     use super::*;
 
-    /// A curved patch of small triangles around the origin.
-    fn patch() -> Vec<([DVec3; 3], DVec3, f64)> {
-        let mut out = Vec::new();
-        let p = |i: f64, j: f64| {
-            let (x, y) = (0.1 * i, 0.1 * j);
-            DVec3::new(x, y, 0.8 * x * x - 0.5 * y * y + 0.3 * x * y)
-        };
-        for i in -2..2 {
-            for j in -2..2 {
-                let (i, j) = (i as f64, j as f64);
-                for v in [
-                    [p(i, j), p(i + 1.0, j), p(i + 1.0, j + 1.0)],
-                    [p(i, j), p(i + 1.0, j + 1.0), p(i, j + 1.0)],
-                ] {
-                    let c = (v[1] - v[0]).cross(v[2] - v[0]);
-                    out.push((v, c.normalize(), 0.5 * c.length()));
-                }
-            }
-        }
-        out
-    }
-
-    fn direct(faces: &[([DVec3; 3], DVec3, f64)], q: DVec3) -> f64 {
-        faces
-            .iter()
-            .map(|(v, _, _)| super::super::swn::solid_angle(v, q) / (4.0 * PI))
-            .sum()
-    }
+    use crate::field::expansion::tests::{direct, patch};
 
     fn cluster(faces: &[([DVec3; 3], DVec3, f64)], centre: DVec3) -> FarField {
         // An unbounded radius: every order at every distance.
