@@ -161,7 +161,7 @@ pub fn triangle_integrals(
             let tc = (disc2 - d * d).sqrt();
             let lo = tu.max(-tc);
             let hi = tv.min(tc);
-            if hi > lo {
+            if hi > lo && (grad || !negligible_value(k, h, d, lo, hi)) {
                 integrate_disc_part(k, rule, h, d, lo, hi, grad, &mut sums);
             }
         }
@@ -215,6 +215,21 @@ pub fn triangle_integrals(
         gauss_moment: moment * scale,
         foot,
     }
+}
+
+/// Largest value remainder of an edge piece that is left out, in units of W.
+const NEGLIGIBLE_REMAINDER: f64 = 1e-13;
+
+/// Whether the value remainder `int (h/R) E(R) dphi / (2 pi)` over `t in [lo, hi]`
+/// is certainly below [`NEGLIGIBLE_REMAINDER`]: `|h| E(R_min) / R_min` bounds the
+/// integrand and the piece spans less than `pi`. Why: an edge of a triangle
+/// coplanar with the query (h = 0, most of a CAD part's flat faces) then needs
+/// no quadrature at all.
+#[inline]
+fn negligible_value(k: &Kernel, h: f64, d: f64, lo: f64, hi: f64) -> bool {
+    let t_min = if lo > 0.0 { lo } else { (-hi).max(0.0) };
+    let r_min = (h * h + d * d + t_min * t_min).sqrt();
+    h.abs() * k.half_erfc(r_min) * PI < 2.0 * PI * NEGLIGIBLE_REMAINDER * r_min
 }
 
 /// Integrates the Gaussian-decaying remainder over `t in [lo, hi]` of one edge
