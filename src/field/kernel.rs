@@ -14,7 +14,7 @@ const SERIES_RADIUS: f64 = 1e-2;
 /// Kernel functions for one smoothing width `sigma` (model units).
 ///
 /// All functions take distances in the same units as `sigma`.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy)]
 pub struct Kernel {
     sigma: f64,
     /// `1 / (sqrt(2) sigma)`, the argument scale of `erf`.
@@ -27,6 +27,15 @@ pub struct Kernel {
     to_index: f64,
     /// The `1/2 - Phi` table (see [`half_erfc_table`]).
     table: &'static [[f64; 2]],
+}
+
+impl std::fmt::Debug for Kernel {
+    // The shared table is an implementation detail, not state worth printing.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Kernel")
+            .field("sigma", &self.sigma)
+            .finish()
+    }
 }
 
 /// Table nodes per sigma of the `1/2 - Phi` table.
