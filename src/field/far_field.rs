@@ -37,7 +37,6 @@ pub const FAR_ORDER: usize = 4;
 
 /// Number of multi-indices `j` with `|j| <= FAR_ORDER`.
 pub const NUM_FAR_J: usize = num_up_to(FAR_ORDER);
-const NUM_J: usize = NUM_FAR_J;
 
 /// The margin `k` of [`FarField::new`]'s order cut.
 const ORDER_CUT_MARGIN: f64 = 1.3;
@@ -51,7 +50,7 @@ const fn num_up_to(n: usize) -> usize {
 }
 
 /// Moments `Q_{a j}` of one cluster about its centre, slot `3 j + a`.
-pub type Moments = [f64; 3 * NUM_J];
+pub type Moments = [f64; 3 * NUM_FAR_J];
 
 /// The far field of one cluster: `W(q) = sum_n C_n(p - q) / |p - q|^(2n + 1)`.
 #[derive(Clone, Copy, Debug)]
@@ -178,8 +177,8 @@ pub fn face_moments<'a>(
 ) -> Moments {
     let t = tables();
     let rule = super::quadrature::DUNAVANT_6;
-    let mut q = [0.0; 3 * NUM_J];
-    let mut powers = [1.0; NUM_J];
+    let mut q = [0.0; 3 * NUM_FAR_J];
+    let mut powers = [1.0; NUM_FAR_J];
     for (v, n, area) in faces {
         for (b, w) in rule.points.iter().zip(rule.weights) {
             let u = b[0] * v[0] + b[1] * v[1] + b[2] * v[2] - centre;
@@ -197,7 +196,7 @@ pub fn face_moments<'a>(
 }
 
 /// `u^j` for every `|j| <= FAR_ORDER`, in the order of `Tables::j_list`.
-fn monomials_of(u: DVec3, out: &mut [f64; NUM_J]) {
+fn monomials_of(u: DVec3, out: &mut [f64; NUM_FAR_J]) {
     const _: () = assert!(
         FAR_ORDER == 4,
         "monomials_of() is written out for FAR_ORDER = 4"
@@ -216,7 +215,7 @@ fn monomials_of(u: DVec3, out: &mut [f64; NUM_J]) {
 /// Adds the moments `child` (about `from`) to `parent` (about `to`) (M2M).
 pub fn shift_moments(child: &Moments, from: DVec3, to: DVec3, parent: &mut Moments) {
     let t = tables();
-    let mut s = [1.0; NUM_J];
+    let mut s = [1.0; NUM_FAR_J];
     monomials_of(from - to, &mut s);
     for &(j, i, rest) in &t.shift {
         let c = s[rest] * t.j_inv_fact[rest];
@@ -406,7 +405,7 @@ mod tests {
         let moments = |f: &[([DVec3; 3], DVec3, f64)], c: DVec3| {
             face_moments(f.iter().map(|(v, n, s)| (v, *n, *s)), c)
         };
-        let mut shifted = [0.0; 3 * NUM_J];
+        let mut shifted = [0.0; 3 * NUM_FAR_J];
         shift_moments(&moments(a, ca), ca, to, &mut shifted);
         shift_moments(&moments(b, cb), cb, to, &mut shifted);
         let direct = moments(&faces, to);
