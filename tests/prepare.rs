@@ -513,3 +513,92 @@ fn cli_offset_welds_a_cracked_input_before_preparing_it() {
     assert!(Topology::new(&out.mesh).is_closed(), "still cracked");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A unit-section bar along y whose edge at x = 1, z = 1 is chamfered by `w`:
+/// the profile (0,0) (1,0) (1,1-w) (1-w,1) (0,1) extruded over y in [0, len],
+/// one patch per profile side (the chamfer is patch 2) and per cap (5, 6).
+fn chamfered_bar(w: f64, len: f64) -> TriMesh {
+    let profile = [
+        (0.0, 0.0),
+        (1.0, 0.0),
+        (1.0, 1.0 - w),
+        (1.0 - w, 1.0),
+        (0.0, 1.0),
+    ];
+    let mut positions = Vec::new();
+    for y in [0.0, len] {
+        for &(x, z) in &profile {
+            positions.push(DVec3::new(x, y, z));
+        }
+    }
+    let mut faces = Vec::new();
+    let mut patches = Vec::new();
+    for i in 0..5u32 {
+        let j = (i + 1) % 5;
+        faces.push([i, j, j + 5]);
+        faces.push([i, j + 5, i + 5]);
+        patches.extend([i, i]);
+    }
+    for k in 1..4u32 {
+        faces.push([0, k + 1, k]);
+        faces.push([5, 5 + k, 5 + k + 1]);
+        patches.extend([5, 6]);
+    }
+    let mut m = TriMesh::new(positions, faces);
+    if m.signed_volume() < 0.0 {
+        for f in &mut m.faces {
+            f.swap(1, 2);
+        }
+    }
+    m.patches = Some(patches);
+    m
+}
+
+/// A B-rep face far narrower than sigma (the 0.007-sigma chamfer of
+/// NH-Rep 00007974_5) is merged into a neighbour, and its tiny end edges
+/// collapse to one corner, so no sliver triangle remains; kept as a patch,
+/// it forces slivers along its whole length.
+#[test]
+fn a_sub_sigma_chamfer_is_merged_instead_of_tiled_with_slivers() {
+    let (w, len) = (1e-3, 10.0);
+    let mesh = chamfered_bar(w, len);
+    assert!(mesh.signed_volume() > 0.0, "the bar must face outward");
+    let options = PrepareOptions {
+        sigma_abs: Some(0.05),
+        ..PrepareOptions::default()
+    };
+    let merged = prepare(&mesh, &options).unwrap();
+    let r = &merged.report;
+    assert_eq!(r.merged_slivers.len(), 1, "{r}");
+    assert_eq!(r.merged_slivers[0].patch, 2);
+    // The chamfer face is w sqrt 2 wide.
+    assert!(
+        (r.merged_slivers[0].width - w * 2f64.sqrt()).abs() < 1e-6,
+        "{r}"
+    );
+    let mut ids = merged.mesh.patches.clone().unwrap();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), 6, "seven patches less the merged one");
+    let angle = min_angle_deg(&merged.mesh);
+    assert!(angle >= 25.0, "min angle {angle} deg\n{r}");
+    // The surface moves by no more than the chamfer's width.
+    let d = surface_hausdorff(&mesh, &merged.mesh, 0.02);
+    assert!(d < 2.0 * w, "Hausdorff {d}");
+    assert!(Topology::new(&merged.mesh).is_closed());
+
+    let kept = prepare(
+        &mesh,
+        &PrepareOptions {
+            sliver_width: 0.0,
+            ..options
+        },
+    )
+    .unwrap();
+    let angle = min_angle_deg(&kept.mesh);
+    assert!(kept.report.merged_slivers.is_empty());
+    assert!(
+        angle < 10.0,
+        "kept, the chamfer should force slivers: {angle} deg"
+    );
+}

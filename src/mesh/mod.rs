@@ -13,6 +13,7 @@ mod raycast;
 mod remesh;
 mod segment;
 mod shapes;
+mod sliver_patches;
 mod topology;
 mod trimesh;
 pub mod validation;
@@ -23,14 +24,16 @@ pub use features::{EdgeKind, classify_edges, dihedral_angle, feature_edges, shar
 pub use io::{LoadOptions, LoadedMesh, MeshFormat, PlyEncoding, load_mesh, read_partid, save_mesh};
 pub use normalize::Normalization;
 pub use prepare::{
-    DEFAULT_EDGE_SIGMAS, DEFAULT_SIGMA, DEFAULT_WELD_RELATIVE, EdgeLength, PrepareError,
-    PrepareOptions, PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG,
-    SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg, prepare, suitability,
+    DEFAULT_EDGE_SIGMAS, DEFAULT_SIGMA, DEFAULT_SLIVER_SIGMAS, DEFAULT_WELD_RELATIVE, EdgeLength,
+    PrepareError, PrepareOptions, PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS,
+    SUITABLE_MIN_ANGLE_DEG, SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg,
+    prepare, suitability,
 };
 pub use raycast::{RayCaster, RayHit, ray_triangle};
 pub use remesh::{RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh};
 pub use segment::segment_by_features;
 pub use shapes::{box_mesh, box_quads, icosphere};
+pub use sliver_patches::{MergedSliver, merge_sliver_patches};
 pub use topology::Topology;
 pub use trimesh::TriMesh;
 pub use validation::{ValidateOptions, validate};

@@ -16,6 +16,7 @@ use std::time::Instant;
 use glam::DVec3;
 
 use super::remesh::{RemeshError, RemeshOptions, remesh};
+use super::sliver_patches::MergedSliver;
 use super::validation::{ValidateOptions, find_cracks, validate_tracked};
 use super::{MeshError, Topology, TriMesh, Warning};
 use crate::field::Bvh;
@@ -30,6 +31,15 @@ pub const DEFAULT_SIGMA: f64 = 0.005;
 /// Gaussian finely; 4 sigma (DESIGN.md's prototype) would leave edges up to
 /// 5.3 sigma, and 2 sigma would cost 2.25 times the faces for little gain.
 pub const DEFAULT_EDGE_SIGMAS: f64 = 3.0;
+
+/// Default width, in sigmas, below which a patch is a sliver to merge
+/// ([`crate::mesh::merge_sliver_patches`]): the remesher's shortest edge is a twentieth of
+/// its target (0.15 sigma at the default 3 sigma), so a narrower strip
+/// between two kept feature curves can only be tiled by slivers, and the
+/// field cannot resolve it either. The narrowest real B-rep face in the
+/// gallery besides the 0.007-sigma chamfer of NH-Rep 00007974_5 is 0.74 sigma
+/// wide, well clear of this.
+pub const DEFAULT_SLIVER_SIGMAS: f64 = 0.1;
 
 /// Default weld distance as a fraction of the bounding-box diagonal: the
 /// distance below which validation calls near-coincident boundary vertices
@@ -94,6 +104,10 @@ pub struct PrepareOptions {
     pub fix_orientation: bool,
     /// Run the remeshing stage (default true); without it only repairs happen.
     pub remesh: bool,
+    /// Patches narrower than this many sigmas (`2 area / perimeter`) are
+    /// merged into a neighbour before remeshing (default 0.1, see
+    /// [`DEFAULT_SLIVER_SIGMAS`]); 0 keeps every patch.
+    pub sliver_width: f64,
     /// Refuse to remesh when equilateral triangles of the target edge would
     /// need more faces than this (default 5 million): a mistyped edge length
     /// should be an error, not an exhausted machine.
@@ -114,6 +128,7 @@ impl Default for PrepareOptions {
             weld: None,
             fix_orientation: false,
             remesh: true,
+            sliver_width: DEFAULT_SLIVER_SIGMAS,
             max_faces: 5_000_000,
             source: PathBuf::from("mesh"),
         }
@@ -154,6 +169,8 @@ pub struct PrepareReport {
     pub remaining_cracks: usize,
     /// Every repair and finding of validation, in order.
     pub warnings: Vec<Warning>,
+    /// Sliver patches merged into a neighbour before remeshing.
+    pub merged_slivers: Vec<MergedSliver>,
     /// Smoothing width used.
     pub sigma: f64,
     /// Target edge length (0 when remeshing was off).
@@ -217,6 +234,17 @@ impl fmt::Display for PrepareReport {
                 f,
                 "  cracks        {} boundary vertices still have a near twin; pass a larger --weld",
                 self.remaining_cracks
+            )?;
+        }
+        for m in &self.merged_slivers {
+            writeln!(
+                f,
+                "  sliver        patch {} ({} faces, {:.2e} wide = {:.3} sigma) merged into patch {}",
+                m.patch,
+                m.faces,
+                m.width,
+                m.width / s,
+                m.into
             )?;
         }
         for w in &self.warnings {
@@ -375,6 +403,12 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
             "weld distance {w} must be a non-negative length"
         )));
     }
+    if !(options.sliver_width.is_finite() && options.sliver_width >= 0.0) {
+        return Err(PrepareError::BadOption(format!(
+            "sliver width {} must be a non-negative number of sigmas",
+            options.sliver_width
+        )));
+    }
     if !options.feature_angle.is_finite() {
         return Err(PrepareError::BadOption(format!(
             "feature angle {} must be a number of degrees",
@@ -441,6 +475,7 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
                 iterations: options.iterations,
                 feature_angle: options.feature_angle,
                 max_deviation: options.max_deviation.max(0.0) * m.major_axis(),
+                sliver_width: options.sliver_width * report.sigma,
                 ..RemeshOptions::default()
             },
         )
@@ -456,6 +491,7 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
         report.flips = remeshed.stats.flips;
         report.feature_edges = remeshed.stats.feature_edges;
         report.corners = remeshed.stats.corners;
+        report.merged_slivers = remeshed.stats.merged_slivers;
         m = remeshed.mesh;
     }
     report.output_vertices = m.num_vertices();

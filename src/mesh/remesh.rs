@@ -21,6 +21,7 @@ use std::collections::BinaryHeap;
 use glam::DVec3;
 
 use super::project::{SegmentProjector, TriangleProjector};
+use super::sliver_patches::{MergedSliver, merge_sliver_patches};
 use super::{EdgeKind, Topology, TriMesh, classify_edges};
 
 /// "No element" marker for halfedge, face and curve indices.
@@ -68,6 +69,10 @@ pub struct RemeshOptions {
     /// Quality pass: vertices of faces with a smaller angle (degrees) are
     /// moved to raise their worst angle; 0 disables it (default 35).
     pub quality_angle: f64,
+    /// Patches narrower than this (model units, `2 area / perimeter`) are
+    /// merged into a neighbour first ([`merge_sliver_patches`]); 0 (the
+    /// default) keeps every patch.
+    pub sliver_width: f64,
     /// Give up (with [`RemeshError::TooManyVertices`]) when splitting would
     /// create more vertices than this (default 5 million, about 2 GB).
     pub max_vertices: usize,
@@ -87,6 +92,7 @@ impl Default for RemeshOptions {
             gradation: 0.5,
             quality_angle: 35.0,
             max_vertices: 5_000_000,
+            sliver_width: 0.0,
         }
     }
 }
@@ -108,6 +114,8 @@ pub struct RemeshStats {
     pub feature_curves: usize,
     /// Fixed corner vertices.
     pub corners: usize,
+    /// Sliver patches merged into a neighbour before remeshing.
+    pub merged_slivers: Vec<MergedSliver>,
 }
 
 /// A remeshed surface with what was done to it.
@@ -872,6 +880,7 @@ fn input_sizes(
     mesh: &TriMesh,
     topo: &Topology,
     features: &Features,
+    sliver: &[bool],
     rule: &SizeRule,
 ) -> InputSizes {
     let nf = mesh.faces.len();
@@ -891,6 +900,11 @@ fn input_sizes(
             continue;
         }
         let theta = nf_.cross(ng).length().atan2(nf_.dot(ng));
+        // The fold between a merged sliver strip and the patch it joined is
+        // a crease at the remesher's resolution, not a radius to resolve.
+        if sliver[f] || sliver[g] {
+            continue;
+        }
         let across = 0.5 * (nf_.length() + ng.length()) / len;
         if across > 0.0 && theta > 0.0 {
             let k = theta / across;
@@ -1132,6 +1146,9 @@ struct Remesher {
     m: HalfEdgeMesh,
     reference: Reference,
     gradation: f64,
+    /// Shortest edge the size rule asks for; a feature edge between two
+    /// corners that is shorter still is collapsed (see `collapse_allowed`).
+    min_edge: f64,
     stats: RemeshStats,
     stack: Vec<u32>,
     heap: BinaryHeap<(Reverse<u64>, u32)>,
@@ -1309,7 +1326,18 @@ impl Remesher {
         let v1 = self.m.to[h as usize];
         let e = h / 2;
         match self.m.kind[v0 as usize] {
-            Kind::Corner => return false,
+            // Two corners joined by a feature edge shorter than any edge the
+            // size rule asks for (the end of a merged sliver strip) can only
+            // be met by slivers: they become one corner, moving by less than
+            // that length.
+            Kind::Corner => {
+                if !(self.m.is_feature_e(e)
+                    && self.m.kind[v1 as usize] == Kind::Corner
+                    && self.m.edge_length(e) < self.min_edge)
+                {
+                    return false;
+                }
+            }
             // A curve vertex only slides along its curve.
             Kind::Curve => {
                 if !self.m.is_feature_e(e) {
@@ -1735,6 +1763,21 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
     {
         return Err(RemeshError::BadFace(f));
     }
+    let merged_input;
+    let mut sliver = vec![false; mesh.faces.len()];
+    let mut merged_slivers = Vec::new();
+    let mesh = match &mesh.patches {
+        Some(before) if options.sliver_width > 0.0 => {
+            let mut m = mesh.clone();
+            merged_slivers = merge_sliver_patches(&mut m, options.sliver_width);
+            for (s, id) in sliver.iter_mut().zip(before) {
+                *s = merged_slivers.iter().any(|g| g.patch == *id);
+            }
+            merged_input = m;
+            &merged_input
+        }
+        _ => mesh,
+    };
     let topo = Topology::new(mesh);
     if !topo.is_manifold() {
         return Err(RemeshError::NonManifoldEdges(
@@ -1753,7 +1796,7 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
         angle: options.curvature_angle.to_radians(),
         max_deviation: options.max_deviation.max(0.0),
     };
-    let sizes = input_sizes(mesh, &topo, &features, &rule);
+    let sizes = input_sizes(mesh, &topo, &features, &sliver, &rule);
     let reference = build_reference(mesh, &topo, &features, &sizes);
     let mut m = HalfEdgeMesh::build(mesh, &topo)?;
 
@@ -1806,10 +1849,12 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
         m,
         reference,
         gradation: options.gradation.max(0.0),
+        min_edge: rule.min,
         stats: RemeshStats {
             feature_edges: features.num_feature_edges,
             feature_curves: features.num_curves,
             corners,
+            merged_slivers,
             ..RemeshStats::default()
         },
         stack: Vec::with_capacity(64),

@@ -6,7 +6,8 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use wnoffset::mesh::io::read_mesh;
 use wnoffset::mesh::{
-    DEFAULT_EDGE_SIGMAS, EdgeLength, LoadOptions, PrepareOptions, prepare, save_mesh, suitability,
+    DEFAULT_EDGE_SIGMAS, DEFAULT_SLIVER_SIGMAS, EdgeLength, LoadOptions, PrepareOptions, prepare,
+    save_mesh, suitability,
 };
 
 /// Arguments of `wnoffset prepare`.
@@ -38,6 +39,10 @@ pub(crate) struct PrepareArgs {
     /// Remeshing iterations.
     #[arg(long, default_value_t = 10)]
     iterations: usize,
+    /// Merge patches narrower than K sigmas (2 area / perimeter) into a neighbour
+    /// before remeshing; 0 keeps every patch.
+    #[arg(long, default_value_t = DEFAULT_SLIVER_SIGMAS, value_name = "K")]
+    sliver_width: f64,
     /// Only repair (weld, drop degenerate faces, orientation); do not remesh.
     #[arg(long)]
     no_remesh: bool,
@@ -83,6 +88,7 @@ pub(crate) fn prepare_cmd(a: &PrepareArgs) -> Result<()> {
         weld: a.weld,
         fix_orientation: a.fix_orientation,
         remesh: !a.no_remesh,
+        sliver_width: a.sliver_width,
         source: a.input.clone(),
         ..PrepareOptions::default()
     };
