@@ -25,6 +25,7 @@
 //! no complex arithmetic; every operator is a precomputed table of
 //! (index, index, coefficient) triples.
 
+use super::far_field::{Moments, j_slot};
 use glam::DVec3;
 use std::f64::consts::PI;
 use std::sync::OnceLock;
@@ -81,9 +82,19 @@ struct Tables {
     /// For monomials `t^g`, `|g| <= LOCAL_DEGREE`, slot >= 1: (slot of `g - e_i`, `i`).
     monomial: Vec<(usize, usize)>,
     /// The six second-order face moments `u_i u_j`, `i <= j`, with `1 / b!`.
+    #[cfg_attr(
+        not(test),
+        allow(dead_code, reason = "only the face-by-face reference reads it")
+    )]
     second: [(usize, usize, f64); 6],
     /// For each moment `Q_k`: the `(axis a, basis slot of k - e_a)` it sums.
+    #[cfg_attr(
+        not(test),
+        allow(dead_code, reason = "only the face-by-face reference reads it")
+    )]
     moment_terms: Vec<Vec<(usize, usize)>>,
+    /// For each moment `Q_k`: the far-field moments `Q_{a, k - e_a}` it sums.
+    far_terms: Vec<Vec<usize>>,
 }
 
 /// Index of a slot that always reads as 0 in the derivative array.
@@ -218,6 +229,19 @@ fn tables() -> &'static Tables {
                     .collect()
             })
             .collect();
+        let far_terms = list[1..=NUM_MOMENTS]
+            .iter()
+            .map(|k| {
+                (0..3)
+                    .filter(|&ax| k[ax] > 0)
+                    .map(|ax| {
+                        let mut j = *k;
+                        j[ax] -= 1;
+                        3 * j_slot(j) + ax
+                    })
+                    .collect()
+            })
+            .collect();
         Tables {
             list,
             recurrence,
@@ -226,6 +250,7 @@ fn tables() -> &'static Tables {
             monomial,
             second,
             moment_terms,
+            far_terms,
         }
     })
 }
@@ -247,7 +272,9 @@ fn derivatives(r: DVec3) -> [f64; ZERO + 1] {
 }
 
 /// The multipole of a set of triangles `(corners, unit normal, area)` about their
-/// area-weighted centroid.
+/// area-weighted centroid, face by face: the reference that
+/// [`multipole_from_moments`] is tested against.
+#[cfg(test)]
 pub fn multipole<'a>(
     faces: impl Iterator<Item = (&'a [DVec3; 3], DVec3, f64)> + Clone,
 ) -> Multipole {
@@ -285,6 +312,19 @@ pub fn multipole<'a>(
                 *qm += n[ax] * basis[b];
             }
         }
+    }
+    Multipole { centre, radius, q }
+}
+
+/// The multipole about `centre` of a cluster whose far-field moments about the
+/// same centre are `far` (see [`Moments`]): `Q_k = sum_a Q_{a, k - e_a}`, the
+/// sums [`multipole`] takes face by face, read off in O(1). `radius` bounds the
+/// distance from `centre` to the cluster (the M2L acceptance uses it).
+pub fn multipole_from_moments(centre: DVec3, radius: f64, far: &Moments) -> Multipole {
+    let t = tables();
+    let mut q = [0.0; NUM_MOMENTS];
+    for (qm, terms) in q.iter_mut().zip(&t.far_terms) {
+        *qm = terms.iter().map(|&i| far[i]).sum();
     }
     Multipole { centre, radius, q }
 }
@@ -394,6 +434,21 @@ pub(super) mod tests {
                     "g = {k:?}, i = {i}: {fd} vs {exact}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn multipole_from_far_field_moments_matches_the_face_sums() {
+        let faces = patch();
+        let m = multipole(faces.iter().map(|(v, n, a)| (v, *n, *a)));
+        let far = super::super::far_field::face_moments(
+            faces.iter().map(|(v, n, a)| (v, *n, *a)),
+            m.centre,
+        );
+        let from = multipole_from_moments(m.centre, m.radius, &far);
+        let size = m.q.iter().fold(0.0f64, |s, q| s.max(q.abs()));
+        for (k, (a, b)) in m.q.iter().zip(&from.q).enumerate() {
+            assert!((a - b).abs() <= 1e-13 * size, "Q_{k}: {a} vs {b}");
         }
     }
 

@@ -80,6 +80,14 @@ fn multi_indices(n: usize) -> impl Iterator<Item = [usize; 3]> {
         .flat_map(move |i| (0..=n - i).rev().map(move |j| [i, j, n - i - j]))
 }
 
+/// Slot of multi-index `j` (`|j| <= FAR_ORDER`) in [`Moments`]' order: the
+/// moment `Q_{a j}` is entry `3 slot(j) + a`.
+pub(super) fn j_slot(j: [usize; 3]) -> usize {
+    let n = j[0] + j[1] + j[2];
+    let before = if n == 0 { 0 } else { num_up_to(n - 1) };
+    before + multi_indices(n).position(|m| m == j).unwrap_or(0)
+}
+
 fn factorial(n: usize) -> f64 {
     (1..=n).map(|i| i as f64).product()
 }

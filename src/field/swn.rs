@@ -3,7 +3,7 @@
 //! far-field expansions (`far_field.rs`).
 
 use super::bvh::{Bvh, morton_order};
-use super::expansion::{Multipole, multipole};
+use super::expansion::{Multipole, multipole_from_moments};
 use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2};
 use super::triangle::{AngularRule, corner_gradients, triangle_integrals};
@@ -235,13 +235,22 @@ impl SmoothedWindingNumber {
             .collect();
         let bvh = Bvh::build(&boxes, options.leaf_size);
         let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
-        let clusters = node_clusters(&bvh, &faces, options.beta);
+        let (clusters, summaries) = node_clusters(&bvh, &faces, options.beta);
+        // The FMM's multipoles are the far field's low moments about the same
+        // centres; only their radius is taken exactly (not the bottom-up bound),
+        // so that M2L accepts the same pairs as with face-by-face moments.
         let multipoles = bvh
             .nodes
             .par_iter()
-            .map(|node| {
+            .zip(&summaries)
+            .map(|(node, s)| {
                 let (first, last) = leaf_range(&bvh, node);
-                multipole(faces[first..last].iter().map(|f| (&f.v, f.n, f.area)))
+                let radius = faces[first..last]
+                    .iter()
+                    .flat_map(|f| f.v)
+                    .map(|v| (v - s.centre).length())
+                    .fold(0.0, f64::max);
+                multipole_from_moments(s.centre, radius, &s.moments)
             })
             .collect();
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
@@ -478,8 +487,8 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
 /// The far fields of every BVH node, children before parents: centres and
 /// moments of the leaves from their faces, of inner nodes by shifting their
 /// children's moments (O(n) in all).
-fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> Vec<Cluster> {
-    // Per node: area, centre, moments about the centre, radius.
+fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> (Vec<Cluster>, Vec<NodeSummary>) {
+    // Per node: area, centre, moments about the centre, radius bound.
     type Summary = (f64, DVec3, [f64; 3 * NUM_FAR_J], f64);
     let mut summary: Vec<Summary> = bvh
         .nodes
@@ -518,13 +527,24 @@ fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> Vec<Cluster> {
         let radius = ((l.1 - centre).length() + l.3).max((r.1 - centre).length() + r.3);
         summary[i] = (area, centre, moments, radius);
     }
-    summary
+    let clusters = summary
         .par_iter()
         .map(|(_, centre, moments, radius)| Cluster {
             far: FarField::new(*centre, moments, *radius, beta),
             radius: *radius,
         })
-        .collect()
+        .collect();
+    let summaries = summary
+        .into_iter()
+        .map(|(_, centre, moments, _)| NodeSummary { centre, moments })
+        .collect();
+    (clusters, summaries)
+}
+
+/// A node's centre and far-field moments about it, from [`node_clusters`].
+struct NodeSummary {
+    centre: DVec3,
+    moments: [f64; 3 * NUM_FAR_J],
 }
 
 /// The contiguous run of faces (in leaf order) below `node`.
