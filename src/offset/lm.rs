@@ -150,6 +150,8 @@ pub struct LmReport {
     pub time_solve: f64,
     /// CG iterations over all linear solves (0 with Cholesky).
     pub linear_iterations: usize,
+    /// Damped systems solved (a capped trial retried at half length needs none).
+    pub solves: usize,
 }
 
 fn energy(r: &[f64]) -> f64 {
@@ -195,6 +197,11 @@ pub fn levenberg_marquardt(
     let mut r_trial = Vec::new();
     let mut accepted_energies = vec![e];
     let mut rejections = 0;
+    // Longest change of an unknown a trial may make; halved when a capped
+    // trial is rejected, doubled back (up to `max_step`) when one is accepted.
+    let mut radius = options.max_step;
+    // Whether `dx` solves the damped system at the current `x` and `lambda`.
+    let mut solved = false;
     for it in 1..=options.max_iterations {
         if fresh {
             let t = Instant::now();
@@ -206,24 +213,28 @@ pub fn levenberg_marquardt(
             report.time_solve += t.elapsed().as_secs_f64();
             fresh = false;
         }
-        let t = Instant::now();
-        let damping = vec![lambda * scale; n];
-        match normal.solve(&jac, &r, &damping, &mut dx) {
-            Ok(cg) => report.linear_iterations += cg.map_or(0, |c| c.iterations),
-            Err(SolveError::NotPositiveDefinite) => {
-                lambda *= 3.0;
-                report.time_solve += t.elapsed().as_secs_f64();
-                continue;
+        if !solved {
+            let t = Instant::now();
+            let damping = vec![lambda * scale; n];
+            match normal.solve(&jac, &r, &damping, &mut dx) {
+                Ok(cg) => report.linear_iterations += cg.map_or(0, |c| c.iterations),
+                Err(SolveError::NotPositiveDefinite) => {
+                    lambda *= 3.0;
+                    report.time_solve += t.elapsed().as_secs_f64();
+                    continue;
+                }
+                Err(err) => return Err(err),
             }
-            Err(err) => return Err(err),
+            report.time_solve += t.elapsed().as_secs_f64();
+            report.solves += 1;
+            solved = true;
         }
-        report.time_solve += t.elapsed().as_secs_f64();
         // A step capped in length (ours): the undamped Gauss-Newton step of an
         // offset moved vertices by up to 8 sigma where the linear model holds for
         // a fraction of that, and four rejections at x3 did not damp it enough.
         let longest = dx.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-        let shrink = if longest > options.max_step {
-            options.max_step / longest
+        let shrink = if longest > radius {
+            radius / longest
         } else {
             1.0
         };
@@ -234,15 +245,27 @@ pub fn levenberg_marquardt(
         problem.residuals(&trial, &mut r_trial);
         report.time_residuals += t.elapsed().as_secs_f64();
         let e_trial = energy(&r_trial);
-        if e_trial < e {
-            lambda *= 0.5;
-        } else {
-            lambda *= 3.0;
-        }
         let accepted = e_trial.is_finite() && e_trial <= options.accept * e;
+        if !accepted && shrink < 1.0 {
+            // The cap bound and the trial failed: the linear model held for
+            // less than the cap (on joint, capped steps that the model said
+            // would lower the energy by 6-24% raised it 2,000-fold, folding
+            // small faces over). More damping barely shortens a capped step,
+            // so retry the same direction at half the length, which costs a
+            // residual evaluation instead of a factorization.
+            radius = 0.5 * shrink * longest;
+        } else {
+            if e_trial < e {
+                lambda *= 0.5;
+            } else {
+                lambda *= 3.0;
+            }
+            solved = false;
+        }
         if accepted {
             rejections = 0;
             accepted_energies.push(e_trial);
+            radius = (2.0 * radius).min(options.max_step);
         } else {
             rejections += 1;
         }
@@ -363,6 +386,25 @@ mod tests {
             "{x:?}"
         );
         assert!(x[6..].iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
+    }
+
+    #[test]
+    fn a_rejected_capped_trial_is_retried_shorter_without_a_new_solve() {
+        let mut x: Vec<f64> = (0..10)
+            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
+            .collect();
+        let options = LmOptions {
+            max_iterations: 200,
+            min_decrease: 0.0,
+            max_step: 1.0,
+            ..Default::default()
+        };
+        let report =
+            levenberg_marquardt(&mut Rosenbrock(5), &mut x, &options, &mut |_| true).unwrap();
+        assert!(report.converged, "{report:?}");
+        assert!(x.iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
+        // Some iterations reused the previous direction at half its length.
+        assert!(report.solves < report.iterations, "{report:?}");
     }
 
     #[test]

@@ -53,6 +53,8 @@ pub struct StepReport {
     pub converged: bool,
     /// CG iterations over the step's linear solves (0 with Cholesky).
     pub linear_iterations: usize,
+    /// Damped systems solved (factorizations with Cholesky).
+    pub solves: usize,
     /// RMS of `W(s_i) - target_i` after the solve.
     pub field_rms: f64,
     /// Seconds: whole step, field residuals, Jacobians, linear algebra, relaxation.
@@ -550,6 +552,7 @@ impl Offsetter {
                 .collect(),
             converged: lm.converged,
             linear_iterations: lm.linear_iterations,
+            solves: lm.solves,
             field_rms,
             seconds: StepTimes {
                 total: t_step.elapsed().as_secs_f64(),
