@@ -216,31 +216,21 @@ fn tables() -> &'static Tables {
                 }
             }
         };
-        let moment_terms = list[1..=NUM_MOMENTS]
-            .iter()
-            .map(|k| {
-                (0..3)
-                    .filter(|&ax| k[ax] > 0)
-                    .map(|ax| {
-                        let mut b = *k;
-                        b[ax] -= 1;
-                        (ax, basis_slot(b))
-                    })
-                    .collect()
+        // Each moment Q_k sums n_a u^(k - e_a) over the axes with k_a > 0.
+        let lowered = |k: [usize; 3]| {
+            (0..3).filter(move |&ax| k[ax] > 0).map(move |ax| {
+                let mut b = k;
+                b[ax] -= 1;
+                (ax, b)
             })
+        };
+        let moments_of = list[1..=NUM_MOMENTS].iter().copied();
+        let moment_terms = moments_of
+            .clone()
+            .map(|k| lowered(k).map(|(ax, b)| (ax, basis_slot(b))).collect())
             .collect();
-        let far_terms = list[1..=NUM_MOMENTS]
-            .iter()
-            .map(|k| {
-                (0..3)
-                    .filter(|&ax| k[ax] > 0)
-                    .map(|ax| {
-                        let mut j = *k;
-                        j[ax] -= 1;
-                        3 * j_slot(j) + ax
-                    })
-                    .collect()
-            })
+        let far_terms = moments_of
+            .map(|k| lowered(k).map(|(ax, j)| 3 * j_slot(j) + ax).collect())
             .collect();
         Tables {
             list,

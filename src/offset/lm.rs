@@ -360,11 +360,16 @@ mod tests {
         }
     }
 
+    /// The classic start (-1.2, 1) for each of 5 pairs.
+    fn rosenbrock_start() -> Vec<f64> {
+        (0..10)
+            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
+            .collect()
+    }
+
     #[test]
     fn fixed_unknowns_do_not_move_at_all() {
-        let mut x: Vec<f64> = (0..10)
-            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
-            .collect();
+        let mut x = rosenbrock_start();
         let start = x.clone();
         let options = LmOptions {
             max_iterations: 200,
@@ -390,9 +395,7 @@ mod tests {
 
     #[test]
     fn a_rejected_capped_trial_is_retried_shorter_without_a_new_solve() {
-        let mut x: Vec<f64> = (0..10)
-            .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
-            .collect();
+        let mut x = rosenbrock_start();
         let options = LmOptions {
             max_iterations: 200,
             min_decrease: 0.0,
@@ -426,9 +429,7 @@ mod tests {
                 ..PcgOptions::default()
             }),
         ] {
-            let mut x: Vec<f64> = (0..10)
-                .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
-                .collect();
+            let mut x = rosenbrock_start();
             let options = LmOptions {
                 max_iterations: 200,
                 min_decrease: 0.0,
