@@ -93,8 +93,9 @@ pub struct LmOptions {
     /// Solver of the damped normal equations. Default [`LinearSolver::default`].
     pub linear_solver: LinearSolver,
     /// Largest change of any unknown in one trial step; a longer step is scaled
-    /// down along its direction. Default infinity (no cap); the offsetter
-    /// passes half a sigma.
+    /// down along its direction, and a scaled trial that is rejected is retried
+    /// along the same direction at half its length (no new solve). Default
+    /// infinity (no cap); the offsetter passes half a sigma.
     pub max_step: f64,
 }
 
