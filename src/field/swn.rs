@@ -235,7 +235,14 @@ impl SmoothedWindingNumber {
             .collect();
         let bvh = Bvh::build(&boxes, options.leaf_size);
         let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
-        let (clusters, summaries) = node_clusters(&bvh, &faces, options.beta);
+        let summaries = node_summaries(&bvh, &faces);
+        let clusters = summaries
+            .par_iter()
+            .map(|s| Cluster {
+                far: FarField::new(s.centre, &s.moments, s.radius, options.beta),
+                radius: s.radius,
+            })
+            .collect();
         // The FMM's multipoles are the far field's low moments about the same
         // centres; only their radius is taken exactly (not the bottom-up bound),
         // so that M2L accepts the same pairs as with face-by-face moments.
@@ -484,18 +491,31 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
     2.0 * fast_atan2(det, den)
 }
 
-/// The far fields of every BVH node, children before parents: centres and
+/// A BVH node's far-field data: area, centre (area-weighted centroid), the
+/// moments about the centre, and a bound on the distance from the centre to
+/// the node's faces.
+struct NodeSummary {
+    area: f64,
+    centre: DVec3,
+    moments: [f64; 3 * NUM_FAR_J],
+    radius: f64,
+}
+
+/// The summaries of every BVH node, children before parents: centres and
 /// moments of the leaves from their faces, of inner nodes by shifting their
 /// children's moments (O(n) in all).
-fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> (Vec<Cluster>, Vec<NodeSummary>) {
-    // Per node: area, centre, moments about the centre, radius bound.
-    type Summary = (f64, DVec3, [f64; 3 * NUM_FAR_J], f64);
-    let mut summary: Vec<Summary> = bvh
+fn node_summaries(bvh: &Bvh, faces: &[Face]) -> Vec<NodeSummary> {
+    let mut summary: Vec<NodeSummary> = bvh
         .nodes
         .par_iter()
         .map(|node| {
             if !node.is_leaf() {
-                return (0.0, DVec3::ZERO, [0.0; 3 * NUM_FAR_J], 0.0);
+                return NodeSummary {
+                    area: 0.0,
+                    centre: DVec3::ZERO,
+                    moments: [0.0; 3 * NUM_FAR_J],
+                    radius: 0.0,
+                };
             }
             let run = &faces[node.first as usize..(node.first + node.count) as usize];
             let area: f64 = run.iter().map(|f| f.area).sum();
@@ -506,7 +526,12 @@ fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> (Vec<Cluster>, Vec<Nod
                 .flat_map(|f| f.v)
                 .map(|v| (v - centre).length())
                 .fold(0.0, f64::max);
-            (area, centre, moments, radius)
+            NodeSummary {
+                area,
+                centre,
+                moments,
+                radius,
+            }
         })
         .collect();
     // Children have larger indices than their parent.
@@ -519,32 +544,21 @@ fn node_clusters(bvh: &Bvh, faces: &[Face], beta: f64) -> (Vec<Cluster>, Vec<Nod
             &summary[node.first as usize],
             &summary[node.first as usize + 1],
         );
-        let area = l.0 + r.0;
-        let centre = (l.0 * l.1 + r.0 * r.1) / area;
+        let area = l.area + r.area;
+        let centre = (l.area * l.centre + r.area * r.centre) / area;
         let mut moments = [0.0; 3 * NUM_FAR_J];
-        shift_moments(&l.2, l.1, centre, &mut moments);
-        shift_moments(&r.2, r.1, centre, &mut moments);
-        let radius = ((l.1 - centre).length() + l.3).max((r.1 - centre).length() + r.3);
-        summary[i] = (area, centre, moments, radius);
+        shift_moments(&l.moments, l.centre, centre, &mut moments);
+        shift_moments(&r.moments, r.centre, centre, &mut moments);
+        let radius =
+            ((l.centre - centre).length() + l.radius).max((r.centre - centre).length() + r.radius);
+        summary[i] = NodeSummary {
+            area,
+            centre,
+            moments,
+            radius,
+        };
     }
-    let clusters = summary
-        .par_iter()
-        .map(|(_, centre, moments, radius)| Cluster {
-            far: FarField::new(*centre, moments, *radius, beta),
-            radius: *radius,
-        })
-        .collect();
-    let summaries = summary
-        .into_iter()
-        .map(|(_, centre, moments, _)| NodeSummary { centre, moments })
-        .collect();
-    (clusters, summaries)
-}
-
-/// A node's centre and far-field moments about it, from [`node_clusters`].
-struct NodeSummary {
-    centre: DVec3,
-    moments: [f64; 3 * NUM_FAR_J],
+    summary
 }
 
 /// The contiguous run of faces (in leaf order) below `node`.
