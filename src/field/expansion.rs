@@ -81,18 +81,6 @@ struct Tables {
     l2l: Vec<(usize, usize, usize, f64)>,
     /// For monomials `t^g`, `|g| <= LOCAL_DEGREE`, slot >= 1: (slot of `g - e_i`, `i`).
     monomial: Vec<(usize, usize)>,
-    /// The six second-order face moments `u_i u_j`, `i <= j`, with `1 / b!`.
-    #[cfg_attr(
-        not(test),
-        allow(dead_code, reason = "only the face-by-face reference reads it")
-    )]
-    second: [(usize, usize, f64); 6],
-    /// For each moment `Q_k`: the `(axis a, basis slot of k - e_a)` it sums.
-    #[cfg_attr(
-        not(test),
-        allow(dead_code, reason = "only the face-by-face reference reads it")
-    )]
-    moment_terms: Vec<Vec<(usize, usize)>>,
     /// For each moment `Q_k`: the far-field moments `Q_{a, k - e_a}` it sums.
     far_terms: Vec<Vec<usize>>,
 }
@@ -193,44 +181,19 @@ fn tables() -> &'static Tables {
                 }
             })
             .collect();
-        let second = [
-            (0, 0, 0.5),
-            (0, 1, 1.0),
-            (0, 2, 1.0),
-            (1, 1, 0.5),
-            (1, 2, 1.0),
-            (2, 2, 0.5),
-        ];
-        // Basis slots: 0 for b = 0, 1 + i for b = e_i, 4 + (index in `second`).
-        let basis_slot = |b: [usize; 3]| -> usize {
-            match degree(b) {
-                0 => 0,
-                1 => 1 + (0..3).find(|&i| b[i] == 1).unwrap_or(0),
-                _ => {
-                    let mut idx = (0..3).flat_map(|i| std::iter::repeat_n(i, b[i]));
-                    let (i, j) = (idx.next().unwrap_or(0), idx.next().unwrap_or(0));
-                    4 + second
-                        .iter()
-                        .position(|&(a, c, _)| (a, c) == (i, j))
-                        .unwrap_or(0)
-                }
-            }
-        };
         // Each moment Q_k sums n_a u^(k - e_a) over the axes with k_a > 0.
-        let lowered = |k: [usize; 3]| {
-            (0..3).filter(move |&ax| k[ax] > 0).map(move |ax| {
-                let mut b = k;
-                b[ax] -= 1;
-                (ax, b)
+        let far_terms = list[1..=NUM_MOMENTS]
+            .iter()
+            .map(|&k| {
+                (0..3)
+                    .filter(|&ax| k[ax] > 0)
+                    .map(|ax| {
+                        let mut j = k;
+                        j[ax] -= 1;
+                        3 * j_slot(j) + ax
+                    })
+                    .collect()
             })
-        };
-        let moments_of = list[1..=NUM_MOMENTS].iter().copied();
-        let moment_terms = moments_of
-            .clone()
-            .map(|k| lowered(k).map(|(ax, b)| (ax, basis_slot(b))).collect())
-            .collect();
-        let far_terms = moments_of
-            .map(|k| lowered(k).map(|(ax, j)| 3 * j_slot(j) + ax).collect())
             .collect();
         Tables {
             list,
@@ -238,8 +201,6 @@ fn tables() -> &'static Tables {
             m2l,
             l2l,
             monomial,
-            second,
-            moment_terms,
             far_terms,
         }
     })
@@ -261,54 +222,9 @@ fn derivatives(r: DVec3) -> [f64; ZERO + 1] {
     a
 }
 
-/// The multipole of a set of triangles `(corners, unit normal, area)` about their
-/// area-weighted centroid, face by face: the reference that
-/// [`multipole_from_moments`] is tested against.
-#[cfg(test)]
-pub fn multipole<'a>(
-    faces: impl Iterator<Item = (&'a [DVec3; 3], DVec3, f64)> + Clone,
-) -> Multipole {
-    let t = tables();
-    let area: f64 = faces.clone().map(|(_, _, a)| a).sum();
-    let centre = faces
-        .clone()
-        .map(|(v, _, a)| a * (v[0] + v[1] + v[2]) / 3.0)
-        .sum::<DVec3>()
-        / area.max(f64::MIN_POSITIVE);
-    let mut q = [0.0; NUM_MOMENTS];
-    let mut radius: f64 = 0.0;
-    for (v, n, a) in faces {
-        let d = v.map(|p| p - centre);
-        radius = radius
-            .max(d[0].length())
-            .max(d[1].length())
-            .max(d[2].length());
-        let c = (d[0] + d[1] + d[2]) / 3.0;
-        let s = d[0] + d[1] + d[2];
-        // int_f u^b dA / b! for |b| <= 2, in the order of `Tables::basis`:
-        // int_f u_i u_j dA = A/12 (sum_k d_ki d_kj + s_i s_j).
-        let mut basis = [0.0; 10];
-        basis[0] = a;
-        for i in 0..3 {
-            basis[1 + i] = a * c[i];
-        }
-        for (slot, &(i, j, inv_fact)) in t.second.iter().enumerate() {
-            basis[4 + slot] = inv_fact
-                * (a / 12.0)
-                * (d[0][i] * d[0][j] + d[1][i] * d[1][j] + d[2][i] * d[2][j] + s[i] * s[j]);
-        }
-        for (qm, terms) in q.iter_mut().zip(&t.moment_terms) {
-            for &(ax, b) in terms {
-                *qm += n[ax] * basis[b];
-            }
-        }
-    }
-    Multipole { centre, radius, q }
-}
-
 /// The multipole about `centre` of a cluster whose far-field moments about the
 /// same centre are `far` (see [`Moments`]): `Q_k = sum_a Q_{a, k - e_a}`, the
-/// sums [`multipole`] takes face by face, read off in O(1). `radius` bounds the
+/// sums the tests' face-by-face reference takes, read off in O(1). `radius` bounds the
 /// distance from `centre` to the cluster (the M2L acceptance uses it).
 pub fn multipole_from_moments(centre: DVec3, radius: f64, far: &Moments) -> Multipole {
     let t = tables();
@@ -391,6 +307,50 @@ pub(super) mod tests {
             }
         }
         out
+    }
+
+    /// The multipole of triangles `(corners, unit normal, area)` about their
+    /// area-weighted centroid, face by face with the exact triangle moments
+    /// `int u^b / b! dA`, `|b| <= 2`: the reference for [`multipole_from_moments`].
+    fn multipole<'a>(
+        faces: impl Iterator<Item = (&'a [DVec3; 3], DVec3, f64)> + Clone,
+    ) -> Multipole {
+        let t = tables();
+        let area: f64 = faces.clone().map(|(_, _, a)| a).sum();
+        let centre = faces
+            .clone()
+            .map(|(v, _, a)| a * (v[0] + v[1] + v[2]) / 3.0)
+            .sum::<DVec3>()
+            / area;
+        let mut q = [0.0; NUM_MOMENTS];
+        let mut radius: f64 = 0.0;
+        for (v, n, a) in faces {
+            let d = v.map(|p| p - centre);
+            radius = d.iter().fold(radius, |r, x| r.max(x.length()));
+            let s = d[0] + d[1] + d[2];
+            // int_f u_i u_j dA = A/12 (sum_k d_ki d_kj + s_i s_j); u^b / b! halves i = j.
+            let moment = |b: [usize; 3]| -> f64 {
+                let axes: Vec<usize> = (0..3).flat_map(|i| std::iter::repeat_n(i, b[i])).collect();
+                match axes.as_slice() {
+                    [] => a,
+                    [i] => a * s[*i] / 3.0,
+                    [i, j] => {
+                        let fact = if i == j { 0.5 } else { 1.0 };
+                        let dd: f64 = d.iter().map(|x| x[*i] * x[*j]).sum();
+                        fact * a / 12.0 * (dd + s[*i] * s[*j])
+                    }
+                    _ => unreachable!("moments are of degree <= 3"),
+                }
+            };
+            for (qm, k) in q.iter_mut().zip(&t.list[1..=NUM_MOMENTS]) {
+                for ax in (0..3).filter(|&ax| k[ax] > 0) {
+                    let mut b = *k;
+                    b[ax] -= 1;
+                    *qm += n[ax] * moment(b);
+                }
+            }
+        }
+        Multipole { centre, radius, q }
     }
 
     pub(in crate::field) fn direct(faces: &[([DVec3; 3], DVec3, f64)], q: DVec3) -> f64 {
