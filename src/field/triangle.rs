@@ -229,7 +229,8 @@ const NEGLIGIBLE_REMAINDER: f64 = 1e-13;
 fn negligible_value(k: &Kernel, h: f64, d: f64, lo: f64, hi: f64) -> bool {
     let t_min = if lo > 0.0 { lo } else { (-hi).max(0.0) };
     let r_min = (h * h + d * d + t_min * t_min).sqrt();
-    h.abs() * k.half_erfc(r_min) * PI < 2.0 * PI * NEGLIGIBLE_REMAINDER * r_min
+    // (bound * span) / (2 pi) with span < pi: bound / 2.
+    h.abs() * k.half_erfc(r_min) < 2.0 * NEGLIGIBLE_REMAINDER * r_min
 }
 
 /// Integrates the Gaussian-decaying remainder over `t in [lo, hi]` of one edge
