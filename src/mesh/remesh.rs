@@ -1763,13 +1763,14 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
     {
         return Err(RemeshError::BadFace(f));
     }
+    let topo = Topology::new(mesh);
     let merged_input;
     let mut sliver = vec![false; mesh.faces.len()];
     let mut merged_slivers = Vec::new();
     let mesh = match &mesh.patches {
         Some(before) if options.sliver_width > 0.0 => {
             let mut m = mesh.clone();
-            merged_slivers = merge_sliver_patches(&mut m, options.sliver_width);
+            merged_slivers = merge_sliver_patches(&mut m, &topo, options.sliver_width);
             for (s, id) in sliver.iter_mut().zip(before) {
                 *s = merged_slivers.iter().any(|g| g.patch == *id);
             }
@@ -1778,7 +1779,6 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
         }
         _ => mesh,
     };
-    let topo = Topology::new(mesh);
     if !topo.is_manifold() {
         return Err(RemeshError::NonManifoldEdges(
             topo.non_manifold_edges().len(),

@@ -32,15 +32,19 @@ pub struct MergedSliver {
 /// units) into the adjacent patch with which it shares the longest
 /// boundary, narrowest first. The perimeter counts patch-boundary and open
 /// boundary edges. A patch with no neighbouring patch is left alone.
-/// Returns what was merged; does nothing when the mesh has no patch ids.
-pub fn merge_sliver_patches(mesh: &mut TriMesh, min_width: f64) -> Vec<MergedSliver> {
+/// `topo` is `mesh`'s connectivity (patch ids play no part in it). Returns
+/// what was merged; does nothing when the mesh has no patch ids.
+pub fn merge_sliver_patches(
+    mesh: &mut TriMesh,
+    topo: &Topology,
+    min_width: f64,
+) -> Vec<MergedSliver> {
     let Some(ids) = mesh.patches.as_ref() else {
         return Vec::new();
     };
     if ids.len() != mesh.num_faces() || min_width.is_nan() || min_width <= 0.0 {
         return Vec::new();
     }
-    let topo = Topology::new(mesh);
     let mut area: BTreeMap<u32, (f64, usize)> = BTreeMap::new();
     for (f, &p) in ids.iter().enumerate() {
         let slot = area.entry(p).or_default();
@@ -129,6 +133,11 @@ mod tests {
     use super::*;
     use glam::DVec3;
 
+    fn merge(mesh: &mut TriMesh, min_width: f64) -> Vec<MergedSliver> {
+        let topo = Topology::new(mesh);
+        merge_sliver_patches(mesh, &topo, min_width)
+    }
+
     /// A plate of `n x 2` unit squares (patches 0 and 2) with a strip of
     /// width `w` (patch 1) between them, all in the plane z = 0.
     fn plate_with_strip(w: f64) -> TriMesh {
@@ -159,7 +168,7 @@ mod tests {
     #[test]
     fn a_narrow_strip_joins_a_neighbour_and_a_wide_one_stays() {
         let mut m = plate_with_strip(1e-3);
-        let merged = merge_sliver_patches(&mut m, 0.01);
+        let merged = merge(&mut m, 0.01);
         assert_eq!(merged.len(), 1, "{merged:?}");
         let s = merged[0];
         assert_eq!(s.patch, 1);
@@ -172,7 +181,7 @@ mod tests {
         assert_eq!(ids.iter().filter(|&&p| p == s.into).count(), 24);
 
         let mut wide = plate_with_strip(0.5);
-        assert!(merge_sliver_patches(&mut wide, 0.01).is_empty());
+        assert!(merge(&mut wide, 0.01).is_empty());
         assert_eq!(wide.patches, plate_with_strip(0.5).patches);
     }
 
@@ -180,10 +189,10 @@ mod tests {
     fn no_patches_or_no_neighbour_means_nothing_to_merge() {
         let mut m = plate_with_strip(1e-3);
         m.patches = None;
-        assert!(merge_sliver_patches(&mut m, 1.0).is_empty());
+        assert!(merge(&mut m, 1.0).is_empty());
         // One patch only: a threshold above its width finds no neighbour.
         let mut one = plate_with_strip(1e-3);
         one.patches = Some(vec![7; one.num_faces()]);
-        assert!(merge_sliver_patches(&mut one, 100.0).is_empty());
+        assert!(merge(&mut one, 100.0).is_empty());
     }
 }
