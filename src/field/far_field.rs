@@ -331,6 +331,118 @@ impl FarField {
     }
 }
 
+/// Points evaluated together by [`FarField::add_values`]: one SIMD-friendly
+/// lane per point.
+const LANES: usize = 4;
+
+/// One coordinate (or one monomial) of [`LANES`] points.
+type Lanes = [f64; LANES];
+
+/// [`raise`] for [`LANES`] points at once.
+#[inline(always)]
+fn raise_lanes<const A: usize, const B: usize>(prev: &[Lanes; A], r: &[Lanes; 3]) -> [Lanes; B] {
+    let mut out = [[0.0; LANES]; B];
+    let tail = B - A - 1;
+    for k in 0..A {
+        out[k] = mul(&prev[k], &r[0]);
+    }
+    for k in 0..tail {
+        out[A + k] = mul(&prev[A - tail + k], &r[1]);
+    }
+    out[B - 1] = mul(&prev[A - 1], &r[2]);
+    out
+}
+
+#[inline(always)]
+fn mul(a: &Lanes, b: &Lanes) -> Lanes {
+    std::array::from_fn(|l| a[l] * b[l])
+}
+
+/// `sum_k c_k m_k` for [`LANES`] points.
+#[inline(always)]
+fn dot_lanes<const N: usize>(c: &[f64], m: &[Lanes; N]) -> Lanes {
+    let mut s = [0.0; LANES];
+    for k in 0..N {
+        for l in 0..LANES {
+            s[l] += c[k] * m[k][l];
+        }
+    }
+    s
+}
+
+impl FarField {
+    /// Adds `W` of the cluster at each of `points` to `out` (`out[i].value`
+    /// through `add`), for points all farther than `beta * radius`.
+    ///
+    /// Why: the treecode accepts a cluster for a whole group of points at once,
+    /// and [`Self::value`] point by point neither shares the coefficient loads
+    /// nor vectorises. Here points go [`LANES`] at a time, each block cut at
+    /// the order its nearest point needs, so every lane is at least as
+    /// accurate as [`Self::value`] would make it.
+    #[inline]
+    pub fn add_values(&self, points: &[DVec3], mut add: impl FnMut(usize, f64)) {
+        let mut blocks = points.chunks_exact(LANES);
+        for (b, block) in blocks.by_ref().enumerate() {
+            let w = self.values_lanes(block);
+            for (l, v) in w.into_iter().enumerate() {
+                add(b * LANES + l, v);
+            }
+        }
+        let done = points.len() - blocks.remainder().len();
+        for (i, q) in blocks.remainder().iter().enumerate() {
+            add(done + i, self.value(*q));
+        }
+    }
+
+    /// `W` of the cluster at [`LANES`] points.
+    #[inline(always)]
+    fn values_lanes(&self, q: &[DVec3]) -> Lanes {
+        let r: [Lanes; 3] = [
+            std::array::from_fn(|l| self.centre.x - q[l].x),
+            std::array::from_fn(|l| self.centre.y - q[l].y),
+            std::array::from_fn(|l| self.centre.z - q[l].z),
+        ];
+        let r2: Lanes =
+            std::array::from_fn(|l| r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l]);
+        let near2 = r2.iter().copied().fold(f64::INFINITY, f64::min);
+        let inv_r2: Lanes = std::array::from_fn(|l| 1.0 / r2[l]);
+        let scale: Lanes = std::array::from_fn(|l| inv_r2[l] * inv_r2[l].sqrt());
+        let c = &self.coef;
+        let finish = |poly: Lanes| -> Lanes { std::array::from_fn(|l| poly[l] * scale[l]) };
+        let add = |poly: &mut Lanes, power: &Lanes, term: Lanes| {
+            for l in 0..LANES {
+                poly[l] += power[l] * term[l];
+            }
+        };
+        let mut poly = dot_lanes(&c[..3], &r);
+        if near2 > self.enough2[0] {
+            return finish(poly);
+        }
+        let m2: [Lanes; 6] = raise_lanes(&r, &r);
+        let mut power = inv_r2;
+        add(&mut poly, &power, dot_lanes(&c[3..9], &m2));
+        if near2 > self.enough2[1] {
+            return finish(poly);
+        }
+        let m3: [Lanes; 10] = raise_lanes(&m2, &r);
+        power = mul(&power, &inv_r2);
+        add(&mut poly, &power, dot_lanes(&c[9..19], &m3));
+        if near2 > self.enough2[2] {
+            return finish(poly);
+        }
+        let m4: [Lanes; 15] = raise_lanes(&m3, &r);
+        power = mul(&power, &inv_r2);
+        add(&mut poly, &power, dot_lanes(&c[19..34], &m4));
+        if near2 > self.enough2[3] {
+            return finish(poly);
+        }
+        let m5: [Lanes; 21] = raise_lanes(&m4, &r);
+        power = mul(&power, &inv_r2);
+        add(&mut poly, &power, dot_lanes(&c[34..55], &m5));
+        finish(poly)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -399,6 +511,48 @@ mod tests {
             cuts > 100,
             "orders were cut at only {cuts} of 200 distances"
         );
+    }
+
+    #[test]
+    fn values_of_a_group_match_the_direct_sum_like_single_values() {
+        let faces = patch();
+        let centre = DVec3::new(0.01, -0.02, 0.0);
+        let moments = face_moments(faces.iter().map(|(v, n, a)| (v, *n, *a)), centre);
+        let radius = faces
+            .iter()
+            .flat_map(|(v, _, _)| *v)
+            .map(|v| (v - centre).length())
+            .fold(0.0, f64::max);
+        let beta = 3.5;
+        let far = FarField::new(centre, &moments, radius, beta);
+        let full = cluster(&faces, centre);
+        let dir = DVec3::new(0.3, -0.4, 0.86).normalize();
+        let budget = {
+            let q = centre - dir * beta * radius;
+            (full.value(q) - direct(&faces, q)).abs()
+        };
+        // 11 points: two blocks of four lanes and a remainder of three, at
+        // distances that make the lanes of one block need different orders.
+        let points: Vec<DVec3> = (0..11)
+            .map(|k| {
+                let d = DVec3::new(0.3 + 0.1 * k as f64, -0.4, 0.86 - 0.05 * k as f64).normalize();
+                centre - d * beta * radius * 1.4f64.powi(k)
+            })
+            .collect();
+        let mut got = vec![0.0; points.len()];
+        far.add_values(&points, |i, w| got[i] += w);
+        for (q, g) in points.iter().zip(&got) {
+            let exact = direct(&faces, *q);
+            assert!(
+                (g - exact).abs() <= 2.0 * budget,
+                "group value {g} vs direct {exact} at {q}, budget {budget:e}"
+            );
+            assert!(
+                (g - far.value(*q)).abs() <= 2.0 * budget,
+                "group value {g} vs single value {} at {q}",
+                far.value(*q)
+            );
+        }
     }
 
     #[test]

@@ -18,14 +18,15 @@ use std::f64::consts::PI;
 pub struct FieldOptions {
     /// A cluster is summarised by its expansion (`far_field.rs`, fourth order)
     /// when its centre is farther than `beta` times its radius (the largest
-    /// distance from its centre to its faces). The paper (A.3) uses 1.75 box
-    /// diagonals with a first-order expansion; measured on fandisk at sigma
-    /// 0.005 that errs by 2.5e-3. Measured here with the fourth order: at the
-    /// centre of a cut sphere, where every cluster errs with the same sign,
-    /// 1.3e-5 at 3 and below 1e-5 at 3.5; on joint's barycentres 3.1e-5 at 3.5
-    /// (804 checked). The second order needed 3 box diagonals and took 1.2
-    /// times as long; the third order erred by 1.6e-4 at the sphere's centre
-    /// at 4. Default 3.5.
+    /// distance from its centre to a corner of its faces). The paper (A.3) uses
+    /// 1.75 box diagonals with a first-order expansion; measured on fandisk at
+    /// sigma 0.005 that errs by 2.5e-3. Measured here with the fourth order at
+    /// the centre of a cut sphere, where every cluster errs with the same sign:
+    /// 1.34e-5 at 3.5 and 8.8e-6 at 3.75; on joint's barycentres 2.9e-5 at 3.5
+    /// and 3.1e-5 at 3.75 (402 checked), where the near field and the FMM's
+    /// truncation dominate. The second order needed 3 box diagonals and took
+    /// 1.2 times as long; the third order erred by 1.6e-4 at the sphere's
+    /// centre at 4. Default 3.75.
     pub beta: f64,
     /// Radius, in units of sigma, beyond which the smoothed kernel is replaced by
     /// the plain winding-number kernel (their difference is 1.5e-5 relative at 5,
@@ -59,7 +60,7 @@ pub struct FieldOptions {
 impl Default for FieldOptions {
     fn default() -> Self {
         Self {
-            beta: 3.5,
+            beta: 3.75,
             near_sigmas: 5.0,
             angular_order: 6,
             leaf_size: 4,
@@ -140,7 +141,7 @@ struct Cluster {
     /// Taylor polynomial of the node's plain winding number about its
     /// area-weighted centroid.
     far: FarField,
-    /// Bound on the distance from the expansion centre to the node's faces.
+    /// Largest distance from the expansion centre to a corner of the node's faces.
     radius: f64,
 }
 
@@ -236,29 +237,35 @@ impl SmoothedWindingNumber {
         let bvh = Bvh::build(&boxes, options.leaf_size);
         let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
         let summaries = node_summaries(&bvh, &faces);
-        let clusters = summaries
-            .par_iter()
-            .map(|s| Cluster {
-                far: FarField::new(s.centre, &s.moments, s.radius, options.beta),
-                radius: s.radius,
-            })
-            .collect();
-        // The FMM's multipoles are the far field's low moments about the same
-        // centres; only their radius is taken exactly (not the bottom-up bound),
-        // so that M2L accepts the same pairs as with face-by-face moments.
-        let multipoles = bvh
+        // Both expansions accept a node by its exact radius. A bottom-up bound
+        // (child offset + child radius) is cheaper but on joint it made the
+        // treecode read 821 instead of 611 expansions per query, 14% of the
+        // evaluation time, for the same truncation error.
+        let radii: Vec<f64> = bvh
             .nodes
             .par_iter()
             .zip(&summaries)
             .map(|(node, s)| {
                 let (first, last) = leaf_range(&bvh, node);
-                let radius = faces[first..last]
+                faces[first..last]
                     .iter()
                     .flat_map(|f| f.v)
                     .map(|v| (v - s.centre).length())
-                    .fold(0.0, f64::max);
-                multipole_from_moments(s.centre, radius, &s.moments)
+                    .fold(0.0, f64::max)
             })
+            .collect();
+        let clusters = summaries
+            .par_iter()
+            .zip(&radii)
+            .map(|(s, &radius)| Cluster {
+                far: FarField::new(s.centre, &s.moments, radius, options.beta),
+                radius,
+            })
+            .collect();
+        let multipoles = summaries
+            .par_iter()
+            .zip(&radii)
+            .map(|(s, &radius)| multipole_from_moments(s.centre, radius, &s.moments))
             .collect();
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
             FieldError::BadOption {
@@ -434,9 +441,7 @@ impl SmoothedWindingNumber {
                     .max(c.far.centre - ghi)
                     .max(DVec3::ZERO);
                 if to_box.length() > self.options.beta * c.radius {
-                    for (q, o) in points.iter().zip(out.iter_mut()) {
-                        o.value += c.far.value(*q);
-                    }
+                    c.far.add_values(points, |k, w| out[k].value += w);
                     continue;
                 }
             }
@@ -491,14 +496,12 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
     2.0 * fast_atan2(det, den)
 }
 
-/// A BVH node's far-field data: area, centre (area-weighted centroid), the
-/// moments about the centre, and a bound on the distance from the centre to
-/// the node's faces.
+/// A BVH node's far-field data: area, centre (area-weighted centroid) and the
+/// moments about the centre.
 struct NodeSummary {
     area: f64,
     centre: DVec3,
     moments: [f64; 3 * NUM_FAR_J],
-    radius: f64,
 }
 
 /// The summaries of every BVH node, children before parents: centres and
@@ -514,23 +517,16 @@ fn node_summaries(bvh: &Bvh, faces: &[Face]) -> Vec<NodeSummary> {
                     area: 0.0,
                     centre: DVec3::ZERO,
                     moments: [0.0; 3 * NUM_FAR_J],
-                    radius: 0.0,
                 };
             }
             let run = &faces[node.first as usize..(node.first + node.count) as usize];
             let area: f64 = run.iter().map(|f| f.area).sum();
             let centre = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area;
             let moments = face_moments(run.iter().map(|f| (&f.v, f.n, f.area)), centre);
-            let radius = run
-                .iter()
-                .flat_map(|f| f.v)
-                .map(|v| (v - centre).length())
-                .fold(0.0, f64::max);
             NodeSummary {
                 area,
                 centre,
                 moments,
-                radius,
             }
         })
         .collect();
@@ -549,13 +545,10 @@ fn node_summaries(bvh: &Bvh, faces: &[Face]) -> Vec<NodeSummary> {
         let mut moments = [0.0; 3 * NUM_FAR_J];
         shift_moments(&l.moments, l.centre, centre, &mut moments);
         shift_moments(&r.moments, r.centre, centre, &mut moments);
-        let radius =
-            ((l.centre - centre).length() + l.radius).max((r.centre - centre).length() + r.radius);
         summary[i] = NodeSummary {
             area,
             centre,
             moments,
-            radius,
         };
     }
     summary
