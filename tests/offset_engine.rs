@@ -60,7 +60,7 @@ fn icosphere_offset_is_the_same_with_the_pcg_solver() {
         let params = OffsetParams {
             distance: Distance::Absolute(d),
             sigma: 0.01,
-            linear_solver,
+            linear_solver: Some(linear_solver),
             // The miter is exact on a sphere: without it LM has to do the work.
             mitered_start: false,
             ..OffsetParams::default()

@@ -101,7 +101,7 @@ pub struct StepSystem<'a> {
 /// The whole run.
 #[derive(Clone, Debug, Serialize)]
 pub struct OffsetReport {
-    /// Parameters used.
+    /// Parameters used, with the linear solver resolved.
     pub params: OffsetParams,
     /// Target distance in model units (signed).
     pub target: f64,
@@ -211,7 +211,11 @@ impl Offsetter {
         let plan = plan_steps(target_unit, params.sigma, params.o_hat);
         let plan_shares = vec![groups.as_ref().map(|g| g.shares(target_unit)); plan.len()];
         let report = OffsetReport {
-            params: params.clone(),
+            // The solver actually used, not `None` for the automatic choice.
+            params: OffsetParams {
+                linear_solver: Some(params.solver()),
+                ..params.clone()
+            },
             target: target_unit * norm.scale,
             sigma: params.sigma * norm.scale,
             steps: Vec::new(),
@@ -700,7 +704,7 @@ impl Offsetter {
             max_iterations: self.params.max_lm_iterations,
             lambda: self.lambda,
             max_step: MAX_STEP_SIGMAS * sigma,
-            linear_solver: self.params.linear_solver,
+            linear_solver: self.params.solver(),
             ..LmOptions::default()
         };
         Ok(StepSystem {

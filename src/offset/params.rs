@@ -1,6 +1,7 @@
 //! Parameters of an offset run, with the defaults of DESIGN.md.
 
 use super::linear_solver::LinearSolver;
+use super::pcg::PcgOptions;
 use serde::Serialize;
 
 /// Which discretisation of the offset flow is solved each step (paper III).
@@ -125,13 +126,37 @@ pub struct OffsetParams {
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
     pub forward_stability: f64,
-    /// Solver of each LM iteration's damped normal equations. Default
-    /// [`LinearSolver::default`].
-    pub linear_solver: LinearSolver,
+    /// Solver of each LM iteration's damped normal equations. Default `None`:
+    /// chosen by [`OffsetParams::solver`].
+    pub linear_solver: Option<LinearSolver>,
     /// Patches held on a quadric (E_qpos + E_qreg, backward scheme only). Default none.
     pub quadric: QuadricPatches,
     /// Multiplier of both quadric weights (1 = the paper's). Default 1.
     pub quadric_weight: f64,
+}
+
+impl OffsetParams {
+    /// The linear solver LM uses: `linear_solver` when given; otherwise
+    /// block-Jacobi PCG from a mitered start and Cholesky without one.
+    ///
+    /// Why (measured in session 7, `wnoffset offset MODEL --distance=D
+    /// --linear-solver pcg|cholesky`, one thread per offset, two at a time):
+    /// from the mitered start LM only corrects, its steps are limited by the
+    /// half-sigma cap rather than by their accuracy, and PCG was 1.2-2.9 times
+    /// faster on every gallery row tried (fandisk +2% 46 s against 97 s, nut
+    /// -2% 38 s against 110 s; joint's four steps 23.1 s against 43.2 s on 2
+    /// threads), with the same or fewer flipped faces except on fandisk -2%
+    /// (34 against 16, a row that fails with either). Without the miter LM has
+    /// to make the whole move, and there PCG's inexact steps stall: the
+    /// touching boxes of `tests/offset_engine.rs` stay 0.013 apart instead of
+    /// separating, as session 3 saw on fandisk.
+    pub fn solver(&self) -> LinearSolver {
+        match self.linear_solver {
+            Some(solver) => solver,
+            None if self.mitered_start => LinearSolver::Pcg(PcgOptions::default()),
+            None => LinearSolver::Cholesky,
+        }
+    }
 }
 
 impl Default for OffsetParams {
@@ -152,7 +177,7 @@ impl Default for OffsetParams {
             mitered_start: true,
             untangle: true,
             forward_stability: 0.05,
-            linear_solver: LinearSolver::default(),
+            linear_solver: None,
             quadric: QuadricPatches::None,
             quadric_weight: 1.0,
         }
@@ -194,7 +219,7 @@ impl OffsetParams {
         if self.max_lm_iterations == 0 {
             return Err("at least one Levenberg–Marquardt iteration is needed".into());
         }
-        if let LinearSolver::Pcg(o) = self.linear_solver {
+        if let LinearSolver::Pcg(o) = self.solver() {
             if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
                 return Err(format!("CG tolerance = {} must be >= 0", o.tolerance));
             }
@@ -217,6 +242,22 @@ impl OffsetParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_solver_is_pcg_from_a_miter_cholesky_without_and_a_given_one_wins() {
+        let auto = OffsetParams::default();
+        assert!(matches!(auto.solver(), LinearSolver::Pcg(_)));
+        let no_miter = OffsetParams {
+            mitered_start: false,
+            ..OffsetParams::default()
+        };
+        assert_eq!(no_miter.solver(), LinearSolver::Cholesky);
+        let given = OffsetParams {
+            linear_solver: Some(LinearSolver::Cholesky),
+            ..OffsetParams::default()
+        };
+        assert_eq!(given.solver(), LinearSolver::Cholesky);
+    }
 
     #[test]
     fn parses_distances() {

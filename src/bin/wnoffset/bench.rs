@@ -338,7 +338,7 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
     );
     for (name, solver) in solver_configs(a) {
         let params = OffsetParams {
-            linear_solver: solver,
+            linear_solver: Some(solver),
             ..params.clone()
         };
         let mut run = Offsetter::new(mesh, &params)?;

@@ -52,7 +52,7 @@ pub(crate) struct OffsetArgs {
     /// Start each step from the previous mesh instead of its mitered displacement.
     #[arg(long)]
     no_mitered_start: bool,
-    /// Linear solver of each LM iteration (default: the library's, see `bench solve`).
+    /// Linear solver of each LM iteration (default: PCG from the mitered start, Cholesky with --no-mitered-start).
     #[arg(long, value_enum)]
     linear_solver: Option<LinearSolverArg>,
     /// Keep self-intersections a step creates instead of shortening the step around them
@@ -200,9 +200,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         },
         compensate: !a.no_compensate,
         mitered_start: !a.no_mitered_start,
-        linear_solver: a
-            .linear_solver
-            .map_or_else(LinearSolver::default, LinearSolverArg::solver),
+        linear_solver: a.linear_solver.map(LinearSolverArg::solver),
         untangle: !a.no_untangle,
         quadric,
         quadric_weight: a.quadric_weight,
