@@ -479,8 +479,20 @@ mod tests {
         );
     }
 
-    #[test]
-    fn orders_are_cut_only_where_they_err_no_more() {
+    /// The test patch's far field cut at `beta` 3.5, the uncut one, and the
+    /// error budget: the full order's error at the acceptance distance along `dir`.
+    struct Cut {
+        faces: Vec<([DVec3; 3], DVec3, f64)>,
+        centre: DVec3,
+        radius: f64,
+        beta: f64,
+        cut: FarField,
+        full: FarField,
+        dir: DVec3,
+        budget: f64,
+    }
+
+    fn cut_patch() -> Cut {
         let faces = patch();
         let centre = DVec3::new(0.01, -0.02, 0.0);
         let moments = face_moments(faces.iter().map(|(v, n, a)| (v, *n, *a)), centre);
@@ -490,12 +502,35 @@ mod tests {
             .map(|v| (v - centre).length())
             .fold(0.0, f64::max);
         let beta = 3.5;
-        let cut = FarField::new(centre, &moments, radius, beta);
         let full = cluster(&faces, centre);
         let dir = DVec3::new(0.3, -0.4, 0.86).normalize();
-        // The worst error allowed: the full order's at the acceptance distance.
+        let q = centre - dir * beta * radius;
+        let budget = (full.value(q) - direct(&faces, q)).abs();
+        Cut {
+            cut: FarField::new(centre, &moments, radius, beta),
+            faces,
+            centre,
+            radius,
+            beta,
+            full,
+            dir,
+            budget,
+        }
+    }
+
+    #[test]
+    fn orders_are_cut_only_where_they_err_no_more() {
+        let Cut {
+            faces,
+            centre,
+            radius,
+            beta,
+            cut,
+            full,
+            dir,
+            budget,
+        } = cut_patch();
         let at = |dist: f64| centre - dir * dist;
-        let budget = (full.value(at(beta * radius)) - direct(&faces, at(beta * radius))).abs();
         let mut cuts = 0;
         for k in 0..200 {
             let dist = beta * radius * 1.05f64.powi(k);
@@ -515,22 +550,15 @@ mod tests {
 
     #[test]
     fn values_of_a_group_match_the_direct_sum_like_single_values() {
-        let faces = patch();
-        let centre = DVec3::new(0.01, -0.02, 0.0);
-        let moments = face_moments(faces.iter().map(|(v, n, a)| (v, *n, *a)), centre);
-        let radius = faces
-            .iter()
-            .flat_map(|(v, _, _)| *v)
-            .map(|v| (v - centre).length())
-            .fold(0.0, f64::max);
-        let beta = 3.5;
-        let far = FarField::new(centre, &moments, radius, beta);
-        let full = cluster(&faces, centre);
-        let dir = DVec3::new(0.3, -0.4, 0.86).normalize();
-        let budget = {
-            let q = centre - dir * beta * radius;
-            (full.value(q) - direct(&faces, q)).abs()
-        };
+        let Cut {
+            faces,
+            centre,
+            radius,
+            beta,
+            cut: far,
+            budget,
+            ..
+        } = cut_patch();
         // 11 points: two blocks of four lanes and a remainder of three, at
         // distances that make the lanes of one block need different orders.
         let points: Vec<DVec3> = (0..11)
