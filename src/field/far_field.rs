@@ -210,9 +210,10 @@ fn monomials_of(u: DVec3, out: &mut [f64; NUM_FAR_J]) {
         "monomials_of() is written out for FAR_ORDER = 4"
     );
     let m1 = [u.x, u.y, u.z];
-    let m2: [f64; 6] = raise(&m1, u);
-    let m3: [f64; 10] = raise(&m2, u);
-    let m4: [f64; 15] = raise(&m3, u);
+    let times = |a: &f64, b: &f64| a * b;
+    let m2: [f64; 6] = raise(&m1, &m1, times);
+    let m3: [f64; 10] = raise(&m2, &m1, times);
+    let m4: [f64; 15] = raise(&m3, &m1, times);
     out[0] = 1.0;
     out[1..4].copy_from_slice(&m1);
     out[4..10].copy_from_slice(&m2);
@@ -235,28 +236,24 @@ pub fn shift_moments(child: &Moments, from: DVec3, to: DVec3, parent: &mut Momen
 
 /// The monomials of degree `n + 1` (in `multi_indices` order) from those of
 /// degree `n`: `x` times all of them, `y` times those without `x` (the last
-/// `n + 1`), `z` times the last.
+/// `n + 1`), `z` times the last. `T` is one number or one lane per point, and
+/// `mul` multiplies two of them.
 #[inline(always)]
-fn raise<const A: usize, const B: usize>(prev: &[f64; A], r: DVec3) -> [f64; B] {
-    let mut out = [0.0; B];
+fn raise<T: Copy, const A: usize, const B: usize>(
+    prev: &[T; A],
+    r: &[T; 3],
+    mul: impl Fn(&T, &T) -> T,
+) -> [T; B] {
+    let mut out = [prev[0]; B];
     let tail = B - A - 1;
     for k in 0..A {
-        out[k] = prev[k] * r.x;
+        out[k] = mul(&prev[k], &r[0]);
     }
     for k in 0..tail {
-        out[A + k] = prev[A - tail + k] * r.y;
+        out[A + k] = mul(&prev[A - tail + k], &r[1]);
     }
-    out[B - 1] = prev[A - 1] * r.z;
+    out[B - 1] = mul(&prev[A - 1], &r[2]);
     out
-}
-
-#[inline(always)]
-fn dot<const N: usize>(a: &[f64], b: &[f64; N]) -> f64 {
-    let mut s = 0.0;
-    for k in 0..N {
-        s += a[k] * b[k];
-    }
-    s
 }
 
 impl FarField {
@@ -294,40 +291,7 @@ impl FarField {
     /// `W` of the cluster at `q`, for `q` farther than `beta * radius` (see `new`).
     #[inline]
     pub fn value(&self, q: DVec3) -> f64 {
-        const _: () = assert!(FAR_ORDER == 4, "value() is written out for FAR_ORDER = 4");
-        let r = self.centre - q;
-        let r2 = r.length_squared();
-        let inv_r2 = 1.0 / r2;
-        let scale = inv_r2 * inv_r2.sqrt();
-        let c = &self.coef;
-        // sum_n C_n / |R|^(2n + 1), as far in n as the distance needs.
-        let m1 = [r.x, r.y, r.z];
-        let mut poly = dot(&c[..3], &m1);
-        if r2 > self.enough2[0] {
-            return poly * scale;
-        }
-        let m2: [f64; 6] = raise(&m1, r);
-        let mut power = inv_r2;
-        poly += power * dot(&c[3..9], &m2);
-        if r2 > self.enough2[1] {
-            return poly * scale;
-        }
-        let m3: [f64; 10] = raise(&m2, r);
-        power *= inv_r2;
-        poly += power * dot(&c[9..19], &m3);
-        if r2 > self.enough2[2] {
-            return poly * scale;
-        }
-        let m4: [f64; 15] = raise(&m3, r);
-        power *= inv_r2;
-        poly += power * dot(&c[19..34], &m4);
-        if r2 > self.enough2[3] {
-            return poly * scale;
-        }
-        let m5: [f64; 21] = raise(&m4, r);
-        power *= inv_r2;
-        poly += power * dot(&c[34..55], &m5);
-        poly * scale
+        self.values_at(&[q])[0]
     }
 }
 
@@ -335,35 +299,18 @@ impl FarField {
 /// lane per point.
 const LANES: usize = 4;
 
-/// One coordinate (or one monomial) of [`LANES`] points.
-type Lanes = [f64; LANES];
-
-/// [`raise`] for [`LANES`] points at once.
+/// Lane-wise product.
 #[inline(always)]
-fn raise_lanes<const A: usize, const B: usize>(prev: &[Lanes; A], r: &[Lanes; 3]) -> [Lanes; B] {
-    let mut out = [[0.0; LANES]; B];
-    let tail = B - A - 1;
-    for k in 0..A {
-        out[k] = mul(&prev[k], &r[0]);
-    }
-    for k in 0..tail {
-        out[A + k] = mul(&prev[A - tail + k], &r[1]);
-    }
-    out[B - 1] = mul(&prev[A - 1], &r[2]);
-    out
-}
-
-#[inline(always)]
-fn mul(a: &Lanes, b: &Lanes) -> Lanes {
+fn mul<const L: usize>(a: &[f64; L], b: &[f64; L]) -> [f64; L] {
     std::array::from_fn(|l| a[l] * b[l])
 }
 
-/// `sum_k c_k m_k` for [`LANES`] points.
+/// `sum_k c_k m_k` for each of `L` points.
 #[inline(always)]
-fn dot_lanes<const N: usize>(c: &[f64], m: &[Lanes; N]) -> Lanes {
-    let mut s = [0.0; LANES];
+fn dot<const L: usize, const N: usize>(c: &[f64], m: &[[f64; L]; N]) -> [f64; L] {
+    let mut s = [0.0; L];
     for k in 0..N {
-        for l in 0..LANES {
+        for l in 0..L {
             s[l] += c[k] * m[k][l];
         }
     }
@@ -381,64 +328,69 @@ impl FarField {
     /// accurate as [`Self::value`] would make it.
     #[inline]
     pub fn add_values(&self, points: &[DVec3], mut add: impl FnMut(usize, f64)) {
-        let mut blocks = points.chunks_exact(LANES);
-        for (b, block) in blocks.by_ref().enumerate() {
-            let w = self.values_lanes(block);
-            for (l, v) in w.into_iter().enumerate() {
+        let (blocks, rest) = points.as_chunks::<LANES>();
+        for (b, block) in blocks.iter().enumerate() {
+            for (l, v) in self.values_at(block).into_iter().enumerate() {
                 add(b * LANES + l, v);
             }
         }
-        let done = points.len() - blocks.remainder().len();
-        for (i, q) in blocks.remainder().iter().enumerate() {
+        let done = points.len() - rest.len();
+        for (i, q) in rest.iter().enumerate() {
             add(done + i, self.value(*q));
         }
     }
 
-    /// `W` of the cluster at [`LANES`] points.
+    /// `W` of the cluster at each of `L` points, all cut at the order the
+    /// nearest of them needs: `sum_n C_n(R) / |R|^(2n + 1)`, as far in `n` as
+    /// the distance needs.
     #[inline(always)]
-    fn values_lanes(&self, q: &[DVec3]) -> Lanes {
-        let r: [Lanes; 3] = [
+    fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L] {
+        const _: () = assert!(
+            FAR_ORDER == 4,
+            "values_at() is written out for FAR_ORDER = 4"
+        );
+        let r: [[f64; L]; 3] = [
             std::array::from_fn(|l| self.centre.x - q[l].x),
             std::array::from_fn(|l| self.centre.y - q[l].y),
             std::array::from_fn(|l| self.centre.z - q[l].z),
         ];
-        let r2: Lanes =
+        let r2: [f64; L] =
             std::array::from_fn(|l| r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l]);
         let near2 = r2.iter().copied().fold(f64::INFINITY, f64::min);
-        let inv_r2: Lanes = std::array::from_fn(|l| 1.0 / r2[l]);
-        let scale: Lanes = std::array::from_fn(|l| inv_r2[l] * inv_r2[l].sqrt());
+        let inv_r2: [f64; L] = std::array::from_fn(|l| 1.0 / r2[l]);
+        let scale: [f64; L] = std::array::from_fn(|l| inv_r2[l] * inv_r2[l].sqrt());
         let c = &self.coef;
-        let finish = |poly: Lanes| -> Lanes { std::array::from_fn(|l| poly[l] * scale[l]) };
-        let add = |poly: &mut Lanes, power: &Lanes, term: Lanes| {
-            for l in 0..LANES {
+        let finish = |poly: [f64; L]| -> [f64; L] { std::array::from_fn(|l| poly[l] * scale[l]) };
+        let add = |poly: &mut [f64; L], power: &[f64; L], term: [f64; L]| {
+            for l in 0..L {
                 poly[l] += power[l] * term[l];
             }
         };
-        let mut poly = dot_lanes(&c[..3], &r);
+        let mut poly = dot(&c[..3], &r);
         if near2 > self.enough2[0] {
             return finish(poly);
         }
-        let m2: [Lanes; 6] = raise_lanes(&r, &r);
+        let m2: [[f64; L]; 6] = raise(&r, &r, mul);
         let mut power = inv_r2;
-        add(&mut poly, &power, dot_lanes(&c[3..9], &m2));
+        add(&mut poly, &power, dot(&c[3..9], &m2));
         if near2 > self.enough2[1] {
             return finish(poly);
         }
-        let m3: [Lanes; 10] = raise_lanes(&m2, &r);
+        let m3: [[f64; L]; 10] = raise(&m2, &r, mul);
         power = mul(&power, &inv_r2);
-        add(&mut poly, &power, dot_lanes(&c[9..19], &m3));
+        add(&mut poly, &power, dot(&c[9..19], &m3));
         if near2 > self.enough2[2] {
             return finish(poly);
         }
-        let m4: [Lanes; 15] = raise_lanes(&m3, &r);
+        let m4: [[f64; L]; 15] = raise(&m3, &r, mul);
         power = mul(&power, &inv_r2);
-        add(&mut poly, &power, dot_lanes(&c[19..34], &m4));
+        add(&mut poly, &power, dot(&c[19..34], &m4));
         if near2 > self.enough2[3] {
             return finish(poly);
         }
-        let m5: [Lanes; 21] = raise_lanes(&m4, &r);
+        let m5: [[f64; L]; 21] = raise(&m4, &r, mul);
         power = mul(&power, &inv_r2);
-        add(&mut poly, &power, dot_lanes(&c[34..55], &m5));
+        add(&mut poly, &power, dot(&c[34..55], &m5));
         finish(poly)
     }
 }
