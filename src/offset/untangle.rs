@@ -1,8 +1,13 @@
-//! Removing the self-intersections an offset step created (ours: the paper only
-//! penalises them through the field and admits shallow ones remain, Sec. VII).
+//! Removing the self-intersections and flipped faces an offset step created
+//! (ours: the paper only penalises intersections through the field and admits
+//! shallow ones remain, Sec. VII).
 //!
 //! After a step, the face pairs that intersect (exact predicates, BVH) and were
-//! not allowed at the step's start are found; the vertices of those faces and
+//! not allowed at the step's start are found, and so are the faces whose normal
+//! now points against the input's normal of the same face but did not at the
+//! step's start (a thin strip between feature lines that an inward offset
+//! squeezes turns its needles over; on fandisk at -2% 34 faces did). The
+//! vertices of those faces and
 //! their one-ring then take only part of the step, `x = x_k + t (x_new - x_k)`,
 //! with `t` halved each round while the held region grows by a ring. Why this
 //! and not a barrier term: the step-start mesh `x_k` has no new intersections
@@ -41,6 +46,8 @@ impl Default for UntangleOptions {
 pub struct UntangleReport {
     /// New intersecting face pairs the step produced (before any repair).
     pub new_pairs: usize,
+    /// Faces the step turned over against the input's normal (before any repair).
+    pub new_flipped: usize,
     /// Rounds of shrinking run (0 when the step was clean).
     pub rounds: usize,
     /// Vertices whose step was shortened.
@@ -49,13 +56,20 @@ pub struct UntangleReport {
     pub min_share: f64,
     /// New pairs left at the end (0 unless the step start itself had them).
     pub remaining_pairs: usize,
+    /// Newly flipped faces left at the end (0 unless the step start itself had them).
+    pub remaining_flipped: usize,
     /// No partial hold cleared the new pairs: the whole step was given back.
     pub step_given_back: bool,
 }
 
-/// Which intersecting face pairs are not the step's fault.
+/// Which intersecting face pairs and flipped faces are not the step's fault.
 #[derive(Clone, Debug, Default)]
 pub struct AllowedPairs {
+    /// The input's face normals (unnormalised), against which a face counts as
+    /// flipped; empty: flips are not checked.
+    reference: Vec<DVec3>,
+    /// Faces flipped against `reference` at the step start.
+    flipped: HashSet<u32>,
     /// Face pairs (sorted, smaller id first) that intersected at the step start.
     faces: HashSet<[u32; 2]>,
     /// Component pairs (sorted) that intersected in the input: an assembly's
@@ -65,11 +79,15 @@ pub struct AllowedPairs {
 
 impl AllowedPairs {
     /// The pairs of `mesh` that intersect now: they are allowed from here on, and
-    /// so is any future pair between two components that intersect now.
+    /// so is any future pair between two components that intersect now. The
+    /// normals of `mesh` become the reference a face must not turn against.
     pub fn of(mesh: &TriMesh, topo: &Topology) -> Result<Self, MetricsError> {
         let found = self_intersections(mesh, topo, None)?;
         let comp = topo.face_components();
-        let mut allowed = Self::default();
+        let mut allowed = Self {
+            reference: (0..mesh.num_faces()).map(|f| mesh.face_cross(f)).collect(),
+            ..Self::default()
+        };
         for &[a, b] in &found.pairs {
             allowed.faces.insert(sorted(a, b));
             let (ca, cb) = (comp[a as usize], comp[b as usize]);
@@ -81,9 +99,28 @@ impl AllowedPairs {
     }
 
     /// Replaces the face pairs by `pairs`, those intersecting at the next step's
-    /// start, keeping the input's component pairs.
-    pub fn advance(&mut self, pairs: &[[u32; 2]]) {
+    /// start, and the flipped faces by those of `mesh` (that start), keeping the
+    /// input's component pairs and normals.
+    pub fn advance(&mut self, pairs: &[[u32; 2]], mesh: &TriMesh) {
         self.faces = pairs.iter().map(|&[a, b]| sorted(a, b)).collect();
+        self.flipped = self.flipped_faces(mesh).into_iter().collect();
+    }
+
+    /// Number of allowed flipped faces.
+    pub fn num_flipped(&self) -> usize {
+        self.flipped.len()
+    }
+
+    /// Faces of `mesh` whose normal points against the reference's (a face
+    /// degenerate in either has no normal and does not count).
+    fn flipped_faces(&self, mesh: &TriMesh) -> Vec<u32> {
+        if self.reference.len() != mesh.num_faces() {
+            return Vec::new();
+        }
+        (0..mesh.num_faces())
+            .filter(|&f| mesh.face_cross(f).dot(self.reference[f]) < 0.0)
+            .map(|f| f as u32)
+            .collect()
     }
 
     /// Number of allowed face pairs.
@@ -119,22 +156,34 @@ pub fn untangle(
 ) -> Result<(UntangleReport, Vec<[u32; 2]>), MetricsError> {
     let comp = topo.face_components();
     let mut all = Vec::new();
-    let mut new_pairs = |m: &TriMesh| -> Result<Vec<[u32; 2]>, MetricsError> {
+    // The faces to hold back: those of new pairs and the newly flipped ones.
+    let mut offending = |m: &TriMesh| -> Result<Offending, MetricsError> {
         all = self_intersections(m, topo, None)?.pairs;
-        Ok(all
-            .iter()
-            .copied()
-            .filter(|&[a, b]| !allowed.allows(a, b, comp))
-            .collect())
+        let mut found = Offending::default();
+        for &[a, b] in &all {
+            if !allowed.allows(a, b, comp) {
+                found.pairs += 1;
+                found.faces.extend([a, b]);
+            }
+        }
+        for f in allowed.flipped_faces(m) {
+            if !allowed.flipped.contains(&f) {
+                found.flipped += 1;
+                found.faces.push(f);
+            }
+        }
+        Ok(found)
     };
-    let mut pairs = new_pairs(mesh)?;
+    let mut found = offending(mesh)?;
     let mut report = UntangleReport {
-        new_pairs: pairs.len(),
+        new_pairs: found.pairs,
+        new_flipped: found.flipped,
         min_share: 1.0,
         ..UntangleReport::default()
     };
-    if pairs.is_empty() || start.len() != mesh.positions.len() {
-        report.remaining_pairs = pairs.len();
+    if found.faces.is_empty() || start.len() != mesh.positions.len() {
+        report.remaining_pairs = found.pairs;
+        report.remaining_flipped = found.flipped;
         return Ok((report, all));
     }
     let full: Vec<DVec3> = mesh.positions.clone();
@@ -142,14 +191,12 @@ pub fn untangle(
     let mut held = vec![false; full.len()];
     let mut round = 0;
     // One extra round after the last halving sets the held region to its start.
-    while !pairs.is_empty() && round <= options.max_rounds {
+    while !found.faces.is_empty() && round <= options.max_rounds {
         round += 1;
         let mut hit = vec![false; full.len()];
-        for &[a, b] in &pairs {
-            for f in [a, b] {
-                for &v in &mesh.faces[f as usize] {
-                    hit[v as usize] = true;
-                }
+        for &f in &found.faces {
+            for &v in &mesh.faces[f as usize] {
+                hit[v as usize] = true;
             }
         }
         // Grow by one ring so the shortened step blends into its surroundings.
@@ -170,22 +217,34 @@ pub fn untangle(
                 mesh.positions[v] = start[v] + share[v] * (full[v] - start[v]);
             }
         }
-        pairs = new_pairs(mesh)?;
+        found = offending(mesh)?;
     }
-    if !pairs.is_empty() {
+    if !found.faces.is_empty() {
         // Still tangled after holding the region at its start: the region was
         // too small (a long collision front); give the whole step back.
         mesh.positions.copy_from_slice(start);
         share.fill(0.0);
         held.fill(true);
         report.step_given_back = true;
-        pairs = new_pairs(mesh)?;
+        found = offending(mesh)?;
     }
     report.rounds = round;
     report.held_vertices = held.iter().filter(|&&h| h).count();
     report.min_share = share.iter().copied().fold(1.0, f64::min);
-    report.remaining_pairs = pairs.len();
+    report.remaining_pairs = found.pairs;
+    report.remaining_flipped = found.flipped;
     Ok((report, all))
+}
+
+/// What a step did wrong, for [`untangle`].
+#[derive(Default)]
+struct Offending {
+    /// New intersecting pairs.
+    pairs: usize,
+    /// Newly flipped faces.
+    flipped: usize,
+    /// The faces of both (with repeats).
+    faces: Vec<u32>,
 }
 
 #[cfg(test)]
@@ -271,6 +330,40 @@ mod tests {
         assert_eq!(report.new_pairs, 0);
         assert_eq!(report.rounds, 0);
         assert_eq!(mesh.positions, moved);
+    }
+
+    #[test]
+    fn a_step_that_turns_faces_over_is_shortened_until_none_is() {
+        let input = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
+        let topo = Topology::new(&input);
+        let allowed = AllowedPairs::of(&input, &topo).unwrap();
+        let start = input.positions.clone();
+        let centre = (0..start.len())
+            .find(|&v| start[v].distance(DVec3::new(0.5, 0.5, 1.0)) < 1e-12)
+            .unwrap();
+        // Everything sinks a little; the top's centre vertex also slides past its
+        // neighbour at x = 0.75, which turns its faces over.
+        let mut mesh = input.clone();
+        for p in mesh.positions.iter_mut() {
+            p.z -= 0.01;
+        }
+        mesh.positions[centre].x += 0.4;
+        assert!(flipped_count(&input, &mesh) > 0);
+        let report = run(&start, &mut mesh, &topo, &allowed);
+        assert!(report.new_flipped > 0, "{report:?}");
+        assert_eq!(report.remaining_flipped, 0, "{report:?}");
+        assert_eq!(flipped_count(&input, &mesh), 0);
+        // Half the slide (to 0.7) is clean, the whole one is not.
+        assert_eq!(report.min_share, 0.5, "{report:?}");
+        assert!((mesh.positions[centre].x - 0.7).abs() < 1e-12);
+        // The bottom is far from the centre and keeps its whole step.
+        for v in (0..start.len()).filter(|&v| start[v].z == 0.0) {
+            assert_eq!(mesh.positions[v].z, -0.01, "vertex {v}");
+        }
+    }
+
+    fn flipped_count(input: &TriMesh, output: &TriMesh) -> usize {
+        crate::metrics::flipped_faces(input, output).unwrap().count
     }
 
     #[test]
