@@ -29,7 +29,7 @@ pub use params::{
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
-pub use relax::{VertexRole, relax, vertex_roles};
+pub use relax::{VertexRole, relax, relax_and_project, vertex_roles};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
 pub use untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};

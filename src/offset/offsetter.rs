@@ -10,7 +10,7 @@ use super::error::OffsetError;
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use super::params::{OffsetParams, Scheme, SharpResidual};
 use super::progress::{CancelToken, Progress, ProgressEvent};
-use super::relax::{VertexRole, relax, vertex_roles};
+use super::relax::{VertexRole, relax_and_project, vertex_roles};
 use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sparse_solve::JacobianPattern;
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
@@ -510,7 +510,7 @@ impl Offsetter {
         }
         let t_relax = Instant::now();
         if self.params.relax {
-            relax(&mut mesh, &self.topo, &self.roles);
+            relax_and_project(&mut mesh, &self.topo, &self.roles, self.params.relax_passes);
         }
         let relax_time = t_relax.elapsed().as_secs_f64();
         let t_untangle = Instant::now();

@@ -107,6 +107,11 @@ pub struct OffsetParams {
     pub feature_angle: f64,
     /// Tangential relaxation after each step (A.5). Default true.
     pub relax: bool,
+    /// Jacobi passes of that relaxation per step (the paper does not say how
+    /// many). Default 3: one pass let the vertices next to a feature line be
+    /// overrun where an inward offset trims faces (fandisk at -2%: dihedral
+    /// deviation 3.40 degrees mean, against 1.46 with three passes).
+    pub relax_passes: usize,
     /// Discretisation. Default [`Scheme::Backward`].
     pub scheme: Scheme,
     /// Levenberg–Marquardt iteration cap per step. Default 30.
@@ -170,6 +175,7 @@ impl Default for OffsetParams {
             sharp_residual: SharpResidual::Angle,
             feature_angle: 30.0,
             relax: true,
+            relax_passes: 3,
             scheme: Scheme::Backward,
             max_lm_iterations: 30,
             jacobian_vertices: 8,

@@ -2,6 +2,7 @@
 //! without changing the shape: free vertices move in their tangent plane,
 //! vertices on a feature line slide along it, corners stay.
 
+use crate::mesh::project::TriangleProjector;
 use crate::mesh::{Topology, TriMesh};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -36,6 +37,108 @@ pub fn vertex_roles(topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
             _ => VertexRole::Fixed,
         })
         .collect()
+}
+
+/// `passes` Jacobi passes of [`relax`], after which the free vertices are put
+/// back on the surface they started from. Why: a tangent-plane step leaves a
+/// curved surface by about `t^2 kappa / 2` for a move `t`; over several passes
+/// and steps that drift showed in the offset distance (fandisk at +2% with
+/// three passes: the smooth distance's p95 rose from 1.009 to 1.020 of the
+/// target). The surface is the pre-relaxation mesh with Phong tessellation at
+/// its free vertices (see [`StartSurface`]): the flat triangles alone would
+/// trade the drift for their own chordal error (a coarse sphere's radial
+/// spread grew to 1.6% of the offset).
+pub fn relax_and_project(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole], passes: usize) {
+    if passes == 0 {
+        return;
+    }
+    let surface = StartSurface::new(mesh, topo, roles);
+    for _ in 0..passes {
+        relax(mesh, topo, roles);
+    }
+    mesh.positions
+        .par_iter_mut()
+        .enumerate()
+        .for_each_init(Vec::new, |stack, (v, p)| {
+            if roles.get(v) == Some(&VertexRole::Free)
+                && let Some(q) = surface.closest(*p, stack)
+            {
+                *p = q;
+            }
+        });
+}
+
+/// Phong tessellation's shape factor: 1/2 makes a sphere's edge midpoints
+/// exact to second order in the edge's angle (1 overshoots by as much as the
+/// flat chord falls short).
+const PHONG_SHAPE: f64 = 0.5;
+
+/// A mesh as a smooth surface: its triangles, curved by Phong tessellation
+/// (Boubekeur and Alexa 2008) with the vertex normals of free vertices. A
+/// corner on a feature line or a corner point keeps its triangle flat, so
+/// the surface does not bulge across creases.
+struct StartSurface {
+    triangles: TriangleProjector,
+    /// Per face, its corners and their normals (`None`: a feature corner).
+    corners: Vec<[(DVec3, Option<DVec3>); 3]>,
+}
+
+impl StartSurface {
+    fn new(mesh: &TriMesh, topo: &Topology, roles: &[VertexRole]) -> Self {
+        let crosses: Vec<DVec3> = (0..mesh.num_faces()).map(|f| mesh.face_cross(f)).collect();
+        let normal = |v: usize| -> Option<DVec3> {
+            if roles.get(v) != Some(&VertexRole::Free) {
+                return None;
+            }
+            let n: DVec3 = topo
+                .vertex_faces(v)
+                .iter()
+                .map(|&f| crosses[f as usize])
+                .sum();
+            n.try_normalize()
+        };
+        let normals: Vec<Option<DVec3>> = (0..mesh.num_vertices()).map(normal).collect();
+        let corners = mesh
+            .faces
+            .iter()
+            .map(|f| f.map(|v| (mesh.positions[v as usize], normals[v as usize])))
+            .collect();
+        let triangles = TriangleProjector::new(
+            mesh.faces
+                .iter()
+                .map(|f| f.map(|v| mesh.positions[v as usize]))
+                .collect(),
+        );
+        Self { triangles, corners }
+    }
+
+    /// The point of the surface over the flat closest point to `p`: each corner
+    /// with a normal pulls the flat point onto its tangent plane, weighted by
+    /// its barycentric coordinate.
+    fn closest(&self, p: DVec3, stack: &mut Vec<u32>) -> Option<DVec3> {
+        let (f, q) = self.triangles.closest(p, stack)?;
+        let c = &self.corners[f];
+        let (a, b, d) = (c[0].0, c[1].0, c[2].0);
+        let n = (b - a).cross(d - a);
+        let area2 = n.length_squared();
+        if area2 <= 0.0 {
+            return Some(q);
+        }
+        let w = [
+            (b - q).cross(d - q).dot(n) / area2,
+            (d - q).cross(a - q).dot(n) / area2,
+            (a - q).cross(b - q).dot(n) / area2,
+        ];
+        let curved = c
+            .iter()
+            .zip(w)
+            .map(|(&(corner, normal), w)| {
+                let on_plane = normal.map_or(q, |n| q - n * (q - corner).dot(n));
+                w * (q + PHONG_SHAPE * (on_plane - q))
+            })
+            .sum();
+        Some(curved)
+    }
 }
 
 /// One Jacobi pass of tangential relaxation of `mesh` in place.
@@ -93,6 +196,60 @@ pub fn relax(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole]) {
 mod tests {
     use super::*;
     use crate::mesh::box_mesh;
+
+    #[test]
+    fn relaxed_vertices_are_put_back_on_the_surface_they_left() {
+        // A coarse sphere with tangentially jittered vertices, all on the sphere.
+        let mut sphere = crate::mesh::icosphere(3, 1.0);
+        for (i, p) in sphere.positions.iter_mut().enumerate() {
+            let t = (i as f64 * 12.9898).sin() * 0.05;
+            *p = (*p + DVec3::new(t, -0.7 * t, 0.3 * t)).normalize();
+        }
+        let topo = Topology::new(&sphere);
+        let roles = vertex_roles(&topo, &vec![false; topo.num_edges()]);
+        // Vertices start on the unit sphere; how far off it they end.
+        let off_sphere = |m: &TriMesh| -> f64 {
+            m.positions
+                .iter()
+                .map(|p| (p.length() - 1.0).abs())
+                .fold(0.0, f64::max)
+        };
+        let mut plain = sphere.clone();
+        for _ in 0..3 {
+            relax(&mut plain, &topo, &roles);
+        }
+        let mut projected = sphere.clone();
+        relax_and_project(&mut projected, &topo, &roles, 3);
+        // Tangent-plane steps leave the sphere; the projection puts every vertex
+        // back on it, up to the tessellation's error.
+        let mean_off = |m: &TriMesh| -> f64 {
+            let sum: f64 = m.positions.iter().map(|p| (p.length() - 1.0).abs()).sum();
+            sum / m.positions.len() as f64
+        };
+        // Measured: max 9.4e-3 -> 5.9e-3, mean 9.3e-4 -> 7.0e-4 (a flat
+        // projection: mean 2.5e-3, worse than none). The remaining error is the
+        // area-weighted vertex normals' on this jittered mesh.
+        assert!(
+            off_sphere(&projected) < 0.7 * off_sphere(&plain),
+            "{} vs {}",
+            off_sphere(&projected),
+            off_sphere(&plain)
+        );
+        assert!(
+            mean_off(&projected) < 0.8 * mean_off(&plain),
+            "{} vs {}",
+            mean_off(&projected),
+            mean_off(&plain)
+        );
+        // And the relaxation still did its work: the vertices moved.
+        let moved = projected
+            .positions
+            .iter()
+            .zip(&sphere.positions)
+            .map(|(p, q)| p.distance(*q))
+            .fold(0.0, f64::max);
+        assert!(moved > 5e-2, "{moved}");
+    }
 
     #[test]
     fn relaxing_a_cube_keeps_it_a_cube() {

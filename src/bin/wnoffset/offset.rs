@@ -43,6 +43,9 @@ pub(crate) struct OffsetArgs {
     /// No tangential relaxation after each step.
     #[arg(long)]
     no_relax: bool,
+    /// Passes of tangential relaxation after each step.
+    #[arg(long, default_value_t = OffsetParams::default().relax_passes)]
+    relax_passes: usize,
     /// Discretisation of the flow.
     #[arg(long, value_enum, default_value_t = SchemeArg::Backward)]
     scheme: SchemeArg,
@@ -194,6 +197,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         sharp_weight: a.sharp_weight,
         feature_angle: a.feature_angle,
         relax: !a.no_relax,
+        relax_passes: a.relax_passes,
         scheme: match a.scheme {
             SchemeArg::Backward => Scheme::Backward,
             SchemeArg::Forward => Scheme::Forward,
