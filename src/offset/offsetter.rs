@@ -523,7 +523,7 @@ impl Offsetter {
                 &self.allowed,
                 &UntangleOptions::default(),
             )?;
-            self.allowed.advance(&pairs, &mesh);
+            self.allowed.advance(&pairs, &mesh)?;
             report
         } else {
             UntangleReport::default()

@@ -17,7 +17,7 @@
 //! full step, so the shape terms' result stands wherever nothing collided.
 
 use crate::mesh::{Topology, TriMesh};
-use crate::metrics::{MetricsError, self_intersections};
+use crate::metrics::{MetricsError, flipped_faces, self_intersections};
 use glam::DVec3;
 use serde::Serialize;
 use std::collections::HashSet;
@@ -65,9 +65,9 @@ pub struct UntangleReport {
 /// Which intersecting face pairs and flipped faces are not the step's fault.
 #[derive(Clone, Debug, Default)]
 pub struct AllowedPairs {
-    /// The input's face normals (unnormalised), against which a face counts as
-    /// flipped; empty: flips are not checked.
-    reference: Vec<DVec3>,
+    /// The input, against whose face normals a face counts as flipped (the
+    /// metric's definition, [`flipped_faces`]); `None`: flips are not checked.
+    reference: Option<TriMesh>,
     /// Faces flipped against `reference` at the step start.
     flipped: HashSet<u32>,
     /// Face pairs (sorted, smaller id first) that intersected at the step start.
@@ -85,7 +85,7 @@ impl AllowedPairs {
         let found = self_intersections(mesh, topo, None)?;
         let comp = topo.face_components();
         let mut allowed = Self {
-            reference: (0..mesh.num_faces()).map(|f| mesh.face_cross(f)).collect(),
+            reference: Some(mesh.clone()),
             ..Self::default()
         };
         for &[a, b] in &found.pairs {
@@ -100,27 +100,20 @@ impl AllowedPairs {
 
     /// Replaces the face pairs by `pairs`, those intersecting at the next step's
     /// start, and the flipped faces by those of `mesh` (that start), keeping the
-    /// input's component pairs and normals.
-    pub fn advance(&mut self, pairs: &[[u32; 2]], mesh: &TriMesh) {
+    /// input's component pairs and normals. Errors only when `mesh` does not
+    /// share the input's connectivity.
+    pub fn advance(&mut self, pairs: &[[u32; 2]], mesh: &TriMesh) -> Result<(), MetricsError> {
         self.faces = pairs.iter().map(|&[a, b]| sorted(a, b)).collect();
-        self.flipped = self.flipped_faces(mesh).into_iter().collect();
+        self.flipped = self.flipped_faces(mesh)?.into_iter().collect();
+        Ok(())
     }
 
-    /// Number of allowed flipped faces.
-    pub fn num_flipped(&self) -> usize {
-        self.flipped.len()
-    }
-
-    /// Faces of `mesh` whose normal points against the reference's (a face
-    /// degenerate in either has no normal and does not count).
-    fn flipped_faces(&self, mesh: &TriMesh) -> Vec<u32> {
-        if self.reference.len() != mesh.num_faces() {
-            return Vec::new();
+    /// Faces of `mesh` flipped against the input (none when flips are not checked).
+    fn flipped_faces(&self, mesh: &TriMesh) -> Result<Vec<u32>, MetricsError> {
+        match &self.reference {
+            Some(input) => Ok(flipped_faces(input, mesh)?.faces),
+            None => Ok(Vec::new()),
         }
-        (0..mesh.num_faces())
-            .filter(|&f| mesh.face_cross(f).dot(self.reference[f]) < 0.0)
-            .map(|f| f as u32)
-            .collect()
     }
 
     /// Number of allowed face pairs.
@@ -166,7 +159,7 @@ pub fn untangle(
                 found.faces.extend([a, b]);
             }
         }
-        for f in allowed.flipped_faces(m) {
+        for f in allowed.flipped_faces(m)? {
             if !allowed.flipped.contains(&f) {
                 found.flipped += 1;
                 found.faces.push(f);
@@ -363,7 +356,7 @@ mod tests {
     }
 
     fn flipped_count(input: &TriMesh, output: &TriMesh) -> usize {
-        crate::metrics::flipped_faces(input, output).unwrap().count
+        flipped_faces(input, output).unwrap().count
     }
 
     #[test]
