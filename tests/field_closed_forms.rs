@@ -122,6 +122,50 @@ fn subdivided_box_matches_the_product_formula_at_faces_edges_and_corners() {
 }
 
 #[test]
+fn a_rotated_box_matches_the_product_formula_exactly_on_its_edges_and_corners() {
+    // Rotated, so that points on an edge are in the faces' planes only up to
+    // rounding: the solid angle is 0 / 0 there, and the sign of a rounded
+    // height of 1e-17 used to add or drop a quarter (a closest point on a
+    // mesh edge got W = 0 instead of 1/4).
+    let (lo, hi) = (DVec3::new(-0.5, -0.3, -0.2), DVec3::new(0.5, 0.3, 0.2));
+    let rotation = glam::DQuat::from_axis_angle(DVec3::new(0.3, -0.5, 0.8).normalize(), 0.7);
+    let mut mesh = box_mesh(lo, hi, 6);
+    for p in &mut mesh.positions {
+        *p = rotation * *p;
+    }
+    let s = 0.03;
+    let mut local = Vec::new();
+    for i in 0..=12 {
+        let t = i as f64 / 12.0;
+        let x = lo.x + t * (hi.x - lo.x);
+        // Along edges (through mesh vertices and between them), and the corners.
+        local.extend([
+            DVec3::new(x, lo.y, lo.z),
+            DVec3::new(x, hi.y, lo.z),
+            DVec3::new(x, hi.y, hi.z),
+            DVec3::new(hi.x, lo.y + t * (hi.y - lo.y), hi.z),
+            DVec3::new(lo.x, lo.y, lo.z + t * (hi.z - lo.z)),
+        ]);
+    }
+    local.extend([lo, hi, DVec3::new(lo.x, hi.y, lo.z)]);
+    let points: Vec<DVec3> = local.iter().map(|p| rotation * *p).collect();
+    for (options, tolerance) in [(exact_options(), 1e-7), (FieldOptions::default(), 1e-4)] {
+        let field = SmoothedWindingNumber::new(&mesh, s, options).unwrap();
+        let mut ws = FieldWorkspace::new();
+        for (q, p) in points.iter().zip(&local) {
+            let e = boxed(lo, hi, *p, s);
+            let w = field.value(*q, &mut ws);
+            assert!((w - e).abs() < tolerance, "at {p}: {w} vs {e}");
+        }
+        // The plain winding number's principal values: 1/4 on an edge, 1/8 at a corner.
+        let plain = SmoothedWindingNumber::new(&mesh, 1e-9, options).unwrap();
+        let edge = rotation * DVec3::new(0.1, lo.y, lo.z);
+        assert!((plain.value(edge, &mut ws) - 0.25).abs() < tolerance);
+        assert!((plain.value(rotation * hi, &mut ws) - 0.125).abs() < tolerance);
+    }
+}
+
+#[test]
 fn plane_closed_form_at_the_centre_of_a_large_face() {
     // Far from edges (> 8 sigma) the box is a plane: W = (1 + erf(d / (sqrt2 s))) / 2.
     let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 10);

@@ -11,7 +11,7 @@ use wnoffset::mesh::{LoadOptions, Topology, TriMesh, box_mesh, icosphere, load_m
 use wnoffset::metrics::{
     Grouping, HausdorffOptions, MetricsError, MetricsOptions, TargetDistance, angle_quality,
     compute_report, dihedral_deviation, flipped_faces, hausdorff, report_to_json,
-    self_intersections, triangles_intersect, vertex_distances,
+    self_intersections, signed_distances, triangles_intersect, vertex_distances,
 };
 
 fn v(x: f64, y: f64, z: f64) -> DVec3 {
@@ -375,6 +375,61 @@ fn scaled_sphere_distances_equal_the_offset() {
         assert!((h.distance - d).abs() <= d * gap / r + 1e-12, "{h:?}");
         assert!(h.a_to_b.sampling.random >= 100_000);
     }
+}
+
+/// `mesh` with every face turned over (normals pointing the other way).
+fn turned_over(mesh: &TriMesh) -> TriMesh {
+    let mut out = mesh.clone();
+    for f in &mut out.faces {
+        f.swap(1, 2);
+    }
+    out
+}
+
+#[test]
+fn distances_are_positive_on_the_side_the_normals_point_to() {
+    let (r, d) = (1.0, 0.05);
+    let outward = icosphere(3, r);
+    let inward = turned_over(&outward);
+    let out_pt = v(0.0, 0.0, r + d);
+    let in_pt = v(0.0, 0.0, r - d);
+    let sign = |mesh: &TriMesh, p: DVec3| signed_distances(mesh, &[p]).unwrap()[0].signum();
+    // A closed part facing outward: outside positive.
+    assert_eq!((sign(&outward, out_pt), sign(&outward, in_pt)), (1.0, -1.0));
+    // Facing inward (W is -1 inside, not 1): its normals point inside, and so
+    // does the positive side, as `wnoffset offset` moves for +d.
+    assert_eq!((sign(&inward, out_pt), sign(&inward, in_pt)), (-1.0, 1.0));
+
+    // An open sheet (z = 0, normals +z) both ways, with points near its middle.
+    let sheet = {
+        let mut m = box_mesh(v(-1.0, -1.0, -1.0), v(1.0, 1.0, 0.0), 4);
+        let keep: Vec<[u32; 3]> = m
+            .faces
+            .iter()
+            .copied()
+            .filter(|f| f.iter().all(|&i| m.positions[i as usize].z == 0.0))
+            .collect();
+        m.faces = keep;
+        m
+    };
+    let (above, below) = (v(0.1, 0.2, 0.05), v(0.1, 0.2, -0.05));
+    assert_eq!((sign(&sheet, above), sign(&sheet, below)), (1.0, -1.0));
+    let flipped = turned_over(&sheet);
+    assert_eq!((sign(&flipped, above), sign(&flipped, below)), (-1.0, 1.0));
+
+    // A small ball buried in a big one: around the small ball's surface W is 1
+    // outside it and 2 inside, so a 1/2 threshold would call both sides inside.
+    let mut assembly = icosphere(3, 3.0);
+    let small = icosphere(3, r);
+    let base = assembly.positions.len() as u32;
+    assembly.positions.extend(&small.positions);
+    assembly
+        .faces
+        .extend(small.faces.iter().map(|f| f.map(|i| i + base)));
+    assert_eq!(
+        (sign(&assembly, out_pt), sign(&assembly, in_pt)),
+        (1.0, -1.0)
+    );
 }
 
 #[test]

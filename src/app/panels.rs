@@ -296,6 +296,12 @@ pub fn progress_ui(ui: &mut egui::Ui, doc: &Document) {
             "step {} of {} · LM iteration {} · energy {:.4e}",
             p.step, planned, p.iteration, p.energy
         )
+    } else if doc.done && doc.report.as_ref().is_some_and(|r| r.stalled) {
+        // The engine gave up: say so, or "done" reads as "reached the target".
+        format!(
+            "stopped after {} steps: the surface could not move on without self-intersections",
+            doc.steps_done()
+        )
     } else if doc.done {
         format!("done: {} steps · energy {:.4e}", doc.steps_done(), p.energy)
     } else {

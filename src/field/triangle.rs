@@ -118,6 +118,17 @@ pub fn triangle_integrals(
     grad: bool,
 ) -> TriangleIntegrals {
     let h = n.dot(q - tri[0]);
+    // A query in the triangle's plane up to rounding is in it: there the
+    // solid angle of a point on an edge or corner is 0 / 0, and the rounded
+    // sign of `h` would pick a quarter or a half of W at random (a closest
+    // point on a mesh edge got W = 0 instead of 1/4). Why this size: rounding
+    // leaves `h` near 1e-16 of the coordinates, and W moves by at most
+    // `|h| / (2.5 sigma)` when it is dropped.
+    let h = if h.abs() <= PLANE_TOLERANCE * (q.abs().max_element() + (q - tri[0]).length()) {
+        0.0
+    } else {
+        h
+    };
     let foot = q - h * n;
     let near2 = rule.near * rule.near;
     // Beyond this in-plane radius R > near, where E(R) and G3 vanish to ~1e-12.
@@ -197,15 +208,18 @@ pub fn triangle_integrals(
     // from it by `E(|h|)` over the foot (where the foot is inside) and by the
     // remainders near the edges. Over the triangle the solid angle is minus
     // h's sign times `2 pi winding` less a deficit that vanishes with h, which
-    // keeps its sign right where its determinant rounds to either sign, and a
-    // query on the triangle (h = 0: the part is odd in h) at exactly 0.
-    let omega = super::swn::solid_angle(tri, q);
-    let plain = if winding == 0.0 {
-        omega / (4.0 * PI)
-    } else if h == 0.0 {
+    // keeps its sign right where its determinant rounds to either sign. A
+    // query in the plane (h = 0) gets exactly 0, the principal value: the
+    // part is odd in h, and the solid angle is 0 there (0 / 0 on the boundary).
+    let plain = if h == 0.0 {
         0.0
     } else {
-        h.signum() * (0.5 * winding - omega.abs() / (4.0 * PI)) - winding * k.phi(h)
+        let omega = super::swn::solid_angle(tri, q);
+        if winding == 0.0 {
+            omega / (4.0 * PI)
+        } else {
+            h.signum() * (0.5 * winding - omega.abs() / (4.0 * PI)) - winding * k.phi(h)
+        }
     };
     let value = plain - remainder / (2.0 * PI);
     let scale = if grad { k.g(h) / (2.0 * PI) } else { 0.0 };
@@ -216,6 +230,10 @@ pub fn triangle_integrals(
         foot,
     }
 }
+
+/// Heights `h` below this share of the query's coordinates (plus its distance
+/// to the triangle) count as 0: the query is in the triangle's plane.
+const PLANE_TOLERANCE: f64 = 1e-13;
 
 /// Largest value remainder of an edge piece that is left out, in units of W.
 const NEGLIGIBLE_REMAINDER: f64 = 1e-13;

@@ -2,9 +2,13 @@
 //! separately for smooth-region and feature vertices (paper Fig. 10).
 //!
 //! The distance is exact point-to-triangle (closest point through a BVH);
-//! its sign comes from the input's plain generalized winding number (outside
-//! positive), which also works for open and self-intersecting inputs where an
-//! inside/outside by normals is ill-defined.
+//! its sign comes from the input's plain generalized winding number, which
+//! also works for open and self-intersecting inputs where an inside/outside
+//! by normals is ill-defined. A point is on the positive side when its winding
+//! number is below the one at its closest surface point: the winding number
+//! drops by one across the surface in the direction its normals point to, so
+//! this is the side of the normals (outside, for a closed part that faces
+//! outward) for every orientation, open surface and assembly layer alike.
 
 use super::error::{MetricsError, check_mesh, check_same_connectivity};
 use super::stats::{Histogram, Summary};
@@ -61,20 +65,27 @@ pub struct VertexDistances {
     pub is_feature: Vec<bool>,
 }
 
-/// Signed distance (model units, outside the input positive) from each of
-/// `points` to the surface of `input`; points within 1e-3 of the sign field's
-/// sigma of the surface (i.e. on it, up to rounding) get a non-negative
-/// distance. Errors: a malformed or empty input.
+/// Signed distance (model units) from each of `points` to the surface of
+/// `input`, positive on the side its normals point to (outside, for a closed
+/// part that faces outward), as `wnoffset offset` moves for a positive
+/// distance; points within 1e-3 of the sign field's sigma of the surface (i.e.
+/// on it, up to rounding) get a non-negative distance. Errors: a malformed or
+/// empty input.
 pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, MetricsError> {
     check_mesh(input)?;
     if input.faces.is_empty() {
         return Err(MetricsError::EmptyMesh);
     }
     let locator = SurfaceLocator::new(input);
-    let unsigned: Vec<f64> = points
+    let closest: Vec<(f64, DVec3)> = points
         .par_iter()
-        .map(|&p| locator.closest(p).map_or(f64::NAN, |c| c.distance))
+        .map(|&p| {
+            locator
+                .closest(p)
+                .map_or((f64::NAN, p), |c| (c.distance, c.point))
+        })
         .collect();
+    let unsigned: Vec<f64> = closest.iter().map(|c| c.0).collect();
     let sigma = PLAIN_GWN_SIGMA * input.major_axis().max(f64::MIN_POSITIVE);
     // Only the side is wanted (W near 0 or 1 away from the surface), so the
     // far field may be summarised more eagerly than the default's 1e-4 accuracy.
@@ -89,10 +100,20 @@ pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, M
     let off: Vec<usize> = (0..points.len())
         .filter(|&i| unsigned[i] > on_surface)
         .collect();
-    let w = gwn.values(&off.iter().map(|&i| points[i]).collect::<Vec<_>>());
+    // Each point's winding number, then the one at its closest point: the
+    // surface's own value there (the mean of its two sides), which is 1/2 on
+    // a closed part facing outward, -1/2 on one facing inward, and 3/2 on a
+    // part buried in another one.
+    let queries: Vec<DVec3> = off
+        .iter()
+        .map(|&i| points[i])
+        .chain(off.iter().map(|&i| closest[i].1))
+        .collect();
+    let w = gwn.values(&queries);
+    let (at_point, on_surface) = w.split_at(off.len());
     let mut signed = unsigned;
-    for (&i, &w) in off.iter().zip(&w) {
-        if w > 0.5 {
+    for ((&i, &wq), &wc) in off.iter().zip(at_point).zip(on_surface) {
+        if wq > wc {
             signed[i] = -signed[i];
         }
     }

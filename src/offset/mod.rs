@@ -22,7 +22,9 @@ pub use lm::{
     FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, damping_scale,
     levenberg_marquardt,
 };
-pub use offsetter::{OffsetReport, Offsetter, StepReport, StepSystem, StepTimes, offset};
+pub use offsetter::{
+    MAX_STALLED_STEPS, OffsetReport, Offsetter, StepReport, StepSystem, StepTimes, offset,
+};
 pub use params::{
     AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, OffsetParams, QuadricPatches,
     Scheme, SharpResidual,

@@ -30,6 +30,14 @@ const JACOBIAN_ORDER: usize = 4;
 const MAX_STEP_SPLIT: f64 = 8.0;
 /// At most this many compensating steps are added after the plan.
 const MAX_COMPENSATIONS: usize = 2;
+
+/// The run stops when this many steps in a row were given back whole by the
+/// untangle guard: the surface cannot move on without new self-intersections
+/// or flipped faces, and each further try costs a full step. Measured on the
+/// gallery (reports of engine 314a5f9): the longest such run that a moving
+/// step still followed was 4 (sh2 at -2%); the runs that went on, 43 steps on
+/// sh2 -2% and 110 on the wing at +2%, never moved the surface again.
+pub const MAX_STALLED_STEPS: usize = 8;
 /// A step with quadric patches converges once their vertices are within this
 /// many sigma (RMS) of their quadrics.
 const QUADRIC_TOLERANCE_SIGMAS: f64 = 1e-3;
@@ -120,6 +128,10 @@ pub struct OffsetReport {
     pub measured_groups: Vec<BTreeMap<u32, f64>>,
     /// Whether the run was cancelled before finishing.
     pub cancelled: bool,
+    /// Whether the run stopped before its plan was done because its last
+    /// [`MAX_STALLED_STEPS`] steps were all given back whole (see
+    /// [`StepReport::untangle`]); the mesh is the last one that moved.
+    pub stalled: bool,
 }
 
 /// An offset run that can be advanced step by step (the editor) or run to the end (the CLI).
@@ -146,6 +158,8 @@ pub struct Offsetter {
     compensations: usize,
     /// A compensating step made things worse: no further compensation.
     compensation_stopped: bool,
+    /// Steps in a row given back whole by the untangle guard.
+    stalled_steps: usize,
     target_unit: f64,
     lambda: f64,
     /// Intersecting pairs that are not a step's fault (the input's own).
@@ -228,6 +242,7 @@ impl Offsetter {
             }),
             measured_groups: Vec::new(),
             cancelled: false,
+            stalled: false,
         };
         Ok(Self {
             params: params.clone(),
@@ -247,6 +262,7 @@ impl Offsetter {
             groups,
             compensations: 0,
             compensation_stopped: false,
+            stalled_steps: 0,
             target_unit,
             lambda: LmOptions::default().lambda,
             report,
@@ -268,9 +284,9 @@ impl Offsetter {
         self.history.len() - 1
     }
 
-    /// Whether every planned step (and compensation) is done.
+    /// Whether every planned step (and compensation) is done, or the run stalled.
     pub fn is_done(&self) -> bool {
-        self.steps_done() >= self.plan.len() && !self.wants_compensation()
+        self.report.stalled || (self.steps_done() >= self.plan.len() && !self.wants_compensation())
     }
 
     /// The report so far.
@@ -433,6 +449,9 @@ impl Offsetter {
         progress: &mut dyn Progress,
         cancel: &CancelToken,
     ) -> Result<Option<StepReport>, OffsetError> {
+        if self.report.stalled {
+            return Ok(None);
+        }
         if self.steps_done() >= self.plan.len() {
             if self.report.measured.is_empty() && self.params.compensate {
                 self.record_measurement();
@@ -585,11 +604,29 @@ impl Offsetter {
                 report.given_back = true;
             }
         }
+        self.count_stalled_steps(report.untangle.step_given_back);
         self.report.steps.push(report.clone());
         if cancelled {
             self.report.cancelled = true;
         }
         Ok(Some(report))
+    }
+
+    /// Counts the steps given back whole in a row, and stops the run after
+    /// [`MAX_STALLED_STEPS`] of them.
+    fn count_stalled_steps(&mut self, given_back_whole: bool) {
+        self.stalled_steps = if given_back_whole {
+            self.stalled_steps + 1
+        } else {
+            0
+        };
+        if self.stalled_steps >= MAX_STALLED_STEPS && !self.report.stalled {
+            self.report.stalled = true;
+            if self.params.compensate && self.steps_done() < self.plan.len() {
+                // The plan's end measurement will not come: measure here.
+                self.record_measurement();
+            }
+        }
     }
 
     /// The least-squares system the next planned step would solve (step 1 on a
@@ -1199,6 +1236,30 @@ mod tests {
             }
         }
         assert!(moved > 0, "relaxation changed no smooth dihedral");
+    }
+
+    #[test]
+    fn a_run_whose_steps_are_all_given_back_stops() {
+        let (_, mut run) = cube_run(4, 0.06);
+        for _ in 0..MAX_STALLED_STEPS - 1 {
+            run.count_stalled_steps(true);
+        }
+        // A step that moves resets the count.
+        run.count_stalled_steps(false);
+        for _ in 0..MAX_STALLED_STEPS - 1 {
+            run.count_stalled_steps(true);
+        }
+        assert!(!run.is_done() && !run.report.stalled);
+        run.count_stalled_steps(true);
+        assert!(run.report.stalled && run.is_done());
+        // The run ends where it stands, measured, and takes no further step.
+        assert_eq!(run.report.measured.len(), 1);
+        assert!(
+            run.step(&mut NoProgress, &CancelToken::new())
+                .unwrap()
+                .is_none()
+        );
+        assert_eq!(run.steps_done(), 0);
     }
 
     #[test]

@@ -276,6 +276,12 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             .fold(0.0, f64::max);
         eprintln!("  fixed groups: max vertex displacement {moved:e}");
     }
+    if report.stalled {
+        eprintln!(
+            "warning: stopped early: the last {} steps could not move the surface without new self-intersections or flipped faces, so each was given back whole; the output is the last mesh that moved",
+            wnoffset::offset::MAX_STALLED_STEPS
+        );
+    }
     eprintln!(
         "offset {} -> {}: {} steps in {:.1} s, target {:.6}, smooth-region median {}",
         a.input.display(),
@@ -310,6 +316,27 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     Ok(())
 }
 
+/// Share of the bounding box's volume below which a negative signed volume
+/// is taken for an open or flat surface's, not for inward-facing normals.
+const INWARD_VOLUME_SHARE: f64 = 1e-2;
+
+/// Says so on stderr when `mesh` encloses a clearly negative volume: its
+/// normals point inward, and a positive distance, which moves along them,
+/// then moves it inward (OCCT's sewn wing in ../shared/data/open is such a
+/// surface).
+fn warn_if_facing_inward(mesh: &TriMesh) {
+    let Some((lo, hi)) = mesh.bounding_box() else {
+        return;
+    };
+    let extent = hi - lo;
+    let volume = mesh.signed_volume();
+    if volume < -INWARD_VOLUME_SHARE * extent.x * extent.y * extent.z {
+        eprintln!(
+            "warning: the faces point inward (signed volume {volume:.4e}); a positive distance moves along their normals, into the part. Reverse the faces (e.g. --fix-orientation on a closed mesh) for an outward offset"
+        );
+    }
+}
+
 /// The mesh `wnoffset offset` works on: `loaded` itself, or, when it is
 /// unsuitable for the field at `sigma` (relative) and `no_prepare` is off, its
 /// prepared remesh, with the preparation's summary.
@@ -320,6 +347,7 @@ pub(crate) fn offset_input(
     feature_angle: f64,
     no_prepare: bool,
 ) -> Result<(TriMesh, Option<String>)> {
+    warn_if_facing_inward(&loaded.mesh);
     // Raw CAD tessellations (needles, part-long edges) do not resolve the Gaussian:
     // prepare them first, and say so; the output then has the prepared connectivity.
     let fit = suitability(&loaded.mesh, sigma * loaded.mesh.major_axis());
