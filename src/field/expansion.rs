@@ -23,7 +23,9 @@
 //! Why Cartesian multi-indices and not spherical harmonics: the orders are low
 //! (moments to 3, locals to 3), where the Cartesian forms are short and need
 //! no complex arithmetic; every operator is a precomputed table of
-//! (index, index, coefficient) triples.
+//! (index, index, coefficient) triples, and M2L's coefficient factors into
+//! `(k + d)!` on the derivatives and a scale per local slot, which leaves it
+//! an indexed dot product (4% less field time on joint than the triples).
 
 use super::far_field::{Moments, j_slot};
 use glam::DVec3;
@@ -75,8 +77,14 @@ struct Tables {
     /// For slot `g >= 1`: slots of `g - e_i` (or `ZERO`) and `g - 2 e_i` (or `ZERO`),
     /// and the recurrence factors `(2|g| - 1)/|g|`, `(|g| - 1)/|g|`.
     recurrence: Vec<([usize; 3], [usize; 3], f64, f64)>,
-    /// M2L: for each local slot `d`, `(derivative slot of k + d, moment slot of k, coefficient)`.
-    m2l: Vec<Vec<(usize, usize, f64)>>,
+    /// M2L: for each local slot `d`, the derivative slot of `k + d` for every
+    /// moment slot `k` (the coefficient factors into `g!`, applied to the
+    /// derivatives once per M2L, and `m2l_scale[d]`).
+    m2l: [[u8; NUM_MOMENTS]; NUM_LOCAL],
+    /// M2L: `(-1)^(|d| + 1) / (d! 4 pi)` per local slot `d`.
+    m2l_scale: [f64; NUM_LOCAL],
+    /// `g!` per derivative slot.
+    g_fact: [f64; ZERO + 1],
     /// L2L: `(target slot nu, source slot d, monomial slot d - nu, binomial coefficient)`.
     l2l: Vec<(usize, usize, usize, f64)>,
     /// For monomials `t^g`, `|g| <= LOCAL_DEGREE`, slot >= 1: (slot of `g - e_i`, `i`).
@@ -137,26 +145,27 @@ fn tables() -> &'static Tables {
             .collect();
         // Moments are slots 1..=NUM_MOMENTS of the list (degrees 1..=3).
         let moments: Vec<[usize; 3]> = list[1..=NUM_MOMENTS].to_vec();
-        let m2l = (0..NUM_LOCAL)
-            .map(|d| {
-                let dd = list[d];
-                let sign = if degree(dd).is_multiple_of(2) {
-                    -1.0
-                } else {
-                    1.0
-                };
-                moments
-                    .iter()
-                    .enumerate()
-                    .map(|(m, &k)| {
-                        let g = [k[0] + dd[0], k[1] + dd[1], k[2] + dd[2]];
-                        // D^g F = g! a_g / (4 pi).
-                        let coef = sign * factorial(g) / (factorial(dd) * 4.0 * PI);
-                        (slot(g), m, coef)
-                    })
-                    .collect()
-            })
-            .collect();
+        // L_d = (-1)^(|d|+1) / d! sum_k D^(k+d) F Q_k, with D^g F = g! a_g / (4 pi).
+        let mut m2l = [[0u8; NUM_MOMENTS]; NUM_LOCAL];
+        let mut m2l_scale = [0.0; NUM_LOCAL];
+        for (d, (row, scale)) in m2l.iter_mut().zip(&mut m2l_scale).enumerate() {
+            let dd = list[d];
+            let sign = if degree(dd).is_multiple_of(2) {
+                -1.0
+            } else {
+                1.0
+            };
+            *scale = sign / (factorial(dd) * 4.0 * PI);
+            for (slot_of, &k) in row.iter_mut().zip(&moments) {
+                let g = [k[0] + dd[0], k[1] + dd[1], k[2] + dd[2]];
+                // At most ZERO = 84 slots: they fit a byte.
+                *slot_of = slot(g) as u8;
+            }
+        }
+        let mut g_fact = [0.0; ZERO + 1];
+        for (f, g) in g_fact.iter_mut().zip(&list) {
+            *f = factorial(*g);
+        }
         let mut l2l = Vec::new();
         for nu in 0..NUM_LOCAL {
             for d in 0..NUM_LOCAL {
@@ -199,6 +208,8 @@ fn tables() -> &'static Tables {
             list,
             recurrence,
             m2l,
+            m2l_scale,
+            g_fact,
             l2l,
             monomial,
             far_terms,
@@ -238,13 +249,15 @@ pub fn multipole_from_moments(centre: DVec3, radius: f64, far: &Moments) -> Mult
 /// Adds the local expansion about `c` of the field of `m` to `local` (M2L).
 #[inline]
 pub fn add_local(m: &Multipole, c: DVec3, local: &mut Local) {
+    let t = tables();
     let a = derivatives(m.centre - c);
-    for (l, terms) in local.iter_mut().zip(&tables().m2l) {
+    let d: [f64; ZERO + 1] = std::array::from_fn(|g| a[g] * t.g_fact[g]);
+    for ((l, slots), scale) in local.iter_mut().zip(&t.m2l).zip(&t.m2l_scale) {
         let mut s = 0.0;
-        for &(g, k, coef) in terms {
-            s += coef * a[g] * m.q[k];
+        for (&g, q) in slots.iter().zip(&m.q) {
+            s += d[g as usize] * q;
         }
-        *l += s;
+        *l += scale * s;
     }
 }
 

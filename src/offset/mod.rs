@@ -12,6 +12,7 @@ mod pcg;
 mod progress;
 mod relax;
 mod schedule;
+mod sliver_repair;
 mod sparse_solve;
 mod untangle;
 
@@ -31,7 +32,8 @@ pub use params::{
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
-pub use relax::{VertexRole, relax, relax_and_project, vertex_roles};
+pub use relax::{VertexRole, relax, relax_and_project, relax_region_and_project, vertex_roles};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
+pub use sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
 pub use untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};

@@ -12,6 +12,7 @@ use super::params::{OffsetParams, Scheme, SharpResidual};
 use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{VertexRole, relax_and_project, vertex_roles};
 use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
+use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 use super::sparse_solve::JacobianPattern;
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
@@ -69,6 +70,9 @@ pub struct StepReport {
     pub seconds: StepTimes,
     /// The self-intersection repair after the step.
     pub untangle: UntangleReport,
+    /// The sliver repair after that (`None` when it did not run), and the
+    /// guard's report on it.
+    pub slivers: Option<(SliverReport, UntangleReport)>,
     /// A compensating step that left the distance further from its target than
     /// before it was given back: the mesh after it is the mesh before it, and
     /// compensation stops there.
@@ -93,6 +97,8 @@ pub struct StepTimes {
     pub relax: f64,
     /// Self-intersection checks and repair.
     pub untangle: f64,
+    /// Sliver repair, its guard included.
+    pub slivers: f64,
 }
 
 /// One step's nonlinear least-squares system, as [`Offsetter::step`] solves it.
@@ -548,6 +554,9 @@ impl Offsetter {
             UntangleReport::default()
         };
         let untangle_time = t_untangle.elapsed().as_secs_f64();
+        let t_slivers = Instant::now();
+        let slivers = self.repair_slivers(&mut mesh, untangled.step_given_back)?;
+        let sliver_time = t_slivers.elapsed().as_secs_f64();
         // A step that could only be given back whole would be given back again
         // from the same start: replan it as two half steps (ours; on the nut at
         // -2% four full steps in a row were given back and the offset stopped at
@@ -584,8 +593,10 @@ impl Offsetter {
                 solve: lm.time_solve,
                 relax: relax_time,
                 untangle: untangle_time,
+                slivers: sliver_time,
             },
             untangle: untangled,
+            slivers,
             given_back: false,
             replanned,
         };
@@ -610,6 +621,44 @@ impl Offsetter {
             self.report.cancelled = true;
         }
         Ok(Some(report))
+    }
+
+    /// Relaxes again around the faces of `mesh` (the step's result, already
+    /// untangled) below `params.sliver_angle`, then guards that change as
+    /// the step was guarded. Skipped when relaxation is off, the step was
+    /// given back whole (the mesh is the step start, repaired before), or
+    /// there is no sliver.
+    fn repair_slivers(
+        &mut self,
+        mesh: &mut TriMesh,
+        given_back: bool,
+    ) -> Result<Option<(SliverReport, UntangleReport)>, OffsetError> {
+        if !self.params.relax || self.params.sliver_angle <= 0.0 || given_back {
+            return Ok(None);
+        }
+        let options = SliverRepairOptions {
+            min_angle_deg: self.params.sliver_angle,
+            ..SliverRepairOptions::default()
+        };
+        let before = mesh.positions.clone();
+        let repair = repair_slivers(mesh, &self.topo, &self.roles, &options);
+        if repair.moved_vertices == 0 {
+            return Ok(None);
+        }
+        let guard = if self.params.untangle {
+            let (report, pairs) = untangle(
+                &before,
+                mesh,
+                &self.topo,
+                &self.allowed,
+                &UntangleOptions::default(),
+            )?;
+            self.allowed.advance(&pairs, mesh)?;
+            report
+        } else {
+            UntangleReport::default()
+        };
+        Ok(Some((repair, guard)))
     }
 
     /// Counts the steps given back whole in a row, and stops the run after

@@ -112,6 +112,10 @@ pub struct OffsetParams {
     /// overrun where an inward offset trims faces (fandisk at -2%: dihedral
     /// deviation 3.40 degrees mean, against 1.46 with three passes).
     pub relax_passes: usize,
+    /// After each step (with `relax` on), faces whose smallest angle is below
+    /// this many degrees get their neighbourhood relaxed again, guarded like
+    /// the step (`offset/sliver_repair.rs`); 0 turns it off. Default 10.
+    pub sliver_angle: f64,
     /// Discretisation. Default [`Scheme::Backward`].
     pub scheme: Scheme,
     /// Levenberg–Marquardt iteration cap per step. Default 30.
@@ -176,6 +180,7 @@ impl Default for OffsetParams {
             feature_angle: 30.0,
             relax: true,
             relax_passes: 3,
+            sliver_angle: 10.0,
             scheme: Scheme::Backward,
             max_lm_iterations: 30,
             jacobian_vertices: 8,

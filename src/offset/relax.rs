@@ -49,18 +49,37 @@ pub fn vertex_roles(topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
 /// trade the drift for their own chordal error (a coarse sphere's radial
 /// spread grew to 1.6% of the offset).
 pub fn relax_and_project(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole], passes: usize) {
+    relax_region_and_project(mesh, topo, roles, None, passes);
+}
+
+/// [`relax_and_project`] moving only the vertices inside `region` (one flag
+/// per vertex; `None`: all); the surface they go back onto is the whole
+/// pre-relaxation mesh, curved as for the whole-mesh relaxation.
+pub fn relax_region_and_project(
+    mesh: &mut TriMesh,
+    topo: &Topology,
+    roles: &[VertexRole],
+    region: Option<&[bool]>,
+    passes: usize,
+) {
     if passes == 0 {
         return;
     }
     let surface = StartSurface::new(mesh, topo, roles);
+    let inside = |v: usize| region.is_none_or(|r| r.get(v).copied().unwrap_or(false));
+    let moving: Vec<VertexRole> = roles
+        .iter()
+        .enumerate()
+        .map(|(v, &r)| if inside(v) { r } else { VertexRole::Fixed })
+        .collect();
     for _ in 0..passes {
-        relax(mesh, topo, roles);
+        relax(mesh, topo, &moving);
     }
     mesh.positions
         .par_iter_mut()
         .enumerate()
         .for_each_init(Vec::new, |stack, (v, p)| {
-            if roles.get(v) == Some(&VertexRole::Free)
+            if moving.get(v) == Some(&VertexRole::Free)
                 && let Some(q) = surface.closest(*p, stack)
             {
                 *p = q;

@@ -1,0 +1,231 @@
+//! Local repair of the slivers a step leaves (ours).
+//!
+//! The untangle guard holds some vertices back while their neighbours take
+//! the whole step, and two free vertices can end up nearly on top of each
+//! other (joint at +2%: an edge of 0.012 shrank to 0.001, a 0.6-degree
+//! triangle, in the last step, after which no relaxation runs). Here the
+//! faces below an angle are found, the vertices around them (a few rings)
+//! get more relaxation passes with the same roles as
+//! [`relax_and_project`](super::relax::relax_and_project)
+//! (free vertices in their tangent plane and back onto the surface, feature
+//! lines sliding, corners fixed), and the result is kept only where the worst
+//! angle of the region got better. The caller then runs the untangle guard
+//! on the change, so a repair never adds an intersection or a flipped face.
+
+use super::relax::{VertexRole, relax_region_and_project};
+use crate::mesh::{Topology, TriMesh};
+use crate::metrics::triangle_angles;
+use serde::Serialize;
+
+/// What [`repair_slivers`] looks for and how far it reaches.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SliverRepairOptions {
+    /// Faces whose smallest angle is below this (degrees) are repaired.
+    /// Default 10, the metrics issue's minimum angle.
+    pub min_angle_deg: f64,
+    /// Rings of neighbours around a sliver's vertices that move with them.
+    /// Default 3. On joint at +2% the final minimum angle was 7.4 degrees with
+    /// 2 rings and 6 passes in one round, 9.0 with 4 rounds, and 10.5 with
+    /// 3 rings and 8 passes (0.6 without the repair).
+    pub rings: usize,
+    /// Relaxation passes over the region per round. Default 8.
+    pub passes: usize,
+    /// Most times the repair is repeated around the slivers that remain, as
+    /// long as each time improves the worst angle. Default 4.
+    pub rounds: usize,
+}
+
+impl Default for SliverRepairOptions {
+    fn default() -> Self {
+        Self {
+            min_angle_deg: 10.0,
+            rings: 3,
+            passes: 8,
+            rounds: 4,
+        }
+    }
+}
+
+/// What [`repair_slivers`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct SliverReport {
+    /// Faces below the angle before the repair.
+    pub slivers: usize,
+    /// Faces below the angle after it (before the untangle guard).
+    pub remaining: usize,
+    /// Vertices moved.
+    pub moved_vertices: usize,
+    /// Smallest angle of the mesh before and after (degrees).
+    pub min_angle_before_deg: f64,
+    /// See `min_angle_before_deg`.
+    pub min_angle_after_deg: f64,
+}
+
+/// Smallest interior angle of face `f` (degrees; 0 for a degenerate face).
+fn face_min_angle(mesh: &TriMesh, f: usize) -> f64 {
+    triangle_angles(&mesh.triangle(f)).map_or(0.0, |a| a[0].min(a[1]).min(a[2]))
+}
+
+/// Relaxes the neighbourhoods of `mesh`'s slivers in place (see the module
+/// documentation). `topo` is `mesh`'s topology, `roles` one per vertex.
+pub fn repair_slivers(
+    mesh: &mut TriMesh,
+    topo: &Topology,
+    roles: &[VertexRole],
+    options: &SliverRepairOptions,
+) -> SliverReport {
+    let start = mesh.positions.clone();
+    let mut report = repair_round(mesh, topo, roles, options);
+    for _ in 1..options.rounds {
+        if report.remaining == 0 || report.moved_vertices == 0 {
+            break;
+        }
+        let next = repair_round(mesh, topo, roles, options);
+        if next.moved_vertices == 0 {
+            break;
+        }
+        report.remaining = next.remaining;
+        report.min_angle_after_deg = next.min_angle_after_deg;
+    }
+    report.moved_vertices = start
+        .iter()
+        .zip(&mesh.positions)
+        .filter(|(a, b)| a != b)
+        .count();
+    report
+}
+
+/// One round of [`repair_slivers`].
+fn repair_round(
+    mesh: &mut TriMesh,
+    topo: &Topology,
+    roles: &[VertexRole],
+    options: &SliverRepairOptions,
+) -> SliverReport {
+    let angles: Vec<f64> = (0..mesh.num_faces())
+        .map(|f| face_min_angle(mesh, f))
+        .collect();
+    let min_before = angles.iter().copied().fold(f64::INFINITY, f64::min);
+    let slivers: Vec<usize> = (0..angles.len())
+        .filter(|&f| angles[f] < options.min_angle_deg)
+        .collect();
+    let mut report = SliverReport {
+        slivers: slivers.len(),
+        remaining: slivers.len(),
+        min_angle_before_deg: min_before,
+        min_angle_after_deg: min_before,
+        ..SliverReport::default()
+    };
+    if slivers.is_empty() || roles.len() != mesh.num_vertices() {
+        return report;
+    }
+    let mut region = vec![false; mesh.num_vertices()];
+    for &f in &slivers {
+        for &v in &mesh.faces[f] {
+            region[v as usize] = true;
+        }
+    }
+    for _ in 0..options.rings {
+        let grown: Vec<usize> = (0..region.len()).filter(|&v| region[v]).collect();
+        for v in grown {
+            for &u in topo.vertex_neighbors(v) {
+                region[u as usize] = true;
+            }
+        }
+    }
+    // The faces whose shape the moves can change, and their worst angle now.
+    let touched: Vec<usize> = (0..mesh.num_faces())
+        .filter(|&f| mesh.faces[f].iter().any(|&v| region[v as usize]))
+        .collect();
+    let worst = |m: &TriMesh| {
+        touched
+            .iter()
+            .map(|&f| face_min_angle(m, f))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let before = worst(mesh);
+    let mut trial = mesh.clone();
+    relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
+    if worst(&trial) <= before {
+        return report;
+    }
+    report.moved_vertices = mesh
+        .positions
+        .iter()
+        .zip(&trial.positions)
+        .filter(|(a, b)| a != b)
+        .count();
+    *mesh = trial;
+    report.remaining = (0..mesh.num_faces())
+        .filter(|&f| face_min_angle(mesh, f) < options.min_angle_deg)
+        .count();
+    report.min_angle_after_deg = (0..mesh.num_faces())
+        .map(|f| face_min_angle(mesh, f))
+        .fold(f64::INFINITY, f64::min);
+    report
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::box_mesh;
+    use crate::offset::relax::vertex_roles;
+    use glam::DVec3;
+
+    #[test]
+    fn two_free_vertices_pushed_together_are_pulled_apart_and_nothing_else_moves() {
+        let mut mesh = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 8);
+        let topo = Topology::new(&mesh);
+        let is_feature: Vec<bool> = (0..topo.num_edges())
+            .map(|e| {
+                let [a, b] = topo.edge(e);
+                let (p, q) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+                // The cube's edges: both ends on two faces' planes.
+                let on = |x: DVec3| x.abs().cmpeq(DVec3::ONE).bitmask().count_ones() >= 2;
+                on(p) && on(q)
+            })
+            .collect();
+        let roles = vertex_roles(&topo, &is_feature);
+        // Two neighbouring free vertices of the top face, squeezed together.
+        let top = |x: f64, y: f64| {
+            mesh.positions
+                .iter()
+                .position(|p| (p.x - x).abs() < 1e-9 && (p.y - y).abs() < 1e-9 && p.z == 1.0)
+                .unwrap()
+        };
+        let (a, b) = (top(0.0, 0.0), top(0.25, 0.0));
+        assert!(topo.vertex_neighbors(a).contains(&(b as u32)));
+        // Beyond three rings (and the rounds' regrowth): the bottom face.
+        let far = mesh
+            .positions
+            .iter()
+            .position(|p| p.z == -1.0 && p.x.abs() < 0.3 && p.y.abs() < 0.3)
+            .unwrap();
+        let far_before = mesh.positions[far];
+        mesh.positions[b] = DVec3::new(0.02, 0.0, 1.0);
+        let report = repair_slivers(&mut mesh, &topo, &roles, &SliverRepairOptions::default());
+        assert!(
+            report.slivers > 0 && report.moved_vertices > 0,
+            "{report:?}"
+        );
+        assert!(report.min_angle_before_deg < 5.0, "{report:?}");
+        assert!(report.min_angle_after_deg >= 10.0, "{report:?}");
+        assert!(mesh.positions[a].distance(mesh.positions[b]) > 0.1);
+        // On the face's plane still, and the rest of the cube untouched.
+        assert!(
+            (mesh.positions[a].z - 1.0).abs() < 1e-12 && (mesh.positions[b].z - 1.0).abs() < 1e-12
+        );
+        assert_eq!(mesh.positions[far], far_before);
+    }
+
+    #[test]
+    fn a_mesh_without_slivers_is_left_alone() {
+        let mut mesh = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 4);
+        let topo = Topology::new(&mesh);
+        let roles = vec![VertexRole::Free; mesh.num_vertices()];
+        let before = mesh.positions.clone();
+        let report = repair_slivers(&mut mesh, &topo, &roles, &SliverRepairOptions::default());
+        assert_eq!((report.slivers, report.moved_vertices), (0, 0));
+        assert_eq!(mesh.positions, before);
+    }
+}
