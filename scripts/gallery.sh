@@ -11,8 +11,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/wnoffset/target}"
-cargo build --release --bin wnoffset
-bin="$CARGO_TARGET_DIR/release/wnoffset"
+# WNOFFSET_BIN runs a given binary instead (a frozen copy, so the tree can be
+# rebuilt while the rows run).
+if [ -n "${WNOFFSET_BIN:-}" ]; then
+  bin=$WNOFFSET_BIN
+else
+  cargo build --release --bin wnoffset
+  bin="$CARGO_TARGET_DIR/release/wnoffset"
+fi
 data=../shared/data
 out=${GALLERY_OUT:-/tmp/wnoffset-gallery}
 mkdir -p "$out"

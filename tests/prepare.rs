@@ -602,3 +602,59 @@ fn a_sub_sigma_chamfer_is_merged_instead_of_tiled_with_slivers() {
         "kept, the chamfer should force slivers: {angle} deg"
     );
 }
+
+/// NH-Rep 00007974_5's two side holes (radius 0.5, length 7.75) are
+/// tessellated with about five segments, so their chords dip to 0.2 of the
+/// radius inside it. Prepared, every vertex of the holes lies on the true
+/// cylinder and their area is the cylinder's; onto the chords (primitive
+/// snapping off) vertices sit down to 0.21 from the axis.
+#[test]
+fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
+    let path = data_dir().join("gallery/NH-Rep__00007974_5.obj");
+    let mesh = wnoffset::mesh::load_mesh(&path, &LoadOptions::default())
+        .unwrap()
+        .mesh;
+    let major = mesh.major_axis();
+    let radii = |m: &TriMesh, patch: u32| {
+        let ids = m.patches.as_deref().unwrap();
+        let axis = |p: DVec3| DVec3::new(0.0, p.y - 5.6, p.z + 11.15).length();
+        let mut r: Vec<f64> = Vec::new();
+        let mut area = 0.0;
+        for (f, tri) in m.faces.iter().enumerate() {
+            if ids[f] == patch {
+                r.extend(tri.iter().map(|&v| axis(m.positions[v as usize])));
+                area += 0.5 * m.face_cross(f).length();
+            }
+        }
+        let (lo, hi) = r
+            .iter()
+            .fold((f64::MAX, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+        (lo, hi, area)
+    };
+    let snapped = prepare(&mesh, &PrepareOptions::default()).unwrap();
+    assert!(snapped.report.primitive_patches >= 6, "{}", snapped.report);
+    let cylinder_area = std::f64::consts::TAU * 0.5 * 7.75;
+    for patch in [13, 15] {
+        let (lo, hi, area) = radii(&snapped.mesh, patch);
+        assert!(
+            (lo - 0.5).abs() < 1e-5 * major && (hi - 0.5).abs() < 1e-5 * major,
+            "patch {patch}: radius {lo} .. {hi}"
+        );
+        assert!(
+            (area / cylinder_area - 1.0).abs() < 0.01,
+            "patch {patch}: area {area} against {cylinder_area}"
+        );
+    }
+    assert!(min_angle_deg(&snapped.mesh) >= 25.0);
+    let chords = prepare(
+        &mesh,
+        &PrepareOptions {
+            primitive_tolerance: 0.0,
+            ..PrepareOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(chords.report.primitive_patches, 0);
+    let (lo, _, _) = radii(&chords.mesh, 13);
+    assert!(lo < 0.3, "onto the chords the hole's vertices dip to {lo}");
+}

@@ -7,6 +7,7 @@ pub mod io;
 mod normalize;
 pub mod patches;
 mod prepare;
+pub mod primitive_snap;
 pub mod project;
 pub mod quadric_fit;
 mod raycast;
@@ -24,10 +25,10 @@ pub use features::{EdgeKind, classify_edges, dihedral_angle, feature_edges, shar
 pub use io::{LoadOptions, LoadedMesh, MeshFormat, PlyEncoding, load_mesh, read_partid, save_mesh};
 pub use normalize::Normalization;
 pub use prepare::{
-    DEFAULT_EDGE_SIGMAS, DEFAULT_SIGMA, DEFAULT_SLIVER_SIGMAS, DEFAULT_WELD_RELATIVE, EdgeLength,
-    PrepareError, PrepareOptions, PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS,
-    SUITABLE_MIN_ANGLE_DEG, SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg,
-    prepare, suitability,
+    DEFAULT_EDGE_SIGMAS, DEFAULT_PRIMITIVE_TOLERANCE, DEFAULT_SIGMA, DEFAULT_SLIVER_SIGMAS,
+    DEFAULT_WELD_RELATIVE, EdgeLength, PrepareError, PrepareOptions, PrepareReport, Prepared,
+    SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG, SUITABLE_REACH_SIGMAS, Suitability,
+    max_edge_length, min_angle_deg, prepare, suitability,
 };
 pub use raycast::{RayCaster, RayHit, ray_triangle};
 pub use remesh::{RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh};

@@ -41,6 +41,13 @@ pub const DEFAULT_EDGE_SIGMAS: f64 = 3.0;
 /// wide, well clear of this.
 pub const DEFAULT_SLIVER_SIGMAS: f64 = 0.1;
 
+/// Default RMS distance, as a fraction of the major axis, within which a
+/// patch's vertices count as lying on a plane, sphere, cylinder or cone
+/// ([`PrepareOptions::primitive_tolerance`]): B-rep exports store their
+/// vertices to 6-7 significant digits, and a free-form patch that happens to
+/// be nearly a cylinder misses by far more.
+pub const DEFAULT_PRIMITIVE_TOLERANCE: f64 = 1e-6;
+
 /// Default weld distance as a fraction of the bounding-box diagonal: the
 /// distance below which validation calls near-coincident boundary vertices
 /// cracks, so the default weld closes exactly what validation complains about.
@@ -108,6 +115,12 @@ pub struct PrepareOptions {
     /// merged into a neighbour before remeshing (default 0.1, see
     /// [`DEFAULT_SLIVER_SIGMAS`]); 0 keeps every patch.
     pub sliver_width: f64,
+    /// Patches whose vertices lie on a plane, sphere, cylinder or cone to
+    /// within this RMS distance (fraction of the major axis; default
+    /// [`DEFAULT_PRIMITIVE_TOLERANCE`]) are remeshed onto that surface, not
+    /// onto its chords, so a coarsely tessellated hole keeps its radius; 0
+    /// remeshes onto the input triangles everywhere.
+    pub primitive_tolerance: f64,
     /// Refuse to remesh when equilateral triangles of the target edge would
     /// need more faces than this (default 5 million): a mistyped edge length
     /// should be an error, not an exhausted machine.
@@ -129,6 +142,7 @@ impl Default for PrepareOptions {
             fix_orientation: false,
             remesh: true,
             sliver_width: DEFAULT_SLIVER_SIGMAS,
+            primitive_tolerance: DEFAULT_PRIMITIVE_TOLERANCE,
             max_faces: 5_000_000,
             source: PathBuf::from("mesh"),
         }
@@ -171,6 +185,8 @@ pub struct PrepareReport {
     pub warnings: Vec<Warning>,
     /// Sliver patches merged into a neighbour before remeshing.
     pub merged_slivers: Vec<MergedSliver>,
+    /// Curved patch regions remeshed onto their exact sphere, cylinder or cone.
+    pub primitive_patches: usize,
     /// Smoothing width used.
     pub sigma: f64,
     /// Target edge length (0 when remeshing was off).
@@ -263,13 +279,14 @@ impl fmt::Display for PrepareReport {
             writeln!(
                 f,
                 "remeshing       {} iterations: {} splits, {} collapses, {} flips; \
-                 {} feature edges, {} corners kept",
+                 {} feature edges, {} corners kept; {} curved patches onto their exact primitive",
                 self.iterations,
                 self.splits,
                 self.collapses,
                 self.flips,
                 self.feature_edges,
-                self.corners
+                self.corners,
+                self.primitive_patches
             )?;
         } else {
             writeln!(f, "remeshing       off")?;
@@ -403,6 +420,12 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
             "weld distance {w} must be a non-negative length"
         )));
     }
+    if !(options.primitive_tolerance.is_finite() && options.primitive_tolerance >= 0.0) {
+        return Err(PrepareError::BadOption(format!(
+            "primitive tolerance {} must be a non-negative fraction of the major axis",
+            options.primitive_tolerance
+        )));
+    }
     if !(options.sliver_width.is_finite() && options.sliver_width >= 0.0) {
         return Err(PrepareError::BadOption(format!(
             "sliver width {} must be a non-negative number of sigmas",
@@ -476,6 +499,7 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
                 feature_angle: options.feature_angle,
                 max_deviation: options.max_deviation.max(0.0) * m.major_axis(),
                 sliver_width: options.sliver_width * report.sigma,
+                primitive_tolerance: options.primitive_tolerance * m.major_axis(),
                 ..RemeshOptions::default()
             },
         )
@@ -492,6 +516,7 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
         report.feature_edges = remeshed.stats.feature_edges;
         report.corners = remeshed.stats.corners;
         report.merged_slivers = remeshed.stats.merged_slivers;
+        report.primitive_patches = remeshed.stats.primitive_patches;
         m = remeshed.mesh;
     }
     report.output_vertices = m.num_vertices();

@@ -271,6 +271,45 @@ impl Shape {
         }
     }
 
+    /// The point of the surface nearest to `p`, for the plane, sphere,
+    /// cylinder and cone; `None` for the general quadric (no closed form) and
+    /// where the nearest point is not unique (the centre, the axis), since a
+    /// caller cannot pick one of many.
+    pub fn closest_point(&self, p: DVec3) -> Option<DVec3> {
+        match *self {
+            Shape::Plane { normal, offset } => Some(p - normal * (normal.dot(p) - offset)),
+            Shape::Sphere { center, radius } => {
+                let u = (p - center).try_normalize()?;
+                Some(center + u * radius)
+            }
+            Shape::Cylinder {
+                point,
+                axis,
+                radius,
+            } => {
+                let (_, h, _, w) = radial(p, point, axis)?;
+                Some(point + axis * h + w * radius)
+            }
+            Shape::Cone {
+                apex,
+                axis,
+                half_angle,
+            } => {
+                // Behind the apex the apex is nearest (as in `distance`).
+                let (s, c) = half_angle.sin_cos();
+                let (h, rho) = axial(p - apex, axis);
+                if h * c + rho * s <= 0.0 {
+                    return Some(apex);
+                }
+                let (_, h, rho, w) = radial(p, apex, axis)?;
+                // Foot of the perpendicular onto the generator in the (h, rho) half-plane.
+                let along = h * c + rho * s;
+                Some(apex + (axis * c + w * s) * along)
+            }
+            Shape::Quadric(_) => None,
+        }
+    }
+
     /// The same surface as a quadric of norm 1 (the sphere, cylinder and cone exactly).
     pub fn to_quadric(&self) -> Quadric {
         let outer = |a: DVec3| DMat3::from_cols(a * a.x, a * a.y, a * a.z);
@@ -939,5 +978,60 @@ mod tests {
             );
         }
         assert!((global.norm() - 1.0).abs() < 1e-14);
+    }
+
+    /// The closest point lies on the surface, at the distance `distance`
+    /// reports, and is its own closest point.
+    #[test]
+    fn closest_points_are_on_the_surface_at_the_reported_distance() {
+        let (a, _, _) = tilted_frame();
+        let shapes = [
+            Shape::Plane {
+                normal: a,
+                offset: 0.3,
+            },
+            Shape::Sphere {
+                center: DVec3::new(0.1, -0.2, 0.3),
+                radius: 0.7,
+            },
+            Shape::Cylinder {
+                point: DVec3::new(0.2, 0.1, -0.1),
+                axis: a,
+                radius: 0.4,
+            },
+            Shape::Cone {
+                apex: DVec3::new(-0.3, 0.2, 0.1),
+                axis: a,
+                half_angle: 0.5,
+            },
+        ];
+        for shape in shapes {
+            for i in 0..50 {
+                let t = i as f64;
+                let p = DVec3::new(
+                    (1.3 * t).sin(),
+                    (0.7 * t + 1.0).cos(),
+                    (2.1 * t).sin() * 0.8,
+                ) + a * (0.5 + 0.02 * t);
+                let q = shape.closest_point(p).unwrap();
+                assert!(shape.distance(q) < 1e-12, "{shape:?} {p} -> {q}");
+                let d = shape.distance(p);
+                assert!(
+                    (p.distance(q) - d).abs() < 1e-12,
+                    "{shape:?} {p}: {} vs {d}",
+                    p.distance(q)
+                );
+                assert!(shape.closest_point(q).unwrap().distance(q) < 1e-12);
+            }
+        }
+        assert_eq!(
+            Shape::Cylinder {
+                point: DVec3::ZERO,
+                axis: DVec3::Z,
+                radius: 1.0
+            }
+            .closest_point(DVec3::Z),
+            None
+        );
     }
 }

@@ -8,7 +8,9 @@
 //! projected back onto the *input* polyline of that curve; corners (feature
 //! vertices with other than two feature edges, or where the curve turns
 //! sharply) never move. Every other vertex is projected back onto the input
-//! faces of its own patch, so faces keep their patch and lie on it.
+//! faces of its own patch, so faces keep their patch and lie on it. Where a
+//! patch's vertices lie on an exact plane, sphere, cylinder or cone (a B-rep
+//! face), the projection goes on to that surface (`primitive_snap`).
 //!
 //! The mutable structure is a half-edge mesh private to this file: halfedges
 //! come in pairs (`h`, `h ^ 1`, edge `h / 2`), deleted elements are flagged
@@ -20,7 +22,11 @@ use std::collections::BinaryHeap;
 
 use glam::DVec3;
 
+use rayon::prelude::*;
+
+use super::primitive_snap::{exact_primitive, project_onto_all};
 use super::project::{SegmentProjector, TriangleProjector};
+use super::quadric_fit::Shape;
 use super::sliver_patches::{MergedSliver, merge_sliver_patches};
 use super::{EdgeKind, Topology, TriMesh, classify_edges};
 
@@ -73,6 +79,12 @@ pub struct RemeshOptions {
     /// merged into a neighbour first ([`merge_sliver_patches`]); 0 (the
     /// default) keeps every patch.
     pub sliver_width: f64,
+    /// Patches whose input vertices lie on a plane, sphere, cylinder or cone
+    /// (RMS distance up to this, model units) are remeshed onto that surface
+    /// rather than onto their triangles, which are only its chords; their
+    /// feature curves go onto the intersection of those surfaces. 0 (the
+    /// default) projects onto the input triangles everywhere.
+    pub primitive_tolerance: f64,
     /// Give up (with [`RemeshError::TooManyVertices`]) when splitting would
     /// create more vertices than this (default 5 million, about 2 GB).
     pub max_vertices: usize,
@@ -93,6 +105,7 @@ impl Default for RemeshOptions {
             quality_angle: 35.0,
             max_vertices: 5_000_000,
             sliver_width: 0.0,
+            primitive_tolerance: 0.0,
         }
     }
 }
@@ -116,6 +129,9 @@ pub struct RemeshStats {
     pub corners: usize,
     /// Sliver patches merged into a neighbour before remeshing.
     pub merged_slivers: Vec<MergedSliver>,
+    /// Curved patch regions remeshed onto an exact sphere, cylinder or cone
+    /// (see [`RemeshOptions::primitive_tolerance`]).
+    pub primitive_patches: usize,
 }
 
 /// A remeshed surface with what was done to it.
@@ -837,6 +853,50 @@ struct Reference {
     curves: Vec<SegmentProjector>,
     /// Edge length asked for on each segment of `curves`.
     curve_size: Vec<Vec<f64>>,
+    /// The exact primitive of each dense patch label, if it has one.
+    patch_shape: Vec<Option<Shape>>,
+    /// The primitives of the patches that meet at each curve, when all of them have one.
+    curve_shapes: Vec<Vec<Shape>>,
+    /// How far a point may be from a primitive and count as on it (model units).
+    primitive_tolerance: f64,
+    /// Longest move from the input triangles onto a primitive (model units);
+    /// a longer one means the primitive is not the surface there.
+    max_snap: f64,
+    /// Whether projections go on to the primitives yet: the iterations work on
+    /// the input triangles, where every split midpoint has a nearby
+    /// projection, and the primitives take over once the mesh is fine.
+    snap: bool,
+}
+
+impl Reference {
+    /// `p` projected onto label `label`: onto its primitive when it has one
+    /// and snapping is on, else onto the input point `q` nearest to `p`. The
+    /// primitive is projected onto directly, not through `q`: points outside
+    /// a convex chord polygon near one of its corners all have that corner as
+    /// their nearest point, and would bunch up there.
+    fn onto_patch(&self, label: usize, p: DVec3, q: DVec3) -> DVec3 {
+        if !self.snap {
+            return q;
+        }
+        self.patch_shape[label]
+            .filter(is_curved)
+            .and_then(|s| s.closest_point(p))
+            .filter(|r| r.distance(q) <= self.max_snap)
+            .unwrap_or(q)
+    }
+
+    /// `p` projected onto curve `curve`: onto the intersection of its
+    /// patches' primitives when they all have one and snapping is on, else
+    /// onto the input polyline's point `q` nearest to `p`.
+    fn onto_curve(&self, curve: usize, p: DVec3, q: DVec3) -> DVec3 {
+        let shapes = &self.curve_shapes[curve];
+        if !self.snap || !shapes.iter().any(is_curved) {
+            return q;
+        }
+        project_onto_all(shapes, p, self.primitive_tolerance)
+            .filter(|r| r.distance(q) <= self.max_snap)
+            .unwrap_or(q)
+    }
 }
 
 /// Edge lengths the input asks for: per face, per feature edge, per vertex.
@@ -1115,6 +1175,8 @@ fn build_reference(
     topo: &Topology,
     features: &Features,
     sizes: &InputSizes,
+    tolerance: f64,
+    max_snap: f64,
 ) -> Reference {
     let np = features.label_ids.len();
     let mut per_patch: Vec<Vec<[DVec3; 3]>> = vec![Vec::new(); np];
@@ -1133,12 +1195,70 @@ fn build_reference(
             curve_size[c as usize].push(sizes.edge[e]);
         }
     }
+    let (patch_shape, curve_shapes) = primitives(mesh, topo, features, tolerance);
     Reference {
         patches: per_patch.into_iter().map(TriangleProjector::new).collect(),
         patch_size,
         curves: per_curve.into_iter().map(SegmentProjector::new).collect(),
         curve_size,
+        patch_shape,
+        curve_shapes,
+        primitive_tolerance: tolerance,
+        max_snap,
+        snap: false,
     }
+}
+
+/// Whether snapping onto `shape` can move a point of its chords: the input
+/// triangles of a plane already lie on it, and the lines where planes meet
+/// are their input polylines.
+fn is_curved(shape: &Shape) -> bool {
+    !matches!(shape, Shape::Plane { .. })
+}
+
+/// The exact primitive of each dense label (none when `tolerance` is 0), and
+/// for each curve the primitives of the labels along it when every one has one.
+fn primitives(
+    mesh: &TriMesh,
+    topo: &Topology,
+    features: &Features,
+    tolerance: f64,
+) -> (Vec<Option<Shape>>, Vec<Vec<Shape>>) {
+    let np = features.label_ids.len();
+    if tolerance <= 0.0 {
+        return (vec![None; np], vec![Vec::new(); features.num_curves]);
+    }
+    let mut faces: Vec<Vec<u32>> = vec![Vec::new(); np];
+    for (f, &l) in features.face_label.iter().enumerate() {
+        faces[l as usize].push(f as u32);
+    }
+    let shapes: Vec<Option<Shape>> = faces
+        .par_iter()
+        .map(|f| exact_primitive(mesh, f, tolerance))
+        .collect();
+
+    let mut labels: Vec<Vec<u32>> = vec![Vec::new(); features.num_curves];
+    for (e, &c) in features.edge_curve.iter().enumerate() {
+        if c != NONE {
+            for &f in topo.edge_faces(e) {
+                let l = features.face_label[f as usize];
+                if !labels[c as usize].contains(&l) {
+                    labels[c as usize].push(l);
+                }
+            }
+        }
+    }
+    let curves = labels
+        .iter()
+        .map(|ls| {
+            ls.iter()
+                .map(|&l| shapes[l as usize])
+                .collect::<Option<Vec<Shape>>>()
+                .filter(|s| s.len() <= 2)
+                .unwrap_or_default()
+        })
+        .collect();
+    (shapes, curves)
 }
 
 /// The remeshing state: the mesh, the reference, bounds, counters, scratch.
@@ -1157,6 +1277,10 @@ struct Remesher {
     exhausted: bool,
 }
 
+/// Remeshing iterations that run on the primitives (see `snap_to_primitives`);
+/// the ones before work on the input triangles.
+const SNAPPED_ITERATIONS: usize = 3;
+
 /// Split above this multiple of the local target (Botsch & Kobbelt).
 const SPLIT_FACTOR: f64 = 4.0 / 3.0;
 /// Collapse below this multiple of the local target (Botsch & Kobbelt).
@@ -1174,11 +1298,41 @@ impl Remesher {
         match kind {
             Kind::Smooth => self.reference.patches[t]
                 .closest(p, &mut self.stack)
-                .map(|(i, q)| (q, self.reference.patch_size[t][i])),
+                .map(|(i, q)| {
+                    (
+                        self.reference.onto_patch(t, p, q),
+                        self.reference.patch_size[t][i],
+                    )
+                }),
             Kind::Curve => self.reference.curves[t]
                 .closest(p, &mut self.stack)
-                .map(|(i, q)| (q, self.reference.curve_size[t][i])),
+                .map(|(i, q)| {
+                    (
+                        self.reference.onto_curve(t, p, q),
+                        self.reference.curve_size[t][i],
+                    )
+                }),
             Kind::Corner => None,
+        }
+    }
+
+    /// Moves every vertex of a patch with an exact primitive onto it (curve
+    /// vertices onto the intersection of their patches' primitives), all at
+    /// once: the vertices sit on the primitive's chords, and moving them all
+    /// along the primitive's normals maps the chords onto it without folding
+    /// the faces between them. Projections snap from then on.
+    fn snap_to_primitives(&mut self) {
+        self.reference.snap = true;
+        for v in 0..self.m.pos.len() {
+            if self.m.vh[v] == NONE {
+                continue;
+            }
+            let (t, p) = (self.m.target[v] as usize, self.m.pos[v]);
+            self.m.pos[v] = match self.m.kind[v] {
+                Kind::Smooth => self.reference.onto_patch(t, p, p),
+                Kind::Curve => self.reference.onto_curve(t, p, p),
+                Kind::Corner => p,
+            };
         }
     }
 
@@ -1797,7 +1951,22 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
         max_deviation: options.max_deviation.max(0.0),
     };
     let sizes = input_sizes(mesh, &topo, &features, &sliver, &rule);
-    let reference = build_reference(mesh, &topo, &features, &sizes);
+    // A chord's sag is far below half a target edge; a longer move onto a
+    // primitive means the fit is not the surface there.
+    let reference = build_reference(
+        mesh,
+        &topo,
+        &features,
+        &sizes,
+        options.primitive_tolerance.max(0.0),
+        0.5 * target,
+    );
+    let primitive_patches = reference
+        .patch_shape
+        .iter()
+        .flatten()
+        .filter(|s| is_curved(s))
+        .count();
     let mut m = HalfEdgeMesh::build(mesh, &topo)?;
 
     // Vertex kinds and targets from the input features.
@@ -1855,6 +2024,7 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
             feature_curves: features.num_curves,
             corners,
             merged_slivers,
+            primitive_patches,
             ..RemeshStats::default()
         },
         stack: Vec::with_capacity(64),
@@ -1866,7 +2036,12 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
     // needles into the best triangles those vertices allow, so the splits
     // that follow cut fewer, shorter edges.
     r.delaunay_flips();
-    for _ in 0..options.iterations {
+    for i in 0..options.iterations {
+        // The primitives take over for the last iterations, which even out
+        // the triangles the move onto them squeezed (next to a hole's rim).
+        if i + SNAPPED_ITERATIONS == options.iterations {
+            r.snap_to_primitives();
+        }
         r.grade();
         r.split_long_edges();
         if r.exhausted {
@@ -1879,6 +2054,9 @@ pub fn remesh(mesh: &TriMesh, options: &RemeshOptions) -> Result<Remeshed, Remes
         // The first iteration on raw input deletes most of what it creates.
         r.m.compact();
         r.stats.iterations += 1;
+    }
+    if !r.reference.snap {
+        r.snap_to_primitives();
     }
     // Finishing: Delaunay flips lift the slivers valence flips leave behind
     // and relaxation evens out what the flips changed ...

@@ -6,8 +6,8 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use wnoffset::mesh::io::read_mesh;
 use wnoffset::mesh::{
-    DEFAULT_EDGE_SIGMAS, DEFAULT_SLIVER_SIGMAS, EdgeLength, LoadOptions, PrepareOptions, prepare,
-    save_mesh, suitability,
+    DEFAULT_EDGE_SIGMAS, DEFAULT_PRIMITIVE_TOLERANCE, DEFAULT_SLIVER_SIGMAS, EdgeLength,
+    LoadOptions, PrepareOptions, prepare, save_mesh, suitability,
 };
 
 /// Arguments of `wnoffset prepare`.
@@ -43,6 +43,11 @@ pub(crate) struct PrepareArgs {
     /// before remeshing; 0 keeps every patch.
     #[arg(long, default_value_t = DEFAULT_SLIVER_SIGMAS, value_name = "K")]
     sliver_width: f64,
+    /// Remesh patches whose vertices lie on a plane, sphere, cylinder or cone (RMS distance
+    /// up to TOL times the major axis) onto that surface instead of onto its chords; 0 turns
+    /// this off.
+    #[arg(long, default_value_t = DEFAULT_PRIMITIVE_TOLERANCE, value_name = "TOL")]
+    primitive_tolerance: f64,
     /// Only repair (weld, drop degenerate faces, orientation); do not remesh.
     #[arg(long)]
     no_remesh: bool,
@@ -89,6 +94,7 @@ pub(crate) fn prepare_cmd(a: &PrepareArgs) -> Result<()> {
         fix_orientation: a.fix_orientation,
         remesh: !a.no_remesh,
         sliver_width: a.sliver_width,
+        primitive_tolerance: a.primitive_tolerance,
         source: a.input.clone(),
         ..PrepareOptions::default()
     };
