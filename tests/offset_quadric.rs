@@ -6,12 +6,13 @@ mod common;
 
 use common::run_offset as run;
 
-use glam::DVec3;
 use wnoffset::mesh::patches::{
     DEFAULT_CLASSIFY_TOLERANCE, classify_patches, patch_members, patch_samples,
 };
 use wnoffset::mesh::quadric_fit::{Shape, SurfaceKind, fit_cylinder, fit_sphere};
-use wnoffset::mesh::{LoadOptions, TriMesh, icosphere, load_mesh};
+use wnoffset::mesh::{
+    LoadOptions, PrepareOptions, TriMesh, icosphere, load_mesh, prepare, suitability,
+};
 use wnoffset::offset::{Distance, OffsetParams, QuadricPatches};
 
 /// Radius and RMS residual of the best sphere through the vertices.
@@ -92,17 +93,23 @@ fn cylinder_of(mesh: &TriMesh, id: u32) -> (f64, f64) {
 /// The acceptance check: every cylinder patch of radius r, offset by d,
 /// is a cylinder of radius r +- d (within 1% of d) with RMS residual below 1e-3
 /// of the major axis. Prints the same figures without the regularizer.
+///
+/// The nut runs at the default sigma and d = 1%. 00007974_5's holes have a
+/// radius of 0.5 (0.53% of its major axis), about one default sigma, and an
+/// outward 1% would close them: it runs at sigma 0.002 (the holes are 2.6
+/// sigma) and d = 0.2%, which leaves them 0.31. Like `wnoffset offset`, the
+/// test prepares an input the field cannot resolve (00007974_5) first.
 #[test]
 #[ignore = "slow: two gallery offsets per model (minutes)"]
 fn gallery_cylinders_stay_cylinders() {
-    for file in [
-        "gallery/NH-Rep__00000006.obj",
-        "gallery/NH-Rep__00007974_5.obj",
+    for (file, sigma, distance) in [
+        ("gallery/NH-Rep__00000006.obj", 0.005, 0.01),
+        ("gallery/NH-Rep__00007974_5.obj", 0.002, 0.002),
     ] {
         let path = common::data_dir().join(file);
         let mesh = load_mesh(&path, &LoadOptions::default()).unwrap().mesh;
         let major = mesh.major_axis();
-        let d = 0.01 * major;
+        let d = distance * major;
         let ids = mesh.patches.clone().unwrap();
         let cylinders: Vec<(u32, f64, bool)> =
             classify_patches(&mesh, &ids, DEFAULT_CLASSIFY_TOLERANCE)
@@ -124,14 +131,26 @@ fn gallery_cylinders_stay_cylinders() {
                     (p.id, r, mesh.face_normal(f).dot(radial) > 0.0)
                 })
                 .collect();
+        // As `wnoffset offset` does: a raw tessellation is prepared first
+        // (onto its exact cylinders), the radii to reach are the B-rep's.
+        let input = if suitability(&mesh, sigma * major).suitable {
+            mesh.clone()
+        } else {
+            let options = PrepareOptions {
+                sigma,
+                ..PrepareOptions::default()
+            };
+            prepare(&mesh, &options).unwrap().mesh
+        };
         let mut failures = Vec::new();
         for quadric in [QuadricPatches::Auto, QuadricPatches::None] {
             let params = OffsetParams {
-                distance: Distance::Relative(0.01),
+                distance: Distance::Relative(distance),
+                sigma,
                 quadric: quadric.clone(),
                 ..OffsetParams::default()
             };
-            let out = run(&mesh, &params);
+            let out = run(&input, &params);
             for &(id, r, convex) in &cylinders {
                 let expect = if convex { r + d } else { r - d };
                 let (r2, rms) = cylinder_of(&out, id);
@@ -150,5 +169,4 @@ fn gallery_cylinders_stay_cylinders() {
         }
         assert!(failures.is_empty(), "{failures:#?}");
     }
-    let _ = DVec3::ZERO;
 }

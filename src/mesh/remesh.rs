@@ -855,7 +855,7 @@ struct Reference {
     curve_size: Vec<Vec<f64>>,
     /// The exact primitive of each dense patch label, if it has one.
     patch_shape: Vec<Option<Shape>>,
-    /// The primitives of the patches that meet at each curve, when all of them have one.
+    /// The primitives of the patches that meet at each curve (those that have one).
     curve_shapes: Vec<Vec<Shape>>,
     /// How far a point may be from a primitive and count as on it (model units).
     primitive_tolerance: f64,
@@ -886,8 +886,8 @@ impl Reference {
     }
 
     /// `p` projected onto curve `curve`: onto the intersection of its
-    /// patches' primitives when they all have one and snapping is on, else
-    /// onto the input polyline's point `q` nearest to `p`.
+    /// patches' primitives when one of them is curved and snapping is on,
+    /// else onto the input polyline's point `q` nearest to `p`.
     fn onto_curve(&self, curve: usize, p: DVec3, q: DVec3) -> DVec3 {
         let shapes = &self.curve_shapes[curve];
         if !self.snap || !shapes.iter().any(is_curved) {
@@ -1217,7 +1217,7 @@ fn is_curved(shape: &Shape) -> bool {
 }
 
 /// The exact primitive of each dense label (none when `tolerance` is 0), and
-/// for each curve the primitives of the labels along it when every one has one.
+/// for each curve the primitives of the (at most two) labels along it.
 fn primitives(
     mesh: &TriMesh,
     topo: &Topology,
@@ -1248,14 +1248,17 @@ fn primitives(
             }
         }
     }
+    // A rim between a primitive and a patch without one (free-form, or
+    // joined by a merged sliver) goes onto the primitive alone: its input
+    // vertices lie on both, and the chord sag it removes dwarfs what it moves
+    // off the other patch.
     let curves = labels
         .iter()
         .map(|ls| {
-            ls.iter()
-                .map(|&l| shapes[l as usize])
-                .collect::<Option<Vec<Shape>>>()
-                .filter(|s| s.len() <= 2)
-                .unwrap_or_default()
+            if ls.len() > 2 {
+                return Vec::new();
+            }
+            ls.iter().filter_map(|&l| shapes[l as usize]).collect()
         })
         .collect();
     (shapes, curves)
