@@ -658,3 +658,35 @@ fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
     let (lo, _, _) = radii(&chords.mesh, 13);
     assert!(lo < 0.3, "onto the chords the hole's vertices dip to {lo}");
 }
+
+/// `wnoffset info` marks the curved patches that preparation remeshes onto
+/// their exact primitive: 00007974_5's side hole (five rulings) is one, its
+/// edge fillet (two rulings, any radius fits) is not.
+#[test]
+fn cli_info_marks_the_patches_prepare_snaps() {
+    let exe = env!("CARGO_BIN_EXE_wnoffset");
+    let run = std::process::Command::new(exe)
+        .arg("info")
+        .arg(data_dir().join("gallery/NH-Rep__00007974_5.obj"))
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let line = |id: &str| {
+        stdout
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("patch {id:>5} ")))
+            .unwrap_or_else(|| panic!("no line for patch {id}:\n{stdout}"))
+            .to_string()
+    };
+    assert!(
+        line("13").contains("exact (prepare snaps onto it)"),
+        "{}",
+        line("13")
+    );
+    assert!(
+        line("22").contains("cylinder") && !line("22").contains("exact"),
+        "{}",
+        line("22")
+    );
+}

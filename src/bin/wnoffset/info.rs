@@ -3,7 +3,9 @@
 use crate::InfoArgs;
 use anyhow::{Result, bail};
 use glam::DVec3;
-use wnoffset::mesh::patches::classify_patches;
+use wnoffset::mesh::DEFAULT_PRIMITIVE_TOLERANCE;
+use wnoffset::mesh::patches::{classify_patches, patch_members};
+use wnoffset::mesh::primitive_snap::exact_primitive;
 use wnoffset::mesh::quadric_fit::Shape;
 use wnoffset::mesh::segment_by_features;
 use wnoffset::mesh::{EdgeKind, Topology, TriMesh, classify_edges, load_mesh};
@@ -114,7 +116,8 @@ pub fn info(a: &InfoArgs) -> Result<()> {
     Ok(())
 }
 
-/// One line per patch: id, size, fitted kind and RMS residual relative to the major axis.
+/// One line per patch: id, size, fitted kind, RMS residual relative to the
+/// major axis, and whether preparation snaps it onto an exact primitive.
 fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: bool) {
     let infos = classify_patches(mesh, ids, tolerance);
     println!(
@@ -126,8 +129,20 @@ fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: boo
             ""
         }
     );
+    // Which curved patches `wnoffset prepare` would remesh onto their exact
+    // primitive (vertices on it and determining it), so a user can see why a
+    // hole keeps or loses its radius.
+    let members = patch_members(mesh, ids);
+    let snap = DEFAULT_PRIMITIVE_TOLERANCE * mesh.major_axis();
     let mut counts = std::collections::BTreeMap::new();
     for p in &infos {
+        let exact = members
+            .get(&p.id)
+            .and_then(|(faces, _)| exact_primitive(mesh, faces, snap));
+        let exact = match exact {
+            Some(Shape::Plane { .. }) | None => "",
+            Some(_) => "  exact (prepare snaps onto it)",
+        };
         let (kind, rms, shape) = match (&p.fit, p.relative_rms) {
             (Some(f), Some(r)) => (
                 f.shape.kind().name(),
@@ -138,7 +153,7 @@ fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: boo
         };
         *counts.entry(kind).or_insert(0usize) += 1;
         println!(
-            "  patch {:>5}  faces {:>6}  vertices {:>6}  {:<8}  rms {rms}{shape}",
+            "  patch {:>5}  faces {:>6}  vertices {:>6}  {:<8}  rms {rms}{shape}{exact}",
             p.id, p.faces, p.vertices, kind
         );
     }
