@@ -9,7 +9,7 @@
 //! [`relax_and_project`](super::relax::relax_and_project)
 //! (free vertices in their tangent plane and back onto the surface, feature
 //! lines sliding, corners fixed), and the result is kept only where the worst
-//! angle of the region got better. The caller then runs the untangle guard
+//! angle of the region got better without more faces falling below the angle. The caller then runs the untangle guard
 //! on the change, so a repair never adds an intersection or a flipped face.
 
 use super::relax::{VertexRole, relax_region_and_project};
@@ -143,10 +143,19 @@ fn repair_round(
             .map(|&f| face_min_angle(m, f))
             .fold(f64::INFINITY, f64::min)
     };
-    let before = worst(mesh);
+    let below = |m: &TriMesh| {
+        touched
+            .iter()
+            .filter(|&&f| face_min_angle(m, f) < options.min_angle_deg)
+            .count()
+    };
+    let (before, slivers_before) = (worst(mesh), below(mesh));
     let mut trial = mesh.clone();
     relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
-    if worst(&trial) <= before {
+    // Raising the worst angle by spreading the deficit over more faces is
+    // no repair (wing at -2%: 6.57 -> 6.64 degrees, but 6 -> 13 slivers, and
+    // the moved vertices sent the run into a stall).
+    if worst(&trial) <= before || below(&trial) > slivers_before {
         return report;
     }
     report.moved_vertices = mesh
