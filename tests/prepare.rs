@@ -604,8 +604,8 @@ fn a_sub_sigma_chamfer_is_merged_instead_of_tiled_with_slivers() {
 }
 
 /// NH-Rep 00007974_5's two side holes (radius 0.5, length 7.75) are
-/// tessellated with about five segments, so their chords dip to 0.2 of the
-/// radius inside it. Prepared, every vertex of the holes lies on the true
+/// tessellated with chords spanning 90 to 120 degrees, which dip far inside
+/// the cylinder. Prepared, every vertex of the holes lies on the true
 /// cylinder and their area is the cylinder's; onto the chords (primitive
 /// snapping off) vertices sit down to 0.21 from the axis.
 #[test]
@@ -660,7 +660,7 @@ fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
 }
 
 /// `wnoffset info` marks the curved patches that preparation remeshes onto
-/// their exact primitive: 00007974_5's side hole (five rulings) is one, its
+/// their exact primitive: 00007974_5's side hole (vertices on several rulings) is one, its
 /// edge fillet (two rulings, any radius fits) is not.
 #[test]
 fn cli_info_marks_the_patches_prepare_snaps() {

@@ -1,9 +1,10 @@
 //! Exact primitives under a CAD tessellation: a B-rep face's tessellation has
 //! its *vertices* on the true plane, sphere, cylinder or cone, while its
-//! triangles are chords (a hole of radius 0.5 tessellated with five segments
-//! has chord midpoints at radius 0.35). Vertices added by remeshing are put on
-//! the primitive instead of on the chords, so a prepared hole keeps its radius
-//! and the offset can keep it a cylinder.
+//! triangles are chords (NH-Rep 00007974_5's holes of radius 0.5 have chords
+//! spanning 90 to 120 degrees, whose midpoints lie 0.25 to 0.35 from the
+//! axis). Vertices added by remeshing are put on the primitive instead of on
+//! the chords, so a prepared hole keeps its radius and the offset can keep it
+//! a cylinder.
 //!
 //! A primitive is trusted only when the input vertices pin it down: they lie
 //! on it to within the tolerance, and they are spread enough that no other
