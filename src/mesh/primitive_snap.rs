@@ -29,7 +29,9 @@ const MIN_DISTINCT: usize = 4;
 /// The plane, sphere, cylinder or cone on which every vertex of the faces
 /// `faces` of `mesh` lies, if there is exactly one.
 ///
-/// - `faces`: face indices of one patch (one B-rep face).
+/// - `faces`, `vertices`: one patch (one B-rep face) as
+///   [`patch_members`](super::patches::patch_members) lists it: its face
+///   indices and their vertices, each once.
 /// - `tolerance`: largest RMS distance (model units) of the vertices to the
 ///   surface; the largest single distance may be ten times that.
 ///
@@ -38,14 +40,16 @@ const MIN_DISTINCT: usize = 4;
 /// on two rulings fits cylinders of any radius). Of several kinds through the
 /// vertices (the end circles of a cylinder also lie on a sphere) it takes the
 /// one the face centroids are nearest to, since the faces are its chords.
-pub fn exact_primitive(mesh: &TriMesh, faces: &[u32], tolerance: f64) -> Option<Shape> {
+pub fn exact_primitive(
+    mesh: &TriMesh,
+    faces: &[u32],
+    vertices: &[u32],
+    tolerance: f64,
+) -> Option<Shape> {
     if tolerance <= 0.0 || faces.is_empty() {
         return None;
     }
-    let mut vertices: Vec<u32> = faces.iter().flat_map(|&f| mesh.faces[f as usize]).collect();
-    vertices.sort_unstable();
-    vertices.dedup();
-    let samples = patch_samples(mesh, faces, &vertices);
+    let samples = patch_samples(mesh, faces, vertices);
     let points = &samples.points;
     let exact = |shape: &Shape| {
         let mut sum = 0.0;
@@ -157,6 +161,7 @@ pub fn project_onto_all(shapes: &[Shape], p: DVec3, tolerance: f64) -> Option<DV
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::patches::patch_members;
 
     /// A cylinder of radius `r` about the x axis, length 4, as a strip of
     /// `n` rulings over the angles `[0, span]` (a full turn when `span` is 2 pi).
@@ -180,15 +185,18 @@ mod tests {
         TriMesh::new(positions, faces)
     }
 
-    fn all_faces(mesh: &TriMesh) -> Vec<u32> {
-        (0..mesh.faces.len() as u32).collect()
+    /// `mesh` as one patch.
+    fn primitive(mesh: &TriMesh, tolerance: f64) -> Option<Shape> {
+        let members = patch_members(mesh, &vec![0; mesh.faces.len()]);
+        let (faces, vertices) = &members[&0];
+        exact_primitive(mesh, faces, vertices, tolerance)
     }
 
     #[test]
     fn a_coarse_hole_is_found_as_its_true_cylinder() {
         // Five segments: the chord midpoints sit at 0.81 of the radius.
         let mesh = cylinder_strip(0.5, 5, std::f64::consts::TAU);
-        let shape = exact_primitive(&mesh, &all_faces(&mesh), 1e-9).unwrap();
+        let shape = primitive(&mesh, 1e-9).unwrap();
         let Shape::Cylinder { radius, axis, .. } = shape else {
             panic!("{shape:?}")
         };
@@ -207,24 +215,21 @@ mod tests {
         // Two rulings (one face wide) fit cylinders of any radius, and the
         // plane of the faces, which is the one to keep.
         let strip = cylinder_strip(0.5, 1, 0.5);
-        assert!(matches!(
-            exact_primitive(&strip, &all_faces(&strip), 1e-9),
-            Some(Shape::Plane { .. })
-        ));
+        assert!(matches!(primitive(&strip, 1e-9), Some(Shape::Plane { .. })));
         // Three rulings lie on one circle, but nothing confirms it.
         let strip = cylinder_strip(0.5, 2, 1.0);
-        assert_eq!(exact_primitive(&strip, &all_faces(&strip), 1e-9), None);
+        assert_eq!(primitive(&strip, 1e-9), None);
         // Four do.
         let strip = cylinder_strip(0.5, 3, 1.5);
         assert!(matches!(
-            exact_primitive(&strip, &all_faces(&strip), 1e-9),
+            primitive(&strip, 1e-9),
             Some(Shape::Cylinder { .. })
         ));
         // A vertex 1e-6 off the surface is beyond a 1e-9 tolerance.
         let mut bent = cylinder_strip(0.5, 8, std::f64::consts::TAU);
         bent.positions[3] *= 1.0 + 2e-6;
-        assert_eq!(exact_primitive(&bent, &all_faces(&bent), 1e-9), None);
-        assert!(exact_primitive(&bent, &all_faces(&bent), 1e-5).is_some());
+        assert_eq!(primitive(&bent, 1e-9), None);
+        assert!(primitive(&bent, 1e-5).is_some());
     }
 
     #[test]

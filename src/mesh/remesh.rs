@@ -24,6 +24,7 @@ use glam::DVec3;
 
 use rayon::prelude::*;
 
+use super::patches::{Members, patch_members};
 use super::primitive_snap::{exact_primitive, project_onto_all};
 use super::project::{SegmentProjector, TriangleProjector};
 use super::quadric_fit::Shape;
@@ -1228,14 +1229,17 @@ fn primitives(
     if tolerance <= 0.0 {
         return (vec![None; np], vec![Vec::new(); features.num_curves]);
     }
-    let mut faces: Vec<Vec<u32>> = vec![Vec::new(); np];
-    for (f, &l) in features.face_label.iter().enumerate() {
-        faces[l as usize].push(f as u32);
-    }
-    let shapes: Vec<Option<Shape>> = faces
-        .par_iter()
-        .map(|f| exact_primitive(mesh, f, tolerance))
+    let members: Vec<(u32, Members)> = patch_members(mesh, &features.face_label)
+        .into_iter()
         .collect();
+    let found: Vec<(u32, Option<Shape>)> = members
+        .par_iter()
+        .map(|(l, (faces, vertices))| (*l, exact_primitive(mesh, faces, vertices, tolerance)))
+        .collect();
+    let mut shapes: Vec<Option<Shape>> = vec![None; np];
+    for (l, shape) in found {
+        shapes[l as usize] = shape;
+    }
 
     let mut labels: Vec<Vec<u32>> = vec![Vec::new(); features.num_curves];
     for (e, &c) in features.edge_curve.iter().enumerate() {

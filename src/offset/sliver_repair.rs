@@ -9,8 +9,9 @@
 //! [`relax_and_project`](super::relax::relax_and_project)
 //! (free vertices in their tangent plane and back onto the surface, feature
 //! lines sliding, corners fixed), and the result is kept only where the worst
-//! angle of the region got better without more faces falling below the angle. The caller then runs the untangle guard
-//! on the change, so a repair never adds an intersection or a flipped face.
+//! angle of the region got better without more faces falling below the
+//! angle. The caller then runs the untangle guard on the change, so a repair
+//! never adds an intersection or a flipped face.
 
 use super::relax::{VertexRole, relax_region_and_project};
 use crate::mesh::{Topology, TriMesh};
@@ -133,29 +134,27 @@ fn repair_round(
             }
         }
     }
-    // The faces whose shape the moves can change, and their worst angle now.
+    // The faces whose shape the moves can change: their worst angle, and
+    // how many are below the angle.
     let touched: Vec<usize> = (0..mesh.num_faces())
         .filter(|&f| mesh.faces[f].iter().any(|&v| region[v as usize]))
         .collect();
-    let worst = |m: &TriMesh| {
+    let quality = |m: &TriMesh| {
         touched
             .iter()
             .map(|&f| face_min_angle(m, f))
-            .fold(f64::INFINITY, f64::min)
+            .fold((f64::INFINITY, 0usize), |(worst, below), a| {
+                (worst.min(a), below + usize::from(a < options.min_angle_deg))
+            })
     };
-    let below = |m: &TriMesh| {
-        touched
-            .iter()
-            .filter(|&&f| face_min_angle(m, f) < options.min_angle_deg)
-            .count()
-    };
-    let (before, slivers_before) = (worst(mesh), below(mesh));
+    let (worst_before, below_before) = quality(mesh);
     let mut trial = mesh.clone();
     relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
+    let (worst_after, below_after) = quality(&trial);
     // Raising the worst angle by spreading the deficit over more faces is
     // no repair (wing at -2%: 6.57 -> 6.64 degrees, but 6 -> 13 slivers, and
     // the moved vertices sent the run into a stall).
-    if worst(&trial) <= before || below(&trial) > slivers_before {
+    if worst_after <= worst_before || below_after > below_before {
         return report;
     }
     report.moved_vertices = mesh

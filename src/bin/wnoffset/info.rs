@@ -138,7 +138,7 @@ fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: boo
     for p in &infos {
         let exact = members
             .get(&p.id)
-            .and_then(|(faces, _)| exact_primitive(mesh, faces, snap));
+            .and_then(|(faces, vertices)| exact_primitive(mesh, faces, vertices, snap));
         let exact = match exact {
             Some(Shape::Plane { .. }) | None => "",
             Some(_) => "  exact (prepare snaps onto it)",
