@@ -326,7 +326,7 @@ impl FarField {
     /// nor vectorises. Here points go [`LANES`] at a time, each block cut at
     /// the order its nearest point needs, so every lane is at least as
     /// accurate as [`Self::value`] would make it.
-    #[inline]
+    #[inline(always)]
     pub fn add_values(&self, points: &[DVec3], mut add: impl FnMut(usize, f64)) {
         let (blocks, rest) = points.as_chunks::<LANES>();
         for (b, block) in blocks.iter().enumerate() {
@@ -344,7 +344,7 @@ impl FarField {
     /// nearest of them needs: `sum_n C_n(R) / |R|^(2n + 1)`, as far in `n` as
     /// the distance needs.
     #[inline(always)]
-    fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L] {
+    pub(super) fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L] {
         const _: () = assert!(
             FAR_ORDER == 4,
             "values_at() is written out for FAR_ORDER = 4"

@@ -213,6 +213,55 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
     if y.is_sign_negative() { -r } else { r }
 }
 
+/// [`fast_atan2`] for `L` lanes at once, with the same result in every lane
+/// (bit for bit: the same operations in the same order, branches turned into
+/// selects).
+///
+/// Why: the treecode's solid angles go four query points at a time, and a
+/// branchy scalar `atan2` per lane would keep them from vectorising.
+#[inline(always)]
+pub fn fast_atan2_lanes<const L: usize>(y: &[f64; L], x: &[f64; L]) -> [f64; L] {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    let mut out = [0.0; L];
+    let mut degenerate = false;
+    for l in 0..L {
+        let (ax, ay) = (x[l].abs(), y[l].abs());
+        let swap = ay > ax;
+        let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+        degenerate |= den == 0.0;
+        let t = num / den;
+        let big = t > 0.66;
+        let u = if big { (t - 1.0) / (t + 1.0) } else { t };
+        let base = if big { FRAC_PI_4 } else { 0.0 };
+        let z = u * u;
+        let p = (((-8.750_608_600_031_904e-1 * z - 1.615_753_718_733_365e1) * z
+            - 7.500_855_792_314_705e1)
+            * z
+            - 1.228_866_684_490_136e2)
+            * z
+            - 6.485_021_904_942_025e1;
+        let q = ((((z + 2.485_846_490_142_306e1) * z + 1.650_270_098_316_988e2) * z
+            + 4.328_810_604_912_903e2)
+            * z
+            + 4.853_903_996_359_137e2)
+            * z
+            + 1.945_506_571_482_614e2;
+        let r = base + (u + u * z * p / q);
+        let r = if swap { FRAC_PI_2 - r } else { r };
+        let r = if x[l] < 0.0 { PI - r } else { r };
+        out[l] = if y[l].is_sign_negative() { -r } else { r };
+    }
+    if degenerate {
+        for l in 0..L {
+            let (ax, ay) = (x[l].abs(), y[l].abs());
+            if (if ay > ax { ay } else { ax }) == 0.0 {
+                out[l] = y[l].atan2(x[l]);
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -233,6 +282,43 @@ mod tests {
         assert_eq!(fast_atan2(0.0, 1.0), 0.0);
         assert!((fast_atan2(0.0, -1.0) - PI).abs() < 1e-15);
         assert!((fast_atan2(1.0, 0.0) - PI / 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn lane_atan2_is_the_scalar_one_bit_for_bit() {
+        let mut ys = Vec::new();
+        let mut xs = Vec::new();
+        for i in 0..4000 {
+            let a = i as f64 * 0.001_713;
+            for r in [1e-300, 1e-3, 1.0, 7.5e5] {
+                ys.push(r * a.sin());
+                xs.push(r * a.cos());
+            }
+        }
+        for (y, x) in [
+            (0.0, 0.0),
+            (-0.0, 0.0),
+            (0.0, -0.0),
+            (-0.0, -0.0),
+            (1.0, 0.0),
+        ] {
+            ys.push(y);
+            xs.push(x);
+        }
+        for (y, x) in ys.chunks_exact(4).zip(xs.chunks_exact(4)) {
+            let (y4, x4) = ([y[0], y[1], y[2], y[3]], [x[0], x[1], x[2], x[3]]);
+            let lanes = fast_atan2_lanes(&y4, &x4);
+            for l in 0..4 {
+                let scalar = fast_atan2(y4[l], x4[l]);
+                assert_eq!(
+                    lanes[l].to_bits(),
+                    scalar.to_bits(),
+                    "atan2({}, {})",
+                    y4[l],
+                    x4[l]
+                );
+            }
+        }
     }
 
     #[test]

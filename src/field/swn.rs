@@ -5,7 +5,7 @@
 use super::bvh::{Bvh, morton_order};
 use super::expansion::{Multipole, multipole_from_moments};
 use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
-use super::kernel::{Kernel, fast_atan2};
+use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
 use super::triangle::{AngularRule, corner_gradients, triangle_integrals};
 use crate::mesh::TriMesh;
 use glam::DVec3;
@@ -43,11 +43,13 @@ pub struct FieldOptions {
     /// Maximum number of query points in a leaf of the target tree of the batch
     /// functions (`values`, `samples`), which share far-field work through local
     /// expansions (`fmm.rs`); 0 turns the target tree off (one treecode
-    /// traversal per group of 16 points). Default 32: on joint (41,808
-    /// barycentres, 2 loaded cores) 16, 32 and 64 were within measurement noise
-    /// of each other and 5-15% faster than 0, at the same accuracy (4.4e-5).
-    /// The far field is not where the time goes: per query, ~45 near triangles
-    /// and ~800 solid angles of faces too close for an expansion remain.
+    /// traversal per group of 16 points). Default 0: since the treecode's
+    /// leaf stage goes four points per SIMD lane group, it is the faster of
+    /// the two and the more accurate: on joint (41,808 barycentres, one
+    /// thread) 0.92 s with 0 against 1.22-1.38 s with 32, max error 1.2e-5
+    /// against 1.8e-5 (101 checked). With 32 (the former default), per query
+    /// ~640 cluster expansions are still evaluated point by point below the
+    /// target leaves, which the third-order locals cannot take over.
     pub target_leaf_size: usize,
     /// The batch functions turn a (target node, source cluster) pair into a
     /// local expansion when their centres are farther apart than `separation`
@@ -64,7 +66,7 @@ impl Default for FieldOptions {
             near_sigmas: 5.0,
             angular_order: 6,
             leaf_size: 4,
-            target_leaf_size: 32,
+            target_leaf_size: 0,
             separation: 4.5,
         }
     }
@@ -424,6 +426,20 @@ impl SmoothedWindingNumber {
         want_gradient: bool,
         stack: &mut Vec<u32>,
     ) {
+        evaluate_group_dispatch(self, start, points, out, want_gradient, stack);
+    }
+
+    /// The body of [`Self::evaluate_group_from`], inlined into each of the
+    /// instruction-set versions of [`evaluate_group_dispatch`].
+    #[inline(always)]
+    fn evaluate_group_body(
+        &self,
+        start: u32,
+        points: &[DVec3],
+        out: &mut [FieldSample],
+        want_gradient: bool,
+        stack: &mut Vec<u32>,
+    ) {
         let near = self.rule.near;
         let near2 = near * near;
         let (glo, ghi) = points.iter().fold(
@@ -450,37 +466,103 @@ impl SmoothedWindingNumber {
                 stack.push(node.first + 1);
                 continue;
             }
-            // A leaf the group as a whole is too close to may still be far from
-            // most of its points: accept it per point (halves the solid angles).
-            let c = &self.clusters[i as usize];
-            let mac2 = (self.options.beta * c.radius).powi(2);
-            let leaf_faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
-            for (q, o) in points.iter().zip(out.iter_mut()) {
-                let r2 = (c.far.centre - *q).length_squared();
-                let leaf_far = node.distance_squared(*q) > near2;
-                if r2 > mac2 && leaf_far {
-                    o.value += c.far.value(*q);
+            for (block, block_out) in points.chunks(LANES).zip(out.chunks_mut(LANES)) {
+                self.leaf_block(i as usize, block, block_out, want_gradient);
+            }
+        }
+    }
+
+    /// Adds the field of leaf `leaf` at up to [`LANES`] points.
+    ///
+    /// A leaf the group as a whole is too close to may still be far from most
+    /// of its points: it is accepted per point (halves the solid angles). The
+    /// points that do not accept it take the faces one by one, as solid
+    /// angles computed for all lanes at once, or as near-field integrals.
+    #[inline(always)]
+    fn leaf_block(
+        &self,
+        leaf: usize,
+        points: &[DVec3],
+        out: &mut [FieldSample],
+        want_gradient: bool,
+    ) {
+        let node = &self.bvh.nodes[leaf];
+        let c = &self.clusters[leaf];
+        let near2 = self.rule.near * self.rule.near;
+        let mac2 = (self.options.beta * c.radius).powi(2);
+        let n = points.len();
+        let mut leaf_far = [false; LANES];
+        let mut accept = [false; LANES];
+        for l in 0..n {
+            let q = points[l];
+            leaf_far[l] = node.distance_squared(q) > near2;
+            accept[l] = leaf_far[l] && (c.far.centre - q).length_squared() > mac2;
+        }
+        let accepted = accept.iter().filter(|a| **a).count();
+        if accepted > 0 {
+            // Lanes that do not accept the leaf repeat one that does, so the
+            // expansion's order cut sees only accepting points.
+            let first = accept.iter().position(|a| *a).unwrap_or(0);
+            let q: [DVec3; LANES] =
+                std::array::from_fn(|l| points[if l < n && accept[l] { l } else { first }]);
+            let w = c.far.values_at(&q);
+            for l in 0..n {
+                if accept[l] {
+                    out[l].value += w[l];
+                }
+            }
+        }
+        if accepted == n {
+            return;
+        }
+        let lanes: [[f64; LANES]; 3] =
+            std::array::from_fn(|axis| std::array::from_fn(|l| points[l.min(n - 1)][axis]));
+        let faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
+        for face in faces {
+            let omega = solid_angles(&face.v, &lanes);
+            for l in 0..n {
+                if accept[l] {
                     continue;
                 }
-                for face in leaf_faces {
-                    if !leaf_far && self.is_near(face, *q) {
-                        let t = triangle_integrals(
-                            &self.kernel,
-                            &self.rule,
-                            &face.v,
-                            face.n,
-                            *q,
-                            want_gradient,
-                        );
-                        o.value += t.value;
-                        o.gradient -= face.n * t.gauss;
-                    } else {
-                        o.value += solid_angle(&face.v, *q) / (4.0 * PI);
-                    }
+                let q = points[l];
+                if !leaf_far[l] && self.is_near(face, q) {
+                    let t = triangle_integrals(
+                        &self.kernel,
+                        &self.rule,
+                        &face.v,
+                        face.n,
+                        q,
+                        want_gradient,
+                    );
+                    out[l].value += t.value;
+                    out[l].gradient -= face.n * t.gauss;
+                } else {
+                    out[l].value += omega[l] / (4.0 * PI);
                 }
             }
         }
     }
+}
+
+/// Query points evaluated together, one SIMD lane each, by the leaf stage of
+/// the treecode.
+const LANES: usize = 4;
+
+/// [`SmoothedWindingNumber::evaluate_group_from`], compiled for the portable
+/// baseline and for AVX2 and picked at run time.
+///
+/// Why: the treecode's hot loops go four points at a time (expansions and
+/// solid angles), which the baseline's 128-bit registers only halve.
+#[multiversion::multiversion(targets("x86_64+avx+avx2"))]
+fn evaluate_group_dispatch(
+    field: &SmoothedWindingNumber,
+    start: u32,
+    points: &[DVec3],
+    out: &mut [FieldSample],
+    want_gradient: bool,
+    stack: &mut Vec<u32>,
+) {
+    field.evaluate_group_body(start, points, out, want_gradient, stack);
 }
 
 /// Signed solid angle of a triangle seen from `q` (Van Oosterom–Strackee); negative
@@ -494,6 +576,31 @@ pub fn solid_angle(v: &[DVec3; 3], q: DVec3) -> f64 {
     let det = a.dot(b.cross(c));
     let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
     2.0 * fast_atan2(det, den)
+}
+
+/// [`solid_angle`] of one triangle at `L` points given by axis
+/// (`q[axis][lane]`), bit for bit the scalar result in every lane.
+#[inline(always)]
+fn solid_angles<const L: usize>(v: &[DVec3; 3], q: &[[f64; L]; 3]) -> [f64; L] {
+    let dot = |u: [f64; 3], w: [f64; 3]| (u[0] * w[0]) + (u[1] * w[1]) + (u[2] * w[2]);
+    let cross = |u: [f64; 3], w: [f64; 3]| {
+        [
+            u[1] * w[2] - w[1] * u[2],
+            u[2] * w[0] - w[2] * u[0],
+            u[0] * w[1] - w[0] * u[1],
+        ]
+    };
+    let mut det = [0.0; L];
+    let mut den = [0.0; L];
+    for l in 0..L {
+        let rel = |p: DVec3| [p.x - q[0][l], p.y - q[1][l], p.z - q[2][l]];
+        let (a, b, c) = (rel(v[0]), rel(v[1]), rel(v[2]));
+        let (la, lb, lc) = (dot(a, a).sqrt(), dot(b, b).sqrt(), dot(c, c).sqrt());
+        det[l] = dot(a, cross(b, c));
+        den[l] = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb;
+    }
+    let half = fast_atan2_lanes(&det, &den);
+    std::array::from_fn(|l| 2.0 * half[l])
 }
 
 /// A BVH node's far-field data: area, centre (area-weighted centroid) and the
