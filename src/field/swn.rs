@@ -137,14 +137,17 @@ struct Face {
     ids: [u32; 3],
 }
 
-/// Far-field summary of a BVH node.
+/// Where a BVH node's expansion may be used: beyond `reach` of `centre`.
+///
+/// Why apart from the expansion: the traversal tests many more nodes than it
+/// accepts, and this keeps the test on one cache line instead of the
+/// expansion's eight.
 #[derive(Clone, Copy, Debug)]
-struct Cluster {
-    /// Taylor polynomial of the node's plain winding number about its
-    /// area-weighted centroid.
-    far: FarField,
-    /// Largest distance from the expansion centre to a corner of the node's faces.
-    radius: f64,
+struct Acceptance {
+    /// Expansion centre (the node's area-weighted centroid).
+    centre: DVec3,
+    /// `beta` times the largest distance from the centre to a corner of the node's faces.
+    reach: f64,
 }
 
 /// Scratch buffers for allocation-free queries; one per thread.
@@ -181,7 +184,9 @@ pub struct SmoothedWindingNumber {
     pub(super) rule: AngularRule,
     pub(super) bvh: Bvh,
     faces: Vec<Face>,
-    clusters: Vec<Cluster>,
+    /// Taylor polynomial of each node's plain winding number about its centre.
+    clusters: Vec<FarField>,
+    acceptance: Vec<Acceptance>,
     /// Scalar-potential form of the node moments, for the dual-tree batch evaluation.
     pub(super) multipoles: Vec<Multipole>,
     num_vertices: usize,
@@ -259,9 +264,14 @@ impl SmoothedWindingNumber {
         let clusters = summaries
             .par_iter()
             .zip(&radii)
-            .map(|(s, &radius)| Cluster {
-                far: FarField::new(s.centre, &s.moments, radius, options.beta),
-                radius,
+            .map(|(s, &radius)| FarField::new(s.centre, &s.moments, radius, options.beta))
+            .collect();
+        let acceptance = summaries
+            .iter()
+            .zip(&radii)
+            .map(|(s, &radius)| Acceptance {
+                centre: s.centre,
+                reach: options.beta * radius,
             })
             .collect();
         let multipoles = summaries
@@ -283,6 +293,7 @@ impl SmoothedWindingNumber {
             bvh,
             faces,
             clusters,
+            acceptance,
             multipoles,
             num_vertices: mesh.positions.len(),
         })
@@ -452,12 +463,10 @@ impl SmoothedWindingNumber {
             let node = &self.bvh.nodes[i as usize];
             let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
             if gap.length_squared() > near2 {
-                let c = &self.clusters[i as usize];
-                let to_box = (glo - c.far.centre)
-                    .max(c.far.centre - ghi)
-                    .max(DVec3::ZERO);
-                if to_box.length() > self.options.beta * c.radius {
-                    c.far.add_values(points, |k, w| out[k].value += w);
+                let a = &self.acceptance[i as usize];
+                let to_box = (glo - a.centre).max(a.centre - ghi).max(DVec3::ZERO);
+                if to_box.length() > a.reach {
+                    self.clusters[i as usize].add_values(points, |k, w| out[k].value += w);
                     continue;
                 }
             }
@@ -487,16 +496,16 @@ impl SmoothedWindingNumber {
         want_gradient: bool,
     ) {
         let node = &self.bvh.nodes[leaf];
-        let c = &self.clusters[leaf];
+        let a = &self.acceptance[leaf];
         let near2 = self.rule.near * self.rule.near;
-        let mac2 = (self.options.beta * c.radius).powi(2);
+        let mac2 = a.reach * a.reach;
         let n = points.len();
         let mut leaf_far = [false; LANES];
         let mut accept = [false; LANES];
         for l in 0..n {
             let q = points[l];
             leaf_far[l] = node.distance_squared(q) > near2;
-            accept[l] = leaf_far[l] && (c.far.centre - q).length_squared() > mac2;
+            accept[l] = leaf_far[l] && (a.centre - q).length_squared() > mac2;
         }
         let accepted = accept.iter().filter(|a| **a).count();
         if accepted > 0 {
@@ -505,7 +514,7 @@ impl SmoothedWindingNumber {
             let first = accept.iter().position(|a| *a).unwrap_or(0);
             let q: [DVec3; LANES] =
                 std::array::from_fn(|l| points[if l < n && accept[l] { l } else { first }]);
-            let w = c.far.values_at(&q);
+            let w = self.clusters[leaf].values_at(&q);
             for l in 0..n {
                 if accept[l] {
                     out[l].value += w[l];
