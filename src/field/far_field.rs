@@ -80,14 +80,6 @@ fn multi_indices(n: usize) -> impl Iterator<Item = [usize; 3]> {
         .flat_map(move |i| (0..=n - i).rev().map(move |j| [i, j, n - i - j]))
 }
 
-/// Slot of multi-index `j` (`|j| <= FAR_ORDER`) in [`Moments`]' order: the
-/// moment `Q_{a j}` is entry `3 slot(j) + a`.
-pub(super) fn j_slot(j: [usize; 3]) -> usize {
-    let n = j[0] + j[1] + j[2];
-    let before = if n == 0 { 0 } else { num_up_to(n - 1) };
-    before + multi_indices(n).position(|m| m == j).unwrap_or(0)
-}
-
 fn factorial(n: usize) -> f64 {
     (1..=n).map(|i| i as f64).product()
 }
@@ -399,7 +391,34 @@ impl FarField {
 mod tests {
     use super::*;
 
-    use crate::field::expansion::tests::{direct, patch};
+    use crate::field::solid_angle;
+
+    /// A curved patch of triangles (part of a bumpy sheet) around the origin.
+    fn patch() -> Vec<([DVec3; 3], DVec3, f64)> {
+        let height = |x: f64, y: f64| 0.3 * (3.0 * x).sin() * (2.0 * y).cos();
+        let p = |i: i32, j: i32| {
+            let (x, y) = (i as f64 * 0.05, j as f64 * 0.05);
+            DVec3::new(x, y, height(x, y))
+        };
+        let mut out = Vec::new();
+        for i in -3..3 {
+            for j in -3..3 {
+                for v in [
+                    [p(i, j), p(i + 1, j), p(i + 1, j + 1)],
+                    [p(i, j), p(i + 1, j + 1), p(i, j + 1)],
+                ] {
+                    let c = (v[1] - v[0]).cross(v[2] - v[0]);
+                    out.push((v, c.normalize(), 0.5 * c.length()));
+                }
+            }
+        }
+        out
+    }
+
+    /// The plain winding number of `faces` at `q`, face by face.
+    fn direct(faces: &[([DVec3; 3], DVec3, f64)], q: DVec3) -> f64 {
+        faces.iter().map(|(v, _, _)| solid_angle(v, q)).sum::<f64>() / (4.0 * PI)
+    }
 
     fn cluster(faces: &[([DVec3; 3], DVec3, f64)], centre: DVec3) -> FarField {
         // An unbounded radius: every order at every distance.

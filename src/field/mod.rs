@@ -1,9 +1,7 @@
 //! The Gaussian-smoothed winding number field (paper IV-A, supp. A.1, A.3).
 
 mod bvh;
-mod expansion;
 mod far_field;
-mod fmm;
 mod kernel;
 mod quadrature;
 mod reference;

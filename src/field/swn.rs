@@ -3,7 +3,6 @@
 //! far-field expansions (`far_field.rs`).
 
 use super::bvh::{Bvh, morton_order};
-use super::expansion::{Multipole, multipole_from_moments};
 use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
 use super::triangle::{AngularRule, corner_gradients, triangle_integrals};
@@ -23,8 +22,7 @@ pub struct FieldOptions {
     /// sigma 0.005 that errs by 2.5e-3. Measured here with the fourth order at
     /// the centre of a cut sphere, where every cluster errs with the same sign:
     /// 1.34e-5 at 3.5 and 8.8e-6 at 3.75; on joint's barycentres 2.9e-5 at 3.5
-    /// and 3.1e-5 at 3.75 (402 checked), where the near field and the FMM's
-    /// truncation dominate. The second order needed 3 box diagonals and took
+    /// and 3.1e-5 at 3.75 (402 checked), where the near field dominates. The second order needed 3 box diagonals and took
     /// 1.2 times as long; the third order erred by 1.6e-4 at the sphere's
     /// centre at 4. Default 3.75.
     pub beta: f64,
@@ -40,23 +38,6 @@ pub struct FieldOptions {
     pub angular_order: usize,
     /// Maximum number of faces in a BVH leaf. Default 4.
     pub leaf_size: usize,
-    /// Maximum number of query points in a leaf of the target tree of the batch
-    /// functions (`values`, `samples`), which share far-field work through local
-    /// expansions (`fmm.rs`); 0 turns the target tree off (one treecode
-    /// traversal per group of 16 points). Default 0: since the treecode's
-    /// leaf stage goes four points per SIMD lane group, it is the faster of
-    /// the two and the more accurate: on joint (41,808 barycentres, one
-    /// thread) 0.92 s with 0 against 1.22-1.38 s with 32, max error 1.2e-5
-    /// against 1.8e-5 (101 checked). With 32 (the former default), per query
-    /// ~640 cluster expansions are still evaluated point by point below the
-    /// target leaves, which the third-order locals cannot take over.
-    pub target_leaf_size: usize,
-    /// The batch functions turn a (target node, source cluster) pair into a
-    /// local expansion when their centres are farther apart than `separation`
-    /// times the sum of their radii (`fmm.rs`). On joint (804 barycentres,
-    /// beta 2 with the third-order treecode) 3.5 erred by 1.3e-4 and 4.5 by
-    /// 7.2e-5. Default 4.5.
-    pub separation: f64,
 }
 
 impl Default for FieldOptions {
@@ -66,18 +47,16 @@ impl Default for FieldOptions {
             near_sigmas: 5.0,
             angular_order: 6,
             leaf_size: 4,
-            target_leaf_size: 0,
-            separation: 4.5,
         }
     }
 }
 
 impl FieldOptions {
     /// Options for the offset engine's residuals, a few times less accurate
-    /// than the default and faster: `beta` 2.5, `separation` 3.5, angular order 4.
-    /// Measured: all of joint's barycentres in 0.72 s instead of 1.10 s (2
-    /// threads), max error 1.7e-4 over 402 of them; over the gallery probes of
-    /// `tests/field_accuracy.rs` at most 5.9e-4 (fandisk), elsewhere 5e-5 to 1.3e-4.
+    /// than the default and faster: `beta` 2.5, angular order 4. Measured:
+    /// all of joint's barycentres in 0.37 s instead of 0.50 s (2 threads),
+    /// max error 1.7e-4 over 402 of them; over the gallery probes of
+    /// `tests/field_accuracy.rs` at most 6.2e-4 (fandisk), elsewhere 5e-5 to 1.2e-4.
     ///
     /// Why: the engine accepts a step when its field residuals are within
     /// `0.02 o_hat + 1e-4` (4e-3 at the default o_hat) of their targets, and
@@ -87,7 +66,6 @@ impl FieldOptions {
     pub fn offsetting() -> Self {
         Self {
             beta: 2.5,
-            separation: 3.5,
             angular_order: 4,
             ..Self::default()
         }
@@ -187,8 +165,6 @@ pub struct SmoothedWindingNumber {
     /// Taylor polynomial of each node's plain winding number about its centre.
     clusters: Vec<FarField>,
     acceptance: Vec<Acceptance>,
-    /// Scalar-potential form of the node moments, for the dual-tree batch evaluation.
-    pub(super) multipoles: Vec<Multipole>,
     num_vertices: usize,
 }
 
@@ -274,11 +250,6 @@ impl SmoothedWindingNumber {
                 reach: options.beta * radius,
             })
             .collect();
-        let multipoles = summaries
-            .par_iter()
-            .zip(&radii)
-            .map(|(s, &radius)| multipole_from_moments(s.centre, radius, &s.moments))
-            .collect();
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
             FieldError::BadOption {
                 name: "angular_order",
@@ -294,7 +265,6 @@ impl SmoothedWindingNumber {
             faces,
             clusters,
             acceptance,
-            multipoles,
             num_vertices: mesh.positions.len(),
         })
     }
@@ -340,9 +310,6 @@ impl SmoothedWindingNumber {
     /// Evaluates all points: sorted along a Morton curve, cut into groups of
     /// neighbours that share one traversal, groups spread over threads.
     fn batch(&self, points: &[DVec3], want_gradient: bool) -> Vec<FieldSample> {
-        if self.options.target_leaf_size > 0 {
-            return self.batch_dual_tree(points, want_gradient);
-        }
         let order = morton_order(points);
         let sorted: Vec<DVec3> = order.iter().map(|&i| points[i as usize]).collect();
         let mut values = vec![FieldSample::default(); points.len()];
@@ -702,13 +669,6 @@ fn check_options(o: &FieldOptions) -> Result<(), FieldError> {
         return Err(FieldError::BadOption {
             name: "leaf_size",
             value: 0.0,
-            expect: ">= 1",
-        });
-    }
-    if !(o.separation.is_finite() && o.separation >= 1.0) {
-        return Err(FieldError::BadOption {
-            name: "separation",
-            value: o.separation,
             expect: ">= 1",
         });
     }

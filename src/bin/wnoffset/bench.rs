@@ -24,11 +24,9 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         FieldOptions::default()
     };
     options.beta = a.beta.unwrap_or(options.beta);
-    options.separation = a.separation.unwrap_or(options.separation);
     options.near_sigmas = a.near_sigmas.unwrap_or(options.near_sigmas);
     options.angular_order = a.angular_order.unwrap_or(options.angular_order);
     options.leaf_size = a.leaf_size.unwrap_or(options.leaf_size);
-    options.target_leaf_size = a.target_leaf_size.unwrap_or(options.target_leaf_size);
     let field = build_field_with(&loaded, &a.sigma, options)?;
     let build = t.elapsed().as_secs_f64();
     let points: Vec<DVec3> = (0..mesh.num_faces())
@@ -65,18 +63,16 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     );
     println!("threads         {}", rayon::current_num_threads());
     println!(
-        "field options   {} (beta {}, separation {}, near {} sigma, angular order {}, leaf {}, target leaf {})",
+        "field options   {} (beta {}, near {} sigma, angular order {}, leaf {})",
         if a.offsetting {
             "offsetting"
         } else {
             "default"
         },
         options.beta,
-        options.separation,
         options.near_sigmas,
         options.angular_order,
-        options.leaf_size,
-        options.target_leaf_size
+        options.leaf_size
     );
     println!("build           {:.3} s", build);
     println!(

@@ -254,9 +254,6 @@ struct BenchFieldArgs {
     /// Override `FieldOptions::beta` (cluster acceptance, in cluster radii).
     #[arg(long)]
     beta: Option<f64>,
-    /// Override `FieldOptions::separation` (local-expansion acceptance).
-    #[arg(long)]
-    separation: Option<f64>,
     /// Override `FieldOptions::near_sigmas` (smoothed-kernel radius in sigmas).
     #[arg(long)]
     near_sigmas: Option<f64>,
@@ -266,9 +263,6 @@ struct BenchFieldArgs {
     /// Override `FieldOptions::leaf_size` (faces per BVH leaf).
     #[arg(long)]
     leaf_size: Option<usize>,
-    /// Override `FieldOptions::target_leaf_size` (points per target leaf; 0 = treecode).
-    #[arg(long)]
-    target_leaf_size: Option<usize>,
     #[command(flatten)]
     sigma: SigmaArgs,
     #[command(flatten)]
