@@ -189,6 +189,21 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
     } else {
         (0.0, t)
     };
+    let mut r = base + atan_reduced(u);
+    if swap {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    // The sign bit, not `y < 0`, so that -0 gives -pi as in `f64::atan2`.
+    if y.is_sign_negative() { -r } else { r }
+}
+
+/// `atan(u)` for `|u| <= 0.66`: Cephes' rational approximation, shared by
+/// [`fast_atan2`] and [`fast_atan2_lanes`].
+#[inline(always)]
+fn atan_reduced(u: f64) -> f64 {
     let z = u * u;
     let p = (((-8.750_608_600_031_904e-1 * z - 1.615_753_718_733_365e1) * z
         - 7.500_855_792_314_705e1)
@@ -202,15 +217,7 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
         + 4.853_903_996_359_137e2)
         * z
         + 1.945_506_571_482_614e2;
-    let mut r = base + (u + u * z * p / q);
-    if swap {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
-    // The sign bit, not `y < 0`, so that -0 gives -pi as in `f64::atan2`.
-    if y.is_sign_negative() { -r } else { r }
+    u + u * z * p / q
 }
 
 /// [`fast_atan2`] for `L` lanes at once, with the same result in every lane
@@ -233,20 +240,7 @@ pub fn fast_atan2_lanes<const L: usize>(y: &[f64; L], x: &[f64; L]) -> [f64; L] 
         let big = t > 0.66;
         let u = if big { (t - 1.0) / (t + 1.0) } else { t };
         let base = if big { FRAC_PI_4 } else { 0.0 };
-        let z = u * u;
-        let p = (((-8.750_608_600_031_904e-1 * z - 1.615_753_718_733_365e1) * z
-            - 7.500_855_792_314_705e1)
-            * z
-            - 1.228_866_684_490_136e2)
-            * z
-            - 6.485_021_904_942_025e1;
-        let q = ((((z + 2.485_846_490_142_306e1) * z + 1.650_270_098_316_988e2) * z
-            + 4.328_810_604_912_903e2)
-            * z
-            + 4.853_903_996_359_137e2)
-            * z
-            + 1.945_506_571_482_614e2;
-        let r = base + (u + u * z * p / q);
+        let r = base + atan_reduced(u);
         let r = if swap { FRAC_PI_2 - r } else { r };
         let r = if x[l] < 0.0 { PI - r } else { r };
         out[l] = if y[l].is_sign_negative() { -r } else { r };

@@ -391,28 +391,14 @@ impl SmoothedWindingNumber {
         want_gradient: bool,
         stack: &mut Vec<u32>,
     ) {
-        self.evaluate_group_from(0, points, out, want_gradient, stack);
+        evaluate_group_dispatch(self, points, out, want_gradient, stack);
     }
 
-    /// Adds the field of the faces below BVH node `start` at each of `points` to `out`
-    /// (see [`Self::evaluate_group`]).
-    pub(super) fn evaluate_group_from(
-        &self,
-        start: u32,
-        points: &[DVec3],
-        out: &mut [FieldSample],
-        want_gradient: bool,
-        stack: &mut Vec<u32>,
-    ) {
-        evaluate_group_dispatch(self, start, points, out, want_gradient, stack);
-    }
-
-    /// The body of [`Self::evaluate_group_from`], inlined into each of the
+    /// The body of [`Self::evaluate_group`], inlined into each of the
     /// instruction-set versions of [`evaluate_group_dispatch`].
     #[inline(always)]
     fn evaluate_group_body(
         &self,
-        start: u32,
         points: &[DVec3],
         out: &mut [FieldSample],
         want_gradient: bool,
@@ -425,7 +411,7 @@ impl SmoothedWindingNumber {
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
         );
         stack.clear();
-        stack.push(start);
+        stack.push(0);
         while let Some(i) = stack.pop() {
             let node = &self.bvh.nodes[i as usize];
             let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
@@ -524,7 +510,7 @@ impl SmoothedWindingNumber {
 /// the treecode.
 const LANES: usize = 4;
 
-/// [`SmoothedWindingNumber::evaluate_group_from`], compiled for the portable
+/// [`SmoothedWindingNumber::evaluate_group`], compiled for the portable
 /// baseline and for AVX2 and picked at run time.
 ///
 /// Why: the treecode's hot loops go four points at a time (expansions and
@@ -532,13 +518,12 @@ const LANES: usize = 4;
 #[multiversion::multiversion(targets("x86_64+avx+avx2"))]
 fn evaluate_group_dispatch(
     field: &SmoothedWindingNumber,
-    start: u32,
     points: &[DVec3],
     out: &mut [FieldSample],
     want_gradient: bool,
     stack: &mut Vec<u32>,
 ) {
-    field.evaluate_group_body(start, points, out, want_gradient, stack);
+    field.evaluate_group_body(points, out, want_gradient, stack);
 }
 
 /// Signed solid angle of a triangle seen from `q` (Van Oosterom–Strackee); negative
