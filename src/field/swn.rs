@@ -21,10 +21,13 @@ pub struct FieldOptions {
     /// 1.75 box diagonals with a first-order expansion; measured on fandisk at
     /// sigma 0.005 that errs by 2.5e-3. Measured here with the fourth order at
     /// the centre of a cut sphere, where every cluster errs with the same sign:
-    /// 1.34e-5 at 3.5 and 8.8e-6 at 3.75; on joint's barycentres 2.9e-5 at 3.5
-    /// and 3.1e-5 at 3.75 (402 checked), where the near field dominates. The second order needed 3 box diagonals and took
-    /// 1.2 times as long; the third order erred by 1.6e-4 at the sphere's
-    /// centre at 4. Default 3.75.
+    /// 1.34e-5 at 3.5 and 8.8e-6 at 3.75. On joint's barycentres (402
+    /// checked, one thread): 1.2e-5 in 0.94 s at 3.75, 3.0e-5 at 3.25,
+    /// 5.5e-5 in 0.79 s at 3, 9.6e-5 in 0.75 s at 2.75. The second order
+    /// needed 3 box diagonals and took 1.2 times as long; the third order
+    /// erred by 1.6e-4 at the sphere's centre at 4. Default 3.75: the
+    /// gallery probes of `tests/field_accuracy.rs` (within 3 sigma of the
+    /// surface) err more than the barycentres, up to 5.9e-5.
     pub beta: f64,
     /// Radius, in units of sigma, beyond which the smoothed kernel is replaced by
     /// the plain winding-number kernel (their difference is 1.5e-5 relative at 5,
