@@ -19,4 +19,7 @@ pub use slice::{Axis, SliceGrid, slice_axis_aligned, slice_plane};
 pub use swn::{
     FieldError, FieldOptions, FieldSample, FieldWorkspace, SmoothedWindingNumber, solid_angle,
 };
-pub use triangle::{AngularRule, TriangleIntegrals, corner_gradients, triangle_integrals};
+pub use triangle::{
+    AngularRule, TriangleIntegrals, corner_gradients, triangle_gradient_integrals,
+    triangle_integrals,
+};

@@ -5,7 +5,9 @@
 use super::bvh::{Bvh, morton_order};
 use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
-use super::triangle::{AngularRule, corner_gradients, triangle_integrals};
+use super::triangle::{
+    AngularRule, corner_gradients, triangle_gradient_integrals, triangle_integrals,
+};
 use crate::mesh::TriMesh;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -343,7 +345,7 @@ impl SmoothedWindingNumber {
             if !self.is_near(face, q) {
                 return;
             }
-            let t = triangle_integrals(&self.kernel, &self.rule, &face.v, face.n, q, true);
+            let t = triangle_gradient_integrals(&self.kernel, &self.rule, &face.v, face.n, q);
             if t.gauss == 0.0 {
                 return;
             }

@@ -90,12 +90,14 @@ struct DiscSums {
 
 impl DiscSums {
     #[inline]
-    fn add(&mut self, k: &Kernel, h: f64, d: f64, t: f64, weight: f64, grad: bool) {
+    fn add(&mut self, k: &Kernel, h: f64, d: f64, t: f64, weight: f64, want: Want) {
         let rho2 = d * d + t * t;
         let rho = rho2.sqrt();
-        let r = (h * h + rho2).sqrt();
-        self.value += weight * (h / r) * k.half_erfc(r);
-        if grad {
+        if want.value {
+            let r = (h * h + rho2).sqrt();
+            self.value += weight * (h / r) * k.half_erfc(r);
+        }
+        if want.gradient {
             let gauss = k.gauss_of_sq(rho2);
             self.gauss += weight * gauss;
             let m = k.sigma() * SQRT_PI_2 * 2.0 * k.half_erfc(rho) + rho * gauss;
@@ -103,6 +105,13 @@ impl DiscSums {
             self.moment_e += weight * m * t / rho;
         }
     }
+}
+
+/// Which parts of [`TriangleIntegrals`] to compute.
+#[derive(Clone, Copy, Debug)]
+struct Want {
+    value: bool,
+    gradient: bool,
 }
 
 /// Integrals of triangle `tri` (counter-clockwise about its unit normal `n`) for query `q`.
@@ -116,6 +125,52 @@ pub fn triangle_integrals(
     n: DVec3,
     q: DVec3,
     grad: bool,
+) -> TriangleIntegrals {
+    integrals(
+        k,
+        rule,
+        tri,
+        n,
+        q,
+        Want {
+            value: true,
+            gradient: grad,
+        },
+    )
+}
+
+/// [`triangle_integrals`] without the value: `gauss` and `gauss_moment`
+/// only (`value` is 0), for the vertex gradients of the offset engine's
+/// Jacobian. Why: the value needs a solid angle per triangle and a third
+/// special function per quadrature node, which the gradients do not use;
+/// beyond the near radius it returns at once.
+pub fn triangle_gradient_integrals(
+    k: &Kernel,
+    rule: &AngularRule,
+    tri: &[DVec3; 3],
+    n: DVec3,
+    q: DVec3,
+) -> TriangleIntegrals {
+    integrals(
+        k,
+        rule,
+        tri,
+        n,
+        q,
+        Want {
+            value: false,
+            gradient: true,
+        },
+    )
+}
+
+fn integrals(
+    k: &Kernel,
+    rule: &AngularRule,
+    tri: &[DVec3; 3],
+    n: DVec3,
+    q: DVec3,
+    want: Want,
 ) -> TriangleIntegrals {
     let h = n.dot(q - tri[0]);
     // A query in the triangle's plane up to rounding is in it: there the
@@ -133,7 +188,17 @@ pub fn triangle_integrals(
     let near2 = rule.near * rule.near;
     // Beyond this in-plane radius R > near, where E(R) and G3 vanish to ~1e-12.
     let disc2 = near2 - h * h;
-    let grad = grad && disc2 > 0.0;
+    let grad = want.gradient && disc2 > 0.0;
+    if !want.value && !grad {
+        return TriangleIntegrals {
+            foot,
+            ..TriangleIntegrals::default()
+        };
+    }
+    let want = Want {
+        value: want.value,
+        gradient: grad,
+    };
     // Signed angle that each edge subtends at the foot, summed: 2 pi times the
     // winding number of the boundary about the foot (1 inside, 0 outside).
     // Only a foot on an edge's line needs the angles themselves.
@@ -173,7 +238,7 @@ pub fn triangle_integrals(
             let lo = tu.max(-tc);
             let hi = tv.min(tc);
             if hi > lo && (grad || !negligible_value(k, h, d, lo, hi)) {
-                integrate_disc_part(k, rule, h, d, lo, hi, grad, &mut sums);
+                integrate_disc_part(k, rule, h, d, lo, hi, want, &mut sums);
             }
         }
         remainder += s * sums.value;
@@ -211,7 +276,7 @@ pub fn triangle_integrals(
     // keeps its sign right where its determinant rounds to either sign. A
     // query in the plane (h = 0) gets exactly 0, the principal value: the
     // part is odd in h, and the solid angle is 0 there (0 / 0 on the boundary).
-    let plain = if h == 0.0 {
+    let plain = if h == 0.0 || !want.value {
         0.0
     } else {
         let omega = super::swn::solid_angle(tri, q);
@@ -261,7 +326,7 @@ fn integrate_disc_part(
     d: f64,
     lo: f64,
     hi: f64,
-    grad: bool,
+    want: Want,
     sums: &mut DiscSums,
 ) {
     // |t| <= a: rho <= 2d, integrate in phi (smooth, sec(phi) <= 2).
@@ -283,7 +348,7 @@ fn integrate_disc_part(
         let t_min = if p_lo > 0.0 { p_lo } else { (-p_hi).max(0.0) };
         for &(x, wt) in nodes_from(t_min) {
             let phi = mid + half * x;
-            sums.add(k, h, d, d * fast_tan(phi), wt * half, grad);
+            sums.add(k, h, d, d * fast_tan(phi), wt * half, want);
         }
     }
     // |t| > a: integrate in u = ln|t|, where dphi = d |t| / (d^2 + t^2) du is smooth.
@@ -301,7 +366,7 @@ fn integrate_disc_part(
         for &(x, wt) in nodes_from(s_lo) {
             let t = (mid + half * x).exp();
             let jac = d * t / (d * d + t * t);
-            sums.add(k, h, d, sign * t, wt * half * jac, grad);
+            sums.add(k, h, d, sign * t, wt * half * jac, want);
         }
     }
 }
@@ -358,6 +423,37 @@ pub fn corner_gradients(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gradient_integrals_are_those_of_the_full_integrals_bit_for_bit() {
+        let sigma = 0.01;
+        let k = Kernel::new(sigma);
+        let rule = AngularRule::new(sigma, 6.0, 4).unwrap_or_else(|| unreachable!());
+        let tri = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(0.03, 0.005, 0.002),
+            DVec3::new(0.01, 0.025, -0.004),
+        ];
+        let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+        let mut compared = 0;
+        for i in 0..40 {
+            for j in 0..40 {
+                for h in [-0.03, -0.004, 0.0, 0.001, 0.02, 0.07] {
+                    let q =
+                        DVec3::new(-0.03 + 0.002 * i as f64, -0.03 + 0.002 * j as f64, 0.0) + h * n;
+                    let full = triangle_integrals(&k, &rule, &tri, n, q, true);
+                    let only = triangle_gradient_integrals(&k, &rule, &tri, n, q);
+                    assert_eq!(only.value, 0.0);
+                    assert_eq!(only.gauss.to_bits(), full.gauss.to_bits(), "q = {q}");
+                    assert_eq!(only.gauss_moment, full.gauss_moment, "q = {q}");
+                    assert_eq!(only.foot, full.foot);
+                    compared += usize::from(full.gauss != 0.0);
+                }
+            }
+        }
+        // Most queries are near enough for the gradients not to vanish.
+        assert!(compared > 4000, "{compared}");
+    }
 
     #[test]
     fn fast_tan_matches_std() {

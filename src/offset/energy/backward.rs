@@ -2,7 +2,7 @@
 //! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
 
 use crate::field::{
-    AngularRule, Bvh, Kernel, SmoothedWindingNumber, corner_gradients, triangle_integrals,
+    AngularRule, Bvh, Kernel, SmoothedWindingNumber, corner_gradients, triangle_gradient_integrals,
 };
 use crate::mesh::{Topology, TriMesh};
 use crate::offset::sparse_solve::{JacobianPattern, split_runs};
@@ -209,7 +209,7 @@ impl BackwardField {
                         continue;
                     }
                     let n = cross / (2.0 * area);
-                    let t = triangle_integrals(&kernel, &rule, &tri, n, q, true);
+                    let t = triangle_gradient_integrals(&kernel, &rule, &tri, n, q);
                     if t.gauss == 0.0 {
                         continue;
                     }
