@@ -70,8 +70,11 @@ impl FieldOptions {
     /// Why: the engine accepts a step when its field residuals are within
     /// `0.02 o_hat + 1e-4` (4e-3 at the default o_hat) of their targets, and
     /// an error of 1e-3 in W moves the 1/2 level set by about 1e-3 * 2.5 sigma,
-    /// far below the offset distances it controls. The Jacobian (vertex
-    /// gradients, near faces only) does not depend on these options.
+    /// far below the offset distances it controls. The backward scheme's
+    /// Jacobian (vertex gradients with a rule of its own) does not depend on
+    /// these options; the forward scheme's, the spatial gradient of this
+    /// field, is cut at the 4 sigma near radius, where the Gaussian is 3.4e-4
+    /// of its peak.
     pub fn offsetting() -> Self {
         Self {
             beta: 2.5,

@@ -188,17 +188,17 @@ fn integrals(
     let near2 = rule.near * rule.near;
     // Beyond this in-plane radius R > near, where E(R) and G3 vanish to ~1e-12.
     let disc2 = near2 - h * h;
-    let grad = want.gradient && disc2 > 0.0;
-    if !want.value && !grad {
+    // The gradients vanish beyond the disc.
+    let want = Want {
+        value: want.value,
+        gradient: want.gradient && disc2 > 0.0,
+    };
+    if !want.value && !want.gradient {
         return TriangleIntegrals {
             foot,
             ..TriangleIntegrals::default()
         };
     }
-    let want = Want {
-        value: want.value,
-        gradient: grad,
-    };
     // Signed angle that each edge subtends at the foot, summed: 2 pi times the
     // winding number of the boundary about the foot (1 inside, 0 outside).
     // Only a foot on an edge's line needs the angles themselves.
@@ -237,12 +237,12 @@ fn integrals(
             let tc = (disc2 - d * d).sqrt();
             let lo = tu.max(-tc);
             let hi = tv.min(tc);
-            if hi > lo && (grad || !negligible_value(k, h, d, lo, hi)) {
+            if hi > lo && (want.gradient || !negligible_value(k, h, d, lo, hi)) {
                 integrate_disc_part(k, rule, h, d, lo, hi, want, &mut sums);
             }
         }
         remainder += s * sums.value;
-        if grad {
+        if want.gradient {
             gauss_remainder += s * sums.gauss;
             // Plain square roots, not `hypot`: lengths here are far from overflow.
             let rho_u = (d * d + tu * tu).sqrt();
@@ -287,7 +287,11 @@ fn integrals(
         }
     };
     let value = plain - remainder / (2.0 * PI);
-    let scale = if grad { k.g(h) / (2.0 * PI) } else { 0.0 };
+    let scale = if want.gradient {
+        k.g(h) / (2.0 * PI)
+    } else {
+        0.0
+    };
     TriangleIntegrals {
         value,
         gauss: (2.0 * PI * winding - gauss_remainder) * scale,
