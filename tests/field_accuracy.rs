@@ -51,23 +51,23 @@ fn max_error_with(mesh: &TriMesh, points: &[DVec3], options: FieldOptions) -> (f
 fn fast_field_matches_reference_on_every_gallery_model() {
     for rel in GALLERY {
         let mesh = load_unit(rel);
-        let points = probe_points(&mesh, 24);
+        let points = probe_points(&mesh, 64);
         let (err, at) = max_error(&mesh, &points);
         eprintln!("{rel}: {} probes, max |W - ref| = {err:.2e}", points.len());
         assert!(err <= TOLERANCE, "{rel}: error {err:.3e} at {at}");
     }
 }
 
-/// The offset engine's options stay four times inside the
+/// The offset engine's options stay eight times inside the
 /// engine's residual tolerance (4e-3 at the default o_hat).
 #[test]
-fn offsetting_options_err_by_less_than_1e_3() {
+fn offsetting_options_err_by_less_than_5e_4() {
     for rel in GALLERY {
         let mesh = load_unit(rel);
-        let points = probe_points(&mesh, 24);
+        let points = probe_points(&mesh, 64);
         let (err, at) = max_error_with(&mesh, &points, FieldOptions::offsetting());
         eprintln!("{rel}: offsetting options, max |W - ref| = {err:.2e}");
-        assert!(err <= 1e-3, "{rel}: error {err:.3e} at {at}");
+        assert!(err <= 5e-4, "{rel}: error {err:.3e} at {at}");
     }
 }
 

@@ -60,9 +60,10 @@ impl FieldOptions {
     /// Options for the offset engine's residuals, a few times less accurate
     /// than the default and faster: `beta` 2.5, angular order 4, near radius
     /// 4 sigma. Measured: all of joint's barycentres in 0.28 s instead of
-    /// 0.50 s (2 threads), max error 2.3e-4 over 201 of them; over the gallery
-    /// probes of `tests/field_accuracy.rs` at most 6.2e-4 (fandisk), elsewhere
-    /// 5e-5 to 1.3e-4. The near radius of 4 instead of 5 sigma saved 23% and
+    /// 0.50 s (2 threads), max error 1.7e-4 over 402 of them; over the gallery
+    /// probes of `tests/field_accuracy.rs` at most 1.6e-4 (00007974_5),
+    /// elsewhere 5.7e-5 to 1.2e-4 (6.2e-4 on fandisk before the edge pieces
+    /// of `triangle.rs` were bounded in `ln |t|`). The near radius of 4 instead of 5 sigma saved 23% and
     /// left every one of those maxima within 7% of its value (they come from
     /// the angular order and `beta`); on joint's offset benchmark the result
     /// was the same to four digits.

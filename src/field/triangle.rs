@@ -320,6 +320,16 @@ fn negligible_value(k: &Kernel, h: f64, d: f64, lo: f64, hi: f64) -> bool {
     h.abs() * k.half_erfc(r_min) < 2.0 * NEGLIGIBLE_REMAINDER * r_min
 }
 
+/// Longest piece of an edge, in `ln |t|`, that one Gauss–Legendre rule
+/// covers. Why: where the foot lies a hair from the edge's line (`d` much
+/// below sigma), `t` runs from `sqrt(3) d` to the near radius over many
+/// decades, and one piece erred by up to 3e-4 of W (face barycentres next to
+/// the sharp edges of fandisk and the nut: 1.2e-4 and 2.0e-4 at the default
+/// options). Pieces of at most 3 (a factor 20 in `t`) bring the single
+/// triangle of `a_foot_next_to_an_edge_line_matches_the_reference` to
+/// 1.4e-7, the same as pieces of 1; most edges still take one piece.
+const MAX_LOG_SPAN: f64 = 3.0;
+
 /// Integrates the Gaussian-decaying remainder over `t in [lo, hi]` of one edge
 /// (`t`: coordinate along the edge from its foot at distance `d`).
 #[allow(clippy::too_many_arguments)]
@@ -366,11 +376,16 @@ fn integrate_disc_part(
             continue;
         }
         let (u0, u1) = (s_lo.ln(), s_hi.ln());
-        let (mid, half) = (0.5 * (u0 + u1), 0.5 * (u1 - u0));
-        for &(x, wt) in nodes_from(s_lo) {
-            let t = (mid + half * x).exp();
-            let jac = d * t / (d * d + t * t);
-            sums.add(k, h, d, sign * t, wt * half * jac, want);
+        let pieces = ((u1 - u0) / MAX_LOG_SPAN).ceil().max(1.0);
+        let width = (u1 - u0) / pieces;
+        for p in 0..pieces as usize {
+            let a0 = u0 + p as f64 * width;
+            let (mid, half) = (a0 + 0.5 * width, 0.5 * width);
+            for &(x, wt) in nodes_from(a0.exp()) {
+                let t = (mid + half * x).exp();
+                let jac = d * t / (d * d + t * t);
+                sums.add(k, h, d, sign * t, wt * half * jac, want);
+            }
         }
     }
 }
@@ -457,6 +472,41 @@ mod tests {
         }
         // Most queries are near enough for the gradients not to vanish.
         assert!(compared > 4000, "{compared}");
+    }
+
+    /// A query whose foot lies a hair from an edge's line sees that edge's
+    /// remainder over many decades of `t`: one Gauss–Legendre piece in
+    /// `ln |t|` then erred by up to 1e-4 of W (fandisk's and the nut's face
+    /// barycentres next to their sharp edges).
+    #[test]
+    fn a_foot_next_to_an_edge_line_matches_the_reference() {
+        use crate::field::{ReferenceOptions, reference_value};
+        use crate::mesh::TriMesh;
+        let sigma = 0.01;
+        let k = Kernel::new(sigma);
+        let rule = AngularRule::new(sigma, 5.0, 6).unwrap_or_else(|| unreachable!());
+        let tri = [
+            DVec3::new(-0.05, 0.0, 0.0),
+            DVec3::new(0.05, 0.0, 0.0),
+            DVec3::new(0.0, 0.08, 0.0),
+        ];
+        let mesh = TriMesh::new(tri.to_vec(), vec![[0, 1, 2]]);
+        let fine = ReferenceOptions {
+            refine: 0.0625,
+            max_depth: 16,
+        };
+        let mut worst: f64 = 0.0;
+        for d in [1e-7, 1e-5, -1e-5, 1e-3] {
+            for h in [0.002, 0.01, -0.02] {
+                for x in [0.0, 0.03] {
+                    let q = DVec3::new(x, d, h);
+                    let fast = triangle_integrals(&k, &rule, &tri, DVec3::Z, q, false).value;
+                    let exact = reference_value(&mesh, sigma, q, fine);
+                    worst = worst.max((fast - exact).abs());
+                }
+            }
+        }
+        assert!(worst < 2e-6, "max error {worst:.2e}");
     }
 
     #[test]

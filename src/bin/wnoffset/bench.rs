@@ -51,6 +51,23 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
             (values[i] - reference_value(mesh, sigma, points[i], ReferenceOptions::default())).abs()
         })
         .reduce(|| 0.0, f64::max);
+    let off_surface: Vec<DVec3> = if a.off_surface {
+        checked
+            .iter()
+            .flat_map(|&f| {
+                let (c, n) = (mesh.face_centroid(f), mesh.face_normal(f));
+                [1.0, -1.0, 3.0, -3.0].map(|k| c + n * (k * sigma))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let off_values = field.values(&off_surface);
+    let off_err = off_surface
+        .par_iter()
+        .zip(&off_values)
+        .map(|(&q, w)| (w - reference_value(mesh, sigma, q, ReferenceOptions::default())).abs())
+        .reduce(|| 0.0, f64::max);
     println!(
         "mesh            {} ({} vertices, {} faces)",
         a.mesh.display(),
@@ -98,6 +115,13 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         max_err,
         checked.len()
     );
+    if a.off_surface {
+        println!(
+            "max |W - ref|   {:.3e} over {} points 1 and 3 sigma off them",
+            off_err,
+            off_surface.len()
+        );
+    }
     Ok(())
 }
 

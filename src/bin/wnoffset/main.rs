@@ -247,6 +247,11 @@ struct BenchFieldArgs {
     /// Barycentres checked against the slow reference.
     #[arg(long, default_value_t = 64)]
     check: usize,
+    /// Also check points 1 and 3 sigma off each checked barycentre, on both
+    /// sides along its face's normal (the accuracy the field must keep within
+    /// 3 sigma of the surface); the timed evaluation stays at the barycentres.
+    #[arg(long)]
+    off_surface: bool,
     /// Use the offset engine's field options (`FieldOptions::offsetting`)
     /// instead of the default, 1e-4-accurate ones.
     #[arg(long)]
