@@ -20,6 +20,6 @@ pub use swn::{
     FieldError, FieldOptions, FieldSample, FieldWorkspace, SmoothedWindingNumber, solid_angle,
 };
 pub use triangle::{
-    AngularRule, TriangleIntegrals, corner_gradients, triangle_gradient_integrals,
+    AngularRule, TriangleFrame, TriangleIntegrals, corner_gradients, triangle_gradient_integrals,
     triangle_integrals,
 };

@@ -6,7 +6,7 @@ use super::bvh::{Bvh, morton_order};
 use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
 use super::triangle::{
-    AngularRule, corner_gradients, triangle_gradient_integrals, triangle_integrals,
+    AngularRule, TriangleFrame, corner_gradients, triangle_gradient_integrals, triangle_integrals,
 };
 use crate::mesh::TriMesh;
 use glam::DVec3;
@@ -120,8 +120,8 @@ const GROUP_SIZE: usize = 16;
 /// Per-face data in BVH leaf order, so that a leaf reads contiguous memory.
 #[derive(Clone, Copy, Debug)]
 struct Face {
-    v: [DVec3; 3],
-    n: DVec3,
+    /// Corners, normal and edge data.
+    frame: TriangleFrame,
     area: f64,
     centroid: DVec3,
     /// Largest distance from the centroid to a corner.
@@ -211,8 +211,7 @@ impl SmoothedWindingNumber {
                 .map(|p| (*p - centroid).length())
                 .fold(0.0, f64::max);
             faces.push(Face {
-                v,
-                n: cross / (2.0 * area),
+                frame: TriangleFrame::new(v, cross / (2.0 * area)),
                 area,
                 centroid,
                 radius,
@@ -225,10 +224,8 @@ impl SmoothedWindingNumber {
         let boxes: Vec<(DVec3, DVec3)> = faces
             .iter()
             .map(|f| {
-                (
-                    f.v[0].min(f.v[1]).min(f.v[2]),
-                    f.v[0].max(f.v[1]).max(f.v[2]),
-                )
+                let v = &f.frame.v;
+                (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]))
             })
             .collect();
         let bvh = Bvh::build(&boxes, options.leaf_size);
@@ -246,7 +243,7 @@ impl SmoothedWindingNumber {
                 let (first, last) = leaf_range(&bvh, node);
                 faces[first..last]
                     .iter()
-                    .flat_map(|f| f.v)
+                    .flat_map(|f| f.frame.v)
                     .map(|v| (v - s.centre).length())
                     .fold(0.0, f64::max)
             })
@@ -354,11 +351,11 @@ impl SmoothedWindingNumber {
             if !self.is_near(face, q) {
                 return;
             }
-            let t = triangle_gradient_integrals(&self.kernel, &self.rule, &face.v, face.n, q);
+            let t = triangle_gradient_integrals(&self.kernel, &self.rule, &face.frame, q);
             if t.gauss == 0.0 {
                 return;
             }
-            for (i, g) in corner_gradients(&face.v, face.n, face.area, &t)
+            for (i, g) in corner_gradients(&face.frame.v, face.frame.n, face.area, &t)
                 .into_iter()
                 .enumerate()
             {
@@ -384,7 +381,8 @@ impl SmoothedWindingNumber {
     #[inline]
     fn is_near(&self, face: &Face, q: DVec3) -> bool {
         let near = self.rule.near;
-        face.n.dot(q - face.v[0]).abs() < near && (q - face.centroid).length() - face.radius < near
+        face.frame.n.dot(q - face.frame.v[0]).abs() < near
+            && (q - face.centroid).length() - face.radius < near
     }
 
     fn evaluate(&self, q: DVec3, want_gradient: bool, ws: &mut FieldWorkspace) -> FieldSample {
@@ -495,7 +493,7 @@ impl SmoothedWindingNumber {
             std::array::from_fn(|axis| std::array::from_fn(|l| points[l.min(n - 1)][axis]));
         let faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
         for face in faces {
-            let omega = solid_angles(&face.v, &lanes);
+            let omega = solid_angles(&face.frame.v, &lanes);
             for l in 0..n {
                 if accept[l] {
                     continue;
@@ -505,13 +503,13 @@ impl SmoothedWindingNumber {
                     let t = triangle_integrals(
                         &self.kernel,
                         &self.rule,
-                        &face.v,
-                        face.n,
+                        &face.frame,
                         q,
                         want_gradient,
+                        Some(omega[l]),
                     );
                     out[l].value += t.value;
-                    out[l].gradient -= face.n * t.gauss;
+                    out[l].gradient -= face.frame.n * t.gauss;
                 } else {
                     out[l].value += omega[l] / (4.0 * PI);
                 }
@@ -604,7 +602,7 @@ fn node_summaries(bvh: &Bvh, faces: &[Face]) -> Vec<NodeSummary> {
             let run = &faces[node.first as usize..(node.first + node.count) as usize];
             let area: f64 = run.iter().map(|f| f.area).sum();
             let centre = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area;
-            let moments = face_moments(run.iter().map(|f| (&f.v, f.n, f.area)), centre);
+            let moments = face_moments(run.iter().map(|f| (&f.frame.v, f.frame.n, f.area)), centre);
             NodeSummary {
                 area,
                 centre,

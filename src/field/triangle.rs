@@ -43,6 +43,49 @@ pub struct TriangleIntegrals {
     pub foot: DVec3,
 }
 
+/// A triangle with the edge data its integrals need, computed once per face.
+///
+/// Why: a near triangle's set-up (edge lengths, directions and the foot's
+/// distance to each edge line) cost more than its quadrature nodes, and the
+/// field integrates each face for tens of query points.
+#[derive(Clone, Copy, Debug)]
+pub struct TriangleFrame {
+    /// Corners, counter-clockwise about `n`.
+    pub v: [DVec3; 3],
+    /// Unit normal.
+    pub n: DVec3,
+    /// Unit direction of edge `i` (from `v[i]` to `v[i + 1]`); zero if the edge has no length.
+    dir: [DVec3; 3],
+    /// Length of edge `i`.
+    len: [f64; 3],
+    /// `dir[i] x n`: the in-plane unit normal of edge `i`, pointing out of the triangle.
+    side: [DVec3; 3],
+}
+
+impl TriangleFrame {
+    /// The frame of triangle `v` with unit normal `n`.
+    pub fn new(v: [DVec3; 3], n: DVec3) -> Self {
+        let mut dir = [DVec3::ZERO; 3];
+        let mut len = [0.0; 3];
+        let mut side = [DVec3::ZERO; 3];
+        for i in 0..3 {
+            let e = v[(i + 1) % 3] - v[i];
+            len[i] = e.length();
+            if len[i] > 0.0 {
+                dir[i] = e / len[i];
+                side[i] = dir[i].cross(n);
+            }
+        }
+        Self {
+            v,
+            n,
+            dir,
+            len,
+            side,
+        }
+    }
+}
+
 /// Parameters of the angular quadrature.
 #[derive(Clone, Copy, Debug)]
 pub struct AngularRule {
@@ -114,28 +157,30 @@ struct Want {
     gradient: bool,
 }
 
-/// Integrals of triangle `tri` (counter-clockwise about its unit normal `n`) for query `q`.
+/// Integrals of the triangle `frame` for query `q`.
 ///
 /// `grad` asks for `gauss` and `gauss_moment` as well; they cost two more
-/// special-function evaluations per quadrature node.
+/// special-function evaluations per quadrature node. `solid_angle` is the
+/// triangle's solid angle at `q` where the caller has it (bit for bit what
+/// [`super::solid_angle`] gives), `None` to compute it here.
 pub fn triangle_integrals(
     k: &Kernel,
     rule: &AngularRule,
-    tri: &[DVec3; 3],
-    n: DVec3,
+    frame: &TriangleFrame,
     q: DVec3,
     grad: bool,
+    solid_angle: Option<f64>,
 ) -> TriangleIntegrals {
     integrals(
         k,
         rule,
-        tri,
-        n,
+        frame,
         q,
         Want {
             value: true,
             gradient: grad,
         },
+        solid_angle,
     )
 }
 
@@ -147,31 +192,31 @@ pub fn triangle_integrals(
 pub fn triangle_gradient_integrals(
     k: &Kernel,
     rule: &AngularRule,
-    tri: &[DVec3; 3],
-    n: DVec3,
+    frame: &TriangleFrame,
     q: DVec3,
 ) -> TriangleIntegrals {
     integrals(
         k,
         rule,
-        tri,
-        n,
+        frame,
         q,
         Want {
             value: false,
             gradient: true,
         },
+        None,
     )
 }
 
 fn integrals(
     k: &Kernel,
     rule: &AngularRule,
-    tri: &[DVec3; 3],
-    n: DVec3,
+    frame: &TriangleFrame,
     q: DVec3,
     want: Want,
+    solid_angle: Option<f64>,
 ) -> TriangleIntegrals {
+    let (tri, n) = (&frame.v, frame.n);
     let h = n.dot(q - tri[0]);
     // A query in the triangle's plane up to rounding is in it: there the
     // solid angle of a point on an edge or corner is 0 / 0, and the rounded
@@ -210,19 +255,15 @@ fn integrals(
     let mut gauss_remainder = 0.0;
     let mut moment = DVec3::ZERO;
     for i in 0..3 {
-        let u = tri[i];
-        let v = tri[(i + 1) % 3];
-        let e = v - u;
-        let len = e.length();
+        let len = frame.len[i];
         if len == 0.0 {
             continue;
         }
-        let eh = e / len;
-        let ru = u - foot;
+        let eh = frame.dir[i];
+        let ru = tri[i] - foot;
         let tu = ru.dot(eh);
         let tv = tu + len;
-        let w = ru - tu * eh;
-        let signed_d = n.dot(w.cross(eh));
+        let signed_d = ru.dot(frame.side[i]);
         let d = signed_d.abs();
         // The foot lies on this edge's line: its sub-triangle has no area.
         if d <= 1e-14 * len {
@@ -249,7 +290,8 @@ fn integrals(
             let rho_v = (d * d + tv * tv).sqrt();
             let (sin_u, sin_v) = (tu / rho_u, tv / rho_v);
             let (cos_u, cos_v) = (d / rho_u, d / rho_v);
-            let wh = w / d;
+            // The unit vector from the foot towards the edge's line.
+            let wh = s * frame.side[i];
             let m_inf = k.sigma() * SQRT_PI_2;
             let closed = m_inf * ((sin_v - sin_u) * wh - (cos_v - cos_u) * eh);
             moment += s * (closed - (sums.moment_w * wh + sums.moment_e * eh));
@@ -279,7 +321,7 @@ fn integrals(
     let plain = if h == 0.0 || !want.value {
         0.0
     } else {
-        let omega = super::swn::solid_angle(tri, q);
+        let omega = solid_angle.unwrap_or_else(|| super::swn::solid_angle(tri, q));
         if winding == 0.0 {
             omega / (4.0 * PI)
         } else {
@@ -454,14 +496,15 @@ mod tests {
             DVec3::new(0.01, 0.025, -0.004),
         ];
         let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+        let frame = TriangleFrame::new(tri, n);
         let mut compared = 0;
         for i in 0..40 {
             for j in 0..40 {
                 for h in [-0.03, -0.004, 0.0, 0.001, 0.02, 0.07] {
                     let q =
                         DVec3::new(-0.03 + 0.002 * i as f64, -0.03 + 0.002 * j as f64, 0.0) + h * n;
-                    let full = triangle_integrals(&k, &rule, &tri, n, q, true);
-                    let only = triangle_gradient_integrals(&k, &rule, &tri, n, q);
+                    let full = triangle_integrals(&k, &rule, &frame, q, true, None);
+                    let only = triangle_gradient_integrals(&k, &rule, &frame, q);
                     assert_eq!(only.value, 0.0);
                     assert_eq!(only.gauss.to_bits(), full.gauss.to_bits(), "q = {q}");
                     assert_eq!(only.gauss_moment, full.gauss_moment, "q = {q}");
@@ -491,6 +534,7 @@ mod tests {
             DVec3::new(0.0, 0.08, 0.0),
         ];
         let mesh = TriMesh::new(tri.to_vec(), vec![[0, 1, 2]]);
+        let frame = TriangleFrame::new(tri, DVec3::Z);
         let fine = ReferenceOptions {
             refine: 0.0625,
             max_depth: 16,
@@ -500,7 +544,7 @@ mod tests {
             for h in [0.002, 0.01, -0.02] {
                 for x in [0.0, 0.03] {
                     let q = DVec3::new(x, d, h);
-                    let fast = triangle_integrals(&k, &rule, &tri, DVec3::Z, q, false).value;
+                    let fast = triangle_integrals(&k, &rule, &frame, q, false, None).value;
                     let exact = reference_value(&mesh, sigma, q, fine);
                     worst = worst.max((fast - exact).abs());
                 }

@@ -2,7 +2,8 @@
 //! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
 
 use crate::field::{
-    AngularRule, Bvh, Kernel, SmoothedWindingNumber, corner_gradients, triangle_gradient_integrals,
+    AngularRule, Bvh, Kernel, SmoothedWindingNumber, TriangleFrame, corner_gradients,
+    triangle_gradient_integrals,
 };
 use crate::mesh::{Topology, TriMesh};
 use crate::offset::sparse_solve::{JacobianPattern, split_runs};
@@ -183,6 +184,18 @@ impl BackwardField {
             out.fill(0.0);
             return;
         };
+        // Each face serves the rows of all its vertices' neighbours: its edge
+        // data once, not once per row.
+        let frames: Vec<Option<(TriangleFrame, f64)>> = faces
+            .par_iter()
+            .map(|ids| {
+                let tri = ids.map(|v| x[v as usize]);
+                let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+                let area = 0.5 * cross.length();
+                (area > 0.0 && area.is_finite())
+                    .then(|| (TriangleFrame::new(tri, cross / (2.0 * area)), area))
+            })
+            .collect();
         let nnz = self.nnz();
         let rows = split_runs(
             &mut out[..nnz],
@@ -202,18 +215,14 @@ impl BackwardField {
                 ring.dedup();
                 for &f in ring.iter() {
                     let ids = faces[f as usize];
-                    let tri = ids.map(|v| x[v as usize]);
-                    let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-                    let area = 0.5 * cross.length();
-                    if area <= 0.0 || !area.is_finite() {
+                    let Some((frame, area)) = &frames[f as usize] else {
                         continue;
-                    }
-                    let n = cross / (2.0 * area);
-                    let t = triangle_gradient_integrals(&kernel, &rule, &tri, n, q);
+                    };
+                    let t = triangle_gradient_integrals(&kernel, &rule, frame, q);
                     if t.gauss == 0.0 {
                         continue;
                     }
-                    let g = corner_gradients(&tri, n, area, &t);
+                    let g = corner_gradients(&frame.v, frame.n, *area, &t);
                     for (c, v) in ids.iter().enumerate() {
                         if let Ok(k) = verts.binary_search(v) {
                             let gv = g[c] * self.weights[i];
