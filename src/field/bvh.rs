@@ -146,28 +146,61 @@ impl Bvh {
     }
 }
 
-/// Indices of `points` sorted along a Z-order (Morton) curve over their bounding box.
-pub fn morton_order(points: &[DVec3]) -> Vec<u32> {
-    let (lo, hi) = points.iter().fold(
-        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
-    let scale = 1023.0 / (hi - lo).max_element().max(f64::MIN_POSITIVE);
-    let code = |p: &DVec3| -> u64 {
-        // `as` saturates, so NaN and out-of-range coordinates land in a valid cell.
-        let c = (*p - lo) * scale;
-        let mut key = 0u64;
-        let (x, y, z) = (c.x as u64, c.y as u64, c.z as u64);
-        for bit in 0..10 {
-            key |= ((x >> bit) & 1) << (3 * bit)
-                | ((y >> bit) & 1) << (3 * bit + 1)
-                | ((z >> bit) & 1) << (3 * bit + 2);
-        }
-        key
-    };
+/// A permutation of `points` whose consecutive runs of `sizes[0]` (all but
+/// the last full) are compact clusters, each made of compact runs of
+/// `sizes[1]`, and so on: the points are split at a multiple of the run size
+/// along the longest side of their box, recursively.
+///
+/// Why not a Morton curve (this function's predecessor): a run of the curve
+/// that crosses a cell boundary jumps, and the group's box then spans both
+/// sides, while the treecode accepts a cluster for a group only beyond the
+/// whole box. On joint's barycentres these groups made the field 8% faster.
+pub fn group_order(points: &[DVec3], sizes: &[usize]) -> Vec<u32> {
     let mut order: Vec<u32> = (0..points.len() as u32).collect();
-    order.sort_by_cached_key(|&i| code(&points[i as usize]));
+    split_groups(points, &mut order, sizes);
     order
+}
+
+/// Runs longer than this are split with their halves in parallel.
+const PARALLEL_SPLIT: usize = 4096;
+
+fn split_groups(points: &[DVec3], order: &mut [u32], sizes: &[usize]) {
+    let Some(&size) = sizes.first() else {
+        return;
+    };
+    let size = size.max(1);
+    if order.len() <= size {
+        split_groups(points, order, &sizes[1..]);
+        return;
+    }
+    let (lo, hi) = order.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), &i| (lo.min(points[i as usize]), hi.max(points[i as usize])),
+    );
+    let extent = hi - lo;
+    let axis = if extent.x >= extent.y && extent.x >= extent.z {
+        0
+    } else if extent.y >= extent.z {
+        1
+    } else {
+        2
+    };
+    let mid = order.len().div_ceil(size) / 2 * size;
+    order.select_nth_unstable_by(mid, |&a, &b| {
+        points[a as usize][axis].total_cmp(&points[b as usize][axis])
+    });
+    let (left, right) = order.split_at_mut(mid);
+    // Why in parallel above a few thousand points: the batch's threads wait
+    // for this order, and the top splits touch every point.
+    if left.len() + right.len() > PARALLEL_SPLIT {
+        rayon::join(
+            || split_groups(points, left, sizes),
+            || split_groups(points, right, sizes),
+        );
+    } else {
+        split_groups(points, left, sizes);
+        split_groups(points, right, sizes);
+    }
 }
 
 #[cfg(test)]
@@ -239,5 +272,32 @@ mod tests {
         // ... and nothing from far away (leaves are small).
         assert!(found.iter().all(|&i| within(i, 1.0)));
         assert!(found.len() < boxes.len());
+    }
+
+    #[test]
+    fn group_order_cuts_a_grid_into_square_runs() {
+        let points: Vec<DVec3> = (0..64 * 64)
+            .map(|i| DVec3::new((i % 64) as f64, (i / 64) as f64, 0.0))
+            .collect();
+        let order = group_order(&points, &[16, 4]);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert!(sorted.iter().enumerate().all(|(i, &v)| v as usize == i));
+        for (size, side) in [(16, 3.0), (4, 1.0)] {
+            for run in order.chunks(size) {
+                let (lo, hi) = run.iter().fold(
+                    (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                    |(lo, hi), &i| (lo.min(points[i as usize]), hi.max(points[i as usize])),
+                );
+                assert!(
+                    (hi - lo).max_element() <= side,
+                    "run of {size}: {lo} .. {hi}"
+                );
+            }
+        }
+        // Short inputs and a count that is no multiple of the run size.
+        assert_eq!(group_order(&points[..3], &[16, 4]).len(), 3);
+        let odd = group_order(&points[..1001], &[16, 4]);
+        assert_eq!(odd.len(), 1001);
     }
 }

@@ -2,7 +2,7 @@
 //! gradient and vertex gradients, accelerated by a BVH whose nodes carry
 //! far-field expansions (`far_field.rs`).
 
-use super::bvh::{Bvh, morton_order};
+use super::bvh::{Bvh, group_order};
 use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
 use super::triangle::{
@@ -21,25 +21,28 @@ pub struct FieldOptions {
     /// when its centre is farther than `beta` times its radius (the largest
     /// distance from its centre to a corner of its faces). The paper (A.3) uses
     /// 1.75 box diagonals with a first-order expansion; measured on fandisk at
-    /// sigma 0.005 that errs by 2.5e-3. Measured here with the fourth order at
-    /// the centre of a cut sphere, where every cluster errs with the same sign:
-    /// 1.34e-5 at 3.5 and 8.8e-6 at 3.75. On joint's barycentres (402
-    /// checked, one thread): 1.2e-5 in 0.94 s at 3.75, 3.0e-5 at 3.25,
-    /// 5.5e-5 in 0.79 s at 3, 9.6e-5 in 0.75 s at 2.75. The second order
-    /// needed 3 box diagonals and took 1.2 times as long; the third order
-    /// erred by 1.6e-4 at the sphere's centre at 4. Default 3.75: the
-    /// gallery probes of `tests/field_accuracy.rs` (within 3 sigma of the
-    /// surface) err more than the barycentres, up to 5.9e-5.
+    /// sigma 0.005 that errs by 2.5e-3. The truncation errs as `beta^-5`.
+    /// Measured with the other defaults, max error over 1,047 barycentres and
+    /// 4,188 points 1 and 3 sigma off them on 00007974_5 (the gallery's worst):
+    /// 8.7e-5 at 3, 5.2e-5 at 3.25; joint's barycentres took 1.1 times as
+    /// long at 3.25 as at 3 (one thread, five interleaved runs). The second order needed 3 box
+    /// diagonals and took 1.2 times as long as the fourth; the third order
+    /// erred by 1.6e-4 at a cut sphere's centre at 4. Default 3.25.
     pub beta: f64,
     /// Radius, in units of sigma, beyond which the smoothed kernel is replaced by
-    /// the plain winding-number kernel (their difference is 1.5e-5 relative at 5,
-    /// 1e-8 at 6). Default 5.0: the faces between 5 and 6 sigma then add at
-    /// most 5e-6 to a value (measured max error unchanged on the gallery), and
-    /// the near faces, the costliest part of a query, drop from 44 to 34 per
-    /// barycentre on joint.
+    /// the plain winding-number kernel. Their difference, relative, is 1.1e-3
+    /// at 4, 4.3e-4 at 4.25, 1.9e-4 at 4.5 and 1.5e-5 at 5; what it adds up to
+    /// depends on how much surface faces a point from that distance. Measured
+    /// (beta 3, angular order 5) on 00007974_5's points above: 9.2e-5 at 4,
+    /// 8.1e-5 at 4.5 (the rest is `beta`'s), a point 3 sigma outside a thin
+    /// wall erring by 9.2e-5 at 4 and 1.0e-5 at 4.5. Default 4.25: with
+    /// `beta` 3.25 as good as 4.5 there (5.2e-5), and the near faces, the
+    /// costliest part of a query, are 13% fewer.
     pub near_sigmas: f64,
-    /// Gauss–Legendre order of each angular piece of a near triangle: the near
-    /// part errs by 2e-4 at 4, 6e-6 at 6 and 1e-7 at 8 (fandisk). Default 6.
+    /// Gauss–Legendre order of each angular piece of a near triangle. At 4 a
+    /// point 3 sigma off 00007974_5 erred by 1.2e-4; at 5 the pieces err
+    /// below the other two options' share (on that model the max error is the
+    /// same at 5, 7 and 12). Default 5.
     pub angular_order: usize,
     /// Maximum number of faces in a BVH leaf. Default 4.
     pub leaf_size: usize,
@@ -48,9 +51,9 @@ pub struct FieldOptions {
 impl Default for FieldOptions {
     fn default() -> Self {
         Self {
-            beta: 3.75,
-            near_sigmas: 5.0,
-            angular_order: 6,
+            beta: 3.25,
+            near_sigmas: 4.25,
+            angular_order: 5,
             leaf_size: 4,
         }
     }
@@ -129,7 +132,7 @@ struct Face {
     ids: [u32; 3],
 }
 
-/// Where a BVH node's expansion may be used: beyond `reach` of `centre`.
+/// Where a BVH node's expansion may be used: beyond `sqrt(reach2)` of `centre`.
 ///
 /// Why apart from the expansion: the traversal tests many more nodes than it
 /// accepts, and this keeps the test on one cache line instead of the
@@ -138,8 +141,9 @@ struct Face {
 struct Acceptance {
     /// Expansion centre (the node's area-weighted centroid).
     centre: DVec3,
-    /// `beta` times the largest distance from the centre to a corner of the node's faces.
-    reach: f64,
+    /// The square of `beta` times the largest distance from the centre to a
+    /// corner of the node's faces (squared: the test then needs no root).
+    reach2: f64,
 }
 
 /// Scratch buffers for allocation-free queries; one per thread.
@@ -258,7 +262,7 @@ impl SmoothedWindingNumber {
             .zip(&radii)
             .map(|(s, &radius)| Acceptance {
                 centre: s.centre,
-                reach: options.beta * radius,
+                reach2: (options.beta * radius).powi(2),
             })
             .collect();
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
@@ -318,10 +322,10 @@ impl SmoothedWindingNumber {
         self.batch(points, true)
     }
 
-    /// Evaluates all points: sorted along a Morton curve, cut into groups of
-    /// neighbours that share one traversal, groups spread over threads.
+    /// Evaluates all points: cut into compact groups of neighbours
+    /// ([`group_order`]) that share one traversal, groups spread over threads.
     fn batch(&self, points: &[DVec3], want_gradient: bool) -> Vec<FieldSample> {
-        let order = morton_order(points);
+        let order = group_order(points, &[GROUP_SIZE, LANES]);
         let sorted: Vec<DVec3> = order.iter().map(|&i| points[i as usize]).collect();
         let mut values = vec![FieldSample::default(); points.len()];
         values
@@ -381,8 +385,9 @@ impl SmoothedWindingNumber {
     #[inline]
     fn is_near(&self, face: &Face, q: DVec3) -> bool {
         let near = self.rule.near;
+        let reach = near + face.radius;
         face.frame.n.dot(q - face.frame.v[0]).abs() < near
-            && (q - face.centroid).length() - face.radius < near
+            && (q - face.centroid).length_squared() < reach * reach
     }
 
     fn evaluate(&self, q: DVec3, want_gradient: bool, ws: &mut FieldWorkspace) -> FieldSample {
@@ -430,7 +435,7 @@ impl SmoothedWindingNumber {
             if gap.length_squared() > near2 {
                 let a = &self.acceptance[i as usize];
                 let to_box = (glo - a.centre).max(a.centre - ghi).max(DVec3::ZERO);
-                if to_box.length() > a.reach {
+                if to_box.length_squared() > a.reach2 {
                     self.clusters[i as usize].add_values(points, |k, w| out[k].value += w);
                     continue;
                 }
@@ -463,7 +468,7 @@ impl SmoothedWindingNumber {
         let node = &self.bvh.nodes[leaf];
         let a = &self.acceptance[leaf];
         let near2 = self.rule.near * self.rule.near;
-        let mac2 = a.reach * a.reach;
+        let mac2 = a.reach2;
         let n = points.len();
         let mut leaf_far = [false; LANES];
         let mut accept = [false; LANES];

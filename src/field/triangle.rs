@@ -224,7 +224,9 @@ fn integrals(
     // point on a mesh edge got W = 0 instead of 1/4). Why this size: rounding
     // leaves `h` near 1e-16 of the coordinates, and W moves by at most
     // `|h| / (2.5 sigma)` when it is dropped.
-    let h = if h.abs() <= PLANE_TOLERANCE * (q.abs().max_element() + (q - tri[0]).length()) {
+    let h = if h.abs()
+        <= PLANE_TOLERANCE * (q.abs().max_element() + (q - tri[0]).abs().max_element())
+    {
         0.0
     } else {
         h
@@ -342,8 +344,9 @@ fn integrals(
     }
 }
 
-/// Heights `h` below this share of the query's coordinates (plus its distance
-/// to the triangle) count as 0: the query is in the triangle's plane.
+/// Heights `h` below this share of the query's coordinates (plus its largest
+/// coordinate difference to a corner) count as 0: the query is in the
+/// triangle's plane.
 const PLANE_TOLERANCE: f64 = 1e-13;
 
 /// Largest value remainder of an edge piece that is left out, in units of W.
