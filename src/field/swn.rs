@@ -62,14 +62,14 @@ impl Default for FieldOptions {
 impl FieldOptions {
     /// Options for the offset engine's residuals, a few times less accurate
     /// than the default and faster: `beta` 2.5, angular order 4, near radius
-    /// 4 sigma. Measured: all of joint's barycentres in 0.28 s instead of
-    /// 0.50 s (2 threads), max error 1.7e-4 over 402 of them; over the gallery
+    /// 4 sigma. Measured: all of joint's barycentres in 0.23 s instead of
+    /// 0.32 s (2 threads), max error 2.0e-4 over 402 of them; over the gallery
     /// probes of `tests/field_accuracy.rs` at most 1.6e-4 (00007974_5),
     /// elsewhere 5.7e-5 to 1.2e-4 (6.2e-4 on fandisk before the edge pieces
-    /// of `triangle.rs` were bounded in `ln |t|`). The near radius of 4 instead of 5 sigma saved 23% and
-    /// left every one of those maxima within 7% of its value (they come from
-    /// the angular order and `beta`); on joint's offset benchmark the result
-    /// was the same to four digits.
+    /// of `triangle.rs` were bounded in `ln |t|`). The near radius of 4
+    /// instead of 5 sigma saved 23% and left every one of those maxima within
+    /// 7% of its value; on joint's offset benchmark the result was the same
+    /// to four digits.
     ///
     /// Why: the engine accepts a step when its field residuals are within
     /// `0.02 o_hat + 1e-4` (4e-3 at the default o_hat) of their targets, and
