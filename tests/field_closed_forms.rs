@@ -212,8 +212,9 @@ fn far_from_the_surface_the_field_is_the_plain_winding_number() {
             / (4.0 * PI);
         let w = field.value(q, &mut ws);
         // The cap's centre is the expansions' worst case (every cluster errs
-        // with the same sign): 2.4e-5 there with the default beta 3.25
-        // (8.8e-6 at 3.75), within half the field's 1e-4 budget.
+        // with the same sign): 1.2e-5 there with the default beta 3.25 and
+        // box-centred expansions (2.4e-5 about the area-weighted centroids,
+        // 8.8e-6 at beta 3.75), within half the field's 1e-4 budget.
         assert!((w - gwn).abs() < 5e-5, "at {q}: {w} vs GWN {gwn}");
     }
 }

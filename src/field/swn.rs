@@ -139,7 +139,7 @@ struct Face {
 /// expansion's eight.
 #[derive(Clone, Copy, Debug)]
 struct Acceptance {
-    /// Expansion centre (the node's area-weighted centroid).
+    /// Expansion centre (the centre of the node's bounding box).
     centre: DVec3,
     /// The square of `beta` times the largest distance from the centre to a
     /// corner of the node's faces (squared: the test then needs no root).
@@ -581,38 +581,37 @@ fn solid_angles<const L: usize>(v: &[DVec3; 3], q: &[[f64; L]; 3]) -> [f64; L] {
     std::array::from_fn(|l| 2.0 * half[l])
 }
 
-/// A BVH node's far-field data: area, centre (area-weighted centroid) and the
-/// moments about the centre.
+/// A BVH node's far-field data: its expansion centre and the moments about it.
 struct NodeSummary {
-    area: f64,
     centre: DVec3,
     moments: [f64; 3 * NUM_FAR_J],
 }
 
-/// The summaries of every BVH node, children before parents: centres and
-/// moments of the leaves from their faces, of inner nodes by shifting their
-/// children's moments (O(n) in all).
+/// The summaries of every BVH node, children before parents: moments of the
+/// leaves from their faces, of inner nodes by shifting their children's
+/// moments (O(n) in all).
+///
+/// Why the box centre and not the area-weighted centroid: the expansion errs
+/// as `(radius / distance)^5`, with the radius measured from the centre, and
+/// the box centre's is the smaller one on a surface's clusters. At the same
+/// `beta` the field was 8% faster on joint (one thread, four interleaved runs)
+/// and erred as much (4.9e-5 against 5.2e-5 on 00007974_5's points of
+/// `FieldOptions::beta`).
 fn node_summaries(bvh: &Bvh, faces: &[Face]) -> Vec<NodeSummary> {
     let mut summary: Vec<NodeSummary> = bvh
         .nodes
         .par_iter()
         .map(|node| {
+            let centre = 0.5 * (node.lo + node.hi);
             if !node.is_leaf() {
                 return NodeSummary {
-                    area: 0.0,
-                    centre: DVec3::ZERO,
+                    centre,
                     moments: [0.0; 3 * NUM_FAR_J],
                 };
             }
             let run = &faces[node.first as usize..(node.first + node.count) as usize];
-            let area: f64 = run.iter().map(|f| f.area).sum();
-            let centre = run.iter().map(|f| f.area * f.centroid).sum::<DVec3>() / area;
             let moments = face_moments(run.iter().map(|f| (&f.frame.v, f.frame.n, f.area)), centre);
-            NodeSummary {
-                area,
-                centre,
-                moments,
-            }
+            NodeSummary { centre, moments }
         })
         .collect();
     // Children have larger indices than their parent.
@@ -625,16 +624,11 @@ fn node_summaries(bvh: &Bvh, faces: &[Face]) -> Vec<NodeSummary> {
             &summary[node.first as usize],
             &summary[node.first as usize + 1],
         );
-        let area = l.area + r.area;
-        let centre = (l.area * l.centre + r.area * r.centre) / area;
+        let centre = summary[i].centre;
         let mut moments = [0.0; 3 * NUM_FAR_J];
         shift_moments(&l.moments, l.centre, centre, &mut moments);
         shift_moments(&r.moments, r.centre, centre, &mut moments);
-        summary[i] = NodeSummary {
-            area,
-            centre,
-            moments,
-        };
+        summary[i].moments = moments;
     }
     summary
 }
