@@ -62,8 +62,8 @@ impl Default for FieldOptions {
 impl FieldOptions {
     /// Options for the offset engine's residuals, a few times less accurate
     /// than the default and faster: `beta` 2.5, angular order 4, near radius
-    /// 4 sigma. Measured: all of joint's barycentres in 0.23 s instead of
-    /// 0.32 s (2 threads), max error 2.0e-4 over 402 of them; over the gallery
+    /// 4 sigma. Measured: all of joint's barycentres in 0.22 s instead of
+    /// 0.30 s (2 threads), max error 2.0e-4 over 402 of them; over the gallery
     /// probes of `tests/field_accuracy.rs` at most 1.6e-4 (00007974_5),
     /// elsewhere 5.7e-5 to 1.2e-4 (6.2e-4 on fandisk before the edge pieces
     /// of `triangle.rs` were bounded in `ln |t|`). The near radius of 4
