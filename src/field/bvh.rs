@@ -30,6 +30,12 @@ impl BvhNode {
         d.length_squared()
     }
 
+    /// Centre of the box.
+    #[inline]
+    pub fn centre(&self) -> DVec3 {
+        0.5 * (self.lo + self.hi)
+    }
+
     /// Length of the box diagonal.
     #[inline]
     pub fn diagonal(&self) -> f64 {

@@ -3,7 +3,7 @@
 //! far-field expansions (`far_field.rs`).
 
 use super::bvh::{Bvh, group_order};
-use super::far_field::{FarField, NUM_FAR_J, face_moments, shift_moments};
+use super::far_field::{FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
 use super::triangle::{
     AngularRule, TriangleFrame, corner_gradients, triangle_gradient_integrals, triangle_integrals,
@@ -132,20 +132,6 @@ struct Face {
     ids: [u32; 3],
 }
 
-/// Where a BVH node's expansion may be used: beyond `sqrt(reach2)` of `centre`.
-///
-/// Why apart from the expansion: the traversal tests many more nodes than it
-/// accepts, and this keeps the test on one cache line instead of the
-/// expansion's eight.
-#[derive(Clone, Copy, Debug)]
-struct Acceptance {
-    /// Expansion centre (the centre of the node's bounding box).
-    centre: DVec3,
-    /// The square of `beta` times the largest distance from the centre to a
-    /// corner of the node's faces (squared: the test then needs no root).
-    reach2: f64,
-}
-
 /// Scratch buffers for allocation-free queries; one per thread.
 #[derive(Default, Debug)]
 pub struct FieldWorkspace {
@@ -180,9 +166,14 @@ pub struct SmoothedWindingNumber {
     pub(super) rule: AngularRule,
     pub(super) bvh: Bvh,
     faces: Vec<Face>,
-    /// Taylor polynomial of each node's plain winding number about its centre.
+    /// Taylor polynomial of each node's plain winding number about its
+    /// centre, the centre of the node's box.
     clusters: Vec<FarField>,
-    acceptance: Vec<Acceptance>,
+    /// Per node, the square of `beta` times the largest distance from its
+    /// centre to a corner of its faces: its expansion may be used beyond that.
+    /// Why apart from the expansion: the traversal tests many more nodes than
+    /// it accepts, and the centre comes from the node's box, already read.
+    reach2: Vec<f64>,
     num_vertices: usize,
 }
 
@@ -204,18 +195,16 @@ impl SmoothedWindingNumber {
                 continue;
             }
             let v = mesh.triangle(f);
-            let cross = (v[1] - v[0]).cross(v[2] - v[0]);
-            let area = 0.5 * cross.length();
-            if area <= 0.0 || !area.is_finite() {
+            let Some((frame, area)) = TriangleFrame::from_corners(v) else {
                 continue;
-            }
+            };
             let centroid = (v[0] + v[1] + v[2]) / 3.0;
             let radius = v
                 .iter()
                 .map(|p| (*p - centroid).length())
                 .fold(0.0, f64::max);
             faces.push(Face {
-                frame: TriangleFrame::new(v, cross / (2.0 * area)),
+                frame,
                 area,
                 centroid,
                 radius,
@@ -234,7 +223,7 @@ impl SmoothedWindingNumber {
             .collect();
         let bvh = Bvh::build(&boxes, options.leaf_size);
         let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
-        let summaries = node_summaries(&bvh, &faces);
+        let moments = node_moments(&bvh, &faces);
         // Both expansions accept a node by its exact radius. A bottom-up bound
         // (child offset + child radius) is cheaper but on joint it made the
         // treecode read 821 instead of 611 expansions per query, 14% of the
@@ -242,29 +231,23 @@ impl SmoothedWindingNumber {
         let radii: Vec<f64> = bvh
             .nodes
             .par_iter()
-            .zip(&summaries)
-            .map(|(node, s)| {
+            .map(|node| {
                 let (first, last) = leaf_range(&bvh, node);
                 faces[first..last]
                     .iter()
                     .flat_map(|f| f.frame.v)
-                    .map(|v| (v - s.centre).length())
+                    .map(|v| (v - node.centre()).length())
                     .fold(0.0, f64::max)
             })
             .collect();
-        let clusters = summaries
+        let clusters = bvh
+            .nodes
             .par_iter()
+            .zip(&moments)
             .zip(&radii)
-            .map(|(s, &radius)| FarField::new(s.centre, &s.moments, radius, options.beta))
+            .map(|((node, m), &radius)| FarField::new(node.centre(), m, radius, options.beta))
             .collect();
-        let acceptance = summaries
-            .iter()
-            .zip(&radii)
-            .map(|(s, &radius)| Acceptance {
-                centre: s.centre,
-                reach2: (options.beta * radius).powi(2),
-            })
-            .collect();
+        let reach2 = radii.iter().map(|r| (options.beta * r).powi(2)).collect();
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
             FieldError::BadOption {
                 name: "angular_order",
@@ -279,7 +262,7 @@ impl SmoothedWindingNumber {
             bvh,
             faces,
             clusters,
-            acceptance,
+            reach2,
             num_vertices: mesh.positions.len(),
         })
     }
@@ -433,9 +416,9 @@ impl SmoothedWindingNumber {
             let node = &self.bvh.nodes[i as usize];
             let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
             if gap.length_squared() > near2 {
-                let a = &self.acceptance[i as usize];
-                let to_box = (glo - a.centre).max(a.centre - ghi).max(DVec3::ZERO);
-                if to_box.length_squared() > a.reach2 {
+                let centre = node.centre();
+                let to_box = (glo - centre).max(centre - ghi).max(DVec3::ZERO);
+                if to_box.length_squared() > self.reach2[i as usize] {
                     self.clusters[i as usize].add_values(points, |k, w| out[k].value += w);
                     continue;
                 }
@@ -466,16 +449,16 @@ impl SmoothedWindingNumber {
         want_gradient: bool,
     ) {
         let node = &self.bvh.nodes[leaf];
-        let a = &self.acceptance[leaf];
+        let centre = node.centre();
         let near2 = self.rule.near * self.rule.near;
-        let mac2 = a.reach2;
+        let mac2 = self.reach2[leaf];
         let n = points.len();
         let mut leaf_far = [false; LANES];
         let mut accept = [false; LANES];
         for l in 0..n {
             let q = points[l];
             leaf_far[l] = node.distance_squared(q) > near2;
-            accept[l] = leaf_far[l] && (a.centre - q).length_squared() > mac2;
+            accept[l] = leaf_far[l] && (centre - q).length_squared() > mac2;
         }
         let accepted = accept.iter().filter(|a| **a).count();
         if accepted > 0 {
@@ -581,15 +564,10 @@ fn solid_angles<const L: usize>(v: &[DVec3; 3], q: &[[f64; L]; 3]) -> [f64; L] {
     std::array::from_fn(|l| 2.0 * half[l])
 }
 
-/// A BVH node's far-field data: its expansion centre and the moments about it.
-struct NodeSummary {
-    centre: DVec3,
-    moments: [f64; 3 * NUM_FAR_J],
-}
-
-/// The summaries of every BVH node, children before parents: moments of the
-/// leaves from their faces, of inner nodes by shifting their children's
-/// moments (O(n) in all).
+/// The moments of every BVH node about its box centre
+/// ([`BvhNode::centre`](super::bvh::BvhNode::centre)),
+/// children before parents: of the leaves from their faces, of inner nodes by
+/// shifting their children's moments (O(n) in all).
 ///
 /// Why the box centre and not the area-weighted centroid: the expansion errs
 /// as `(radius / distance)^5`, with the radius measured from the centre, and
@@ -597,40 +575,35 @@ struct NodeSummary {
 /// `beta` the field was 8% faster on joint (one thread, four interleaved runs)
 /// and erred as much (4.9e-5 against 5.2e-5 on 00007974_5's points of
 /// `FieldOptions::beta`).
-fn node_summaries(bvh: &Bvh, faces: &[Face]) -> Vec<NodeSummary> {
-    let mut summary: Vec<NodeSummary> = bvh
+fn node_moments(bvh: &Bvh, faces: &[Face]) -> Vec<Moments> {
+    let mut moments: Vec<Moments> = bvh
         .nodes
         .par_iter()
         .map(|node| {
-            let centre = 0.5 * (node.lo + node.hi);
             if !node.is_leaf() {
-                return NodeSummary {
-                    centre,
-                    moments: [0.0; 3 * NUM_FAR_J],
-                };
+                return [0.0; 3 * NUM_FAR_J];
             }
             let run = &faces[node.first as usize..(node.first + node.count) as usize];
-            let moments = face_moments(run.iter().map(|f| (&f.frame.v, f.frame.n, f.area)), centre);
-            NodeSummary { centre, moments }
+            face_moments(
+                run.iter().map(|f| (&f.frame.v, f.frame.n, f.area)),
+                node.centre(),
+            )
         })
         .collect();
     // Children have larger indices than their parent.
-    for i in (0..bvh.nodes.len()).rev() {
-        let node = &bvh.nodes[i];
+    for (i, node) in bvh.nodes.iter().enumerate().rev() {
         if node.is_leaf() {
             continue;
         }
-        let (l, r) = (
-            &summary[node.first as usize],
-            &summary[node.first as usize + 1],
-        );
-        let centre = summary[i].centre;
-        let mut moments = [0.0; 3 * NUM_FAR_J];
-        shift_moments(&l.moments, l.centre, centre, &mut moments);
-        shift_moments(&r.moments, r.centre, centre, &mut moments);
-        summary[i].moments = moments;
+        let (l, r) = (node.first as usize, node.first as usize + 1);
+        let mut sum = [0.0; 3 * NUM_FAR_J];
+        for child in [l, r] {
+            let from = bvh.nodes[child].centre();
+            shift_moments(&moments[child], from, node.centre(), &mut sum);
+        }
+        moments[i] = sum;
     }
-    summary
+    moments
 }
 
 /// The contiguous run of faces (in leaf order) below `node`.
@@ -669,4 +642,36 @@ fn check_options(o: &FieldOptions) -> Result<(), FieldError> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The leaf stage hands these lane values to the triangle integrals in
+    /// place of [`solid_angle`], so they must be its results exactly.
+    #[test]
+    fn lane_solid_angles_are_the_scalar_ones_bit_for_bit() {
+        let v = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(0.3, 0.05, 0.02),
+            DVec3::new(0.1, 0.25, -0.04),
+        ];
+        let mut points: Vec<DVec3> = (0..400)
+            .map(|i| {
+                let t = i as f64 * 0.137;
+                DVec3::new(t.sin(), (1.7 * t).cos(), 0.3 * (0.5 * t).sin()) * (0.05 + 0.01 * t)
+            })
+            .collect();
+        // Corners, an edge midpoint and a point in the plane: 0 / 0 cases.
+        points.extend([v[0], v[1], 0.5 * (v[1] + v[2]), (v[0] + v[1] + v[2]) / 3.0]);
+        for block in points.chunks_exact(LANES) {
+            let lanes: [[f64; LANES]; 3] =
+                std::array::from_fn(|axis| std::array::from_fn(|l| block[l][axis]));
+            let omega = solid_angles(&v, &lanes);
+            for (l, q) in block.iter().enumerate() {
+                assert_eq!(omega[l].to_bits(), solid_angle(&v, *q).to_bits(), "q = {q}");
+            }
+        }
+    }
 }

@@ -63,6 +63,15 @@ pub struct TriangleFrame {
 }
 
 impl TriangleFrame {
+    /// The frame of the triangle with corners `v` (its normal by the
+    /// right-hand rule) and its area; `None` for a triangle without a finite,
+    /// non-zero area, which contributes nothing to the field.
+    pub fn from_corners(v: [DVec3; 3]) -> Option<(Self, f64)> {
+        let cross = (v[1] - v[0]).cross(v[2] - v[0]);
+        let area = 0.5 * cross.length();
+        (area > 0.0 && area.is_finite()).then(|| (Self::new(v, cross / (2.0 * area)), area))
+    }
+
     /// The frame of triangle `v` with unit normal `n`.
     pub fn new(v: [DVec3; 3], n: DVec3) -> Self {
         let mut dir = [DVec3::ZERO; 3];

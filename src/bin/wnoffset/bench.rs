@@ -45,12 +45,15 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     let median = times[times.len() / 2];
     let stride = (points.len() / a.check.max(1)).max(1);
     let checked: Vec<usize> = (0..points.len()).step_by(stride).collect();
-    let max_err = checked
-        .par_iter()
-        .map(|&i| {
-            (values[i] - reference_value(mesh, sigma, points[i], ReferenceOptions::default())).abs()
-        })
-        .reduce(|| 0.0, f64::max);
+    let max_error = |at: &[DVec3], w: &[f64]| {
+        at.par_iter()
+            .zip(w)
+            .map(|(&q, w)| (w - reference_value(mesh, sigma, q, ReferenceOptions::default())).abs())
+            .reduce(|| 0.0, f64::max)
+    };
+    let checked_points: Vec<DVec3> = checked.iter().map(|&i| points[i]).collect();
+    let checked_values: Vec<f64> = checked.iter().map(|&i| values[i]).collect();
+    let max_err = max_error(&checked_points, &checked_values);
     let off_surface: Vec<DVec3> = if a.off_surface {
         checked
             .iter()
@@ -62,12 +65,7 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     } else {
         Vec::new()
     };
-    let off_values = field.values(&off_surface);
-    let off_err = off_surface
-        .par_iter()
-        .zip(&off_values)
-        .map(|(&q, w)| (w - reference_value(mesh, sigma, q, ReferenceOptions::default())).abs())
-        .reduce(|| 0.0, f64::max);
+    let off_err = max_error(&off_surface, &field.values(&off_surface));
     println!(
         "mesh            {} ({} vertices, {} faces)",
         a.mesh.display(),

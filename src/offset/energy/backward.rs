@@ -188,13 +188,7 @@ impl BackwardField {
         // data once, not once per row.
         let frames: Vec<Option<(TriangleFrame, f64)>> = faces
             .par_iter()
-            .map(|ids| {
-                let tri = ids.map(|v| x[v as usize]);
-                let cross = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-                let area = 0.5 * cross.length();
-                (area > 0.0 && area.is_finite())
-                    .then(|| (TriangleFrame::new(tri, cross / (2.0 * area)), area))
-            })
+            .map(|ids| TriangleFrame::from_corners(ids.map(|v| x[v as usize])))
             .collect();
         let nnz = self.nnz();
         let rows = split_runs(
