@@ -358,8 +358,10 @@ fn pick_paint_segment_and_free_slice() {
     wait_for(
         &mut harness,
         Duration::from_secs(20),
-        "the model to load",
-        |a| a.document().caster.is_some(),
+        "the model and its patch fits to load",
+        // The fits arrive after the mesh and fill the patch table, whose width
+        // moves the viewport: pixels compared later must not see that.
+        |a| a.document().caster.is_some() && !a.document().patch_fits.is_empty(),
     );
     assert!(harness.state().settings().view.patch_colors);
     let viewport = harness.state().viewport_rect().expect("a viewport");
@@ -415,6 +417,7 @@ fn pick_paint_segment_and_free_slice() {
         .expect("a spot of another patch in view");
     let before = harness.state().document().patches.clone().expect("patches");
     let features_before = harness.state().document().feature_edges.clone();
+    let fits_before = harness.state().document().patch_fits.clone();
     harness.remove_cursor();
     harness.step();
     let pixels_before = render(&mut harness);
@@ -445,10 +448,12 @@ fn pick_paint_segment_and_free_slice() {
     wait_for(
         &mut harness,
         Duration::from_secs(10),
-        "the new feature edges",
+        "the new feature edges and patch fits",
         |app| {
             let d = app.document();
-            d.patches_sent == d.patches_version && d.feature_edges != features_before
+            d.patches_sent == d.patches_version
+                && d.feature_edges != features_before
+                && !std::sync::Arc::ptr_eq(&d.patch_fits, &fits_before)
         },
     );
     harness.remove_cursor();

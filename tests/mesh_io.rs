@@ -22,12 +22,28 @@ fn data_dir() -> PathBuf {
     dir
 }
 
-/// A fresh empty folder for one test's files.
-fn temp_dir(test: &str) -> PathBuf {
+/// A fresh empty folder for one test's files, removed when the test ends
+/// (also when it fails), so test runs do not pile up folders in the temp dir.
+struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn temp_dir(test: &str) -> TempDir {
     let dir = std::env::temp_dir().join(format!("wnoffset-mesh-io-{}-{test}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create temp dir");
-    dir
+    TempDir(dir)
 }
 
 fn write(dir: &Path, name: &str, content: impl AsRef<[u8]>) -> PathBuf {

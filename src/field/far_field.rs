@@ -39,7 +39,7 @@ pub const FAR_ORDER: usize = 4;
 pub const NUM_FAR_J: usize = num_up_to(FAR_ORDER);
 
 /// The margin `k` of [`FarField::new`]'s order cut.
-const ORDER_CUT_MARGIN: f64 = 1.3;
+const ORDER_CUT_MARGIN: f64 = 1.15;
 
 /// Monomials of `R` of degree `1..=FAR_ORDER + 1`.
 const NUM_MONO: usize = num_up_to(FAR_ORDER + 1) - 1;
@@ -256,9 +256,12 @@ impl FarField {
     /// `(radius / |R|)^(p + 1)`, so beyond `radius * (k beta)^((FAR_ORDER + 1) / (p + 1))`
     /// order `p` is about as accurate as the full order at `beta * radius`, and
     /// many accepted clusters are beyond it for most of a group's points. The
-    /// margin `k` = 1.3 covers the orders' different constants (without it a
+    /// margin `k` = 1.15 covers the orders' different constants (without it a
     /// cut erred by 8 times the budget in the test below); measured on joint
-    /// it saves 5% at the same error (3.0e-5).
+    /// the cut saves 5% at the same error (3.0e-5, with `k` = 1.3), and 1.15
+    /// instead of 1.3 another 1.5% (max error over 1,000 barycentres and the
+    /// 4,000 points off them 5.7e-5 instead of 4.6e-5; 00007974_5's 5.3e-5
+    /// instead of 4.9e-5).
     pub fn new(centre: DVec3, q: &Moments, radius: f64, beta: f64) -> Self {
         let mut enough2 = [0.0; FAR_ORDER];
         for (p, e) in enough2.iter_mut().enumerate() {

@@ -25,7 +25,7 @@
 use super::kernel::{Kernel, fast_atan2};
 use super::quadrature::gauss_legendre;
 use glam::DVec3;
-use std::f64::consts::PI;
+use std::f64::consts::{FRAC_PI_3, PI};
 
 /// `sqrt(pi / 2)`.
 const SQRT_PI_2: f64 = 1.253_314_137_315_500_3;
@@ -289,7 +289,7 @@ fn integrals(
             let tc = (disc2 - d * d).sqrt();
             let lo = tu.max(-tc);
             let hi = tv.min(tc);
-            if hi > lo && (want.gradient || !negligible_value(k, h, d, lo, hi)) {
+            if hi > lo && (want.gradient || value_bound(k, h, d, lo, hi) >= NEGLIGIBLE_REMAINDER) {
                 integrate_disc_part(k, rule, h, d, lo, hi, want, &mut sums);
             }
         }
@@ -361,17 +361,18 @@ const PLANE_TOLERANCE: f64 = 1e-13;
 /// Largest value remainder of an edge piece that is left out, in units of W.
 const NEGLIGIBLE_REMAINDER: f64 = 1e-13;
 
-/// Whether the value remainder `int (h/R) E(R) dphi / (2 pi)` over `t in [lo, hi]`
-/// is certainly below [`NEGLIGIBLE_REMAINDER`]: `|h| E(R_min) / R_min` bounds the
-/// integrand and the piece spans less than `pi`. Why: an edge of a triangle
-/// coplanar with the query (h = 0, most of a CAD part's flat faces) then needs
-/// no quadrature at all.
+/// An upper bound on the value remainder `int (h/R) E(R) dphi / (2 pi)`
+/// over `t in [lo, hi]`: `|h| E(R_min) / R_min` bounds the integrand and the
+/// piece spans less than `pi`. Why: an edge of a triangle coplanar with the
+/// query (h = 0, most of a CAD part's flat faces) then needs no quadrature at
+/// all. (Tried: the coarse rule on every edge bounded by 1e-3, 3% faster on
+/// joint, but on an edge 2 sigma from the foot that rule errs by 2% of the
+/// bound, too much of the field's 1e-4 over a query's 20 such edges.)
 #[inline]
-fn negligible_value(k: &Kernel, h: f64, d: f64, lo: f64, hi: f64) -> bool {
+fn value_bound(k: &Kernel, h: f64, d: f64, lo: f64, hi: f64) -> f64 {
     let t_min = if lo > 0.0 { lo } else { (-hi).max(0.0) };
     let r_min = (h * h + d * d + t_min * t_min).sqrt();
-    // (bound * span) / (2 pi) with span < pi: bound / 2.
-    h.abs() * k.half_erfc(r_min) < 2.0 * NEGLIGIBLE_REMAINDER * r_min
+    0.5 * h.abs() * k.half_erfc(r_min) / r_min
 }
 
 /// Longest piece of an edge, in `ln |t|`, that one Gauss–Legendre rule
@@ -411,7 +412,17 @@ fn integrate_disc_part(
         }
     };
     if p_hi > p_lo {
-        let (f0, f1) = (fast_atan2(p_lo, d), fast_atan2(p_hi, d));
+        // An end cut at +-a is at +-pi/3, which saves its arctangent.
+        let angle = |t: f64| {
+            if t == a {
+                FRAC_PI_3
+            } else if t == -a {
+                -FRAC_PI_3
+            } else {
+                fast_atan2(t, d)
+            }
+        };
+        let (f0, f1) = (angle(p_lo), angle(p_hi));
         let (mid, half) = (0.5 * (f0 + f1), 0.5 * (f1 - f0));
         let t_min = if p_lo > 0.0 { p_lo } else { (-p_hi).max(0.0) };
         for &(x, wt) in nodes_from(t_min) {
@@ -429,47 +440,52 @@ fn integrate_disc_part(
         if s_hi <= s_lo {
             continue;
         }
-        let (u0, u1) = (s_lo.ln(), s_hi.ln());
-        let pieces = ((u1 - u0) / MAX_LOG_SPAN).ceil().max(1.0);
-        let width = (u1 - u0) / pieces;
-        for p in 0..pieces as usize {
-            let a0 = u0 + p as f64 * width;
-            let (mid, half) = (a0 + 0.5 * width, 0.5 * width);
-            for &(x, wt) in nodes_from(a0.exp()) {
-                let t = (mid + half * x).exp();
+        let span = (s_hi / s_lo).ln();
+        let pieces = (span / MAX_LOG_SPAN).ceil().max(1.0);
+        let half = 0.5 * span / pieces;
+        // Piece p starts at s_lo step^p; its node x is at start e^(half (1 + x)).
+        let step = if pieces > 1.0 {
+            (2.0 * half).exp()
+        } else {
+            1.0
+        };
+        let mut start = s_lo;
+        for _ in 0..pieces as usize {
+            for &(x, wt) in nodes_from(start) {
+                let t = start * (half * (1.0 + x)).exp();
                 let jac = d * t / (d * d + t * t);
                 sums.add(k, h, d, sign * t, wt * half * jac, want);
             }
+            start *= step;
         }
     }
 }
 
-/// `tan(x)` for `|x| <= pi/3` to within 2 ulp (Cephes' rational `tan` on
-/// `|x| <= pi/4`, and `tan(pi/4 + y) = (1 + tan y) / (1 - tan y)` beyond).
+/// `tan(x)` for `|x| <= pi/3` to within a few ulp (Cephes' rational `tan`
+/// `y + y z P(z) / Q(z)`, `z = y^2`, on `|y| <= pi/4`, and
+/// `tan(pi/4 + y) = (1 + tan y) / (1 - tan y)` beyond; tested against `tan`).
 ///
 /// Why: one `tan` per angular node was a twentieth of the near-field time with
-/// the libm call; the nodes never leave `|phi| <= pi/3`.
+/// the libm call; the nodes never leave `|phi| <= pi/3`. Both branches are
+/// one fraction `num / den`, so each node costs one division and no branch
+/// (the nodes fall on both sides of pi/4 in no order a predictor learns).
 #[inline]
 fn fast_tan(x: f64) -> f64 {
     use std::f64::consts::FRAC_PI_4;
-    let tan_small = |y: f64| {
-        let z = y * y;
-        let p = (-1.309_369_391_813_837_8e4 * z + 1.153_516_648_385_874_2e6) * z
-            - 1.795_652_519_764_848_8e7;
-        let q = (((z + 1.368_129_634_706_929_5e4) * z - 1.320_892_344_402_109_7e6) * z
-            + 2.500_838_018_233_579e7)
-            * z
-            - 5.386_957_559_294_546_3e7;
-        y + y * z * p / q
-    };
     let a = x.abs();
-    let r = if a <= FRAC_PI_4 {
-        tan_small(a)
-    } else {
-        let t = tan_small(a - FRAC_PI_4);
-        (1.0 + t) / (1.0 - t)
-    };
-    r.copysign(x)
+    let big = a > FRAC_PI_4;
+    let y = if big { a - FRAC_PI_4 } else { a };
+    let z = y * y;
+    let p = (-1.309_369_391_813_837_8e4 * z + 1.153_516_648_385_874_2e6) * z
+        - 1.795_652_519_764_848_8e7;
+    let q = (((z + 1.368_129_634_706_929_5e4) * z - 1.320_892_344_402_109_7e6) * z
+        + 2.500_838_018_233_579e7)
+        * z
+        - 5.386_957_559_294_546_3e7;
+    // tan y = n / q.
+    let n = y * q + y * z * p;
+    let (num, den) = if big { (q + n, q - n) } else { (n, q) };
+    (num / den).copysign(x)
 }
 
 /// `dW/dv` of the three corners of triangle `tri` (unit normal `n`, area `area`)
@@ -563,6 +579,39 @@ mod tests {
             }
         }
         assert!(worst < 2e-6, "max error {worst:.2e}");
+    }
+
+    /// `value_bound`, below which an edge's remainder is left out, bounds it.
+    #[test]
+    fn the_value_bound_bounds_the_remainder() {
+        let sigma = 0.01;
+        let k = Kernel::new(sigma);
+        let rule = AngularRule::new(sigma, 4.25, 16).unwrap_or_else(|| unreachable!());
+        let want = Want {
+            value: true,
+            gradient: false,
+        };
+        let mut tightest: f64 = 0.0;
+        for h in [1e-6, 1e-4, 1e-3, 5e-3, -2e-2] {
+            for d in [1e-6, 1e-3, 5e-3, 2e-2] {
+                for (lo, hi) in [(-0.04, 0.04), (0.0, 0.01), (-0.03, -0.001), (0.005, 0.04)] {
+                    let mut sums = DiscSums::default();
+                    integrate_disc_part(&k, &rule, h, d, lo, hi, want, &mut sums);
+                    let exact = sums.value / (2.0 * PI);
+                    let bound = value_bound(&k, h, d, lo, hi);
+                    assert!(
+                        exact.abs() <= bound,
+                        "h {h} d {d} [{lo}, {hi}]: {exact:e} > {bound:e}"
+                    );
+                    tightest = tightest.max(exact.abs() / bound);
+                }
+            }
+        }
+        // A bound that holds only by being loose would not leave edges out.
+        assert!(
+            tightest > 0.5,
+            "the bound is never within a factor 2: {tightest}"
+        );
     }
 
     #[test]
