@@ -45,7 +45,7 @@ pub fn vertex_roles(topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
 /// and steps that drift showed in the offset distance (fandisk at +2% with
 /// three passes: the smooth distance's p95 rose from 1.009 to 1.020 of the
 /// target). The surface is the pre-relaxation mesh with Phong tessellation at
-/// its free vertices (see [`StartSurface`]): the flat triangles alone would
+/// its free vertices (a private `StartSurface`): the flat triangles alone would
 /// trade the drift for their own chordal error (a coarse sphere's radial
 /// spread grew to 1.6% of the offset).
 pub fn relax_and_project(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole], passes: usize) {
