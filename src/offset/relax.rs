@@ -40,7 +40,8 @@ pub fn vertex_roles(topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
 }
 
 /// `passes` Jacobi passes of [`relax`], after which the free vertices are put
-/// back on the surface they started from. Why: a tangent-plane step leaves a
+/// back on the surface they started from, and the vertices inside a feature
+/// line onto its arc (`onto_circle_through`). Why: a tangent-plane step leaves a
 /// curved surface by about `t^2 kappa / 2` for a move `t`; over several passes
 /// and steps that drift showed in the offset distance (fandisk at +2% with
 /// three passes: the smooth distance's p95 rose from 1.009 to 1.020 of the
@@ -66,6 +67,7 @@ pub fn relax_region_and_project(
         return;
     }
     let surface = StartSurface::new(mesh, topo, roles);
+    let start = mesh.positions.clone();
     let inside = |v: usize| region.is_none_or(|r| r.get(v).copied().unwrap_or(false));
     let moving: Vec<VertexRole> = roles
         .iter()
@@ -78,14 +80,71 @@ pub fn relax_region_and_project(
     mesh.positions
         .par_iter_mut()
         .enumerate()
-        .for_each_init(Vec::new, |stack, (v, p)| {
-            if moving.get(v) == Some(&VertexRole::Free)
-                && let Some(q) = surface.closest(*p, stack)
-            {
-                *p = q;
+        .for_each_init(Vec::new, |stack, (v, p)| match moving.get(v) {
+            Some(VertexRole::Free) => {
+                if let Some(q) = surface.closest(*p, stack) {
+                    *p = q;
+                }
             }
+            // Next to a corner or a line's end the line need not be an arc
+            // (the nut at +2% without this guard: 0.86 degrees mean instead
+            // of 0.70, min angle 1.7 instead of 3.3).
+            Some(&VertexRole::Line(a, b))
+                if [a, b]
+                    .iter()
+                    .all(|&n| matches!(roles.get(n as usize), Some(VertexRole::Line(..)))) =>
+            {
+                let [pa, pv, pb] = [a as usize, v, b as usize].map(|i| start[i]);
+                *p = onto_circle_through(pa, pv, pb, *p);
+            }
+            _ => {}
         });
 }
+
+/// `p` moved onto the circle through `a`, `v` and `b` (within their plane);
+/// `p` itself where the three are collinear to rounding or the line turns
+/// at `v` by more than [`MAX_ARC_TURN`].
+///
+/// Why: a vertex on a feature line slides along the chord of its
+/// neighbours, which leaves a curved line by about `t^2 kappa / 2` for a
+/// move `t`; over several passes and steps the round feature lines of a CAD
+/// part bent away from their arcs, and the faces on both sides turned with
+/// them. The circle through the vertex and its neighbours before the passes
+/// is exact on the arcs CAD lines mostly are, and a straight line stays
+/// straight. Measured (+2%, three passes): the prepared flange's dihedral
+/// deviation 0.79 degrees mean instead of 1.51 (min angle 6.6 instead of
+/// 4.3); fandisk and the nut as before (0.45 and 0.71 against 0.44 and
+/// 0.70). Without the two guards (here and next to corners, see
+/// `relax_region_and_project`) fandisk's min angle fell from 10.2 to 0.3.
+fn onto_circle_through(a: DVec3, v: DVec3, b: DVec3, p: DVec3) -> DVec3 {
+    let (u, w) = (a - v, b - v);
+    let n = u.cross(w);
+    let n2 = n.length_squared();
+    // Collinear (or a repeated point): the chord is the line.
+    if n2 <= 1e-18 * u.length_squared() * w.length_squared() {
+        return p;
+    }
+    // A line that turns by more than MAX_ARC_TURN at v is a kink, not an arc.
+    if -u.dot(w) < MAX_ARC_TURN.to_radians().cos() * (u.length() * w.length()) {
+        return p;
+    }
+    // Circumcentre of (a, v, b), relative to v.
+    let c = (w.length_squared() * n.cross(u) + u.length_squared() * w.cross(n)) / (2.0 * n2);
+    let centre = v + c;
+    let radius = c.length();
+    let normal = n / n2.sqrt();
+    let d = p - centre;
+    let in_plane = d - normal * d.dot(normal);
+    match in_plane.try_normalize() {
+        Some(dir) => centre + dir * radius,
+        None => p,
+    }
+}
+
+/// Largest turn (degrees) of a feature line at a vertex that
+/// [`onto_circle_through`] treats as part of an arc; a sharper turn is a
+/// kink of the line.
+const MAX_ARC_TURN: f64 = 45.0;
 
 /// Phong tessellation's shape factor: 1/2 makes a sphere's edge midpoints
 /// exact to second order in the edge's angle (1 overshoots by as much as the
@@ -268,6 +327,61 @@ mod tests {
             .map(|(p, q)| p.distance(*q))
             .fold(0.0, f64::max);
         assert!(moved > 5e-2, "{moved}");
+    }
+
+    #[test]
+    fn a_round_feature_line_stays_on_its_circle() {
+        // A cylinder's rims are feature lines; jitter the rim vertices along
+        // the rim, relax, and they must stay on the circle of radius 1.
+        let n = 48;
+        let mut positions = Vec::new();
+        for ring in 0..3 {
+            for i in 0..n {
+                let t =
+                    std::f64::consts::TAU * (i as f64 + 0.3 * ((i * 7) as f64).sin()) / n as f64;
+                positions.push(DVec3::new(t.cos(), t.sin(), ring as f64 * 0.1));
+            }
+        }
+        let mut faces = Vec::new();
+        for ring in 0..2u32 {
+            for i in 0..n as u32 {
+                let j = (i + 1) % n as u32;
+                let (a, b) = (ring * n as u32 + i, ring * n as u32 + j);
+                let (c, d) = (a + n as u32, b + n as u32);
+                faces.push([a, b, d]);
+                faces.push([a, d, c]);
+            }
+        }
+        let mut mesh = TriMesh::new(positions, faces);
+        let topo = Topology::new(&mesh);
+        let rim = |v: u32| (v as usize) < n || (v as usize) >= 2 * n;
+        let feat: Vec<bool> = (0..topo.num_edges())
+            .map(|e| {
+                let [a, b] = topo.edge(e);
+                rim(a) && rim(b) && (a as usize / n == b as usize / n)
+            })
+            .collect();
+        let roles = vertex_roles(&topo, &feat);
+        assert_eq!(
+            roles
+                .iter()
+                .filter(|r| matches!(r, VertexRole::Line(..)))
+                .count(),
+            2 * n
+        );
+        let before = mesh.positions.clone();
+        relax_and_project(&mut mesh, &topo, &roles, 3);
+        let mut moved: f64 = 0.0;
+        for (v, p) in mesh.positions.iter().enumerate() {
+            if rim(v as u32) {
+                let r = (p.x * p.x + p.y * p.y).sqrt();
+                assert!((r - 1.0).abs() < 1e-12, "rim vertex {v} at radius {r}");
+                assert_eq!(p.z, before[v].z);
+                moved = moved.max(p.distance(before[v]));
+            }
+        }
+        // The relaxation did move them (along the rim).
+        assert!(moved > 1e-3, "{moved}");
     }
 
     #[test]
