@@ -91,14 +91,7 @@ impl Bvh {
                 (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
                 |(lo, hi), &i| (lo.min(centres[i as usize]), hi.max(centres[i as usize])),
             );
-            let ext = chi - clo;
-            let axis = if ext.x >= ext.y && ext.x >= ext.z {
-                0
-            } else if ext.y >= ext.z {
-                1
-            } else {
-                2
-            };
+            let axis = (chi - clo).max_position();
             let mid = items.len() / 2;
             items.select_nth_unstable_by(mid, |&a, &b| {
                 centres[a as usize][axis].total_cmp(&centres[b as usize][axis])
@@ -183,14 +176,7 @@ fn split_groups(points: &[DVec3], order: &mut [u32], sizes: &[usize]) {
         (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
         |(lo, hi), &i| (lo.min(points[i as usize]), hi.max(points[i as usize])),
     );
-    let extent = hi - lo;
-    let axis = if extent.x >= extent.y && extent.x >= extent.z {
-        0
-    } else if extent.y >= extent.z {
-        1
-    } else {
-        2
-    };
+    let axis = (hi - lo).max_position();
     let mid = order.len().div_ceil(size) / 2 * size;
     order.select_nth_unstable_by(mid, |&a, &b| {
         points[a as usize][axis].total_cmp(&points[b as usize][axis])

@@ -171,14 +171,7 @@ pub fn slice_plane(
 ) -> Option<SliceGrid> {
     let n = normal.try_normalize()?;
     let res = res.max(2);
-    let a = n.abs();
-    let axis = if a.x >= a.y && a.x >= a.z {
-        Axis::X
-    } else if a.y >= a.z {
-        Axis::Y
-    } else {
-        Axis::Z
-    };
+    let axis = [Axis::X, Axis::Y, Axis::Z][n.abs().max_position()];
     let (iu, iv) = axis.image_axes();
     let mut eu = DVec3::ZERO;
     eu[iu] = 1.0;

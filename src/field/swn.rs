@@ -233,10 +233,11 @@ impl SmoothedWindingNumber {
             .par_iter()
             .map(|node| {
                 let (first, last) = leaf_range(&bvh, node);
+                let centre = node.centre();
                 faces[first..last]
                     .iter()
                     .flat_map(|f| f.frame.v)
-                    .map(|v| (v - node.centre()).length())
+                    .map(|v| (v - centre).length())
                     .fold(0.0, f64::max)
             })
             .collect();
@@ -596,10 +597,10 @@ fn node_moments(bvh: &Bvh, faces: &[Face]) -> Vec<Moments> {
             continue;
         }
         let (l, r) = (node.first as usize, node.first as usize + 1);
+        let centre = node.centre();
         let mut sum = [0.0; 3 * NUM_FAR_J];
         for child in [l, r] {
-            let from = bvh.nodes[child].centre();
-            shift_moments(&moments[child], from, node.centre(), &mut sum);
+            shift_moments(&moments[child], bvh.nodes[child].centre(), centre, &mut sum);
         }
         moments[i] = sum;
     }
