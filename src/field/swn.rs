@@ -6,7 +6,8 @@ use super::bvh::{Bvh, group_order};
 use super::far_field::{FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
 use super::triangle::{
-    AngularRule, TriangleFrame, corner_gradients, triangle_gradient_integrals, triangle_integrals,
+    AngularRule, TriangleFrame, corner_gradients, triangle_gradient_integrals,
+    triangle_integrals_sharing,
 };
 use crate::mesh::TriMesh;
 use glam::DVec3;
@@ -130,6 +131,9 @@ struct Face {
     /// Largest distance from the centroid to a corner.
     radius: f64,
     ids: [u32; 3],
+    /// Edges whose disc remainder cancels against a coplanar neighbour's
+    /// (bit `i` for edge `i`; [`coplanar_shared_edges`]).
+    cancelled: u8,
 }
 
 /// Scratch buffers for allocation-free queries; one per thread.
@@ -209,10 +213,15 @@ impl SmoothedWindingNumber {
                 centroid,
                 radius,
                 ids: *ids,
+                cancelled: 0,
             });
         }
         if faces.is_empty() {
             return Err(FieldError::EmptyMesh);
+        }
+        let cancelled = coplanar_shared_edges(&faces);
+        for (face, cancelled) in faces.iter_mut().zip(cancelled) {
+            face.cancelled = cancelled;
         }
         let boxes: Vec<(DVec3, DVec3)> = faces
             .iter()
@@ -489,13 +498,14 @@ impl SmoothedWindingNumber {
                 }
                 let q = points[l];
                 if !leaf_far[l] && self.is_near(face, q) {
-                    let t = triangle_integrals(
+                    let t = triangle_integrals_sharing(
                         &self.kernel,
                         &self.rule,
                         &face.frame,
                         q,
                         want_gradient,
                         Some(omega[l]),
+                        face.cancelled,
                     );
                     out[l].value += t.value;
                     out[l].gradient -= face.frame.n * t.gauss;
@@ -607,6 +617,44 @@ fn node_moments(bvh: &Bvh, faces: &[Face]) -> Vec<Moments> {
     moments
 }
 
+/// Largest difference of two unit normals for which their triangles count as
+/// coplanar. Why this size: the remainders of their shared edge then differ
+/// by about this much times their size (below 1e-9 of W), and rounding leaves
+/// the normals of exactly coplanar, well-shaped triangles within 1e-15.
+const COPLANAR_NORMALS: f64 = 1e-9;
+
+/// Per face, the edges (bit `i` for edge `i`, from corner `i` to `i + 1`)
+/// that exactly one other face shares, run the other way round, with the same
+/// normal: the near field may leave out both of their disc remainders
+/// ([`triangle_integrals_sharing`]). On joint 55% of the edges between two
+/// faces are such, on fandisk 31%: a CAD part's flat faces.
+fn coplanar_shared_edges(faces: &[Face]) -> Vec<u8> {
+    // (undirected edge, face, edge number, whether it runs from low to high id)
+    let mut ends: Vec<((u32, u32), u32, u8, bool)> = faces
+        .iter()
+        .enumerate()
+        .flat_map(|(f, face)| {
+            (0..3u8).map(move |i| {
+                let (a, b) = (face.ids[i as usize], face.ids[(i as usize + 1) % 3]);
+                ((a.min(b), a.max(b)), f as u32, i, a < b)
+            })
+        })
+        .collect();
+    ends.par_sort_unstable_by_key(|e| e.0);
+    let mut cancelled = vec![0u8; faces.len()];
+    for run in ends.chunk_by(|a, b| a.0 == b.0) {
+        let [(key, f, i, up), (_, g, j, other_up)] = *run else {
+            continue;
+        };
+        let (nf, ng) = (faces[f as usize].frame.n, faces[g as usize].frame.n);
+        if key.0 != key.1 && up != other_up && (nf - ng).length() <= COPLANAR_NORMALS {
+            cancelled[f as usize] |= 1 << i;
+            cancelled[g as usize] |= 1 << j;
+        }
+    }
+    cancelled
+}
+
 /// The contiguous run of faces (in leaf order) below `node`.
 fn leaf_range(bvh: &Bvh, node: &super::bvh::BvhNode) -> (usize, usize) {
     let mut lo = node;
@@ -648,6 +696,71 @@ fn check_options(o: &FieldOptions) -> Result<(), FieldError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::field::triangle_integrals;
+    use crate::mesh::box_mesh;
+
+    /// Leaving out the remainders of coplanar shared edges changes the field
+    /// by no more than the quadrature's error: with the expansions off, it is
+    /// the plain sum of the faces' full integrals (the near ones; solid
+    /// angles beyond the near radius), at points on, near and off
+    /// a subdivided box's faces, edges and corners. Why not to rounding: the
+    /// two sides of an edge cut it into pieces from their own ends, so their
+    /// quadratures err differently (by 7e-8 on the box's edge, where the
+    /// field, now 1/4 to 6e-17, is exact). A remainder left out that does not
+    /// cancel is a thousand times larger at the points 0.7 and 1.5 sigma off.
+    #[test]
+    fn coplanar_shared_edges_cancel() {
+        let mut mesh = box_mesh(DVec3::ZERO, DVec3::new(1.0, 0.6, 0.4), 6);
+        // A fold: one corner of the top face lifted, so that some shared
+        // edges are not coplanar and keep their remainders.
+        let top = mesh
+            .positions
+            .iter()
+            .position(|p| (*p - DVec3::new(0.5, 0.3, 0.4)).length() < 0.06)
+            .unwrap_or(0);
+        mesh.positions[top].z += 0.01;
+        let sigma = 0.02;
+        let options = FieldOptions {
+            beta: 1e9,
+            ..FieldOptions::default()
+        };
+        let field = SmoothedWindingNumber::new(&mesh, sigma, options).unwrap();
+        let cancelled: u32 = field.faces.iter().map(|f| f.cancelled.count_ones()).sum();
+        let kept = 3 * field.faces.len() as u32 - cancelled;
+        assert!(
+            cancelled > 0 && kept > 0,
+            "{cancelled} edges cancelled, {kept} kept"
+        );
+        let mut points = Vec::new();
+        for f in (0..mesh.faces.len()).step_by(7) {
+            let v = mesh.triangle(f);
+            let c = (v[0] + v[1] + v[2]) / 3.0;
+            let n = (v[1] - v[0]).cross(v[2] - v[0]).normalize();
+            points.extend([
+                c,
+                0.5 * (v[0] + v[1]),
+                v[2],
+                c + 1.5 * sigma * n,
+                c - 0.7 * sigma * n,
+            ]);
+        }
+        let values = field.values(&points);
+        for (q, w) in points.iter().zip(values) {
+            let sum: f64 = field
+                .faces
+                .iter()
+                .map(|f| {
+                    if field.is_near(f, *q) {
+                        triangle_integrals(&field.kernel, &field.rule, &f.frame, *q, false, None)
+                            .value
+                    } else {
+                        solid_angle(&f.frame.v, *q) / (4.0 * PI)
+                    }
+                })
+                .sum();
+            assert!((w - sum).abs() < 1e-6, "q = {q}: {w} against {sum}");
+        }
+    }
 
     /// The leaf stage hands these lane values to the triangle integrals in
     /// place of [`solid_angle`], so they must be its results exactly.

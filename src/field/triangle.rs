@@ -180,6 +180,28 @@ pub fn triangle_integrals(
     grad: bool,
     solid_angle: Option<f64>,
 ) -> TriangleIntegrals {
+    triangle_integrals_sharing(k, rule, frame, q, grad, solid_angle, 0)
+}
+
+/// [`triangle_integrals`] less the disc remainders of the edges in `cancelled`
+/// (bit `i` for edge `i`, from `v[i]` to `v[i + 1]`).
+///
+/// Why: the remainders of an edge shared by two coplanar triangles of one
+/// consistently oriented mesh are equal and opposite (the same foot, height
+/// and edge, run the other way round), so a caller that adds up both
+/// triangles' integrals may leave them out. It must then integrate both
+/// triangles, or neither, wherever the edge meets the near disc: the field
+/// does, since a triangle it does not integrate lies wholly beyond the near
+/// radius, where the remainder is zero.
+pub(super) fn triangle_integrals_sharing(
+    k: &Kernel,
+    rule: &AngularRule,
+    frame: &TriangleFrame,
+    q: DVec3,
+    grad: bool,
+    solid_angle: Option<f64>,
+    cancelled: u8,
+) -> TriangleIntegrals {
     integrals(
         k,
         rule,
@@ -190,6 +212,7 @@ pub fn triangle_integrals(
             gradient: grad,
         },
         solid_angle,
+        cancelled,
     )
 }
 
@@ -214,6 +237,7 @@ pub fn triangle_gradient_integrals(
             gradient: true,
         },
         None,
+        0,
     )
 }
 
@@ -224,6 +248,7 @@ fn integrals(
     q: DVec3,
     want: Want,
     solid_angle: Option<f64>,
+    cancelled: u8,
 ) -> TriangleIntegrals {
     let (tri, n) = (&frame.v, frame.n);
     let h = n.dot(q - tri[0]);
@@ -284,6 +309,9 @@ fn integrals(
         let s = signed_d.signum();
         all_inside &= s > 0.0;
         edges[i] = (tu, tv, d, s);
+        if cancelled & (1 << i) != 0 {
+            continue;
+        }
         let mut sums = DiscSums::default();
         if disc2 > d * d {
             let tc = (disc2 - d * d).sqrt();
