@@ -700,8 +700,8 @@ mod tests {
     use crate::mesh::box_mesh;
 
     /// Leaving out the remainders of coplanar shared edges changes the field
-    /// by no more than the quadrature's error: with the expansions off, it is
-    /// the plain sum of the faces' full integrals (the near ones; solid
+    /// (value and spatial gradient) by no more than the quadrature's error:
+    /// with the expansions off, it is the plain sum of the faces' full integrals (the near ones; solid
     /// angles beyond the near radius), at points on, near and off
     /// a subdivided box's faces, edges and corners. Why not to rounding: the
     /// two sides of an edge cut it into pieces from their own ends, so their
@@ -744,21 +744,29 @@ mod tests {
                 c - 0.7 * sigma * n,
             ]);
         }
-        let values = field.values(&points);
-        for (q, w) in points.iter().zip(values) {
-            let sum: f64 = field
-                .faces
-                .iter()
-                .map(|f| {
-                    if field.is_near(f, *q) {
-                        triangle_integrals(&field.kernel, &field.rule, &f.frame, *q, false, None)
-                            .value
-                    } else {
-                        solid_angle(&f.frame.v, *q) / (4.0 * PI)
-                    }
-                })
-                .sum();
-            assert!((w - sum).abs() < 1e-6, "q = {q}: {w} against {sum}");
+        let samples = field.samples(&points);
+        for (q, w) in points.iter().zip(samples) {
+            let mut sum = FieldSample::default();
+            for f in &field.faces {
+                if field.is_near(f, *q) {
+                    let t =
+                        triangle_integrals(&field.kernel, &field.rule, &f.frame, *q, true, None);
+                    sum.value += t.value;
+                    sum.gradient -= f.frame.n * t.gauss;
+                } else {
+                    sum.value += solid_angle(&f.frame.v, *q) / (4.0 * PI);
+                }
+            }
+            assert!(
+                (w.value - sum.value).abs() < 1e-6,
+                "q = {q}: {w:?} against {sum:?}"
+            );
+            // Gradients are of order 1 / sigma.
+            let tolerance = 1e-6 / sigma;
+            assert!(
+                (w.gradient - sum.gradient).length() < tolerance,
+                "q = {q}: {w:?} against {sum:?}"
+            );
         }
     }
 
