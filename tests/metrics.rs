@@ -675,3 +675,132 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     let _ = std::fs::remove_dir_all(&dir);
     assert!(Path::new(&model).is_file());
 }
+
+/// `check --dihedral-csv` lists every measured feature edge once, with the
+/// input's and output's signed angles and their difference; a cube with one
+/// corner pushed in loses its creases only at that corner.
+#[test]
+fn check_command_writes_the_feature_edges_as_csv() {
+    let dir = std::env::temp_dir().join(format!("wnoffset-dihedral-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cube = box_mesh(DVec3::ZERO, DVec3::ONE, 2);
+    let mut dented = cube.clone();
+    let corner = dented
+        .positions
+        .iter()
+        .position(|p| *p == DVec3::ONE)
+        .unwrap();
+    dented.positions[corner] -= DVec3::splat(0.2);
+    let (input, output, csv) = (dir.join("in.obj"), dir.join("out.obj"), dir.join("e.csv"));
+    wnoffset::mesh::io::write_obj(&input, &cube).unwrap();
+    wnoffset::mesh::io::write_obj(&output, &dented).unwrap();
+    let json = dir.join("r.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("check")
+        .arg(&input)
+        .arg(&output)
+        .args(["--samples", "1000", "--dihedral-csv"])
+        .arg(&csv)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation")
+    );
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    // 12 cube edges of 2 segments each.
+    assert_eq!(rows.len(), 24);
+    assert_eq!(
+        rows.len() as u64,
+        report["dihedral"]["edges"].as_u64().unwrap()
+    );
+    let num = |r: &Vec<String>, k: usize| r[k].parse::<f64>().unwrap();
+    let mut max = 0.0_f64;
+    for r in &rows {
+        let (angle_in, angle_out, deviation) = (num(r, 8), num(r, 9), num(r, 10));
+        assert!((angle_in.abs() - 90.0).abs() < 1e-6, "{r:?}");
+        assert!(
+            (deviation - (angle_out - angle_in).abs()).abs() < 1e-5,
+            "{r:?}"
+        );
+        let mid = DVec3::new(num(r, 3), num(r, 4), num(r, 5));
+        let touches_corner = [num(r, 1), num(r, 2)].contains(&(corner as f64));
+        if !touches_corner && (mid - DVec3::ONE).length() > 0.75 {
+            assert!(deviation < 1e-6, "far from the dent: {r:?}");
+        }
+        max = max.max(deviation);
+    }
+    assert!((max - report["dihedral"]["max_deg"].as_f64().unwrap()).abs() < 1e-5);
+    assert!(max > 1.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An offset of an unsuitable input has the prepared mesh's connectivity:
+/// `check` on the raw input prepares it again, as `wnoffset offset` did, and
+/// compares with that (here the prepared mesh itself, so nothing moved).
+#[test]
+fn check_command_prepares_an_unsuitable_input_as_offset_does() {
+    let data = common::data_dir();
+    let model = data.join("gallery/libigl-tutorial-data__fandisk.off");
+    let dir = std::env::temp_dir().join(format!("wnoffset-check-prepared-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let prepared = dir.join("prepared.obj");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("prepare")
+        .arg(&model)
+        .arg("-o")
+        .arg(&prepared)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = dir.join("r.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("check")
+        .arg(&model)
+        .arg(&prepared)
+        .args(["--samples", "1000", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("prepared as `wnoffset offset` prepares it"),
+        "{stdout}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(v["dihedral"]["edges"].as_u64().unwrap() > 500);
+    assert_eq!(v["dihedral"]["max_deg"], 0.0);
+    // An unrelated mesh is still refused, with the hint for other sigmas.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("check")
+        .arg(data.join("gallery/trimesh__groups.obj"))
+        .arg(&prepared)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("wnoffset prepare INPUT --sigma S"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -6,11 +6,13 @@ use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::Path;
 use wnoffset::mesh::io::{read_mesh, write_atomic};
-use wnoffset::mesh::{LoadOptions, TriMesh};
+use wnoffset::mesh::{LoadOptions, PrepareOptions, Topology, TriMesh, prepare, suitability};
 use wnoffset::metrics::{
-    HausdorffOptions, MetricsOptions, SelfIntersections, Summary, check_mesh_report,
-    compute_report, report_to_json,
+    DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections, Summary,
+    check_mesh_report, check_same_connectivity, compute_report, report_to_json,
+    signed_dihedral_angle,
 };
+use wnoffset::offset::OffsetParams;
 
 /// Runs `wnoffset check`.
 pub fn check(a: &CheckArgs) -> Result<()> {
@@ -56,11 +58,13 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     // The input is read as an offset command reads it (validated, with the
     // same repair flags); the output exactly as written, since any repair
     // would change the connectivity the comparison relies on.
-    let input = crate::load(&a.input, &a.load.options())?;
+    let mut input = crate::load(&a.input, &a.load.options())?;
     let (output, warnings) = read_mesh(output_path, &LoadOptions::default())?;
     for w in &warnings {
         eprintln!("warning: {}: {w}", output_path.display());
     }
+    let prepared = check_same_connectivity(&input.mesh, &output).is_err()
+        && as_offset_prepared_it(&mut input.mesh, &a.input, a.feature_angle, &output)?;
     let major = input.mesh.major_axis();
     let target = a.target.map(|t| t.resolve(major));
     let options = MetricsOptions {
@@ -74,13 +78,20 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     };
     let r = compute_report(&input.mesh, &output, &options).with_context(|| {
         format!(
-            "comparing {} with {} (the output must be an offset of the input as loaded, after any repairs listed above)",
+            "comparing {} with {} (the output must be an offset of the input as loaded, after any repairs listed above; \
+             for an output of `wnoffset offset --sigma S` on a prepared input, check against `wnoffset prepare INPUT --sigma S`)",
             output_path.display(),
             a.input.display()
         )
     })?;
 
     row("input", &describe(&a.input, &input.mesh));
+    if prepared {
+        row(
+            "",
+            "prepared as `wnoffset offset` prepares it (default sigma): the output has that connectivity",
+        );
+    }
     row("output", &describe(output_path, &output));
     if let (Some(t), Some(spec)) = (target, a.target) {
         row("target", &format!("{t:.6} ({spec})"));
@@ -138,7 +149,71 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
             t.hausdorff_ms
         ),
     );
+    if let Some(path) = &a.dihedral_csv {
+        refuse_checked_mesh(a, path, "--dihedral-csv")?;
+        let csv = dihedral_csv(&input.mesh, &output, &r.dihedral);
+        write_atomic(path, |w| w.write_all(csv.as_bytes()))?;
+        row("dihedral csv", &path.display().to_string());
+    }
     write_json(a, &report_to_json(&r)?)
+}
+
+/// Replaces `mesh` by its preparation when `wnoffset offset` at the default
+/// sigma would have prepared it and `output` has the prepared connectivity;
+/// whether it did. Why: an offset of an unsuitable input has the prepared
+/// mesh's connectivity, so the per-vertex metrics need that mesh, which the
+/// preparation (deterministic) gives again.
+fn as_offset_prepared_it(
+    mesh: &mut TriMesh,
+    path: &Path,
+    feature_angle: f64,
+    output: &TriMesh,
+) -> Result<bool> {
+    let sigma = OffsetParams::default().sigma;
+    if suitability(mesh, sigma * mesh.major_axis()).suitable {
+        return Ok(false);
+    }
+    let options = PrepareOptions {
+        sigma,
+        feature_angle,
+        source: path.to_path_buf(),
+        ..PrepareOptions::default()
+    };
+    let prepared = prepare(mesh, &options)?.mesh;
+    if check_same_connectivity(&prepared, output).is_err() {
+        return Ok(false);
+    }
+    *mesh = prepared;
+    Ok(true)
+}
+
+/// One line per measured feature edge (`DihedralDeviation::per_edge`), in
+/// the topology both meshes share.
+fn dihedral_csv(input: &TriMesh, output: &TriMesh, d: &DihedralDeviation) -> String {
+    let topo = Topology::new(input);
+    let patch = |f: Option<&u32>| {
+        f.and_then(|&f| input.patches.as_ref()?.get(f as usize).copied())
+            .map_or(String::new(), |p| p.to_string())
+    };
+    let mut csv = String::from("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation\n");
+    for &(e, deviation) in &d.per_edge {
+        let e = e as usize;
+        let [a, b] = topo.edge(e);
+        let mid = 0.5 * (input.positions[a as usize] + input.positions[b as usize]);
+        let faces = topo.edge_faces(e);
+        let angle = |m: &TriMesh| signed_dihedral_angle(m, &topo, e).unwrap_or(f64::NAN);
+        csv.push_str(&format!(
+            "{e},{a},{b},{},{},{},{},{},{:.6},{:.6},{deviation:.6}\n",
+            mid.x,
+            mid.y,
+            mid.z,
+            patch(faces.first()),
+            patch(faces.get(1)),
+            angle(input),
+            angle(output),
+        ));
+    }
+    csv
 }
 
 /// Prints one aligned `label  value` line.
@@ -185,21 +260,26 @@ fn five(s: Option<&Summary>) -> String {
     })
 }
 
+/// Never write over a mesh being checked.
+fn refuse_checked_mesh(a: &CheckArgs, path: &Path, flag: &str) -> Result<()> {
+    let same = |p: &Path| {
+        std::fs::canonicalize(p)
+            .ok()
+            .is_some_and(|c| std::fs::canonicalize(path).ok() == Some(c))
+    };
+    if same(&a.input) || a.output.as_deref().is_some_and(same) {
+        anyhow::bail!(
+            "{flag} {} names a mesh being checked; choose another file",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
 /// Writes the JSON through a temporary file and a rename, when asked.
 fn write_json(a: &CheckArgs, json: &str) -> Result<()> {
     if let Some(path) = &a.json {
-        // Never write over a mesh being checked.
-        let same = |p: &Path| {
-            std::fs::canonicalize(p)
-                .ok()
-                .is_some_and(|c| std::fs::canonicalize(path).ok() == Some(c))
-        };
-        if same(&a.input) || a.output.as_deref().is_some_and(same) {
-            anyhow::bail!(
-                "--json {} names a mesh being checked; choose another file",
-                path.display()
-            );
-        }
+        refuse_checked_mesh(a, path, "--json")?;
         write_atomic(path, |w| w.write_all(json.as_bytes()))?;
         row("json", &path.display().to_string());
     }

@@ -225,6 +225,12 @@ struct CheckArgs {
     /// Write the full report as JSON to this file (atomically).
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Write every measured feature edge as a CSV line to this file
+    /// (atomically): its edge and vertex ids, midpoint in the input, the
+    /// patches of its two faces, its signed dihedral angle in the input and
+    /// the output and their difference (degrees). Shows where creases were lost.
+    #[arg(long, value_name = "FILE")]
+    dihedral_csv: Option<PathBuf>,
     /// Dihedral angle (degrees) above which an input edge is a feature edge
     /// (patch boundaries are used instead when the input has patch ids).
     #[arg(long, default_value_t = 30.0, value_name = "DEG")]
