@@ -804,3 +804,52 @@ fn check_command_prepares_an_unsuitable_input_as_offset_does() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("wnoffset prepare INPUT --sigma S"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A plate 0.1 thick keeps its creases when offset outward by 0.08, loses
+/// all of them inward by 0.08 (its two faces would pass each other), and
+/// inward by 0.04 keeps its rims but not its corner edges, whose segments
+/// are all within 0.04 of its top or bottom (they shorten to 0.02 there). A
+/// unit cube keeps its creases either way.
+#[test]
+fn kept_creases_are_those_no_other_part_of_the_input_swallows() {
+    let plate = box_mesh(DVec3::ZERO, DVec3::new(1.0, 1.0, 0.1), 4);
+    let cube = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
+    let vertical = |mesh: &TriMesh, topo: &Topology, e: u32| {
+        let [a, b] = topo.edge(e as usize);
+        (mesh.positions[a as usize] - mesh.positions[b as usize]).z != 0.0
+    };
+    for (mesh, target, rims, corners) in [
+        (&plate, 0.08, true, true),
+        (&plate, -0.04, true, false),
+        (&plate, -0.08, false, false),
+        (&cube, 0.1, true, true),
+        (&cube, -0.1, true, true),
+    ] {
+        let topo = Topology::new(mesh);
+        let edges: Vec<u32> = wnoffset::mesh::feature_edges(mesh, &topo, 30.0);
+        assert_eq!(edges.len(), 12 * 4);
+        let kept = wnoffset::metrics::kept_creases(mesh, &topo, &edges, target);
+        for (&e, k) in edges.iter().zip(kept) {
+            let z = mesh == &plate && vertical(mesh, &topo, e);
+            assert_eq!(
+                k,
+                if z { corners } else { rims },
+                "target {target}, edge {e}"
+            );
+        }
+    }
+    // The report carries the deviation over the kept creases with a target only.
+    let options = |target| MetricsOptions {
+        target,
+        hausdorff: HausdorffOptions {
+            min_random: 100,
+            ..HausdorffOptions::default()
+        },
+        ..MetricsOptions::default()
+    };
+    let with = compute_report(&plate, &plate, &options(Some(-0.08))).unwrap();
+    let kept = with.dihedral.kept.unwrap();
+    assert_eq!((kept.edges, kept.left_out), (0, 48));
+    let without = compute_report(&plate, &plate, &options(None)).unwrap();
+    assert!(without.dihedral.kept.is_none());
+}

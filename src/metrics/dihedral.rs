@@ -31,6 +31,57 @@ pub struct DihedralDeviation {
     /// Per measured edge: `(edge, deviation in degrees)`; not in JSON.
     #[serde(skip)]
     pub per_edge: Vec<(u32, f64)>,
+    /// The same over the feature edges that the exact offset by the target
+    /// keeps as creases (`kept_creases.rs`); `None` without a target.
+    pub kept: Option<DeviationSummary>,
+}
+
+/// Mean, p95 and maximum of the deviation over a subset of the feature edges.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DeviationSummary {
+    /// Edges in the subset.
+    pub edges: usize,
+    /// Measured feature edges left out of it.
+    pub left_out: usize,
+    /// Mean of |angle_out - angle_in|, degrees (0 without edges).
+    pub mean_deg: f64,
+    /// 95th percentile, degrees.
+    pub p95_deg: f64,
+    /// Maximum, degrees.
+    pub max_deg: f64,
+}
+
+impl DihedralDeviation {
+    /// The deviation over the measured edges for which `keep(edge)` holds.
+    pub fn summary_where(&self, keep: impl Fn(u32) -> bool) -> DeviationSummary {
+        let mut sorted: Vec<f64> = self
+            .per_edge
+            .iter()
+            .filter(|(e, _)| keep(*e))
+            .map(|p| p.1)
+            .collect();
+        sorted.sort_unstable_by(f64::total_cmp);
+        let (mean_deg, p95_deg, max_deg) = summary_sorted(&sorted);
+        DeviationSummary {
+            edges: sorted.len(),
+            left_out: self.per_edge.len() - sorted.len(),
+            mean_deg,
+            p95_deg,
+            max_deg,
+        }
+    }
+}
+
+/// Mean, 95th percentile and maximum of sorted values (zeros when empty).
+fn summary_sorted(sorted: &[f64]) -> (f64, f64, f64) {
+    if sorted.is_empty() {
+        return (0.0, 0.0, 0.0);
+    }
+    (
+        sorted.iter().sum::<f64>() / sorted.len() as f64,
+        percentile_sorted(sorted, 95.0),
+        sorted[sorted.len() - 1],
+    )
 }
 
 /// Signed dihedral angle of interior edge `e` in degrees, in (-180, 180]
@@ -86,22 +137,16 @@ pub fn dihedral_deviation(
         .max_by(|x, y| x.1.total_cmp(&y.1))
         .map(|p| p.0);
     let n = sorted.len();
+    let (mean_deg, p95_deg, max_deg) = summary_sorted(&sorted);
     Ok(DihedralDeviation {
         feature_angle_deg,
         edges: n,
         skipped: features.len() - n,
-        mean_deg: if n > 0 {
-            sorted.iter().sum::<f64>() / n as f64
-        } else {
-            0.0
-        },
-        p95_deg: if n > 0 {
-            percentile_sorted(&sorted, 95.0)
-        } else {
-            0.0
-        },
-        max_deg: sorted.last().copied().unwrap_or(0.0),
+        mean_deg,
+        p95_deg,
+        max_deg,
         max_edge,
         per_edge,
+        kept: None,
     })
 }

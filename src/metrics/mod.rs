@@ -7,6 +7,7 @@ mod dihedral;
 mod distance;
 mod error;
 mod hausdorff;
+mod kept_creases;
 mod quality;
 mod report;
 mod self_intersections;
@@ -14,13 +15,16 @@ mod stats;
 mod target;
 pub mod tri_tri;
 
-pub use dihedral::{DihedralDeviation, dihedral_deviation, signed_dihedral_angle};
+pub use dihedral::{
+    DeviationSummary, DihedralDeviation, dihedral_deviation, signed_dihedral_angle,
+};
 pub use distance::{
     DistanceStats, HISTOGRAM_BINS, PLAIN_GWN_SIGMA, SIGN_FIELD_BETA, VertexDistances,
     signed_distances, vertex_distances,
 };
 pub use error::{MetricsError, check_mesh, check_same_connectivity};
 pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};
+pub use kept_creases::{KEPT_CREASE_TOLERANCE, kept_creases};
 pub use quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces, triangle_angles};
 pub use report::{
     MeshCheckReport, MeshSummary, MetricsOptions, MetricsReport, Timings, check_mesh_report,

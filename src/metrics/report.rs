@@ -5,6 +5,7 @@ use super::dihedral::{DihedralDeviation, dihedral_deviation};
 use super::distance::{VertexDistances, vertex_distances};
 use super::error::{MetricsError, check_same_connectivity};
 use super::hausdorff::{Hausdorff, HausdorffOptions, hausdorff};
+use super::kept_creases::kept_creases;
 use super::quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces};
 use super::self_intersections::{SelfIntersections, self_intersections};
 use crate::mesh::{Topology, TriMesh};
@@ -121,6 +122,28 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// The dihedral deviation, with its share over the creases the exact offset
+/// keeps when there is a target.
+fn dihedral_with_kept_creases(
+    input: &TriMesh,
+    output: &TriMesh,
+    topo: &Topology,
+    options: &MetricsOptions,
+) -> Result<DihedralDeviation, MetricsError> {
+    let mut d = dihedral_deviation(input, output, topo, options.feature_angle_deg)?;
+    if let Some(target) = options.target {
+        let edges: Vec<u32> = d.per_edge.iter().map(|p| p.0).collect();
+        let kept = kept_creases(input, topo, &edges, target);
+        let kept: std::collections::HashSet<u32> = edges
+            .iter()
+            .zip(kept)
+            .filter_map(|(e, k)| k.then_some(*e))
+            .collect();
+        d.kept = Some(d.summary_where(|e| kept.contains(&e)));
+    }
+    Ok(d)
+}
+
 /// Measures `output`, an offset of `input` with the same connectivity.
 ///
 /// Errors: the meshes do not share connectivity ([`MetricsError`] names the
@@ -156,7 +179,7 @@ pub fn compute_report(
         options: options.clone(),
         self_intersections,
         flipped_faces: flipped_faces(input, output)?,
-        dihedral: dihedral_deviation(input, output, &topo, options.feature_angle_deg)?,
+        dihedral: dihedral_with_kept_creases(input, output, &topo, options)?,
         distance,
         output_quality: angle_quality(output)?,
         input_quality: angle_quality(input)?,

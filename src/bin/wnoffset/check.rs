@@ -105,6 +105,15 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
             r.dihedral.mean_deg, r.dihedral.p95_deg, r.dihedral.max_deg, r.dihedral.edges
         ),
     );
+    if let Some(k) = &r.dihedral.kept {
+        row(
+            "  kept creases",
+            &format!(
+                "mean {:.3}  p95 {:.3}  max {:.3} deg over the {} the exact offset keeps ({} it swallows)",
+                k.mean_deg, k.p95_deg, k.max_deg, k.edges, k.left_out
+            ),
+        );
+    }
     row("smooth distance", &five(r.distance.smooth.summary.as_ref()));
     if let Some(rel) = &r.distance.smooth.relative {
         row("  / target", &five(Some(rel)));

@@ -1,0 +1,65 @@
+//! Which creases of the input an exact offset keeps (ours).
+//!
+//! An offset by `t` moves each face plane by `t` along its normal; a crease
+//! between faces `f` and `g` then lies at the miter point
+//! `m = mid + t (n_f + n_g) / (1 + n_f . n_g)` of its midpoint `mid`, where
+//! both moved planes meet. The crease exists in the exact offset only where
+//! no other part of the input comes closer to `m` than `|t|`: otherwise the
+//! offset of the rest of the surface swallows it. A chamfer narrower than the
+//! offset, a slot narrower than twice it, or the tip of a chamfer that
+//! tapers to nothing lose their creases there; a mesh that keeps its
+//! connectivity has to squeeze their faces to no width, and their dihedral
+//! angles turn freely. Why measure it: the dihedral deviation over the kept
+//! creases is what the offset could have achieved, and the edges it leaves
+//! out say where the input's topology had to change. A crease also counts as
+//! swallowed where it only gets shorter: the ends of a box's edges within
+//! `|t|` of a corner, offset inward; their faces keep some area there.
+
+use crate::mesh::{SurfaceLocator, Topology, TriMesh};
+use rayon::prelude::*;
+
+/// A crease whose miter point is closer to the input than this share of
+/// `|t|` is swallowed. Why not 1: beside a crease, curved or finely
+/// tessellated neighbours come within a few tenths of a percent of `|t|` of
+/// the miter point without taking it.
+pub const KEPT_CREASE_TOLERANCE: f64 = 0.02;
+
+/// For each of `edges` (indices into `topo`, the topology of `input`),
+/// whether the exact offset of `input` by `target` (model units, signed: > 0
+/// along the face normals) keeps that crease: its miter point is no closer
+/// than `(1 - KEPT_CREASE_TOLERANCE) |target|` to `input`. A boundary or
+/// non-manifold edge, a degenerate face, a fold back onto itself
+/// (`n_f . n_g` near -1) and a zero `target` count as not kept.
+pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64) -> Vec<bool> {
+    if target == 0.0 || !target.is_finite() {
+        return vec![false; edges.len()];
+    }
+    let locator = SurfaceLocator::new(input);
+    let reach = (1.0 - KEPT_CREASE_TOLERANCE) * target.abs();
+    edges
+        .par_iter()
+        .map(|&e| {
+            let e = e as usize;
+            let [f, g] = topo.edge_faces(e) else {
+                return false;
+            };
+            let (nf, ng) = (
+                input.face_normal(*f as usize),
+                input.face_normal(*g as usize),
+            );
+            let cos = nf.dot(ng);
+            if nf == glam::DVec3::ZERO || ng == glam::DVec3::ZERO || cos < -0.99 {
+                return false;
+            }
+            let [a, b] = topo.edge(e);
+            let (Some(a), Some(b)) = (
+                input.positions.get(a as usize),
+                input.positions.get(b as usize),
+            ) else {
+                return false;
+            };
+            let miter = 0.5 * (*a + *b) + (nf + ng) * (target / (1.0 + cos));
+            locator.closest(miter).is_some_and(|c| c.distance >= reach)
+        })
+        .collect()
+}
