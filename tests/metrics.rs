@@ -593,6 +593,23 @@ const V8_COMPONENT_PAIRS_IN_CONTACT: usize = 18;
 /// Measured component pairs of v8_engine with crossing faces.
 const V8_COMPONENT_PAIRS_CROSSING: usize = 18;
 
+/// The `wnoffset` binary, ready for arguments.
+fn wnoffset_cli() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+}
+
+/// Runs `cmd`, which must succeed; its standard output.
+fn run_ok(cmd: &mut std::process::Command) -> String {
+    let out = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
 #[test]
 fn check_command_writes_json_for_a_mesh_against_itself() {
     let data = common::data_dir();
@@ -600,19 +617,13 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     let dir = std::env::temp_dir().join(format!("wnoffset-metrics-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("check.json");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .args(["check"])
-        .arg(&model)
-        .arg(&model)
-        .args(["--target", "2%", "--samples", "20000", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    let stdout = run_ok(
+        &mut wnoffset_cli()
+            .args(["check"])
+            .arg(&model)
+            .arg(&model)
+            .args(["--target", "2%", "--samples", "20000", "--json"])
+            .arg(&json),
     );
     for label in [
         "self-intersections",
@@ -636,17 +647,12 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
 
     // One mesh: self-intersections and quality only.
     let json1 = dir.join("one.json");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .arg("check")
-        .arg(&model)
-        .arg("--json")
-        .arg(&json1)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        &mut wnoffset_cli()
+            .arg("check")
+            .arg(&model)
+            .arg("--json")
+            .arg(&json1),
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json1).unwrap()).unwrap();
@@ -654,7 +660,7 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     assert!(v["quality"]["min_angle_deg"].as_f64().unwrap() > 0.0);
 
     // A bad target is refused with a message naming the accepted forms.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+    let out = wnoffset_cli()
         .arg("check")
         .arg(&model)
         .arg(&model)
@@ -664,7 +670,7 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("2%"));
     // The JSON may never replace a mesh being checked.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+    let out = wnoffset_cli()
         .arg("check")
         .arg(&model)
         .arg("--json")
@@ -695,20 +701,15 @@ fn check_command_writes_the_feature_edges_as_csv() {
     wnoffset::mesh::io::write_obj(&input, &cube).unwrap();
     wnoffset::mesh::io::write_obj(&output, &dented).unwrap();
     let json = dir.join("r.json");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .arg("check")
-        .arg(&input)
-        .arg(&output)
-        .args(["--samples", "1000", "--dihedral-csv"])
-        .arg(&csv)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        &mut wnoffset_cli()
+            .arg("check")
+            .arg(&input)
+            .arg(&output)
+            .args(["--samples", "1000", "--dihedral-csv"])
+            .arg(&csv)
+            .arg("--json")
+            .arg(&json),
     );
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -758,32 +759,21 @@ fn check_command_prepares_an_unsuitable_input_as_offset_does() {
     let dir = std::env::temp_dir().join(format!("wnoffset-check-prepared-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let prepared = dir.join("prepared.obj");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .arg("prepare")
-        .arg(&model)
-        .arg("-o")
-        .arg(&prepared)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        &mut wnoffset_cli()
+            .arg("prepare")
+            .arg(&model)
+            .arg("-o")
+            .arg(&prepared),
     );
     let json = dir.join("r.json");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .arg("check")
-        .arg(&model)
-        .arg(&prepared)
-        .args(["--samples", "1000", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
+    let stdout = run_ok(
+        &mut wnoffset_cli()
+            .arg("check")
+            .arg(&model)
+            .arg(&prepared)
+            .args(["--samples", "1000", "--json"])
+            .arg(&json),
     );
     assert!(
         stdout.contains("prepared as `wnoffset offset` prepares it"),
@@ -794,7 +784,7 @@ fn check_command_prepares_an_unsuitable_input_as_offset_does() {
     assert!(v["dihedral"]["edges"].as_u64().unwrap() > 500);
     assert_eq!(v["dihedral"]["max_deg"], 0.0);
     // An unrelated mesh is still refused, with the hint for other sigmas.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+    let out = wnoffset_cli()
         .arg("check")
         .arg(data.join("gallery/trimesh__groups.obj"))
         .arg(&prepared)
