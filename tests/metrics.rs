@@ -618,7 +618,7 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("check.json");
     let stdout = run_ok(
-        &mut wnoffset_cli()
+        wnoffset_cli()
             .args(["check"])
             .arg(&model)
             .arg(&model)
@@ -648,7 +648,7 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     // One mesh: self-intersections and quality only.
     let json1 = dir.join("one.json");
     run_ok(
-        &mut wnoffset_cli()
+        wnoffset_cli()
             .arg("check")
             .arg(&model)
             .arg("--json")
@@ -702,7 +702,7 @@ fn check_command_writes_the_feature_edges_as_csv() {
     wnoffset::mesh::io::write_obj(&output, &dented).unwrap();
     let json = dir.join("r.json");
     run_ok(
-        &mut wnoffset_cli()
+        wnoffset_cli()
             .arg("check")
             .arg(&input)
             .arg(&output)
@@ -760,7 +760,7 @@ fn check_command_prepares_an_unsuitable_input_as_offset_does() {
     std::fs::create_dir_all(&dir).unwrap();
     let prepared = dir.join("prepared.obj");
     run_ok(
-        &mut wnoffset_cli()
+        wnoffset_cli()
             .arg("prepare")
             .arg(&model)
             .arg("-o")
@@ -768,7 +768,7 @@ fn check_command_prepares_an_unsuitable_input_as_offset_does() {
     );
     let json = dir.join("r.json");
     let stdout = run_ok(
-        &mut wnoffset_cli()
+        wnoffset_cli()
             .arg("check")
             .arg(&model)
             .arg(&prepared)
