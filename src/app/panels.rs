@@ -527,6 +527,16 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                     m.dihedral_mean_deg, m.dihedral_p95_deg, m.feature_edges
                 ),
             );
+            row(
+                "  kept creases",
+                format!(
+                    "mean {:.2}°, p95 {:.2}° ({} the exact offset keeps, {} it swallows)",
+                    m.kept_creases.mean_deg,
+                    m.kept_creases.p95_deg,
+                    m.kept_creases.edges,
+                    m.kept_creases.left_out
+                ),
+            );
             row("min angle", format!("{:.2}°", m.min_angle_deg));
             row("target distance", format!("{:.5}", m.target));
             row(

@@ -14,8 +14,8 @@ use crate::mesh::{
     prepare, segment_by_features, suitability,
 };
 use crate::metrics::{
-    Histogram, angle_quality, dihedral_deviation, flipped_faces, self_intersections,
-    vertex_distances,
+    DeviationSummary, Histogram, angle_quality, dihedral_deviation, flipped_faces,
+    kept_crease_deviation, self_intersections, vertex_distances,
 };
 use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
 use eframe::egui;
@@ -96,6 +96,8 @@ pub struct MetricsResult {
     pub dihedral_p95_deg: f64,
     /// Feature edges measured.
     pub feature_edges: usize,
+    /// The deviation over the creases the exact offset by the target keeps.
+    pub kept_creases: DeviationSummary,
     /// Smallest triangle angle of the offset, degrees.
     pub min_angle_deg: f64,
     /// Target distance, model units (signed).
@@ -727,6 +729,7 @@ fn compute_metrics(
     let dihedral = dihedral_deviation(input, &output, &topo, params.feature_angle)
         .map_err(|x| e("dihedral", x))?;
     let target = params.distance.absolute(input.major_axis());
+    let kept_creases = kept_crease_deviation(input, &topo, &dihedral, target);
     let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
         .map_err(|x| e("distances", x))?;
     let quality = angle_quality(&output).map_err(|x| e("angles", x))?;
@@ -738,6 +741,7 @@ fn compute_metrics(
         dihedral_mean_deg: dihedral.mean_deg,
         dihedral_p95_deg: dihedral.p95_deg,
         feature_edges: dihedral.edges,
+        kept_creases,
         min_angle_deg: quality.min_angle_deg,
         target,
         smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),

@@ -15,8 +15,10 @@
 //! swallowed where it only gets shorter: the ends of a box's edges within
 //! `|t|` of a corner, offset inward; their faces keep some area there.
 
+use super::dihedral::{DeviationSummary, DihedralDeviation};
 use crate::mesh::{SurfaceLocator, Topology, TriMesh};
 use rayon::prelude::*;
+use std::collections::HashSet;
 
 /// A crease whose miter point is closer to the input than this share of
 /// `|t|` is swallowed. Why not 1: beside a crease, curved or finely
@@ -62,4 +64,21 @@ pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64
             locator.closest(miter).is_some_and(|c| c.distance >= reach)
         })
         .collect()
+}
+
+/// `deviation` (measured on `input`'s feature edges, `topo` its topology)
+/// over the creases that the exact offset by `target` keeps ([`kept_creases`]).
+pub fn kept_crease_deviation(
+    input: &TriMesh,
+    topo: &Topology,
+    deviation: &DihedralDeviation,
+    target: f64,
+) -> DeviationSummary {
+    let edges: Vec<u32> = deviation.per_edge.iter().map(|p| p.0).collect();
+    let kept: HashSet<u32> = edges
+        .iter()
+        .zip(kept_creases(input, topo, &edges, target))
+        .filter_map(|(e, k)| k.then_some(*e))
+        .collect();
+    deviation.summary_where(|e| kept.contains(&e))
 }

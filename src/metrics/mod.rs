@@ -24,7 +24,7 @@ pub use distance::{
 };
 pub use error::{MetricsError, check_mesh, check_same_connectivity};
 pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};
-pub use kept_creases::{KEPT_CREASE_TOLERANCE, kept_creases};
+pub use kept_creases::{KEPT_CREASE_TOLERANCE, kept_crease_deviation, kept_creases};
 pub use quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces, triangle_angles};
 pub use report::{
     MeshCheckReport, MeshSummary, MetricsOptions, MetricsReport, Timings, check_mesh_report,

@@ -5,7 +5,7 @@ use super::dihedral::{DihedralDeviation, dihedral_deviation};
 use super::distance::{VertexDistances, vertex_distances};
 use super::error::{MetricsError, check_same_connectivity};
 use super::hausdorff::{Hausdorff, HausdorffOptions, hausdorff};
-use super::kept_creases::kept_creases;
+use super::kept_creases::kept_crease_deviation;
 use super::quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces};
 use super::self_intersections::{SelfIntersections, self_intersections};
 use crate::mesh::{Topology, TriMesh};
@@ -132,14 +132,7 @@ fn dihedral_with_kept_creases(
 ) -> Result<DihedralDeviation, MetricsError> {
     let mut d = dihedral_deviation(input, output, topo, options.feature_angle_deg)?;
     if let Some(target) = options.target {
-        let edges: Vec<u32> = d.per_edge.iter().map(|p| p.0).collect();
-        let kept = kept_creases(input, topo, &edges, target);
-        let kept: std::collections::HashSet<u32> = edges
-            .iter()
-            .zip(kept)
-            .filter_map(|(e, k)| k.then_some(*e))
-            .collect();
-        d.kept = Some(d.summary_where(|e| kept.contains(&e)));
+        d.kept = Some(kept_crease_deviation(input, topo, &d, target));
     }
     Ok(d)
 }
