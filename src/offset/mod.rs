@@ -1,6 +1,7 @@
 //! The offset engine (paper III, IV-B, supp. A.2, A.4, A.5): one Levenberg–Marquardt
 //! solve per step over the vertex positions, tangential relaxation, distance control.
 
+mod angle_smoothing;
 mod controls;
 pub mod energy;
 mod error;
@@ -16,6 +17,7 @@ mod sliver_repair;
 mod sparse_solve;
 mod untangle;
 
+pub use angle_smoothing::raise_smallest_angles;
 pub use controls::{Controls, parse_distance_map};
 pub use error::OffsetError;
 pub use linear_solver::LinearSolver;

@@ -8,11 +8,14 @@
 //! get more relaxation passes with the same roles as
 //! [`relax_and_project`](super::relax::relax_and_project)
 //! (free vertices in their tangent plane and back onto the surface, feature
-//! lines sliding, corners fixed), and the result is kept only where the worst
-//! angle of the region got better without more faces falling below the
-//! angle. The caller then runs the untangle guard on the change, so a repair
+//! lines sliding, corners fixed), the free vertices of the slivers left are
+//! moved to raise their smallest angles (`angle_smoothing.rs`), and the
+//! result is kept only where the worst angle of the region got better
+//! without more faces falling below the angle (else the angle smoothing is
+//! tried alone). The caller then runs the untangle guard on the change, so a repair
 //! never adds an intersection or a flipped face.
 
+use super::angle_smoothing::raise_smallest_angles;
 use super::relax::{VertexRole, relax_region_and_project};
 use crate::mesh::{Topology, TriMesh};
 use crate::metrics::triangle_angles;
@@ -148,14 +151,24 @@ fn repair_round(
             })
     };
     let (worst_before, below_before) = quality(mesh);
-    let mut trial = mesh.clone();
-    relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
-    let (worst_after, below_after) = quality(&trial);
     // Raising the worst angle by spreading the deficit over more faces is
     // no repair (wing at -2%: 6.57 -> 6.64 degrees, but 6 -> 13 slivers, and
     // the moved vertices sent the run into a stall).
-    if worst_after <= worst_before || below_after > below_before {
-        return report;
+    let better = |m: &TriMesh| {
+        let (worst, below) = quality(m);
+        worst > worst_before && below <= below_before
+    };
+    // The relaxation, then angle-based smoothing of the slivers' vertices
+    // that remain; else the smoothing alone.
+    let mut trial = mesh.clone();
+    relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
+    smooth_sliver_vertices(&mut trial, topo, roles, &touched, options.min_angle_deg);
+    if !better(&trial) {
+        trial = mesh.clone();
+        smooth_sliver_vertices(&mut trial, topo, roles, &touched, options.min_angle_deg);
+        if !better(&trial) {
+            return report;
+        }
     }
     report.moved_vertices = mesh
         .positions
@@ -171,6 +184,30 @@ fn repair_round(
         .map(|f| face_min_angle(mesh, f))
         .fold(f64::INFINITY, f64::min);
     report
+}
+
+/// [`raise_smallest_angles`] on the vertices of the faces among `faces`
+/// whose smallest angle is below `min_angle_deg`, twice (a vertex's move
+/// changes its neighbours' best places).
+fn smooth_sliver_vertices(
+    mesh: &mut TriMesh,
+    topo: &Topology,
+    roles: &[VertexRole],
+    faces: &[usize],
+    min_angle_deg: f64,
+) {
+    for _ in 0..2 {
+        let mut vertices: Vec<usize> = faces
+            .iter()
+            .filter(|&&f| face_min_angle(mesh, f) < min_angle_deg)
+            .flat_map(|&f| mesh.faces[f].map(|v| v as usize))
+            .collect();
+        vertices.sort_unstable();
+        vertices.dedup();
+        if raise_smallest_angles(mesh, topo, roles, &vertices) == 0 {
+            break;
+        }
+    }
 }
 
 #[cfg(test)]
