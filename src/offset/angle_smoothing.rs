@@ -8,7 +8,7 @@
 //! pull towards the one-ring centroid keeps the free vertices; it raises the
 //! area balance, not the angles.
 
-use super::relax::VertexRole;
+use super::relax::{VertexRole, project_free_onto};
 use crate::mesh::{Topology, TriMesh};
 use crate::metrics::triangle_angles;
 use glam::DVec3;
@@ -25,28 +25,34 @@ const MIN_NORMAL_COSINE: f64 = 0.9;
 
 /// Moves each of `vertices` that is [`VertexRole::Free`] (in order, each
 /// seeing the moves before it) within the plane of its faces' mean normal,
-/// by a pattern search, to raise the smallest angle of its faces; how many
-/// moved. `topo` is `mesh`'s topology, `roles` one per vertex.
-///
-/// A vertex whose faces are coplanar stays on their plane; on a curved
-/// surface a move `t` leaves it by about `t^2 kappa / 2`.
+/// by a pattern search, to raise the smallest angle of its faces, then puts
+/// the moved ones back onto the surface the mesh had before (as the
+/// relaxation does); how many moved. `topo` is `mesh`'s topology, `roles`
+/// one per vertex. A vertex whose faces are coplanar stays on their plane.
 pub fn raise_smallest_angles(
     mesh: &mut TriMesh,
     topo: &Topology,
     roles: &[VertexRole],
     vertices: &[usize],
 ) -> usize {
-    let mut moved = 0;
+    let before = mesh.clone();
+    let mut moved = Vec::new();
     for &v in vertices {
         if roles.get(v) != Some(&VertexRole::Free) || v >= mesh.num_vertices() {
             continue;
         }
         if let Some(p) = best_position(mesh, topo, v) {
             mesh.positions[v] = p;
-            moved += 1;
+            moved.push(v);
         }
     }
-    moved
+    // Back onto the surface they left: on the prepared flange at +2% the
+    // plane moves alone raised the smooth distance's p95 from 1.015 to 1.041
+    // of the target.
+    if !moved.is_empty() {
+        project_free_onto(&before, topo, roles, mesh, &moved);
+    }
+    moved.len()
 }
 
 /// The position the pattern search finds for vertex `v`, when it beats the

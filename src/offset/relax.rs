@@ -101,6 +101,28 @@ pub fn relax_region_and_project(
         });
 }
 
+/// Puts the free ones among `vertices` of `mesh` back onto the surface of
+/// `before` (the same mesh before they moved), curved as the relaxation's
+/// surface is (Phong tessellation at free vertices).
+pub(super) fn project_free_onto(
+    before: &TriMesh,
+    topo: &Topology,
+    roles: &[VertexRole],
+    mesh: &mut TriMesh,
+    vertices: &[usize],
+) {
+    let surface = StartSurface::new(before, topo, roles);
+    let mut stack = Vec::new();
+    for &v in vertices {
+        if roles.get(v) != Some(&VertexRole::Free) || v >= mesh.num_vertices() {
+            continue;
+        }
+        if let Some(q) = surface.closest(mesh.positions[v], &mut stack) {
+            mesh.positions[v] = q;
+        }
+    }
+}
+
 /// `p` moved onto the circle through `a`, `v` and `b` (within their plane);
 /// `p` itself where the three are collinear to rounding or the line turns
 /// at `v` by more than [`MAX_ARC_TURN`].
