@@ -35,22 +35,22 @@ pub fn raise_smallest_angles(
     roles: &[VertexRole],
     vertices: &[usize],
 ) -> usize {
-    let before = mesh.clone();
+    // The mesh before the first move, copied only when something moves.
+    let mut before: Option<TriMesh> = None;
     let mut moved = Vec::new();
     for &v in vertices {
         if roles.get(v) != Some(&VertexRole::Free) || v >= mesh.num_vertices() {
             continue;
         }
         if let Some(p) = best_position(mesh, topo, v) {
+            before.get_or_insert_with(|| mesh.clone());
             mesh.positions[v] = p;
             moved.push(v);
         }
     }
-    // Back onto the surface they left: on the prepared flange at +2% the
-    // plane moves alone raised the smooth distance's p95 from 1.015 to 1.041
-    // of the target.
-    if !moved.is_empty() {
-        project_free_onto(&before, topo, roles, mesh, &moved);
+    // Back onto the surface they left (as after the relaxation).
+    if let Some(before) = &before {
+        project_free_onto(before, topo, roles, mesh, &moved);
     }
     moved.len()
 }

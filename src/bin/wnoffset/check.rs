@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::Path;
 use wnoffset::mesh::io::{read_mesh, write_atomic};
-use wnoffset::mesh::{LoadOptions, PrepareOptions, Topology, TriMesh, prepare, suitability};
+use wnoffset::mesh::{LoadOptions, Topology, TriMesh, prepare, suitability};
 use wnoffset::metrics::{
     DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections, Summary,
     check_mesh_report, check_same_connectivity, compute_report, report_to_json,
@@ -182,12 +182,7 @@ fn as_offset_prepared_it(
     if suitability(mesh, sigma * mesh.major_axis()).suitable {
         return Ok(false);
     }
-    let options = PrepareOptions {
-        sigma,
-        feature_angle,
-        source: path.to_path_buf(),
-        ..PrepareOptions::default()
-    };
+    let options = crate::offset::offset_prepare_options(path, sigma, feature_angle);
     let prepared = prepare(mesh, &options)?.mesh;
     if check_same_connectivity(&prepared, output).is_err() {
         return Ok(false);

@@ -341,6 +341,22 @@ fn warn_if_facing_inward(mesh: &TriMesh) {
     }
 }
 
+/// The options `wnoffset offset` prepares an unsuitable input from `path`
+/// with, at `sigma` (relative) and `feature_angle` (degrees); `wnoffset
+/// check` prepares it again with the same.
+pub(crate) fn offset_prepare_options(
+    path: &Path,
+    sigma: f64,
+    feature_angle: f64,
+) -> PrepareOptions {
+    PrepareOptions {
+        sigma,
+        feature_angle,
+        source: path.to_path_buf(),
+        ..PrepareOptions::default()
+    }
+}
+
 /// The mesh `wnoffset offset` works on: `loaded` itself, or, when it is
 /// unsuitable for the field at `sigma` (relative) and `no_prepare` is off, its
 /// prepared remesh, with the preparation's summary.
@@ -368,13 +384,10 @@ pub(crate) fn offset_input(
         "preparing the input first (disable with --no-prepare): {}",
         fit.reasons.join("; ")
     );
-    let options = PrepareOptions {
-        sigma,
-        feature_angle,
-        source: path.to_path_buf(),
-        ..PrepareOptions::default()
-    };
-    let prepared = prepare(&loaded.mesh, &options)?;
+    let prepared = prepare(
+        &loaded.mesh,
+        &offset_prepare_options(path, sigma, feature_angle),
+    )?;
     eprintln!("{}", prepared.report);
     Ok((prepared.mesh, Some(prepared.report.to_string())))
 }
