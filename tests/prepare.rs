@@ -605,9 +605,10 @@ fn a_sub_sigma_chamfer_is_merged_instead_of_tiled_with_slivers() {
 
 /// NH-Rep 00007974_5's two side holes (radius 0.5, length 7.75) are
 /// tessellated with chords spanning 90 to 120 degrees, which dip far inside
-/// the cylinder. Prepared, every vertex of the holes lies on the true
-/// cylinder and their area is the cylinder's; onto the chords (primitive
-/// snapping off) vertices sit down to 0.21 from the axis.
+/// the cylinder, and its groove with two chords over 283 degrees. Prepared,
+/// every vertex of the holes and the groove lies on the true cylinder and
+/// their area is the cylinder's; onto the chords (primitive snapping off)
+/// vertices sit down to 0.21 from the axis.
 #[test]
 fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
     let path = data_dir().join("gallery/NH-Rep__00007974_5.obj");
@@ -645,6 +646,38 @@ fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
             "patch {patch}: area {area} against {cylinder_area}"
         );
     }
+    // The groove along the bottom edge (patch 22, radius 0.5 about the line
+    // y = 5.5, z = -84.5) is tessellated by three rulings only: two chords
+    // over 283 degrees, which cut 24% of its area off.
+    let groove = |m: &TriMesh| {
+        let ids = m.patches.as_deref().unwrap();
+        let mut r: Vec<f64> = Vec::new();
+        let mut area = 0.0;
+        for (f, tri) in m.faces.iter().enumerate() {
+            if ids[f] == 22 {
+                r.extend(tri.iter().map(|&v| {
+                    let p = m.positions[v as usize];
+                    (p.y - 5.5).hypot(p.z + 84.5)
+                }));
+                area += 0.5 * m.face_cross(f).length();
+            }
+        }
+        let lo = r.iter().copied().fold(f64::MAX, f64::min);
+        let hi = r.iter().copied().fold(0.0, f64::max);
+        (lo, hi, area)
+    };
+    let groove_area = 0.5 * 283.3f64.to_radians() * 94.5;
+    let (lo, hi, area) = groove(&snapped.mesh);
+    assert!(
+        (lo - 0.5).abs() < 1e-5 * major && (hi - 0.5).abs() < 1e-5 * major,
+        "groove: radius {lo} .. {hi}"
+    );
+    assert!(
+        (area / groove_area - 1.0).abs() < 0.01,
+        "groove: area {area} against {groove_area}"
+    );
+    let (_, _, raw_area) = groove(&mesh);
+    assert!(raw_area < 0.8 * groove_area, "raw groove area {raw_area}");
     assert!(min_angle_deg(&snapped.mesh) >= 25.0);
     let chords = prepare(
         &mesh,
@@ -660,8 +693,8 @@ fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
 }
 
 /// `wnoffset info` marks the curved patches that preparation remeshes onto
-/// their exact primitive: 00007974_5's side hole (vertices on several rulings) is one, its
-/// edge fillet (two rulings, any radius fits) is not.
+/// their exact primitive: 00007974_5's side hole (vertices on several rulings)
+/// and its groove (three rulings over 283 degrees) are; a plane is not.
 #[test]
 fn cli_info_marks_the_patches_prepare_snaps() {
     let exe = env!("CARGO_BIN_EXE_wnoffset");
@@ -685,8 +718,13 @@ fn cli_info_marks_the_patches_prepare_snaps() {
         line("13")
     );
     assert!(
-        line("22").contains("cylinder") && !line("22").contains("exact"),
+        line("22").contains("cylinder") && line("22").contains("exact (prepare snaps onto it)"),
         "{}",
         line("22")
+    );
+    assert!(
+        line("2").contains("plane") && !line("2").contains("exact"),
+        "{}",
+        line("2")
     );
 }

@@ -9,7 +9,7 @@
 //! A primitive is trusted only when the input vertices pin it down: they lie
 //! on it to within the tolerance, and they are spread enough that no other
 //! surface of the same kind fits them too (four rulings of a cylinder, not
-//! two).
+//! two; three when they span a wide arc, see [`MIN_WIDE_ARC_DEGREES`]).
 
 use glam::DVec3;
 
@@ -25,6 +25,17 @@ const MAX_ROUNDS: usize = 32;
 /// Distinct samples (rulings of a cylinder or cone) needed beyond the
 /// three that determine a circle: one more to confirm it.
 const MIN_DISTINCT: usize = 4;
+
+/// Three rulings of a cylinder are enough when they span at least this arc
+/// (degrees). Three points always lie on a circle, so a fourth ruling is what
+/// tells a cylinder from two planes meeting at a fold; but the fold between
+/// the two chords of three rulings is half their arc, and a B-rep face folded
+/// by 45 degrees or more is no pair of planes. NH-Rep 00007974_5's groove
+/// (patch 22, radius 0.5) spans 283 degrees with three rulings: its two
+/// chords cut 24% of its area off and fold by 142 degrees inside the patch,
+/// where no feature line can keep them. A mesh segmented by feature angle
+/// never has such a patch: a fold of 45 degrees is a feature edge there.
+pub const MIN_WIDE_ARC_DEGREES: f64 = 90.0;
 
 /// The plane, sphere, cylinder or cone on which every vertex of the faces
 /// `faces` of `mesh` lies, if there is exactly one.
@@ -98,13 +109,15 @@ fn determined(shape: &Shape, points: &[DVec3], tolerance: f64) -> bool {
         Shape::Sphere { .. } => not_flat(),
         Shape::Cylinder { point, axis, .. } => {
             // Points along one ruling share their cross-section position.
-            distinct(
-                points.iter().map(|p| {
-                    let u = *p - point;
-                    u - axis * u.dot(axis)
-                }),
-                spread,
-            ) >= MIN_DISTINCT
+            let radial = |p: &DVec3| {
+                let u = *p - point;
+                u - axis * u.dot(axis)
+            };
+            let rulings = distinct(points.iter().map(radial), spread);
+            rulings >= MIN_DISTINCT
+                || (rulings == MIN_DISTINCT - 1
+                    && arc_span(points.iter().map(radial), axis)
+                        >= MIN_WIDE_ARC_DEGREES.to_radians())
         }
         Shape::Cone { apex, axis, .. } => {
             // Points along one ruling share their direction from the apex.
@@ -116,6 +129,25 @@ fn determined(shape: &Shape, points: &[DVec3], tolerance: f64) -> bool {
         }
         Shape::Quadric(_) => false,
     }
+}
+
+/// The arc (radians) that the radial vectors `radial` (perpendicular to the
+/// unit `axis`) cover around it: a full turn less the widest gap between
+/// consecutive directions.
+fn arc_span(radial: impl Iterator<Item = DVec3>, axis: DVec3) -> f64 {
+    let u = axis.any_orthonormal_vector();
+    let w = axis.cross(u);
+    let mut angles: Vec<f64> = radial
+        .filter(|r| r.length_squared() > 0.0)
+        .map(|r| r.dot(w).atan2(r.dot(u)))
+        .collect();
+    if angles.len() < 2 {
+        return 0.0;
+    }
+    angles.sort_by(f64::total_cmp);
+    let wrap = angles[0] + std::f64::consts::TAU - angles[angles.len() - 1];
+    let widest = angles.windows(2).map(|p| p[1] - p[0]).fold(wrap, f64::max);
+    std::f64::consts::TAU - widest
 }
 
 /// How many of `items` are farther than `spread` from every earlier distinct
@@ -216,9 +248,19 @@ mod tests {
         // plane of the faces, which is the one to keep.
         let strip = cylinder_strip(0.5, 1, 0.5);
         assert!(matches!(primitive(&strip, 1e-9), Some(Shape::Plane { .. })));
-        // Three rulings lie on one circle, but nothing confirms it.
+        // Three rulings lie on one circle, but over 57 degrees nothing
+        // confirms it (the chords fold by 29 degrees) ...
         let strip = cylinder_strip(0.5, 2, 1.0);
         assert_eq!(primitive(&strip, 1e-9), None);
+        // ... while two chords over 270 degrees fold by 135 inside one face.
+        let groove = cylinder_strip(0.5, 2, 1.5 * std::f64::consts::PI);
+        let Some(Shape::Cylinder { radius, .. }) = primitive(&groove, 1e-9) else {
+            panic!("{:?}", primitive(&groove, 1e-9))
+        };
+        assert!((radius - 0.5).abs() < 1e-9, "{radius}");
+        // Just below the bound it stays unconfirmed.
+        let narrow = cylinder_strip(0.5, 2, 0.99 * MIN_WIDE_ARC_DEGREES.to_radians());
+        assert_eq!(primitive(&narrow, 1e-9), None);
         // Four do.
         let strip = cylinder_strip(0.5, 3, 1.5);
         assert!(matches!(

@@ -860,9 +860,12 @@ struct Reference {
     curve_shapes: Vec<Vec<Shape>>,
     /// How far a point may be from a primitive and count as on it (model units).
     primitive_tolerance: f64,
-    /// Longest move from the input triangles onto a primitive (model units);
-    /// a longer one means the primitive is not the surface there.
-    max_snap: f64,
+    /// Longest move from the input triangles onto each label's primitive
+    /// (model units); a longer one means the primitive is not the surface
+    /// there.
+    patch_snap: Vec<f64>,
+    /// The same for each curve: the largest of its labels'.
+    curve_snap: Vec<f64>,
     /// Whether projections go on to the primitives yet: the iterations work on
     /// the input triangles, where every split midpoint has a nearby
     /// projection, and the primitives take over once the mesh is fine.
@@ -882,7 +885,7 @@ impl Reference {
         self.patch_shape[label]
             .filter(is_curved)
             .and_then(|s| s.closest_point(p))
-            .filter(|r| r.distance(q) <= self.max_snap)
+            .filter(|r| r.distance(q) <= self.patch_snap[label])
             .unwrap_or(q)
     }
 
@@ -895,7 +898,7 @@ impl Reference {
             return q;
         }
         project_onto_all(shapes, p, self.primitive_tolerance)
-            .filter(|r| r.distance(q) <= self.max_snap)
+            .filter(|r| r.distance(q) <= self.curve_snap[curve])
             .unwrap_or(q)
     }
 }
@@ -1196,7 +1199,39 @@ fn build_reference(
             curve_size[c as usize].push(sizes.edge[e]);
         }
     }
-    let (patch_shape, curve_shapes) = primitives(mesh, topo, features, tolerance);
+    let (patch_shape, curve_labels) = primitives(mesh, topo, features, tolerance);
+    // A move onto a primitive may be as long as the input's own chords are
+    // from it: a groove tessellated by two chords over 270 degrees is 0.67 of
+    // its radius off them, far more than half a target edge.
+    let mut patch_snap = vec![max_snap; np];
+    for f in 0..mesh.faces.len() {
+        let l = features.face_label[f] as usize;
+        if let Some(shape) = patch_shape[l].filter(is_curved) {
+            let [a, b, c] = mesh.triangle(f);
+            let sag = [
+                0.5 * (a + b),
+                0.5 * (b + c),
+                0.5 * (c + a),
+                (a + b + c) / 3.0,
+            ]
+            .into_iter()
+            .map(|m| shape.distance(m))
+            .fold(0.0, f64::max);
+            patch_snap[l] = patch_snap[l].max(SNAP_SLACK * sag);
+        }
+    }
+    let curve_snap = curve_labels
+        .iter()
+        .map(|ls| {
+            ls.iter()
+                .map(|&l| patch_snap[l as usize])
+                .fold(max_snap, f64::max)
+        })
+        .collect();
+    let curve_shapes = curve_labels
+        .iter()
+        .map(|ls| ls.iter().filter_map(|&l| patch_shape[l as usize]).collect())
+        .collect();
     Reference {
         patches: per_patch.into_iter().map(TriangleProjector::new).collect(),
         patch_size,
@@ -1205,7 +1240,8 @@ fn build_reference(
         patch_shape,
         curve_shapes,
         primitive_tolerance: tolerance,
-        max_snap,
+        patch_snap,
+        curve_snap,
         snap: false,
     }
 }
@@ -1217,14 +1253,19 @@ fn is_curved(shape: &Shape) -> bool {
     !matches!(shape, Shape::Plane { .. })
 }
 
+/// A move onto a primitive may exceed the input chords' largest distance
+/// from it by this factor: a split midpoint or relaxed vertex lies on the
+/// chords, not only at the points the sag was measured at.
+const SNAP_SLACK: f64 = 1.25;
+
 /// The exact primitive of each dense label (none when `tolerance` is 0), and
-/// for each curve the primitives of the (at most two) labels along it.
+/// for each curve the (at most two) labels with a primitive along it.
 fn primitives(
     mesh: &TriMesh,
     topo: &Topology,
     features: &Features,
     tolerance: f64,
-) -> (Vec<Option<Shape>>, Vec<Vec<Shape>>) {
+) -> (Vec<Option<Shape>>, Vec<Vec<u32>>) {
     let np = features.label_ids.len();
     if tolerance <= 0.0 {
         return (vec![None; np], vec![Vec::new(); features.num_curves]);
@@ -1262,7 +1303,10 @@ fn primitives(
             if ls.len() > 2 {
                 return Vec::new();
             }
-            ls.iter().filter_map(|&l| shapes[l as usize]).collect()
+            ls.iter()
+                .copied()
+                .filter(|&l| shapes[l as usize].is_some())
+                .collect()
         })
         .collect();
     (shapes, curves)
