@@ -189,3 +189,76 @@ fn touching_boxes_separate_with_the_backward_scheme_but_not_with_the_forward_one
         gaps[0]
     );
 }
+
+/// With `normal_steps` LM still brings a sphere to R + d when it has to make
+/// the whole move (no miter, no relaxation).
+#[test]
+fn normal_steps_bring_a_sphere_to_its_offset() {
+    let radius = 0.5;
+    let mesh = icosphere(3, radius);
+    let d = 0.04;
+    let params = OffsetParams {
+        distance: Distance::Absolute(d),
+        sigma: 0.01,
+        mitered_start: false,
+        relax: false,
+        normal_steps: true,
+        ..OffsetParams::default()
+    };
+    let out = run(&mesh, &params);
+    let (mean, spread) = radius_mean_and_spread(&out);
+    eprintln!("normal steps: mean radius {mean:.6}, spread {spread:.2e}");
+    assert!(spread <= 0.01 * d, "spread {spread}");
+    assert!(
+        (mean - (radius + d)).abs() <= 0.01 * d,
+        "mean radius {mean}"
+    );
+}
+
+/// `normal_steps` on a cube from its old positions, without relaxation (the
+/// displacement is LM's alone): a vertex inside a face moves along the
+/// face's normal and an edge vertex across its edge, up to the tilt the
+/// faces get from step to step (each step takes the normals of its start);
+/// the faces reach d and the cube stays mitered. Free steps (the paper's)
+/// slide the vertices sideways by far more.
+#[test]
+fn normal_steps_move_cube_vertices_only_across_their_face_or_edge() {
+    let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 10);
+    let d = 0.05;
+    let mut sideways = Vec::new();
+    for normal_steps in [true, false] {
+        let params = OffsetParams {
+            distance: Distance::Absolute(d),
+            sigma: 0.025,
+            mitered_start: false,
+            relax: false,
+            normal_steps,
+            ..OffsetParams::default()
+        };
+        let out = run(&mesh, &params);
+        let (mut slide, mut plane): (f64, f64) = (0.0, 0.0);
+        for (p, q) in mesh.positions.iter().zip(&out.positions) {
+            let on: Vec<usize> = (0..3).filter(|&k| p[k].abs() == 0.5).collect();
+            // Face vertex: the two in-face coordinates; edge vertex: the one along the edge.
+            if on.len() < 3 {
+                for k in (0..3).filter(|k| !on.contains(k)) {
+                    slide = slide.max((q[k] - p[k]).abs());
+                }
+            }
+            if let [k] = on.as_slice() {
+                plane = plane.max((q[*k].abs() - (0.5 + d)).abs());
+            }
+        }
+        let dev = feature_dihedral_deviation(&mesh, &out);
+        eprintln!(
+            "normal steps {normal_steps}: sideways {slide:.2e}, face-plane error {plane:.2e}, dihedral deviation {dev:.4} deg"
+        );
+        if normal_steps {
+            assert!(slide <= 1e-4 * d, "sideways {slide}");
+            assert!(plane <= 0.01 * d, "face-plane error {plane}");
+            assert!(dev < 1.0, "dihedral deviation {dev}");
+        }
+        sideways.push(slide);
+    }
+    assert!(sideways[1] > 100.0 * sideways[0], "{sideways:?}");
+}

@@ -24,6 +24,10 @@ pub trait LeastSquares {
     fn field_error_rms(&self, _residuals: &[f64]) -> Option<f64> {
         None
     }
+    /// Turns a solved increment `dx` of the damped normal equations into the
+    /// step in the unknowns, in place: the identity unless the Jacobian was
+    /// given in other coordinates (see `offset::step_subspace`).
+    fn map_step(&self, _dx: &mut [f64]) {}
 }
 
 /// `inner` with some unknowns held where they are: their Jacobian columns are
@@ -73,6 +77,9 @@ impl LeastSquares for FixedUnknowns<'_> {
     }
     fn field_error_rms(&self, residuals: &[f64]) -> Option<f64> {
         self.inner.field_error_rms(residuals)
+    }
+    fn map_step(&self, dx: &mut [f64]) {
+        self.inner.map_step(dx);
     }
 }
 
@@ -226,6 +233,7 @@ pub fn levenberg_marquardt(
                 }
                 Err(err) => return Err(err),
             }
+            problem.map_step(&mut dx);
             report.time_solve += t.elapsed().as_secs_f64();
             report.solves += 1;
             solved = true;

@@ -15,6 +15,7 @@ mod relax;
 mod schedule;
 mod sliver_repair;
 mod sparse_solve;
+mod step_subspace;
 mod untangle;
 
 pub use angle_smoothing::raise_smallest_angles;
@@ -38,4 +39,5 @@ pub use relax::{VertexRole, relax, relax_and_project, relax_region_and_project, 
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
+pub use step_subspace::{SubspaceSteps, VertexFrame, vertex_frames};
 pub use untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};

@@ -14,6 +14,7 @@ use super::relax::{VertexRole, relax_and_project, vertex_roles};
 use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 use super::sparse_solve::JacobianPattern;
+use super::step_subspace::{SubspaceSteps, vertex_frames};
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::{EdgeKind, Normalization, SurfaceLocator, Topology, TriMesh, classify_edges};
@@ -511,7 +512,14 @@ impl Offsetter {
         let fixed_columns: Vec<bool> = self.groups.as_ref().map_or_else(Vec::new, |g| {
             g.fixed_vertex.iter().flat_map(|&f| [f; 3]).collect()
         });
-        let mut pinned = FixedUnknowns::new(problem.as_mut(), &fixed_columns);
+        let mut subspace;
+        let free: &mut dyn LeastSquares = if self.params.normal_steps {
+            subspace = SubspaceSteps::new(problem.as_mut(), vertex_frames(&mesh_k, &self.roles));
+            &mut subspace
+        } else {
+            problem.as_mut()
+        };
+        let mut pinned = FixedUnknowns::new(free, &fixed_columns);
         let lm = levenberg_marquardt(&mut pinned, &mut x, &options, &mut |it| {
             progress.event(&ProgressEvent::Iteration {
                 step,

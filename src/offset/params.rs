@@ -132,6 +132,15 @@ pub struct OffsetParams {
     /// After each step, shorten the step around any new self-intersection until
     /// none is left (ours, `untangle.rs`). Default true.
     pub untangle: bool,
+    /// Confine each LM step to the directions that change the surface
+    /// (`offset/step_subspace.rs`): a smooth vertex along its normal, a
+    /// feature-line vertex across its line, a corner freely. Default false
+    /// (the paper's free steps). Free steps slide vertices tangentially by up
+    /// to many times the model's size, and the step-length cap then scales the
+    /// whole step down until LM barely moves; confined, LM descends and
+    /// features come out sharper, but on the gallery the smooth-region
+    /// distance spreads wider and the minimum angle drops (README, "LM steps").
+    pub normal_steps: bool,
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
     pub forward_stability: f64,
@@ -187,6 +196,7 @@ impl Default for OffsetParams {
             compensate: true,
             mitered_start: true,
             untangle: true,
+            normal_steps: false,
             forward_stability: 0.05,
             linear_solver: None,
             quadric: QuadricPatches::None,

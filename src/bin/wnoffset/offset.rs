@@ -64,6 +64,9 @@ pub(crate) struct OffsetArgs {
     /// Keep self-intersections a step creates instead of shortening the step around them
     #[arg(long)]
     no_untangle: bool,
+    /// Confine LM's steps to the directions that change the surface: a smooth vertex along its normal, a feature-line vertex across its line (sharper features, wider distance spread; see README)
+    #[arg(long)]
+    normal_steps: bool,
     /// Never remesh automatically, even when the input is unsuitable for the field.
     #[arg(long)]
     no_prepare: bool,
@@ -210,6 +213,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         mitered_start: !a.no_mitered_start,
         linear_solver: a.linear_solver.map(LinearSolverArg::solver),
         untangle: !a.no_untangle,
+        normal_steps: a.normal_steps,
         quadric,
         quadric_weight: a.quadric_weight,
         ..OffsetParams::default()
