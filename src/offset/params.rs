@@ -139,7 +139,8 @@ pub struct OffsetParams {
     /// to many times the model's size, and the step-length cap then scales the
     /// whole step down until LM barely moves; confined, LM descends and
     /// features come out sharper, but on the gallery the smooth-region
-    /// distance spreads wider and the minimum angle drops (README, the offset engine: "what the cap does to LM").
+    /// distance spreads wider and the minimum angle drops (README, the offset
+    /// engine: "what the cap does to LM").
     pub normal_steps: bool,
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
