@@ -68,6 +68,20 @@ impl TriMesh {
         self.face_cross(f).normalize_or_zero()
     }
 
+    /// Area-weighted unit normal of every vertex (the sum of its faces'
+    /// [`face_cross`](Self::face_cross), normalised), in vertex order; `None`
+    /// for a vertex without faces or whose faces' normals cancel.
+    pub fn vertex_normals(&self) -> Vec<Option<DVec3>> {
+        let mut sums = vec![DVec3::ZERO; self.positions.len()];
+        for f in 0..self.faces.len() {
+            let n = self.face_cross(f);
+            for &v in &self.faces[f] {
+                sums[v as usize] += n;
+            }
+        }
+        sums.into_iter().map(DVec3::try_normalize).collect()
+    }
+
     /// Barycentre of face `f`.
     #[inline]
     pub fn face_centroid(&self, f: usize) -> DVec3 {

@@ -50,7 +50,7 @@ pub fn raise_smallest_angles(
     }
     // Back onto the surface they left (as after the relaxation).
     if let Some(before) = &before {
-        project_free_onto(before, topo, roles, mesh, &moved);
+        project_free_onto(before, roles, mesh, &moved);
     }
     moved.len()
 }

@@ -66,7 +66,7 @@ pub fn relax_region_and_project(
     if passes == 0 {
         return;
     }
-    let surface = StartSurface::new(mesh, topo, roles);
+    let surface = StartSurface::new(mesh, roles);
     let start = mesh.positions.clone();
     let inside = |v: usize| region.is_none_or(|r| r.get(v).copied().unwrap_or(false));
     let moving: Vec<VertexRole> = roles
@@ -106,12 +106,11 @@ pub fn relax_region_and_project(
 /// surface is (Phong tessellation at free vertices).
 pub(super) fn project_free_onto(
     before: &TriMesh,
-    topo: &Topology,
     roles: &[VertexRole],
     mesh: &mut TriMesh,
     vertices: &[usize],
 ) {
-    let surface = StartSurface::new(before, topo, roles);
+    let surface = StartSurface::new(before, roles);
     let mut stack = Vec::new();
     for &v in vertices {
         if roles.get(v) != Some(&VertexRole::Free) || v >= mesh.num_vertices() {
@@ -184,20 +183,13 @@ struct StartSurface {
 }
 
 impl StartSurface {
-    fn new(mesh: &TriMesh, topo: &Topology, roles: &[VertexRole]) -> Self {
-        let crosses: Vec<DVec3> = (0..mesh.num_faces()).map(|f| mesh.face_cross(f)).collect();
-        let normal = |v: usize| -> Option<DVec3> {
-            if roles.get(v) != Some(&VertexRole::Free) {
-                return None;
-            }
-            let n: DVec3 = topo
-                .vertex_faces(v)
-                .iter()
-                .map(|&f| crosses[f as usize])
-                .sum();
-            n.try_normalize()
-        };
-        let normals: Vec<Option<DVec3>> = (0..mesh.num_vertices()).map(normal).collect();
+    fn new(mesh: &TriMesh, roles: &[VertexRole]) -> Self {
+        let normals: Vec<Option<DVec3>> = mesh
+            .vertex_normals()
+            .into_iter()
+            .enumerate()
+            .map(|(v, n)| n.filter(|_| roles.get(v) == Some(&VertexRole::Free)))
+            .collect();
         let corners = mesh
             .faces
             .iter()

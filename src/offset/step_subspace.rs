@@ -74,20 +74,11 @@ impl VertexFrame {
 /// - `mesh`: `|V|` positions and the faces that give the normals.
 /// - `roles`: one [`VertexRole`] per vertex, as the relaxation uses them.
 pub fn vertex_frames(mesh: &TriMesh, roles: &[VertexRole]) -> Vec<VertexFrame> {
-    let mut normals = vec![DVec3::ZERO; mesh.num_vertices()];
-    for f in 0..mesh.num_faces() {
-        let n = mesh.face_cross(f);
-        for &v in &mesh.faces[f] {
-            normals[v as usize] += n;
-        }
-    }
-    normals
-        .iter()
+    mesh.vertex_normals()
+        .into_iter()
         .zip(roles)
         .map(|(n, role)| match *role {
-            VertexRole::Free => n
-                .try_normalize()
-                .map_or(VertexFrame::FREE, VertexFrame::normal),
+            VertexRole::Free => n.map_or(VertexFrame::FREE, VertexFrame::normal),
             VertexRole::Line(p, q) => (mesh.positions[q as usize] - mesh.positions[p as usize])
                 .try_normalize()
                 .map_or(VertexFrame::FREE, VertexFrame::across),
