@@ -310,6 +310,41 @@ impl Shape {
         }
     }
 
+    /// Signed distance of `p` to the plane, sphere, cylinder or cone and its
+    /// gradient (unit): positive along the plane's normal, outside the sphere,
+    /// away from the cylinder's or the cone's axis. The gradient is the
+    /// normal line through `p`, the normal of every parallel (offset) surface
+    /// through it, so it holds for points already moved off the surface.
+    /// `None` for the general quadric (whose offsets are no quadrics), on the
+    /// centre or the axis, and behind the cone's apex.
+    pub fn signed_distance(&self, p: DVec3) -> Option<(f64, DVec3)> {
+        match *self {
+            Shape::Plane { normal, offset } => Some((normal.dot(p) - offset, normal)),
+            Shape::Sphere { center, radius } => {
+                let u = p - center;
+                let n = u.try_normalize()?;
+                Some((u.length() - radius, n))
+            }
+            Shape::Cylinder {
+                point,
+                axis,
+                radius,
+            } => radial(p, point, axis).map(|(_, _, rho, w)| (rho - radius, w)),
+            Shape::Cone {
+                apex,
+                axis,
+                half_angle,
+            } => {
+                let (s, c) = half_angle.sin_cos();
+                let (_, h, rho, w) = radial(p, apex, axis)?;
+                // In the (h, rho) half-plane the generator runs along (c, s);
+                // its normal is (-s, c).
+                (h * c + rho * s > 0.0).then_some((rho * c - h * s, w * c - axis * s))
+            }
+            Shape::Quadric(_) => None,
+        }
+    }
+
     /// The same surface as a quadric of norm 1 (the sphere, cylinder and cone exactly).
     pub fn to_quadric(&self) -> Quadric {
         let outer = |a: DVec3| DMat3::from_cols(a * a.x, a * a.y, a * a.z);

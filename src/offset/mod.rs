@@ -7,6 +7,7 @@ pub mod energy;
 mod error;
 mod linear_solver;
 mod lm;
+mod mitered_start;
 mod offsetter;
 mod params;
 mod pcg;
@@ -26,6 +27,7 @@ pub use lm::{
     FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, damping_scale,
     levenberg_marquardt,
 };
+pub use mitered_start::MiterSheets;
 pub use offsetter::{
     MAX_STALLED_STEPS, OffsetReport, Offsetter, StepReport, StepSystem, StepTimes, offset,
 };

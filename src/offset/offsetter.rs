@@ -8,6 +8,7 @@ use super::energy::quadric::{QuadricPatch, QuadricTerm, select_patches};
 use super::energy::sharp::{self, Hinge};
 use super::error::OffsetError;
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
+use super::mitered_start::MiterSheets;
 use super::params::{OffsetParams, Scheme, SharpResidual};
 use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{VertexRole, relax_and_project, vertex_roles};
@@ -17,6 +18,8 @@ use super::sparse_solve::JacobianPattern;
 use super::step_subspace::{SubspaceSteps, vertex_frames};
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
+use crate::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
+use crate::mesh::quadric_fit::{Shape, SurfaceKind};
 use crate::mesh::{EdgeKind, Normalization, SurfaceLocator, Topology, TriMesh, classify_edges};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -152,6 +155,8 @@ pub struct Offsetter {
     /// Per hinge: on an input feature edge (its rest angle stays the input's).
     feature_hinge: Vec<bool>,
     roles: Vec<VertexRole>,
+    /// Each vertex's smooth sheets, for the mitered start of every step.
+    miter: MiterSheets,
     /// Patches held on a quadric, with their vertices.
     quadric_patches: Vec<QuadricPatch>,
     locator: SurfaceLocator,
@@ -205,6 +210,12 @@ impl Offsetter {
         let kinds = classify_edges(&unit, &topo, params.feature_angle);
         let is_feature: Vec<bool> = kinds.iter().map(|k| *k != EdgeKind::Smooth).collect();
         let mut roles = vertex_roles(&topo, &is_feature);
+        let miter = MiterSheets::new(
+            &topo,
+            &is_feature,
+            unit.patches.as_deref(),
+            &primitive_shapes(&unit),
+        );
         let allowed = if params.untangle {
             AllowedPairs::of(&unit, &topo)?
         } else {
@@ -261,6 +272,7 @@ impl Offsetter {
             hinges,
             feature_hinge,
             roles,
+            miter,
             allowed,
             quadric_patches,
             history: vec![unit.positions],
@@ -543,7 +555,9 @@ impl Offsetter {
         }
         let t_relax = Instant::now();
         if self.params.relax {
+            let before = mesh.positions.clone();
             relax_and_project(&mut mesh, &self.topo, &self.roles, self.params.relax_passes);
+            self.miter.onto_primitives(&before, &mut mesh.positions);
         }
         let relax_time = t_relax.elapsed().as_secs_f64();
         let t_untangle = Instant::now();
@@ -773,7 +787,8 @@ impl Offsetter {
         };
         // Start from the mitered displacement of every vertex (ours): LM then only corrects.
         let mut start = if self.params.mitered_start {
-            mitered_guess(mesh_k, &self.topo, plane_step(sigma, o_hat))
+            self.miter
+                .start(mesh_k, plane_step(sigma, o_hat), self.params.surface_miter)
         } else {
             mesh_k.positions.clone()
         };
@@ -1002,47 +1017,26 @@ pub fn offset(
 /// uncapped Gauss-Newton steps (up to 8 sigma) were all rejected.
 const MAX_STEP_SIGMAS: f64 = 0.5;
 
-/// Each vertex moved so that its incident face planes move by `delta` (signed):
-/// the least-squares solution of `n_f . d = delta` over its faces (area
-/// weighted), regularised towards `delta` times the vertex normal so edges and
-/// flat regions stay determined. A corner of a cube gets the exact miter.
-fn mitered_guess(mesh: &TriMesh, topo: &Topology, delta: f64) -> Vec<DVec3> {
-    const REGULARISE: f64 = 1e-3;
-    (0..mesh.num_vertices())
-        .into_par_iter()
-        .map(|v| {
-            let p = mesh.positions[v];
-            let mut m = glam::DMat3::ZERO;
-            let mut rhs = DVec3::ZERO;
-            let mut normal = DVec3::ZERO;
-            let mut area = 0.0;
-            for &f in topo.vertex_faces(v) {
-                let c = mesh.face_cross(f as usize);
-                let a = 0.5 * c.length();
-                if a <= 0.0 {
-                    continue;
-                }
-                let n = c / (2.0 * a);
-                m += glam::DMat3::from_cols(n * n.x, n * n.y, n * n.z) * a;
-                rhs += n * (a * delta);
-                normal += n * a;
-                area += a;
-            }
-            if area <= 0.0 {
-                return p;
-            }
-            let nbar = normal.normalize_or_zero();
-            m += glam::DMat3::IDENTITY * (REGULARISE * area);
-            rhs += nbar * (REGULARISE * area * delta);
-            let d = m.inverse() * rhs;
-            // A needle tip's miter is unbounded; the field corrects what the clamp leaves.
-            let limit = 3.0 * delta.abs();
-            let d = if d.is_finite() {
-                d.clamp_length_max(limit)
-            } else {
-                nbar * delta
-            };
-            p + d
+/// The input's patches (normalised units) that fit a plane, sphere, cylinder
+/// or cone within [`DEFAULT_CLASSIFY_TOLERANCE`] of the major axis, by id:
+/// their normal lines guide the mitered start.
+fn primitive_shapes(unit: &TriMesh) -> BTreeMap<u32, Shape> {
+    let Some(ids) = unit
+        .patches
+        .as_deref()
+        .filter(|p| p.len() == unit.num_faces())
+    else {
+        return BTreeMap::new();
+    };
+    classify_patches(unit, ids, DEFAULT_CLASSIFY_TOLERANCE)
+        .into_iter()
+        .filter(|p| {
+            p.relative_rms
+                .is_some_and(|r| r <= DEFAULT_CLASSIFY_TOLERANCE)
+        })
+        .filter_map(|p| {
+            let shape = p.fit?.shape;
+            (shape.kind() != SurfaceKind::Quadric).then_some((p.id, shape))
         })
         .collect()
 }

@@ -129,6 +129,17 @@ pub struct OffsetParams {
     /// (ours) instead of the previous positions; LM then only corrects, which
     /// saves most iterations. Default true.
     pub mitered_start: bool,
+    /// Miter feature lines and corners where the patches' surfaces meet
+    /// (their fitted plane, sphere, cylinder or cone) instead of where the
+    /// facets' planes meet (`offset/mitered_start.rs`). Default false.
+    /// The surfaces' miter is the exact offset of a CAD part (a hole's rim
+    /// lands on the offset cylinder and the offset plane), but the offset
+    /// surfaces meet at other angles than the input's, so the facets at such
+    /// a crease turn: 00007974_5 at sigma 0.002, d = 0.2% of the major axis,
+    /// put its hole rims within 1e-5 of the offset cylinders instead of 0.04
+    /// (a fifth of d) outside, and raised the hole rims' dihedral deviation
+    /// from 0.9 to 5.5 degrees.
+    pub surface_miter: bool,
     /// After each step, shorten the step around any new self-intersection until
     /// none is left (ours, `untangle.rs`). Default true.
     pub untangle: bool,
@@ -196,6 +207,7 @@ impl Default for OffsetParams {
             jacobian_vertices: 8,
             compensate: true,
             mitered_start: true,
+            surface_miter: false,
             untangle: true,
             normal_steps: false,
             forward_stability: 0.05,

@@ -58,6 +58,11 @@ pub(crate) struct OffsetArgs {
     /// Start each step from the previous mesh instead of its mitered displacement.
     #[arg(long)]
     no_mitered_start: bool,
+    /// Miter creases where the patches' fitted surfaces meet (exact for CAD
+    /// planes, cylinders, cones, spheres), not where the facets' planes do;
+    /// the facets at such creases then turn with the surfaces.
+    #[arg(long)]
+    surface_miter: bool,
     /// Linear solver of each LM iteration (default: PCG from the mitered start, Cholesky with --no-mitered-start).
     #[arg(long, value_enum)]
     linear_solver: Option<LinearSolverArg>,
@@ -211,6 +216,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         },
         compensate: !a.no_compensate,
         mitered_start: !a.no_mitered_start,
+        surface_miter: a.surface_miter,
         linear_solver: a.linear_solver.map(LinearSolverArg::solver),
         untangle: !a.no_untangle,
         normal_steps: a.normal_steps,

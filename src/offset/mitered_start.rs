@@ -1,0 +1,503 @@
+//! A step's start (ours): every vertex moved so that each smooth sheet of
+//! surface through it moves by the step's distance along the sheet's normal.
+//!
+//! A vertex inside a smooth region has one sheet and moves along its normal;
+//! a vertex on a feature line has two and a corner three or more, and moves
+//! to where the moved sheets meet (the miter). A sheet is the fan of the
+//! vertex's faces connected across non-feature edges; its normal at the
+//! vertex is that of the primitive its patch lies on (plane, sphere,
+//! cylinder, cone, fitted to the input) where there is one, else the
+//! area-weighted mean of its faces' normals.
+//!
+//! Why sheets and not faces: moving every incident face's plane by `d`
+//! offsets the tessellation, not the surface it stands for. Between chords
+//! that fold by `alpha` a vertex then lands at `d / cos(alpha / 2)`, and where
+//! a plane meets the one-sided fan of chords at a hole's rim, the miter of
+//! the plane and the chords is short of the cylinder's offset (00007974_5 at
+//! sigma 0.002: 0.17 of 0.189 radially, so the rims stayed 0.04 outside the
+//! offset cylinder). A primitive's normal line is the normal of all its
+//! offsets, so the start of step k is exact on such patches at every k.
+
+use crate::mesh::quadric_fit::Shape;
+use crate::mesh::{Topology, TriMesh};
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+
+/// Weight of the pull towards `d` times the mean sheet normal, relative to the
+/// sheets' own: it fixes the miter's component along a feature line (and
+/// between two nearly tangent sheets) without moving the miter itself.
+const REGULARISE: f64 = 1e-6;
+
+/// [`REGULARISE`] for the facets' miter, relative to their area; kept at
+/// the value the facets' miter has always used, so feature lines start
+/// where they did before sheets.
+const FACET_REGULARISE: f64 = 1e-3;
+
+/// Gauss-Newton iterations for a vertex on two or more curved sheets (the
+/// level of a cylinder is not linear; planes converge in one).
+const GAUSS_NEWTON_ITERATIONS: usize = 6;
+
+/// A primitive's normal is used where it is within this angle of the sheet's
+/// mean face normal (the faces can stray from the fit near a patch's rim).
+const MAX_PRIMITIVE_TILT_DEGREES: f64 = 45.0;
+
+/// A move longer than this many times the step's distance is clamped: a
+/// needle tip's miter is unbounded, the field corrects what the clamp leaves.
+const MAX_MITER_STEPS: f64 = 3.0;
+
+/// One sheet of a vertex: a range of [`MiterSheets::faces`] and its primitive.
+#[derive(Clone, Copy, Debug)]
+struct Sheet {
+    first: u32,
+    len: u32,
+    shape: Option<u32>,
+}
+
+/// Every vertex's sheets, computed once per run (the connectivity and the
+/// feature edges do not change).
+#[derive(Clone, Debug, Default)]
+pub struct MiterSheets {
+    /// Vertex `v`'s sheets are `sheets[vertex_first[v]..vertex_first[v + 1]]`.
+    vertex_first: Vec<u32>,
+    sheets: Vec<Sheet>,
+    faces: Vec<u32>,
+    shapes: Vec<Shape>,
+}
+
+impl MiterSheets {
+    /// Splits each vertex's faces of `topo` into sheets at the edges marked in
+    /// `is_feature` (per edge of `topo`; boundary edges end a sheet anyway).
+    ///
+    /// `patches` (one id per face) and `shapes` (id -> primitive) give a sheet
+    /// whose faces all lie in one patch that patch's primitive.
+    pub fn new(
+        topo: &Topology,
+        is_feature: &[bool],
+        patches: Option<&[u32]>,
+        shapes: &BTreeMap<u32, Shape>,
+    ) -> Self {
+        let index: BTreeMap<u32, u32> = shapes
+            .keys()
+            .enumerate()
+            .map(|(i, &id)| (id, i as u32))
+            .collect();
+        let mut out = MiterSheets {
+            vertex_first: Vec::with_capacity(topo.num_vertices() + 1),
+            shapes: shapes.values().copied().collect(),
+            ..Default::default()
+        };
+        let mut parent: Vec<usize> = Vec::new();
+        for v in 0..topo.num_vertices() {
+            out.vertex_first.push(out.sheets.len() as u32);
+            let fan = topo.vertex_faces(v);
+            parent.clear();
+            parent.extend(0..fan.len());
+            for (i, &f) in fan.iter().enumerate() {
+                for e in topo.face_edges(f as usize) {
+                    let e = e as usize;
+                    if is_feature.get(e).copied().unwrap_or(true)
+                        || !topo.edge(e).contains(&(v as u32))
+                    {
+                        continue;
+                    }
+                    for &g in topo.edge_faces(e) {
+                        if let Some(j) = fan.iter().position(|&h| h == g) {
+                            let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                            parent[a.max(b)] = a.min(b);
+                        }
+                    }
+                }
+            }
+            for r in 0..fan.len() {
+                if root(&mut parent, r) != r {
+                    continue;
+                }
+                let first = out.faces.len() as u32;
+                for (i, &f) in fan.iter().enumerate() {
+                    if root(&mut parent, i) == r {
+                        out.faces.push(f);
+                    }
+                }
+                let members = &out.faces[first as usize..];
+                let shape = patches.and_then(|p| {
+                    let id = *p.get(members[0] as usize)?;
+                    members
+                        .iter()
+                        .all(|&f| p.get(f as usize) == Some(&id))
+                        .then(|| index.get(&id).copied())
+                        .flatten()
+                });
+                out.sheets.push(Sheet {
+                    first,
+                    len: members.len() as u32,
+                    shape,
+                });
+            }
+        }
+        out.vertex_first.push(out.sheets.len() as u32);
+        out
+    }
+
+    /// Number of sheets at vertex `v` (0 for an unreferenced vertex).
+    pub fn num_sheets(&self, v: usize) -> usize {
+        match (self.vertex_first.get(v), self.vertex_first.get(v + 1)) {
+            (Some(&a), Some(&b)) => (b - a) as usize,
+            _ => 0,
+        }
+    }
+
+    /// The positions of `mesh` (whose connectivity these sheets were built
+    /// on) with every vertex moved so that each of its sheets moves by
+    /// `delta` (signed, > 0 along the outward normals).
+    ///
+    /// A smooth vertex of a primitive patch moves along the primitive's
+    /// normal line. With `surfaces`, a vertex on two or more sheets goes
+    /// where the sheets' surfaces meet, and a smooth vertex off the
+    /// primitives along its sheet's mean normal. Without, every other vertex
+    /// goes where its facets' planes, each moved by `delta`, meet (least
+    /// squares over the facets, area-weighted): that keeps the facets'
+    /// dihedral angles at a crease, and at the soft creases below the
+    /// feature angle too (fandisk at -2% along mean normals: dihedral mean
+    /// 1.00 degrees instead of 0.96, min angle 0.1 instead of 4.9).
+    pub fn start(&self, mesh: &TriMesh, delta: f64, surfaces: bool) -> Vec<DVec3> {
+        let crosses: Vec<DVec3> = (0..mesh.num_faces())
+            .into_par_iter()
+            .map(|f| mesh.face_cross(f))
+            .collect();
+        (0..mesh.num_vertices())
+            .into_par_iter()
+            .map(|v| {
+                let p = mesh.positions[v];
+                let (Some(&a), Some(&b)) = (self.vertex_first.get(v), self.vertex_first.get(v + 1))
+                else {
+                    return p;
+                };
+                let sheets = &self.sheets[a as usize..b as usize];
+                let levels: Vec<Level> = sheets
+                    .iter()
+                    .filter_map(|sheet| self.level(sheet, p, &crosses))
+                    .collect();
+                let on_primitive = matches!(levels.as_slice(), [Level::Primitive { .. }]);
+                if !surfaces && !on_primitive {
+                    let faces = sheets.iter().flat_map(|s| {
+                        self.faces[s.first as usize..(s.first + s.len) as usize].iter()
+                    });
+                    let d = facet_miter(faces.map(|&f| crosses[f as usize]), delta);
+                    return p + d.clamp_length_max(MAX_MITER_STEPS * delta.abs());
+                }
+                p + miter(p, &levels, delta).clamp_length_max(MAX_MITER_STEPS * delta.abs())
+            })
+            .collect()
+    }
+
+    /// Puts every vertex with one sheet on a primitive (a smooth vertex of a
+    /// plane, sphere, cylinder or cone patch) back on the parallel surface
+    /// it was on in `before`, along the primitive's normal line through it;
+    /// the others stay. Why: relaxation projects onto the facets of the
+    /// pre-relaxation mesh, whose chords are off the offset cylinder; on
+    /// 00007974_5 (sigma 0.002, d = 0.2%) that left patch 10's vertices
+    /// up to 0.03 inside it, a sixth of d.
+    pub fn onto_primitives(&self, before: &[DVec3], after: &mut [DVec3]) {
+        after.par_iter_mut().enumerate().for_each(|(v, x)| {
+            let (Some(&a), Some(&b), Some(&p)) = (
+                self.vertex_first.get(v),
+                self.vertex_first.get(v + 1),
+                before.get(v),
+            ) else {
+                return;
+            };
+            let [sheet] = &self.sheets[a as usize..b as usize] else {
+                return;
+            };
+            let Some(shape) = sheet.shape.map(|s| self.shapes[s as usize]) else {
+                return;
+            };
+            if let (Some((want, _)), Some((now, n))) =
+                (shape.signed_distance(p), shape.signed_distance(*x))
+            {
+                *x -= n * (now - want);
+            }
+        });
+    }
+
+    /// Sheet `sheet`'s level function at `p`.
+    fn level(&self, sheet: &Sheet, p: DVec3, crosses: &[DVec3]) -> Option<Level> {
+        let faces = &self.faces[sheet.first as usize..(sheet.first + sheet.len) as usize];
+        let mean = faces
+            .iter()
+            .map(|&f| crosses[f as usize])
+            .sum::<DVec3>()
+            .try_normalize()?;
+        let cos_tilt = MAX_PRIMITIVE_TILT_DEGREES.to_radians().cos();
+        let primitive = sheet.shape.and_then(|s| {
+            let shape = self.shapes[s as usize];
+            let (value, n) = shape.signed_distance(p)?;
+            let sign = if n.dot(mean) < 0.0 { -1.0 } else { 1.0 };
+            (sign * n.dot(mean) >= cos_tilt).then_some(Level::Primitive {
+                shape,
+                sign,
+                at_start: sign * value,
+            })
+        });
+        Some(primitive.unwrap_or(Level::Plane {
+            normal: mean,
+            point: p,
+        }))
+    }
+}
+
+/// A sheet's signed distance function, oriented along its outward normal.
+#[derive(Clone, Copy, Debug)]
+enum Level {
+    /// The plane through the vertex with the sheet's mean normal.
+    Plane { normal: DVec3, point: DVec3 },
+    /// The patch's primitive, `sign` times its signed distance; `at_start`
+    /// is the (oriented) value at the vertex.
+    Primitive {
+        shape: Shape,
+        sign: f64,
+        at_start: f64,
+    },
+}
+
+impl Level {
+    /// How far `x` is beyond this sheet's level at the vertex, and the
+    /// gradient (unit); `None` where the primitive has none (its axis).
+    fn eval(&self, x: DVec3) -> Option<(f64, DVec3)> {
+        match *self {
+            Level::Plane { normal, point } => Some((normal.dot(x - point), normal)),
+            Level::Primitive {
+                shape,
+                sign,
+                at_start,
+            } => {
+                let (value, n) = shape.signed_distance(x)?;
+                Some((sign * value - at_start, n * sign))
+            }
+        }
+    }
+}
+
+/// The move from `p` that puts it at `delta` beyond every sheet's level
+/// (least squares, Gauss-Newton on the primitives' distances): along one
+/// sheet's normal line; for two, to the point of their moved line nearest to
+/// `p + delta * mean normal`; for a corner, to its point. Every sheet counts
+/// the same: the miter is a condition per sheet, whatever its area.
+fn miter(p: DVec3, levels: &[Level], delta: f64) -> DVec3 {
+    let Some(nbar) = levels
+        .iter()
+        .filter_map(|l| l.eval(p).map(|(_, n)| n))
+        .sum::<DVec3>()
+        .try_normalize()
+    else {
+        return DVec3::ZERO;
+    };
+    if let [level] = levels {
+        // A normal line is straight: one sheet needs no iteration.
+        return level.eval(p).map_or(nbar * delta, |(_, n)| n * delta);
+    }
+    let weight = REGULARISE * levels.len() as f64;
+    let rest = p + nbar * delta;
+    let mut x = p;
+    for _ in 0..GAUSS_NEWTON_ITERATIONS {
+        let mut m = DMat3::IDENTITY * weight;
+        let mut rhs = (rest - x) * weight;
+        for level in levels {
+            let Some((value, n)) = level.eval(x) else {
+                continue;
+            };
+            m += DMat3::from_cols(n * n.x, n * n.y, n * n.z);
+            rhs += n * (delta - value);
+        }
+        let dx = m.inverse() * rhs;
+        if !dx.is_finite() {
+            return nbar * delta;
+        }
+        x += dx;
+        if dx.length() <= 1e-12 * delta.abs() {
+            break;
+        }
+    }
+    x - p
+}
+
+/// The move that puts every facet's plane (`crosses`: the facets' cross
+/// products, twice their area along their normals) at `delta`, in least
+/// squares weighted by area, held towards `delta` times the mean normal
+/// along the crease's line (weight [`FACET_REGULARISE`]).
+fn facet_miter(crosses: impl Iterator<Item = DVec3>, delta: f64) -> DVec3 {
+    let mut m = DMat3::ZERO;
+    let mut rhs = DVec3::ZERO;
+    let mut normal = DVec3::ZERO;
+    let mut area = 0.0;
+    for c in crosses {
+        let a = 0.5 * c.length();
+        if a <= 0.0 {
+            continue;
+        }
+        let n = c / (2.0 * a);
+        m += DMat3::from_cols(n * n.x, n * n.y, n * n.z) * a;
+        rhs += n * (a * delta);
+        normal += n * a;
+        area += a;
+    }
+    if area <= 0.0 {
+        return DVec3::ZERO;
+    }
+    let nbar = normal.normalize_or_zero();
+    m += DMat3::IDENTITY * (FACET_REGULARISE * area);
+    rhs += nbar * (FACET_REGULARISE * area * delta);
+    let d = m.inverse() * rhs;
+    if d.is_finite() { d } else { nbar * delta }
+}
+
+/// Union-find root with path halving.
+fn root(parent: &mut [usize], mut i: usize) -> usize {
+    while parent[i] != i {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
+    }
+    i
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{EdgeKind, classify_edges};
+    use crate::mesh::{box_mesh, icosphere};
+
+    fn sheets_of(mesh: &TriMesh, shapes: &BTreeMap<u32, Shape>) -> MiterSheets {
+        let topo = Topology::new(mesh);
+        let feature: Vec<bool> = classify_edges(mesh, &topo, 30.0)
+            .iter()
+            .map(|k| *k != EdgeKind::Smooth)
+            .collect();
+        MiterSheets::new(&topo, &feature, mesh.patches.as_deref(), shapes)
+    }
+
+    #[test]
+    fn a_cube_gets_the_exact_miter() {
+        let cube = box_mesh(DVec3::ZERO, DVec3::ONE, 3);
+        let sheets = sheets_of(&cube, &BTreeMap::new());
+        // The facets' miter is held towards the mean normal by 1e-3 of the area.
+        for (surfaces, tolerance) in [(true, 1e-5), (false, 3e-3)] {
+            let moved = sheets.start(&cube, 0.1, surfaces);
+            for (p, q) in cube.positions.iter().zip(&moved) {
+                // Each coordinate on a face of the box moves out by 0.1, the others stay.
+                for k in 0..3 {
+                    let expect = match p[k] {
+                        0.0 => -0.1,
+                        1.0 => 0.1,
+                        _ => 0.0,
+                    };
+                    assert!((q[k] - p[k] - expect).abs() < tolerance * 0.1, "{p} -> {q}");
+                }
+            }
+        }
+        let corners = (0..cube.num_vertices())
+            .filter(|&v| sheets.num_sheets(v) == 3)
+            .count();
+        assert_eq!(corners, 8);
+    }
+
+    #[test]
+    fn a_sphere_moves_by_the_distance_not_the_facets_miter() {
+        let mut ball = icosphere(2, 1.0);
+        ball.patches = Some(vec![0; ball.num_faces()]);
+        let sphere = Shape::Sphere {
+            center: DVec3::ZERO,
+            radius: 1.0,
+        };
+        let exact = sheets_of(&ball, &BTreeMap::from([(0, sphere)])).start(&ball, 0.05, false);
+        let facets = sheets_of(&ball, &BTreeMap::new()).start(&ball, 0.05, false);
+        for (q, f) in exact.iter().zip(&facets) {
+            assert!((q.length() - 1.05).abs() < 1e-12, "{}", q.length());
+            // The facets fold by about 19 degrees: their miter is 0.05 / cos(9.5).
+            assert!(f.length() > 1.05 + 0.005 * 0.05, "{}", f.length());
+        }
+    }
+
+    #[test]
+    fn a_cylinder_patch_next_to_a_plane_moves_onto_the_offset_cylinder() {
+        // A quarter pipe (radius 1 about the z axis, 6 chords) meeting the
+        // plane y = 0 at a right angle along the rim x = 1.
+        let n = 6;
+        let mut positions = Vec::new();
+        for z in [0.0, 1.0] {
+            for i in 0..=n {
+                let t = std::f64::consts::FRAC_PI_2 * i as f64 / n as f64;
+                positions.push(DVec3::new(t.cos(), t.sin(), z));
+            }
+            positions.push(DVec3::new(3.0, 0.0, z));
+        }
+        let row = (n + 2) as u32;
+        let n = n as u32;
+        // Quads from a to b along z = 0 (and up to z = 1): the arc's wound so
+        // their normals point at the axis (a hole), the plane's along -y.
+        let quads = (0..n).map(|i| (i + 1, i, 0)).chain([(0, n + 1, 1)]);
+        let mut faces = Vec::new();
+        let mut patches = Vec::new();
+        for (a, b, patch) in quads {
+            faces.push([a, b, b + row]);
+            faces.push([a, b + row, a + row]);
+            patches.extend([patch; 2]);
+        }
+        let mesh = TriMesh {
+            positions,
+            faces,
+            patches: Some(patches),
+        };
+        let cylinder = Shape::Cylinder {
+            point: DVec3::ZERO,
+            axis: DVec3::Z,
+            radius: 1.0,
+        };
+        let plane = Shape::Plane {
+            normal: DVec3::Y,
+            offset: 0.0,
+        };
+        let d = 0.1;
+        let radius = |q: DVec3| q.truncate().length();
+        let exact =
+            sheets_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)])).start(&mesh, d, true);
+        let facets =
+            sheets_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)])).start(&mesh, d, false);
+        let mean = sheets_of(&mesh, &BTreeMap::new()).start(&mesh, d, true);
+        // Faces are wound so their normals point towards the axis: a hole.
+        for (v, p) in mesh.positions.iter().enumerate().filter(|(_, p)| p.x < 1.5) {
+            assert!(
+                (radius(exact[v]) - 0.9).abs() < 1e-6,
+                "vertex {v} at {p}: {}",
+                exact[v]
+            );
+            // Along the axis nothing moves.
+            assert!((exact[v].z - p.z).abs() < 1e-9, "vertex {v}: {}", exact[v]);
+        }
+        // Without the primitive, or on the facets' planes, the rim vertex (on
+        // the feature line) falls short; inside the patch the facets' miter
+        // still follows the cylinder's normal lines.
+        assert!(radius(mean[0]) > 0.9 + 0.01 * d, "{}", radius(mean[0]));
+        assert!(radius(facets[0]) > 0.9 + 0.01 * d, "{}", radius(facets[0]));
+        for (v, &q) in facets.iter().enumerate().take(n as usize).skip(1) {
+            assert!((radius(q) - 0.9).abs() < 1e-9, "vertex {v}: {q}");
+        }
+        assert!(
+            (exact[0].y + d).abs() < 1e-6,
+            "the rim moves with the plane too"
+        );
+        // A relaxation's chordal error on the cylinder and the plane goes; the
+        // rim (on two sheets) keeps its own.
+        let sheets = sheets_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)]));
+        let mut relaxed = exact.clone();
+        for q in relaxed.iter_mut() {
+            *q += DVec3::new(0.01, -0.02, 0.03);
+        }
+        sheets.onto_primitives(&exact, &mut relaxed);
+        for (v, &q) in relaxed.iter().enumerate().take(n as usize + 1).skip(1) {
+            assert!((radius(q) - 0.9).abs() < 1e-12, "vertex {v}: {q}");
+            assert!((q.z - 0.03).abs() < 1e-12, "along the axis: {q}");
+        }
+        assert_eq!(relaxed[0], exact[0] + DVec3::new(0.01, -0.02, 0.03));
+    }
+}
