@@ -147,8 +147,8 @@ impl MiterSheets {
         }
     }
 
-    /// The positions of `mesh` (whose connectivity these sheets were built
-    /// on) with every vertex moved so that each of its sheets moves by
+    /// The positions of `mesh` (whose connectivity `topo` is, the one these
+    /// sheets were built on) with every vertex moved so that each of its sheets moves by
     /// `delta` (signed, > 0 along the outward normals).
     ///
     /// A smooth vertex of a primitive patch moves along the primitive's
@@ -160,7 +160,7 @@ impl MiterSheets {
     /// dihedral angles at a crease, and at the soft creases below the
     /// feature angle too (fandisk at -2% along mean normals: dihedral mean
     /// 1.00 degrees instead of 0.96, min angle 0.1 instead of 4.9).
-    pub fn start(&self, mesh: &TriMesh, delta: f64, surfaces: bool) -> Vec<DVec3> {
+    pub fn start(&self, mesh: &TriMesh, topo: &Topology, delta: f64, surfaces: bool) -> Vec<DVec3> {
         let crosses: Vec<DVec3> = (0..mesh.num_faces())
             .into_par_iter()
             .map(|f| mesh.face_cross(f))
@@ -180,9 +180,9 @@ impl MiterSheets {
                     .collect();
                 let on_primitive = matches!(levels.as_slice(), [Level::Primitive { .. }]);
                 if !surfaces && !on_primitive {
-                    let faces = sheets.iter().flat_map(|s| {
-                        self.faces[s.first as usize..(s.first + s.len) as usize].iter()
-                    });
+                    // In the fan's own order: the sums of the facets' miter
+                    // before sheets, so its offsets are the same bit for bit.
+                    let faces = topo.vertex_faces(v).iter();
                     let d = facet_miter(faces.map(|&f| crosses[f as usize]), delta);
                     return p + d.clamp_length_max(MAX_MITER_STEPS * delta.abs());
                 }
@@ -367,22 +367,33 @@ mod tests {
     use crate::mesh::{EdgeKind, classify_edges};
     use crate::mesh::{box_mesh, icosphere};
 
-    fn sheets_of(mesh: &TriMesh, shapes: &BTreeMap<u32, Shape>) -> MiterSheets {
+    fn sheets_of(mesh: &TriMesh, shapes: &BTreeMap<u32, Shape>) -> (MiterSheets, Topology) {
         let topo = Topology::new(mesh);
         let feature: Vec<bool> = classify_edges(mesh, &topo, 30.0)
             .iter()
             .map(|k| *k != EdgeKind::Smooth)
             .collect();
-        MiterSheets::new(&topo, &feature, mesh.patches.as_deref(), shapes)
+        let sheets = MiterSheets::new(&topo, &feature, mesh.patches.as_deref(), shapes);
+        (sheets, topo)
+    }
+
+    fn start_of(
+        mesh: &TriMesh,
+        shapes: &BTreeMap<u32, Shape>,
+        d: f64,
+        surfaces: bool,
+    ) -> Vec<DVec3> {
+        let (sheets, topo) = sheets_of(mesh, shapes);
+        sheets.start(mesh, &topo, d, surfaces)
     }
 
     #[test]
     fn a_cube_gets_the_exact_miter() {
         let cube = box_mesh(DVec3::ZERO, DVec3::ONE, 3);
-        let sheets = sheets_of(&cube, &BTreeMap::new());
+        let (sheets, topo) = sheets_of(&cube, &BTreeMap::new());
         // The facets' miter is held towards the mean normal by 1e-3 of the area.
         for (surfaces, tolerance) in [(true, 1e-5), (false, 3e-3)] {
-            let moved = sheets.start(&cube, 0.1, surfaces);
+            let moved = sheets.start(&cube, &topo, 0.1, surfaces);
             for (p, q) in cube.positions.iter().zip(&moved) {
                 // Each coordinate on a face of the box moves out by 0.1, the others stay.
                 for k in 0..3 {
@@ -409,8 +420,8 @@ mod tests {
             center: DVec3::ZERO,
             radius: 1.0,
         };
-        let exact = sheets_of(&ball, &BTreeMap::from([(0, sphere)])).start(&ball, 0.05, false);
-        let facets = sheets_of(&ball, &BTreeMap::new()).start(&ball, 0.05, false);
+        let exact = start_of(&ball, &BTreeMap::from([(0, sphere)]), 0.05, false);
+        let facets = start_of(&ball, &BTreeMap::new(), 0.05, false);
         for (q, f) in exact.iter().zip(&facets) {
             assert!((q.length() - 1.05).abs() < 1e-12, "{}", q.length());
             // The facets fold by about 19 degrees: their miter is 0.05 / cos(9.5).
@@ -459,11 +470,14 @@ mod tests {
         };
         let d = 0.1;
         let radius = |q: DVec3| q.truncate().length();
-        let exact =
-            sheets_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)])).start(&mesh, d, true);
-        let facets =
-            sheets_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)])).start(&mesh, d, false);
-        let mean = sheets_of(&mesh, &BTreeMap::new()).start(&mesh, d, true);
+        let exact = start_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)]), d, true);
+        let facets = start_of(
+            &mesh,
+            &BTreeMap::from([(0, cylinder), (1, plane)]),
+            d,
+            false,
+        );
+        let mean = start_of(&mesh, &BTreeMap::new(), d, true);
         // Faces are wound so their normals point towards the axis: a hole.
         for (v, p) in mesh.positions.iter().enumerate().filter(|(_, p)| p.x < 1.5) {
             assert!(
@@ -488,7 +502,7 @@ mod tests {
         );
         // A relaxation's chordal error on the cylinder and the plane goes; the
         // rim (on two sheets) keeps its own.
-        let sheets = sheets_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)]));
+        let (sheets, _) = sheets_of(&mesh, &BTreeMap::from([(0, cylinder), (1, plane)]));
         let mut relaxed = exact.clone();
         for q in relaxed.iter_mut() {
             *q += DVec3::new(0.01, -0.02, 0.03);

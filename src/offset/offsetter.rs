@@ -667,6 +667,11 @@ impl Offsetter {
         if repair.moved_vertices == 0 {
             return Ok(None);
         }
+        // The repair moves vertices within their faces' planes, off a curved
+        // primitive (00007974_5's holes of radius 0.5 at sigma 0.002 with
+        // `surface_miter`: vertices next to the rims up to 0.15 off the
+        // offset cylinder, the patch's fit 1.1% of d off).
+        self.miter.onto_primitives(&before, &mut mesh.positions);
         let guard = if self.params.untangle {
             let (report, pairs) = untangle(
                 &before,
@@ -787,8 +792,12 @@ impl Offsetter {
         };
         // Start from the mitered displacement of every vertex (ours): LM then only corrects.
         let mut start = if self.params.mitered_start {
-            self.miter
-                .start(mesh_k, plane_step(sigma, o_hat), self.params.surface_miter)
+            self.miter.start(
+                mesh_k,
+                &self.topo,
+                plane_step(sigma, o_hat),
+                self.params.surface_miter,
+            )
         } else {
             mesh_k.positions.clone()
         };
