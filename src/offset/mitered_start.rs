@@ -194,7 +194,8 @@ impl MiterSheets {
     /// Puts every vertex with one sheet on a primitive (a smooth vertex of a
     /// plane, sphere, cylinder or cone patch) back on the parallel surface
     /// it was on in `before`, along the primitive's normal line through it;
-    /// the others stay. Why: relaxation projects onto the facets of the
+    /// the others stay. `before` and `after` are positions of the mesh these
+    /// sheets were built on. Why: relaxation projects onto the facets of the
     /// pre-relaxation mesh, whose chords are off the offset cylinder; on
     /// 00007974_5 (sigma 0.002, d = 0.2%) that left patch 10's vertices
     /// up to 0.03 inside it, a sixth of d.

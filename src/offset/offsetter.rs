@@ -668,10 +668,15 @@ impl Offsetter {
             return Ok(None);
         }
         // The repair moves vertices within their faces' planes, off a curved
-        // primitive (00007974_5's holes of radius 0.5 at sigma 0.002 with
-        // `surface_miter`: vertices next to the rims up to 0.15 off the
-        // offset cylinder, the patch's fit 1.1% of d off).
-        self.miter.onto_primitives(&before, &mut mesh.positions);
+        // primitive. With the surfaces' miter the primitives are the shape to
+        // keep, so they go back (00007974_5's holes of radius 0.5 at sigma
+        // 0.002: vertices next to the rims were up to 0.15 off the offset
+        // cylinder). With the facets' miter the repair stands: going back
+        // undid part of it next to the nut's creases at -2% (kept-crease
+        // mean 1.47 degrees instead of 1.11).
+        if self.params.surface_miter {
+            self.miter.onto_primitives(&before, &mut mesh.positions);
+        }
         let guard = if self.params.untangle {
             let (report, pairs) = untangle(
                 &before,
