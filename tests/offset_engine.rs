@@ -262,3 +262,86 @@ fn normal_steps_move_cube_vertices_only_across_their_face_or_edge() {
     }
     assert!(sideways[1] > 100.0 * sideways[0], "{sideways:?}");
 }
+
+/// A closed cylinder of radius 1 and height 2 about the z axis: `n` chords
+/// around, `m` rows along, caps fanned from their centres. Patches: 0 the
+/// tube, 1 the top cap, 2 the bottom one.
+fn capped_cylinder(n: u32, m: u32) -> TriMesh {
+    let mut positions = Vec::new();
+    for j in 0..=m {
+        for i in 0..n {
+            let t = std::f64::consts::TAU * i as f64 / n as f64;
+            positions.push(DVec3::new(
+                t.cos(),
+                t.sin(),
+                -1.0 + 2.0 * j as f64 / m as f64,
+            ));
+        }
+    }
+    let (top, bottom) = (positions.len() as u32, positions.len() as u32 + 1);
+    positions.extend([DVec3::Z, -DVec3::Z]);
+    let mut faces = Vec::new();
+    let mut patches = Vec::new();
+    for j in 0..m {
+        for i in 0..n {
+            let [a, b] = [j * n + i, j * n + (i + 1) % n];
+            faces.extend([[a, b, b + n], [a, b + n, a + n]]);
+            patches.extend([0, 0]);
+        }
+    }
+    for i in 0..n {
+        let next = (i + 1) % n;
+        faces.push([top, m * n + i, m * n + next]);
+        faces.push([bottom, next, i]);
+        patches.extend([1, 2]);
+    }
+    TriMesh {
+        positions,
+        faces,
+        patches: Some(patches),
+    }
+}
+
+/// The tube of a coarse cylinder (chords turning by 15 degrees) offset by d
+/// stays on the cylinder of radius 1 + d, where moving the facets' planes by
+/// d would put its vertices 0.86% of d further out (d / cos 7.5 degrees).
+/// The rims go there too with the surfaces' miter; with the facets' (the
+/// default) they stay where the facets' planes meet.
+#[test]
+fn a_capped_cylinder_stays_on_its_offset_cylinder() {
+    let (n, m) = (24, 4);
+    let mesh = capped_cylinder(n, m);
+    let d = 0.2;
+    let radius = |p: DVec3| p.truncate().length();
+    let facets = 1.0 + d / (std::f64::consts::PI / n as f64).cos();
+    for surface_miter in [false, true] {
+        let params = OffsetParams {
+            distance: Distance::Absolute(d),
+            sigma: 0.02,
+            surface_miter,
+            ..OffsetParams::default()
+        };
+        let out = run(&mesh, &params);
+        let tube = |j: u32| (j * n..(j + 1) * n).map(|v| out.positions[v as usize]);
+        let inner = (1..m).flat_map(tube).map(|p| (radius(p) - 1.0 - d).abs());
+        let inner = inner.fold(0.0, f64::max);
+        let rims: Vec<DVec3> = [0, m].into_iter().flat_map(tube).collect();
+        let (lo, hi) = rims.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &p| {
+            (a.min(radius(p)), b.max(radius(p)))
+        });
+        let caps = rims
+            .iter()
+            .map(|p| (p.z.abs() - 1.0 - d).abs())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "surface miter {surface_miter}: tube radius off by {inner:.2e}, rims at \
+             {lo:.5}..{hi:.5} (1 + d = {}, facets' miter {facets:.5}), rims off the \
+             caps' planes by {caps:.2e}",
+            1.0 + d
+        );
+        assert!(inner < 1e-3 * d, "tube off the offset cylinder by {inner}");
+        assert!(caps < 1e-3 * d, "rims off the offset caps by {caps}");
+        let rim = if surface_miter { 1.0 + d } else { facets };
+        assert!((lo - rim).abs() < 1e-3 * d && (hi - rim).abs() < 1e-3 * d);
+    }
+}
