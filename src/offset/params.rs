@@ -129,16 +129,15 @@ pub struct OffsetParams {
     /// (ours) instead of the previous positions; LM then only corrects, which
     /// saves most iterations. Default true.
     pub mitered_start: bool,
-    /// Miter feature lines and corners where the patches' surfaces meet
-    /// (their fitted plane, sphere, cylinder or cone) instead of where the
-    /// facets' planes meet (`offset/mitered_start.rs`). Default false.
-    /// The surfaces' miter is the exact offset of a CAD part (a hole's rim
-    /// lands on the offset cylinder and the offset plane), but the offset
-    /// surfaces meet at other angles than the input's, so the facets at such
-    /// a crease turn: 00007974_5 at sigma 0.002, d = 0.2% of the major axis,
-    /// put its hole rims within 1e-5 of the offset cylinders instead of 0.04
-    /// (a fifth of d) outside, and raised the hole rims' dihedral deviation
-    /// from 0.9 to 5.5 degrees.
+    /// Miter feature lines and corners where the patches' fitted surfaces meet
+    /// (their plane, sphere, cylinder or cone) instead of where the facets'
+    /// planes meet (`offset/mitered_start.rs`). Default false.
+    /// The surfaces' miter is the exact offset of a CAD part: 00007974_5's
+    /// hole rims (sigma 0.002, d = 0.2% of the major axis) land within 1e-5
+    /// of the offset cylinders instead of 0.04, a fifth of d, outside. But
+    /// the offset surfaces meet at other angles than the input's, so the
+    /// facets at such creases turn: the same rims' dihedral deviation is
+    /// about 7 degrees instead of 2 (the README's mitered-start bullet).
     pub surface_miter: bool,
     /// After each step, shorten the step around any new self-intersection until
     /// none is left (ours, `untangle.rs`). Default true.
