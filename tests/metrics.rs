@@ -717,7 +717,7 @@ fn check_command_writes_the_feature_edges_as_csv() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation")
+        Some("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept")
     );
     let rows: Vec<Vec<String>> = lines
         .map(|l| l.split(',').map(str::to_string).collect())
@@ -746,6 +746,36 @@ fn check_command_writes_the_feature_edges_as_csv() {
     }
     assert!((max - report["dihedral"]["max_deg"].as_f64().unwrap()).abs() < 1e-5);
     assert!(max > 1.0);
+    // Without a target nothing says which creases an offset keeps; with one,
+    // an outward offset of a cube keeps all twelve edges, an inward one by
+    // more than half the side none.
+    assert!(rows.iter().all(|r| r.len() == 12 && r[11].is_empty()));
+    for (target, kept) in [("0.1", "1"), ("-0.6", "0")] {
+        run_ok(
+            wnoffset_cli()
+                .arg("check")
+                .arg(&input)
+                .arg(&output)
+                .args([
+                    "--samples",
+                    "1000",
+                    &format!("--target={target}"),
+                    "--dihedral-csv",
+                ])
+                .arg(&csv),
+        );
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let flags: Vec<&str> = text
+            .lines()
+            .skip(1)
+            .filter_map(|l| l.split(',').nth(11))
+            .collect();
+        assert_eq!(flags.len(), 24);
+        assert!(
+            flags.iter().all(|f| *f == kept),
+            "target {target}: {flags:?}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

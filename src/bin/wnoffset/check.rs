@@ -9,7 +9,7 @@ use wnoffset::mesh::io::{read_mesh, write_atomic};
 use wnoffset::mesh::{LoadOptions, Topology, TriMesh, prepare, suitability};
 use wnoffset::metrics::{
     DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections, Summary,
-    check_mesh_report, check_same_connectivity, compute_report, report_to_json,
+    check_mesh_report, check_same_connectivity, compute_report, kept_creases, report_to_json,
     signed_dihedral_angle,
 };
 use wnoffset::offset::OffsetParams;
@@ -160,7 +160,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     );
     if let Some(path) = &a.dihedral_csv {
         refuse_checked_mesh(a, path, "--dihedral-csv")?;
-        let csv = dihedral_csv(&input.mesh, &output, &r.dihedral);
+        let csv = dihedral_csv(&input.mesh, &output, &r.dihedral, target);
         write_atomic(path, |w| w.write_all(csv.as_bytes()))?;
         row("dihedral csv", &path.display().to_string());
     }
@@ -192,22 +192,31 @@ fn as_offset_prepared_it(
 }
 
 /// One line per measured feature edge (`DihedralDeviation::per_edge`), in
-/// the topology both meshes share.
-fn dihedral_csv(input: &TriMesh, output: &TriMesh, d: &DihedralDeviation) -> String {
+/// the topology both meshes share; with a `target` (model units), whether
+/// the exact offset keeps the crease (`kept`: 1 or 0, `metrics::kept_creases`).
+fn dihedral_csv(
+    input: &TriMesh,
+    output: &TriMesh,
+    d: &DihedralDeviation,
+    target: Option<f64>,
+) -> String {
     let topo = Topology::new(input);
+    let edges: Vec<u32> = d.per_edge.iter().map(|&(e, _)| e).collect();
+    let kept = target.map(|t| kept_creases(input, &topo, &edges, t));
     let patch = |f: Option<&u32>| {
         f.and_then(|&f| input.patches.as_ref()?.get(f as usize).copied())
             .map_or(String::new(), |p| p.to_string())
     };
-    let mut csv = String::from("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation\n");
-    for &(e, deviation) in &d.per_edge {
+    let mut csv =
+        String::from("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept\n");
+    for (i, &(e, deviation)) in d.per_edge.iter().enumerate() {
         let e = e as usize;
         let [a, b] = topo.edge(e);
         let mid = 0.5 * (input.positions[a as usize] + input.positions[b as usize]);
         let faces = topo.edge_faces(e);
         let angle = |m: &TriMesh| signed_dihedral_angle(m, &topo, e).unwrap_or(f64::NAN);
         csv.push_str(&format!(
-            "{e},{a},{b},{},{},{},{},{},{:.6},{:.6},{deviation:.6}\n",
+            "{e},{a},{b},{},{},{},{},{},{:.6},{:.6},{deviation:.6},{}\n",
             mid.x,
             mid.y,
             mid.z,
@@ -215,6 +224,9 @@ fn dihedral_csv(input: &TriMesh, output: &TriMesh, d: &DihedralDeviation) -> Str
             patch(faces.get(1)),
             angle(input),
             angle(output),
+            kept.as_ref()
+                .and_then(|k| k.get(i))
+                .map_or(String::new(), |&k| u8::from(k).to_string()),
         ));
     }
     csv
