@@ -188,6 +188,12 @@ fn raw_cad_input_is_prepared() {
         if fig.min_angle < 25.0 {
             failures.push(format!("{rel}: min angle {:.2}", fig.min_angle));
         }
+        if prepared.report.inverted_faces > 0 {
+            failures.push(format!(
+                "{rel}: {} inverted faces",
+                prepared.report.inverted_faces
+            ));
+        }
         if fig.hausdorff > 1e-3 * major {
             failures.push(format!("{rel}: Hausdorff {:.2e}", fig.hausdorff / major));
         }

@@ -3,6 +3,7 @@
 mod closest_point;
 mod error;
 mod features;
+mod inverted_faces;
 pub mod io;
 mod normalize;
 pub mod patches;
@@ -22,6 +23,7 @@ pub mod validation;
 pub use closest_point::{ClosestPoint, SurfaceLocator};
 pub use error::{MeshError, Warning};
 pub use features::{EdgeKind, classify_edges, dihedral_angle, feature_edges, sharp_edges};
+pub use inverted_faces::inverted_faces;
 pub use io::{LoadOptions, LoadedMesh, MeshFormat, PlyEncoding, load_mesh, read_partid, save_mesh};
 pub use normalize::Normalization;
 pub use prepare::{

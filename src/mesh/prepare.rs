@@ -18,7 +18,7 @@ use glam::DVec3;
 use super::remesh::{RemeshError, RemeshOptions, remesh};
 use super::sliver_patches::MergedSliver;
 use super::validation::{ValidateOptions, find_cracks, validate_tracked};
-use super::{MeshError, Topology, TriMesh, Warning};
+use super::{MeshError, Topology, TriMesh, Warning, inverted_faces};
 use crate::field::Bvh;
 
 /// Default smoothing width as a fraction of the bounding box's major axis
@@ -203,6 +203,9 @@ pub struct PrepareReport {
     pub feature_edges: usize,
     /// Fixed corner vertices.
     pub corners: usize,
+    /// Faces of the result whose normal points against the repaired input's
+    /// at their centroid ([`super::inverted_faces`]); 0 without remeshing.
+    pub inverted_faces: usize,
     /// Smallest triangle angle of the repaired input, degrees.
     pub min_angle_before: f64,
     /// Smallest triangle angle of the result, degrees.
@@ -301,6 +304,13 @@ impl fmt::Display for PrepareReport {
             "min angle       {:.2} deg -> {:.2} deg",
             self.min_angle_before, self.min_angle_after
         )?;
+        if self.inverted_faces > 0 {
+            writeln!(
+                f,
+                "inverted faces  {} (facing against the input where they lie)",
+                self.inverted_faces
+            )?;
+        }
         writeln!(
             f,
             "max edge        {:.2} sigma -> {:.2} sigma (mean {:.2} sigma)",
@@ -517,6 +527,7 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
         report.corners = remeshed.stats.corners;
         report.merged_slivers = remeshed.stats.merged_slivers;
         report.primitive_patches = remeshed.stats.primitive_patches;
+        report.inverted_faces = inverted_faces(&m, &remeshed.mesh).len();
         m = remeshed.mesh;
     }
     report.output_vertices = m.num_vertices();
