@@ -630,6 +630,7 @@ fn settings_persist_through_eframe_storage() {
     saved.slice.free = true;
     saved.slice.normal = [0.0, 1.0, 2.0];
     saved.params.sigma = 0.0123;
+    saved.params.surface_miter = true;
     saved.tab = SideTab::Metrics;
     let mut storage = MemoryStorage::default();
     eframe::set_value(&mut storage, eframe::APP_KEY, &saved);
@@ -648,6 +649,8 @@ fn settings_persist_through_eframe_storage() {
     // A normal start restores them; a scripted (fresh) one ignores them.
     let mut app = start(false, &storage);
     assert_eq!(app.settings(), &saved);
+    // The panel's crease choice reaches the engine.
+    assert!(app.settings().params.to_params().surface_miter);
     assert_eq!(start(true, &storage).settings(), &Settings::default());
     // What the user changes is written back on save.
     app.settings_mut().patch.brush_radius = 12.5;

@@ -215,6 +215,17 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
             ui.selectable_value(&mut p.forward, true, "forward");
         });
         ui.end_row();
+        label(ui, "creases");
+        ui.horizontal(|ui| {
+            ui.selectable_value(&mut p.surface_miter, false, "facets")
+                .on_hover_text("Miter where the facets' planes meet: keeps their dihedral angles");
+            ui.selectable_value(&mut p.surface_miter, true, "surfaces")
+                .on_hover_text(
+                    "Miter where the patches' fitted planes, cylinders, cones and spheres meet: \
+                 the exact offset of a CAD part, but the facets at a crease turn",
+                );
+        });
+        ui.end_row();
     });
     *p != before
 }

@@ -37,6 +37,9 @@ pub struct ParamsUi {
     pub relax: bool,
     /// Forward instead of backward scheme.
     pub forward: bool,
+    /// Creases mitered where the patches' fitted surfaces meet, not the
+    /// facets' planes (`OffsetParams::surface_miter`).
+    pub surface_miter: bool,
 }
 
 impl Default for ParamsUi {
@@ -53,6 +56,7 @@ impl Default for ParamsUi {
             feature_angle: d.feature_angle,
             relax: d.relax,
             forward: d.scheme == Scheme::Forward,
+            surface_miter: d.surface_miter,
         }
     }
 }
@@ -79,6 +83,7 @@ impl ParamsUi {
             } else {
                 Scheme::Backward
             },
+            surface_miter: self.surface_miter,
             ..OffsetParams::default()
         }
     }
