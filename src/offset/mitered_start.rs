@@ -174,19 +174,25 @@ impl MiterSheets {
                     return p;
                 };
                 let sheets = &self.sheets[a as usize..b as usize];
-                let levels: Vec<Level> = sheets
+                let mut levels = sheets
                     .iter()
-                    .filter_map(|sheet| self.level(sheet, p, &crosses))
-                    .collect();
-                let on_primitive = matches!(levels.as_slice(), [Level::Primitive { .. }]);
-                if !surfaces && !on_primitive {
+                    .filter_map(|sheet| self.level(sheet, p, &crosses));
+                let limit = MAX_MITER_STEPS * delta.abs();
+                if !surfaces {
+                    // Only a vertex with a single usable sheet, on a primitive,
+                    // leaves the facets' miter.
+                    let single = levels.next().filter(|_| levels.next().is_none());
+                    if let Some(level @ Level::Primitive { .. }) = single {
+                        return p + miter(p, &[level], delta).clamp_length_max(limit);
+                    }
                     // In the fan's own order: the sums of the facets' miter
                     // before sheets, so its offsets are the same bit for bit.
                     let faces = topo.vertex_faces(v).iter();
                     let d = facet_miter(faces.map(|&f| crosses[f as usize]), delta);
-                    return p + d.clamp_length_max(MAX_MITER_STEPS * delta.abs());
+                    return p + d.clamp_length_max(limit);
                 }
-                p + miter(p, &levels, delta).clamp_length_max(MAX_MITER_STEPS * delta.abs())
+                let levels: Vec<Level> = levels.collect();
+                p + miter(p, &levels, delta).clamp_length_max(limit)
             })
             .collect()
     }
