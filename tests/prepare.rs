@@ -17,6 +17,7 @@ use wnoffset::mesh::{
     EdgeKind, LoadOptions, PrepareOptions, Prepared, Topology, TriMesh, classify_edges,
     min_angle_deg, prepare, suitability,
 };
+use wnoffset::metrics::self_intersections;
 
 /// The files the preparation must handle.
 const RAW: [&str; 4] = [
@@ -614,7 +615,7 @@ fn a_sub_sigma_chamfer_is_merged_instead_of_tiled_with_slivers() {
 /// the cylinder, and its groove with two chords over 283 degrees. Prepared,
 /// every vertex of the holes and the groove lies on the true cylinder and
 /// their area is the cylinder's; onto the chords (primitive snapping off)
-/// vertices sit down to 0.21 from the axis.
+/// vertices sit down to 0.21 from the axis. No face folds over a hole.
 #[test]
 fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
     let path = data_dir().join("gallery/NH-Rep__00007974_5.obj");
@@ -685,6 +686,13 @@ fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
     let (_, _, raw_area) = groove(&mesh);
     assert!(raw_area < 0.8 * groove_area, "raw groove area {raw_area}");
     assert!(min_angle_deg(&snapped.mesh) >= 25.0);
+    // The snap moves the holes' rims outward by the chords' sag (up to 0.25,
+    // more than the plane's edges next to them): the end planes' vertices
+    // must be pushed along, not passed, or faces fold over the holes.
+    assert_eq!(snapped.report.inverted_faces, 0, "{}", snapped.report);
+    let topo = Topology::new(&snapped.mesh);
+    let si = self_intersections(&snapped.mesh, &topo, None).unwrap();
+    assert_eq!(si.num_pairs, 0, "prepared 00007974_5 intersects itself");
     let chords = prepare(
         &mesh,
         &PrepareOptions {

@@ -1332,6 +1332,10 @@ struct Remesher {
 /// the ones before work on the input triangles.
 const SNAPPED_ITERATIONS: usize = 3;
 
+/// How far, in multiples of its own length, a vertex's snap onto a primitive
+/// pushes the unmoved vertices around it.
+const PUSH_REACH: f64 = 3.0;
+
 /// Split above this multiple of the local target (Botsch & Kobbelt).
 const SPLIT_FACTOR: f64 = 4.0 / 3.0;
 /// Collapse below this multiple of the local target (Botsch & Kobbelt).
@@ -1371,9 +1375,12 @@ impl Remesher {
     /// vertices onto the intersection of their patches' primitives), all at
     /// once: the vertices sit on the primitive's chords, and moving them all
     /// along the primitive's normals maps the chords onto it without folding
-    /// the faces between them. Projections snap from then on.
+    /// the faces between them. The vertices of the patches next to them
+    /// that have no curved primitive are pushed along ([`Self::push_neighbours`]).
+    /// Projections snap from then on.
     fn snap_to_primitives(&mut self) {
         self.reference.snap = true;
+        let old = self.m.pos.clone();
         for v in 0..self.m.pos.len() {
             if self.m.vh[v] == NONE {
                 continue;
@@ -1384,6 +1391,59 @@ impl Remesher {
                 Kind::Curve => self.reference.onto_curve(t, p, p),
                 Kind::Corner => p,
             };
+        }
+        self.push_neighbours(&old);
+    }
+
+    /// Carries the snap's moves (`old`: positions before it) over to the
+    /// smooth vertices that did not move, fading out within `PUSH_REACH`
+    /// times the move: a rim snapped outward by the chords' sag pushes the
+    /// plane's vertices next to it ahead of it, instead of passing them.
+    /// Each vertex takes the move of the source that reaches it with the
+    /// most left (multi-source Dijkstra on distance / reach), then is
+    /// projected onto its patch.
+    fn push_neighbours(&mut self, old: &[DVec3]) {
+        let n = self.m.pos.len();
+        let mut key = vec![f64::INFINITY; n];
+        let mut source = vec![NONE; n];
+        self.heap.clear();
+        for v in 0..n {
+            if self.m.vh[v] != NONE && self.m.pos[v] != old[v] {
+                key[v] = 0.0;
+                source[v] = v as u32;
+                self.heap.push((Reverse(0f64.to_bits()), v as u32));
+            }
+        }
+        while let Some((Reverse(bits), v)) = self.heap.pop() {
+            let k = f64::from_bits(bits);
+            if k > key[v as usize] {
+                continue;
+            }
+            let s = source[v as usize] as usize;
+            let reach = PUSH_REACH * self.m.pos[s].distance(old[s]);
+            for h in self.m.outgoing(v) {
+                let w = self.m.to[h as usize] as usize;
+                let cand = k + old[v as usize].distance(old[w]) / reach;
+                if cand < 1.0 && cand < key[w] {
+                    key[w] = cand;
+                    source[w] = s as u32;
+                    self.heap.push((Reverse(cand.to_bits()), w as u32));
+                }
+            }
+        }
+        for v in 0..n {
+            let s = source[v];
+            if s == NONE || key[v] == 0.0 || self.m.kind[v] != Kind::Smooth {
+                continue;
+            }
+            let s = s as usize;
+            let p = old[v] + (self.m.pos[s] - old[s]) * (1.0 - key[v]);
+            if let Some((q, raw)) = self.project(Kind::Smooth, self.m.target[v], p)
+                && q.is_finite()
+            {
+                self.m.pos[v] = q;
+                self.m.raw[v] = raw;
+            }
         }
     }
 
