@@ -100,7 +100,8 @@ fn cylinder_of(mesh: &TriMesh, id: u32) -> (f64, f64) {
 /// sigma) and d = 0.2%, which leaves them 0.31. Like `wnoffset offset`, the
 /// test prepares an input the field cannot resolve (00007974_5) first.
 ///
-/// Checked on the regularised run with `surface_miter`: a hole's rim then
+/// Checked on the regularised run with `surface_miter` (which also repairs
+/// slivers before the guard): a hole's rim then
 /// lands where the offset cylinder meets the offset plane; with the facets'
 /// miter (the default, also printed) it stays where the chords' planes
 /// meet, off the cylinder by up to a fifth of d on 00007974_5, and the

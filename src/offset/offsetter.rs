@@ -75,7 +75,8 @@ pub struct StepReport {
     /// The self-intersection repair after the step.
     pub untangle: UntangleReport,
     /// The sliver repair after that (`None` when it did not run), and the
-    /// guard's report on it.
+    /// guard's report on it; with `surface_miter` the repair runs before the
+    /// step's guard, and this guard report is empty.
     pub slivers: Option<(SliverReport, UntangleReport)>,
     /// A compensating step that left the distance further from its target than
     /// before it was given back: the mesh after it is the mesh before it, and
@@ -560,6 +561,23 @@ impl Offsetter {
             self.miter.onto_primitives(&before, &mut mesh.positions);
         }
         let relax_time = t_relax.elapsed().as_secs_f64();
+        // With the surfaces' miter the sliver repair comes before the guard,
+        // which then checks the whole step. A rim there can slide far along
+        // a plane (00007974_5's groove meets its plane at 12 degrees offset,
+        // 77 as input), and the relaxation leaves folds next to it that the
+        // repair removes: guarded first, 2,848 vertices were held at half
+        // their step (46 after the repair), and the groove's radius missed
+        // by 8.4% of d instead of 0.1%. With the facets' miter the order
+        // stays: repairing first made fandisk -2% (min angle 4.9 -> 0.3) and
+        // the nut -2% (kept creases 1.11 -> 1.58 degrees) worse.
+        let repair_first = self.params.surface_miter;
+        let t_first = Instant::now();
+        let first_slivers = if repair_first {
+            self.repair_slivers(&mut mesh, false, false)?
+        } else {
+            None
+        };
+        let first_time = t_first.elapsed().as_secs_f64();
         let t_untangle = Instant::now();
         let untangled = if self.params.untangle {
             let start = &self.history[self.steps_done()];
@@ -577,8 +595,12 @@ impl Offsetter {
         };
         let untangle_time = t_untangle.elapsed().as_secs_f64();
         let t_slivers = Instant::now();
-        let slivers = self.repair_slivers(&mut mesh, untangled.step_given_back)?;
-        let sliver_time = t_slivers.elapsed().as_secs_f64();
+        let slivers = if repair_first {
+            first_slivers
+        } else {
+            self.repair_slivers(&mut mesh, untangled.step_given_back, true)?
+        };
+        let sliver_time = first_time + t_slivers.elapsed().as_secs_f64();
         // A step that could only be given back whole would be given back again
         // from the same start: replan it as two half steps (ours; on the nut at
         // -2% four full steps in a row were given back and the offset stopped at
@@ -645,15 +667,17 @@ impl Offsetter {
         Ok(Some(report))
     }
 
-    /// Relaxes again around the faces of `mesh` (the step's result, already
-    /// untangled) below `params.sliver_angle`, then guards that change as
-    /// the step was guarded. Skipped when relaxation is off, the step was
-    /// given back whole (the mesh is the step start, repaired before), or
-    /// there is no sliver.
+    /// Relaxes again around the faces of `mesh` (the step's result) below
+    /// `params.sliver_angle`, then, with `guard`, guards that change as the
+    /// step was guarded (without, the step's guard comes after and the
+    /// report's guard part is empty). Skipped when relaxation is off, the
+    /// step was given back whole (the mesh is the step start, repaired
+    /// before), or there is no sliver.
     fn repair_slivers(
         &mut self,
         mesh: &mut TriMesh,
         given_back: bool,
+        guard: bool,
     ) -> Result<Option<(SliverReport, UntangleReport)>, OffsetError> {
         if !self.params.relax || self.params.sliver_angle <= 0.0 || given_back {
             return Ok(None);
@@ -677,7 +701,7 @@ impl Offsetter {
         if self.params.surface_miter {
             self.miter.onto_primitives(&before, &mut mesh.positions);
         }
-        let guard = if self.params.untangle {
+        let guard = if self.params.untangle && guard {
             let (report, pairs) = untangle(
                 &before,
                 mesh,

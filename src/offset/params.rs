@@ -138,6 +138,8 @@ pub struct OffsetParams {
     /// the offset surfaces meet at other angles than the input's, so the
     /// facets at such creases turn: the same rims' dihedral deviation is
     /// about 7 degrees instead of 2 (the README's mitered-start bullet).
+    /// With it, each step's sliver repair also runs before the step's
+    /// untangle guard instead of after it (see `Offsetter::step`).
     pub surface_miter: bool,
     /// After each step, shorten the step around any new self-intersection until
     /// none is left (ours, `untangle.rs`). Default true.
