@@ -3,7 +3,9 @@
 
 use glam::DVec3;
 use std::collections::BTreeMap;
-use wnoffset::mesh::{SurfaceLocator, TriMesh, box_mesh};
+mod common;
+
+use wnoffset::mesh::{LoadOptions, SurfaceLocator, TriMesh, box_mesh, load_mesh};
 use wnoffset::offset::{CancelToken, Controls, Distance, NoProgress, OffsetParams, Offsetter};
 
 /// Two boxes side by side, part 0 on the left, part 1 on the right.
@@ -111,4 +113,54 @@ fn each_part_reaches_its_own_distance() {
             "reported {reported} vs {m}"
         );
     }
+}
+
+/// The check on a real assembly: pythonocc-demos as1 (18 parts by
+/// its `.partid`) offset outward by 1% of the major axis with part 11 fixed.
+/// Part 11's vertices keep their positions bit for bit (max displacement 0),
+/// and every other part's vertices reach a median distance to their own
+/// part's input surface within 2% of the target. Unprepared, like the CLI
+/// with `--no-prepare`, so the parts keep their ids and connectivity.
+#[test]
+#[ignore = "slow: an assembly offset (about a minute)"]
+fn as1_with_a_fixed_part() {
+    let path = common::data_dir().join("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj");
+    let loaded = load_mesh(&path, &LoadOptions::default()).unwrap();
+    let parts = loaded.parts.clone().expect("as1 has a .partid");
+    let mesh = loaded.mesh;
+    let d = 0.01 * mesh.major_axis();
+    let controls = Controls {
+        groups: Some(parts.clone()),
+        fixed: [11].into(),
+        ..Controls::default()
+    };
+    let params = OffsetParams {
+        distance: Distance::Relative(0.01),
+        ..OffsetParams::default()
+    };
+    let mut run = Offsetter::with_controls(&mesh, &params, &controls).unwrap();
+    run.run(&mut NoProgress, &CancelToken::new()).unwrap();
+    let out = run.mesh();
+    let mut moved = 0.0f64;
+    for (f, face) in mesh.faces.iter().enumerate() {
+        if parts[f] == 11 {
+            for &v in face {
+                moved = moved.max(mesh.positions[v as usize].distance(out.positions[v as usize]));
+            }
+        }
+    }
+    eprintln!("part 11: max displacement {moved:e}");
+    assert_eq!(moved, 0.0, "the fixed part moved");
+    let mut ids: Vec<u32> = parts.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut misses = Vec::new();
+    for p in ids.into_iter().filter(|&p| p != 11) {
+        let m = median_distance(&mesh, &out, &parts, p);
+        eprintln!("part {p}: median distance {:.4} of the target", m / d);
+        if (m / d - 1.0).abs() > 0.02 {
+            misses.push(format!("part {p}: {:.4} of d", m / d));
+        }
+    }
+    assert!(misses.is_empty(), "{misses:#?}");
 }
