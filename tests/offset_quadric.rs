@@ -107,7 +107,7 @@ fn cylinder_of(mesh: &TriMesh, id: u32) -> (f64, f64) {
 /// meet, off the cylinder by up to a fifth of d on 00007974_5, and the
 /// fit through the patch's vertices misses by 1-3% of d.
 #[test]
-#[ignore = "slow: three gallery offsets per model (minutes)"]
+#[ignore = "slow: four gallery offsets per model (minutes)"]
 fn gallery_cylinders_stay_cylinders() {
     for (file, sigma, distance) in [
         ("gallery/NH-Rep__00000006.obj", 0.005, 0.01),
@@ -152,6 +152,7 @@ fn gallery_cylinders_stay_cylinders() {
         let mut failures = Vec::new();
         for (quadric, surface_miter) in [
             (QuadricPatches::Auto, true),
+            (QuadricPatches::None, true),
             (QuadricPatches::Auto, false),
             (QuadricPatches::None, false),
         ] {
@@ -172,7 +173,7 @@ fn gallery_cylinders_stay_cylinders() {
                     "{file} {quadric:?} surface miter {surface_miter}: patch {id}: r {r:.6} -> {r2:.6} (expect {expect:.6}, miss {:.2}% of d), rms {rel:.2e} of the major axis",
                     100.0 * miss
                 );
-                if surface_miter && (miss > 0.01 || rel > 1e-3) {
+                if quadric == QuadricPatches::Auto && surface_miter && (miss > 0.01 || rel > 1e-3) {
                     failures.push(format!(
                         "{file} patch {id}: miss {miss:.4} d, rms {rel:.2e}"
                     ));
