@@ -571,13 +571,13 @@ impl Offsetter {
         // stays: repairing first made fandisk -2% (min angle 4.9 -> 0.3) and
         // the nut -2% (kept creases 1.11 -> 1.58 degrees) worse.
         let repair_first = self.params.surface_miter;
-        let t_first = Instant::now();
-        let first_slivers = if repair_first {
+        let t_slivers = Instant::now();
+        let mut slivers = if repair_first {
             self.repair_slivers(&mut mesh, false, false)?
         } else {
             None
         };
-        let first_time = t_first.elapsed().as_secs_f64();
+        let mut sliver_time = t_slivers.elapsed().as_secs_f64();
         let t_untangle = Instant::now();
         let untangled = if self.params.untangle {
             let start = &self.history[self.steps_done()];
@@ -594,13 +594,11 @@ impl Offsetter {
             UntangleReport::default()
         };
         let untangle_time = t_untangle.elapsed().as_secs_f64();
-        let t_slivers = Instant::now();
-        let slivers = if repair_first {
-            first_slivers
-        } else {
-            self.repair_slivers(&mut mesh, untangled.step_given_back, true)?
-        };
-        let sliver_time = first_time + t_slivers.elapsed().as_secs_f64();
+        if !repair_first {
+            let t_slivers = Instant::now();
+            slivers = self.repair_slivers(&mut mesh, untangled.step_given_back, true)?;
+            sliver_time = t_slivers.elapsed().as_secs_f64();
+        }
         // A step that could only be given back whole would be given back again
         // from the same start: replan it as two half steps (ours; on the nut at
         // -2% four full steps in a row were given back and the offset stopped at
