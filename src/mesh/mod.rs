@@ -38,5 +38,6 @@ pub use segment::segment_by_features;
 pub use shapes::{box_mesh, box_quads, icosphere};
 pub use sliver_patches::{MergedSliver, merge_sliver_patches};
 pub use topology::Topology;
+pub(crate) use topology::find_root;
 pub use trimesh::TriMesh;
 pub use validation::{ValidateOptions, validate};

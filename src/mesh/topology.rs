@@ -47,8 +47,9 @@ fn offsets_from_counts(counts: &[u32]) -> Vec<u32> {
     offsets
 }
 
-/// Union-find root with path halving (faces of one component end up with one root).
-fn find_root(parent: &mut [u32], mut x: u32) -> u32 {
+/// Union-find root with path halving (faces of one component end up with
+/// one root; a vertex's faces of one sheet, in `offset::mitered_start`).
+pub(crate) fn find_root(parent: &mut [u32], mut x: u32) -> u32 {
     while parent[x as usize] != x {
         let grand = parent[parent[x as usize] as usize];
         parent[x as usize] = grand;

@@ -19,7 +19,7 @@
 //! offsets, so the start of step k is exact on such patches at every k.
 
 use crate::mesh::quadric_fit::Shape;
-use crate::mesh::{Topology, TriMesh};
+use crate::mesh::{Topology, TriMesh, find_root};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -87,12 +87,12 @@ impl MiterSheets {
             shapes: shapes.values().copied().collect(),
             ..Default::default()
         };
-        let mut parent: Vec<usize> = Vec::new();
+        let mut parent: Vec<u32> = Vec::new();
         for v in 0..topo.num_vertices() {
             out.vertex_first.push(out.sheets.len() as u32);
             let fan = topo.vertex_faces(v);
             parent.clear();
-            parent.extend(0..fan.len());
+            parent.extend(0..fan.len() as u32);
             for (i, &f) in fan.iter().enumerate() {
                 for e in topo.face_edges(f as usize) {
                     let e = e as usize;
@@ -103,19 +103,22 @@ impl MiterSheets {
                     }
                     for &g in topo.edge_faces(e) {
                         if let Some(j) = fan.iter().position(|&h| h == g) {
-                            let (a, b) = (root(&mut parent, i), root(&mut parent, j));
-                            parent[a.max(b)] = a.min(b);
+                            let (a, b) = (
+                                find_root(&mut parent, i as u32),
+                                find_root(&mut parent, j as u32),
+                            );
+                            parent[a.max(b) as usize] = a.min(b);
                         }
                     }
                 }
             }
             for r in 0..fan.len() {
-                if root(&mut parent, r) != r {
+                if find_root(&mut parent, r as u32) != r as u32 {
                     continue;
                 }
                 let first = out.faces.len() as u32;
                 for (i, &f) in fan.iter().enumerate() {
-                    if root(&mut parent, i) == r {
+                    if find_root(&mut parent, i as u32) == r as u32 {
                         out.faces.push(f);
                     }
                 }
@@ -357,15 +360,6 @@ fn facet_miter(crosses: impl Iterator<Item = DVec3>, delta: f64) -> DVec3 {
     rhs += nbar * (FACET_REGULARISE * area * delta);
     let d = m.inverse() * rhs;
     if d.is_finite() { d } else { nbar * delta }
-}
-
-/// Union-find root with path halving.
-fn root(parent: &mut [usize], mut i: usize) -> usize {
-    while parent[i] != i {
-        parent[i] = parent[parent[i]];
-        i = parent[i];
-    }
-    i
 }
 
 #[cfg(test)]
