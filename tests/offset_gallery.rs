@@ -37,10 +37,12 @@ fn check(rel: &str, distance: f64) {
     let m = compute_report(&mesh, &out, &options).unwrap();
     let rel_smooth = m.distance.smooth.relative.unwrap();
     eprintln!(
-        "{rel} @ {distance}: flipped {}, dihedral mean {:.3} p95 {:.3}, smooth distance / target median {:.4} p05 {:.4} p95 {:.4}, self-intersecting faces {}",
+        "{rel} @ {distance}: flipped {}, dihedral mean {:.3} p95 {:.3} (kept creases {:.3}), feature distance / target min {:.3}, smooth distance / target median {:.4} p05 {:.4} p95 {:.4}, self-intersecting faces {}",
         m.flipped_faces.count,
         m.dihedral.mean_deg,
         m.dihedral.p95_deg,
+        m.dihedral.kept.as_ref().map_or(f64::NAN, |k| k.mean_deg),
+        m.distance.feature.relative.map_or(f64::NAN, least_ratio),
         rel_smooth.median,
         rel_smooth.p05,
         rel_smooth.p95,
@@ -48,16 +50,31 @@ fn check(rel: &str, distance: f64) {
     );
     assert_eq!(m.flipped_faces.count, 0, "flipped faces");
     assert_eq!(m.self_intersections.num_faces, 0, "self-intersecting faces");
+    // Over the creases the exact offset keeps: where an inward offset
+    // swallows a chamfer's tip, the exact offset has no crease there to keep
+    // (on the nut at -2%, 233 of its 971 feature edges).
+    let kept = m.dihedral.kept.as_ref().expect("a target was given");
     assert!(
-        m.dihedral.mean_deg < 1.0,
-        "dihedral deviation mean {}",
-        m.dihedral.mean_deg
+        kept.mean_deg < 1.0,
+        "dihedral deviation mean over the kept creases {}",
+        kept.mean_deg
     );
+    // No feature vertex is left behind near the input (a region the guard
+    // held at its start every step: the nut's chamfer tips at -2% stood as
+    // fins at 0.002 of the distance before the guard carried them along).
+    // (For an inward target the smallest ratio is the summary's max.)
+    let least = least_ratio(m.distance.feature.relative.unwrap());
+    assert!(least >= 0.5, "a feature vertex at {least} x target");
     assert!(
         (rel_smooth.median - 1.0).abs() <= 0.01,
         "smooth-region median distance {} x target",
         rel_smooth.median
     );
+}
+
+/// The smallest distance / target of a summary of such ratios.
+fn least_ratio(relative: wnoffset::metrics::Summary) -> f64 {
+    relative.min.min(relative.max)
 }
 
 #[test]

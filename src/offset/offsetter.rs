@@ -132,6 +132,13 @@ pub struct OffsetReport {
     /// at the end of the plan, after each compensating step, and once more after a
     /// step that was given back (then equal to the one before it).
     pub measured: Vec<f64>,
+    /// The same median over the smooth-region vertices that the untangle
+    /// guard never held back, at each measurement (model units; `None` when
+    /// it held every one). The compensation goes by this one: a compensating
+    /// step moves every vertex, so compensating what held vertices lack
+    /// drives the others past the target (sh2 at -2%: its median stuck at
+    /// 0.74 of the distance, two such steps put 35% of its vertices at 1.27).
+    pub measured_unheld: Vec<Option<f64>>,
     /// With per-group control: each group's target (model units, signed; fixed groups absent).
     pub group_targets: BTreeMap<u32, f64>,
     /// With per-group control: each group's median distance to its own input
@@ -173,6 +180,8 @@ pub struct Offsetter {
     compensation_stopped: bool,
     /// Steps in a row given back whole by the untangle guard.
     stalled_steps: usize,
+    /// Vertices whose step the untangle guard has shortened at least once.
+    ever_held: Vec<bool>,
     target_unit: f64,
     lambda: f64,
     /// Intersecting pairs that are not a step's fault (the input's own).
@@ -253,6 +262,7 @@ impl Offsetter {
             sigma: params.sigma * norm.scale,
             steps: Vec::new(),
             measured: Vec::new(),
+            measured_unheld: Vec::new(),
             group_targets: groups.as_ref().map_or_else(BTreeMap::new, |g| {
                 g.targets
                     .iter()
@@ -263,6 +273,7 @@ impl Offsetter {
             cancelled: false,
             stalled: false,
         };
+        let n_vertices = unit.positions.len();
         Ok(Self {
             params: params.clone(),
             norm,
@@ -283,6 +294,7 @@ impl Offsetter {
             compensations: 0,
             compensation_stopped: false,
             stalled_steps: 0,
+            ever_held: vec![false; n_vertices],
             target_unit,
             lambda: LmOptions::default().lambda,
             report,
@@ -351,24 +363,38 @@ impl Offsetter {
     /// Median distance (normalised units, signed like the target) of smooth-region
     /// vertices of the current mesh to the input.
     fn measure(&self) -> f64 {
+        self.measure_where(|_| true).unwrap_or(0.0)
+    }
+
+    /// The smooth-region median over the vertices `keep` accepts (normalised
+    /// units, signed like the target); `None` when there are none.
+    fn measure_where(&self, keep: impl Fn(usize) -> bool + Sync) -> Option<f64> {
         let x = &self.history[self.steps_done()];
         let mut d: Vec<f64> = (0..x.len())
             .into_par_iter()
-            .filter(|&v| self.roles[v] == VertexRole::Free && !self.topo.vertex_faces(v).is_empty())
+            .filter(|&v| {
+                self.roles[v] == VertexRole::Free
+                    && !self.topo.vertex_faces(v).is_empty()
+                    && keep(v)
+            })
             .filter_map(|v| self.locator.closest(x[v]).map(|c| c.distance))
             .collect();
         if d.is_empty() {
-            return 0.0;
+            return None;
         }
         let mid = d.len() / 2;
         d.select_nth_unstable_by(mid, f64::total_cmp);
-        d[mid] * self.target_unit.signum()
+        Some(d[mid] * self.target_unit.signum())
     }
 
     /// Measures the current mesh: the smooth-region median, and per group.
     fn record_measurement(&mut self) {
         let m = self.measure();
         self.report.measured.push(m * self.norm.scale);
+        let unheld = self.measure_where(|v| !self.ever_held[v]);
+        self.report
+            .measured_unheld
+            .push(unheld.map(|m| m * self.norm.scale));
         if let Some(g) = &self.groups {
             let x = &self.history[self.steps_done()];
             let per = g.measure(x, &self.roles, &self.topo);
@@ -413,8 +439,14 @@ impl Offsetter {
                 })
                 .reduce(f64::max);
         }
-        let m = self.report.measured.get(i)? / self.norm.scale;
+        let m = self.unheld_measurement(i)?;
         (self.target_unit != 0.0).then(|| ((self.target_unit - m) / self.target_unit).abs())
+    }
+
+    /// Measurement `i` over the vertices the guard never held (normalised units).
+    fn unheld_measurement(&self, i: usize) -> Option<f64> {
+        let m = self.report.measured_unheld.get(i).copied().flatten()?;
+        Some(m / self.norm.scale)
     }
 
     /// Whether the last measurement (after a compensating step) is further from
@@ -457,10 +489,15 @@ impl Offsetter {
             && self.compensations < MAX_COMPENSATIONS
             && self.steps_done() >= self.plan.len()
             && self.target_unit != 0.0
-            && self.report.measured.last().is_some_and(|&m| {
-                (m / self.norm.scale - self.target_unit).abs()
-                    > COMPENSATE_ABOVE * self.target_unit.abs()
-            })
+            && self
+                .report
+                .measured_unheld
+                .len()
+                .checked_sub(1)
+                .and_then(|i| self.unheld_measurement(i))
+                .is_some_and(|m| {
+                    (m - self.target_unit).abs() > COMPENSATE_ABOVE * self.target_unit.abs()
+                })
     }
 
     /// Runs the next step; `Ok(None)` when the run is complete.
@@ -495,7 +532,8 @@ impl Offsetter {
                 self.plan.push(o);
                 self.plan_shares.push(Some(shares));
             } else {
-                let m = self.report.measured.last().copied().unwrap_or(0.0) / self.norm.scale;
+                let last = self.report.measured_unheld.len().checked_sub(1);
+                let m = last.and_then(|i| self.unheld_measurement(i)).unwrap_or(0.0);
                 let o = compensation(self.target_unit, m, self.params.sigma, self.params.o_hat);
                 self.plan.push(o);
                 self.plan_shares.push(None);
@@ -581,6 +619,7 @@ impl Offsetter {
         let t_untangle = Instant::now();
         let untangled = if self.params.untangle {
             let start = &self.history[self.steps_done()];
+            let stepped = mesh.positions.clone();
             let (report, pairs) = untangle(
                 start,
                 &mut mesh,
@@ -589,6 +628,14 @@ impl Offsetter {
                 &UntangleOptions::default(),
             )?;
             self.allowed.advance(&pairs, &mesh)?;
+            // A step given back whole is replanned, not held anywhere.
+            if !report.step_given_back {
+                for ((held, now), full) in
+                    self.ever_held.iter_mut().zip(&mesh.positions).zip(&stepped)
+                {
+                    *held |= now != full;
+                }
+            }
             report
         } else {
             UntangleReport::default()
@@ -1350,20 +1397,47 @@ mod tests {
     }
 
     #[test]
+    fn the_compensation_goes_by_the_vertices_the_guard_never_held() {
+        let (_, mut run) = cube_run(4, 0.03);
+        while run.steps_done() < run.plan.len() {
+            run.step(&mut NoProgress, &CancelToken::new()).unwrap();
+        }
+        // Nothing was held on the cube: both medians are the same.
+        assert!(!run.ever_held.iter().any(|&h| h));
+        let both: Vec<Option<f64>> = run.report.measured.iter().map(|&m| Some(m)).collect();
+        assert_eq!(run.report.measured_unheld, both);
+        let t = run.report.target;
+        // Held vertices far short, the others 2% short: the schedule's miss.
+        run.report.measured = vec![0.8 * t];
+        run.report.measured_unheld = vec![Some(0.98 * t)];
+        assert!(run.wants_compensation(), "2% short");
+        // The others on target: nothing to compensate, however short the median.
+        run.report.measured_unheld = vec![Some(0.999 * t)];
+        assert!(!run.wants_compensation(), "what held vertices lack");
+        // Every vertex was held at some step: nothing to go by.
+        run.report.measured_unheld = vec![None];
+        assert!(!run.wants_compensation(), "all held");
+    }
+
+    #[test]
     fn a_compensation_that_misses_by_more_is_given_back() {
         let (_, mut run) = cube_run(4, 0.03);
         let t = run.report.target;
         run.report.measured = vec![0.99 * t, 0.98 * t];
+        run.report.measured_unheld = run.report.measured.iter().map(|&m| Some(m)).collect();
         assert!(run.last_compensation_made_it_worse(), "1% -> 2% short");
         run.report.measured = vec![0.98 * t, 1.01 * t];
+        run.report.measured_unheld = run.report.measured.iter().map(|&m| Some(m)).collect();
         assert!(
             !run.last_compensation_made_it_worse(),
             "2% short -> 1% over"
         );
         run.report.measured = vec![0.98 * t];
+        run.report.measured_unheld = vec![Some(0.98 * t)];
         assert!(!run.last_compensation_made_it_worse(), "nothing to compare");
 
         run.report.measured.clear();
+        run.report.measured_unheld.clear();
         run.step(&mut NoProgress, &CancelToken::new()).unwrap();
         let before = run.history[0].clone();
         assert_ne!(run.history[1], before, "the step moved nothing");

@@ -8,13 +8,22 @@
 //! step's start (a thin strip between feature lines that an inward offset
 //! squeezes turns its needles over; on fandisk at -2% 34 faces did). The
 //! vertices of those faces and
-//! their one-ring then take only part of the step, `x = x_k + t (x_new - x_k)`,
-//! with `t` halved each round while the held region grows by a ring. Why this
-//! and not a barrier term: the step-start mesh `x_k` has no new intersections
-//! (by induction from the input), so the blend is guaranteed to terminate — in
-//! the worst case a region keeps its start position, and the next step moves it
-//! again with a field that now sees its neighbours. Everything else keeps its
-//! full step, so the shape terms' result stands wherever nothing collided.
+//! their one-ring then take only part of the step, `x = b + t (x_new - b)`,
+//! with `t` halved each round while the held region grows by a ring.
+//!
+//! The base `b` is first `x_k + c`, where the carry `c` continues the free
+//! vertices' moves smoothly into the held region: a region held only at its
+//! start stays behind its surroundings step after step (the nut's chamfer
+//! tips at -2% stood as fins at their input place). Where that still
+//! offends, the offending part moves by one translation per connected piece
+//! (its mean carry: a translation turns no face over and makes no pair
+//! inside the piece), and where even that offends, `b = x_k`. Why this and
+//! not a barrier term: the step-start mesh `x_k` has no new intersections (by
+//! induction from the input), so holding at `x_k` always ends clean — in the
+//! worst case the whole step is given back, and the next step moves the
+//! region again with a field that now sees its neighbours. Everything else
+//! keeps its full step, so the shape terms' result stands wherever nothing
+//! collided.
 
 use crate::mesh::{Topology, TriMesh};
 use crate::metrics::{MetricsError, flipped_faces, self_intersections};
@@ -30,6 +39,10 @@ pub struct UntangleOptions {
     pub max_rounds: usize,
     /// Factor applied to the held vertices' share of the step each round. Default 0.5.
     pub shrink: f64,
+    /// Gauss-Seidel sweeps of the move that carries a held region along with
+    /// its surroundings (see [`untangle`]); 0 holds it at its start only.
+    /// Default 100.
+    pub carry_sweeps: usize,
 }
 
 impl Default for UntangleOptions {
@@ -37,6 +50,7 @@ impl Default for UntangleOptions {
         Self {
             max_rounds: 6,
             shrink: 0.5,
+            carry_sweeps: 100,
         }
     }
 }
@@ -60,6 +74,9 @@ pub struct UntangleReport {
     pub remaining_flipped: usize,
     /// No partial hold cleared the new pairs: the whole step was given back.
     pub step_given_back: bool,
+    /// Held vertices carried along with their surroundings at the end
+    /// (the others of `held_vertices` kept part of their step from its start).
+    pub carried_vertices: usize,
 }
 
 /// Which intersecting face pairs and flipped faces are not the step's fault.
@@ -180,44 +197,62 @@ pub fn untangle(
         return Ok((report, all));
     }
     let full: Vec<DVec3> = mesh.positions.clone();
-    let mut share = vec![1.0f64; full.len()];
-    let mut held = vec![false; full.len()];
-    let mut round = 0;
-    // One extra round after the last halving sets the held region to its start.
-    while !found.faces.is_empty() && round <= options.max_rounds {
-        round += 1;
-        let mut hit = vec![false; full.len()];
-        for &f in &found.faces {
-            for &v in &mesh.faces[f as usize] {
-                hit[v as usize] = true;
+    let mut hold = Hold::new(full.len(), options.carry_sweeps > 0);
+    // Rounds 1..=max_rounds halve the held share and the next one sets it to
+    // 0: the held region is at its carry, or its start. When carrying, the
+    // region that still offends is then moved rigidly (one translation per
+    // connected piece, which keeps its faces as they were at the start), then
+    // held at its start, and the last round drops every carry: each held
+    // vertex then blends from its start as when not carrying.
+    let at_base = options.max_rounds + 1;
+    let (rigid_until, last) = if hold.carrying {
+        (
+            at_base + CARRY_FALLBACK_ROUNDS,
+            at_base + 2 * CARRY_FALLBACK_ROUNDS + 1,
+        )
+    } else {
+        (at_base, at_base)
+    };
+    while !found.faces.is_empty() && hold.round < last {
+        hold.round += 1;
+        let round = hold.round;
+        let hit = hold.region(&found.faces, mesh, topo);
+        for v in (0..full.len()).filter(|&v| hit[v]) {
+            hold.held[v] = true;
+            hold.share[v] = if round >= at_base {
+                0.0
+            } else {
+                hold.share[v] * options.shrink
+            };
+            if round > rigid_until {
+                hold.carried[v] = false;
+            } else if round > at_base {
+                hold.rigid[v] = true;
             }
         }
-        // Grow by one ring so the shortened step blends into its surroundings.
-        let core: Vec<usize> = (0..hit.len()).filter(|&v| hit[v]).collect();
-        for v in core {
-            for &u in topo.vertex_neighbors(v) {
-                hit[u as usize] = true;
-            }
+        if round == last {
+            hold.carried.fill(false);
         }
-        for v in 0..full.len() {
-            held[v] |= hit[v];
-            if hit[v] {
-                share[v] = if round > options.max_rounds {
-                    0.0
-                } else {
-                    share[v] * options.shrink
-                };
-                mesh.positions[v] = start[v] + share[v] * (full[v] - start[v]);
-            }
-        }
+        hold.carry_along(start, &full, topo, options.carry_sweeps);
+        hold.apply(start, &full, mesh);
         found = offending(mesh)?;
     }
+    report.carried_vertices = (0..full.len())
+        .filter(|&v| hold.held[v] && hold.carried[v])
+        .count();
+    let Hold {
+        mut share,
+        mut held,
+        round,
+        ..
+    } = hold;
     if !found.faces.is_empty() {
         // Still tangled after holding the region at its start: the region was
         // too small (a long collision front); give the whole step back.
         mesh.positions.copy_from_slice(start);
         share.fill(0.0);
         held.fill(true);
+        report.carried_vertices = 0;
         report.step_given_back = true;
         found = offending(mesh)?;
     }
@@ -229,6 +264,11 @@ pub fn untangle(
     Ok((report, all))
 }
 
+/// Rounds in which the part of a carried region that still offends is
+/// translated rigidly, and then as many in which it is held at its start,
+/// before every held vertex is.
+const CARRY_FALLBACK_ROUNDS: usize = 3;
+
 /// What a step did wrong, for [`untangle`].
 #[derive(Default)]
 struct Offending {
@@ -238,6 +278,139 @@ struct Offending {
     flipped: usize,
     /// The faces of both (with repeats).
     faces: Vec<u32>,
+}
+
+/// The rounds of [`untangle`]: which vertices are held, by how much.
+struct Hold {
+    /// Share of its step each vertex keeps beyond its base.
+    share: Vec<f64>,
+    held: Vec<bool>,
+    /// Whether a held vertex's base is its start plus its carry (else its start).
+    carried: Vec<bool>,
+    /// What a carried vertex moves by at share 0.
+    carry: Vec<DVec3>,
+    /// Carried vertices that move with one translation per connected piece.
+    rigid: Vec<bool>,
+    /// Whether carrying is on at all.
+    carrying: bool,
+    round: usize,
+}
+
+impl Hold {
+    fn new(n: usize, carrying: bool) -> Self {
+        Self {
+            share: vec![1.0; n],
+            held: vec![false; n],
+            carried: vec![carrying; n],
+            carry: vec![DVec3::ZERO; n],
+            rigid: vec![false; n],
+            carrying,
+            round: 0,
+        }
+    }
+
+    /// The vertices of `faces` and their one-ring (so that the shortened step
+    /// blends into its surroundings).
+    fn region(&self, faces: &[u32], mesh: &TriMesh, topo: &Topology) -> Vec<bool> {
+        let mut hit = vec![false; self.share.len()];
+        for &f in faces {
+            for &v in &mesh.faces[f as usize] {
+                hit[v as usize] = true;
+            }
+        }
+        let core: Vec<usize> = (0..hit.len()).filter(|&v| hit[v]).collect();
+        for v in core {
+            for &u in topo.vertex_neighbors(v) {
+                hit[u as usize] = true;
+            }
+        }
+        hit
+    }
+
+    /// What vertex `v` moves by now.
+    fn moved(&self, v: usize, start: &[DVec3], full: &[DVec3]) -> DVec3 {
+        let base = if self.held[v] && self.carried[v] {
+            self.carry[v]
+        } else {
+            DVec3::ZERO
+        };
+        base + self.share[v] * (full[v] - start[v] - base)
+    }
+
+    /// The carry of each carried held vertex continues its other neighbours'
+    /// moves smoothly into the region: their harmonic extension, by `sweeps`
+    /// Gauss-Seidel sweeps of the graph Laplacian from the previous carry.
+    /// A smooth move whose change across a face is small against the face
+    /// keeps the face turned the way it was, however thin: a strip squeezed
+    /// to a sliver is carried without being turned over.
+    fn carry_along(&mut self, start: &[DVec3], full: &[DVec3], topo: &Topology, sweeps: usize) {
+        if !self.carrying {
+            return;
+        }
+        self.translate_rigid_pieces(topo);
+        let members: Vec<usize> = (0..self.held.len())
+            .filter(|&v| self.held[v] && self.carried[v] && !self.rigid[v])
+            .collect();
+        for _ in 0..sweeps {
+            for &v in &members {
+                let ring = topo.vertex_neighbors(v);
+                if ring.is_empty() {
+                    continue;
+                }
+                let sum: DVec3 = ring
+                    .iter()
+                    .map(|&u| {
+                        let u = u as usize;
+                        if self.held[u] && self.carried[u] {
+                            self.carry[u]
+                        } else {
+                            self.moved(u, start, full)
+                        }
+                    })
+                    .sum();
+                self.carry[v] = sum / ring.len() as f64;
+            }
+        }
+    }
+
+    /// Gives every connected piece of carried rigid vertices the mean of its
+    /// carries: a translation turns no face and makes no new pair inside it.
+    fn translate_rigid_pieces(&mut self, topo: &Topology) {
+        let n = self.held.len();
+        let member = |s: &Self, v: usize| s.rigid[v] && s.carried[v] && s.held[v];
+        let mut seen = vec![false; n];
+        let mut piece = Vec::new();
+        for root in 0..n {
+            if seen[root] || !member(self, root) {
+                continue;
+            }
+            piece.clear();
+            piece.push(root);
+            seen[root] = true;
+            let mut i = 0;
+            while let Some(&v) = piece.get(i) {
+                i += 1;
+                for &u in topo.vertex_neighbors(v) {
+                    let u = u as usize;
+                    if !seen[u] && member(self, u) {
+                        seen[u] = true;
+                        piece.push(u);
+                    }
+                }
+            }
+            let mean = piece.iter().map(|&v| self.carry[v]).sum::<DVec3>() / piece.len() as f64;
+            for &v in &piece {
+                self.carry[v] = mean;
+            }
+        }
+    }
+
+    /// Puts every held vertex where its base and share say.
+    fn apply(&self, start: &[DVec3], full: &[DVec3], mesh: &mut TriMesh) {
+        for v in (0..full.len()).filter(|&v| self.held[v]) {
+            mesh.positions[v] = start[v] + self.moved(v, start, full);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -353,6 +526,51 @@ mod tests {
         for v in (0..start.len()).filter(|&v| start[v].z == 0.0) {
             assert_eq!(mesh.positions[v].z, -0.01, "vertex {v}");
         }
+    }
+
+    #[test]
+    fn a_held_region_is_carried_along_with_its_surroundings() {
+        let input = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
+        let topo = Topology::new(&input);
+        let allowed = AllowedPairs::of(&input, &topo).unwrap();
+        let start = input.positions.clone();
+        let centre = (0..start.len())
+            .find(|&v| start[v].distance(DVec3::new(0.5, 0.5, 1.0)) < 1e-12)
+            .unwrap();
+        // Everything sinks by 0.1; the top's centre vertex also slides past
+        // its neighbour, which turns its faces over.
+        let stepped = |mesh: &mut TriMesh| {
+            for p in mesh.positions.iter_mut() {
+                p.z -= 0.1;
+            }
+            mesh.positions[centre].x += 0.4;
+        };
+        let mut carried = input.clone();
+        stepped(&mut carried);
+        let report = run(&start, &mut carried, &topo, &allowed);
+        assert_eq!(report.remaining_flipped, 0, "{report:?}");
+        assert!(report.carried_vertices > 0, "{report:?}");
+        assert!(report.held_vertices >= report.carried_vertices);
+        // The held vertices sank with the rest: their base is the sinking of
+        // their neighbours, and only the slide was shortened.
+        for (v, (p, s)) in carried.positions.iter().zip(&start).enumerate() {
+            assert!((p.z - (s.z - 0.1)).abs() < 1e-9, "vertex {v}: {p} from {s}");
+        }
+        assert!((carried.positions[centre].x - 0.7).abs() < 1e-9);
+        // Held at their start instead, they stay above the rest.
+        let mut behind = input.clone();
+        stepped(&mut behind);
+        let options = UntangleOptions {
+            carry_sweeps: 0,
+            ..UntangleOptions::default()
+        };
+        let report = untangle(&start, &mut behind, &topo, &allowed, &options)
+            .unwrap()
+            .0;
+        assert_eq!(report.carried_vertices, 0);
+        assert_eq!(report.remaining_flipped, 0);
+        let above = behind.positions[centre].z - (start[centre].z - 0.1);
+        assert!((above - 0.05).abs() < 1e-9, "{above}");
     }
 
     fn flipped_count(input: &TriMesh, output: &TriMesh) -> usize {
