@@ -498,22 +498,28 @@ mod tests {
         assert_eq!(mesh.positions, moved);
     }
 
-    #[test]
-    fn a_step_that_turns_faces_over_is_shortened_until_none_is() {
+    /// A unit box (the input, its topology and allowed pairs) and a step in
+    /// which everything sinks by `sink` and the top's centre vertex (returned)
+    /// also slides past its neighbour at x = 0.75, turning its faces over.
+    fn sinking_box_with_a_slide(sink: f64) -> (TriMesh, Topology, AllowedPairs, usize, TriMesh) {
         let input = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
         let topo = Topology::new(&input);
         let allowed = AllowedPairs::of(&input, &topo).unwrap();
-        let start = input.positions.clone();
-        let centre = (0..start.len())
-            .find(|&v| start[v].distance(DVec3::new(0.5, 0.5, 1.0)) < 1e-12)
+        let centre = (0..input.positions.len())
+            .find(|&v| input.positions[v].distance(DVec3::new(0.5, 0.5, 1.0)) < 1e-12)
             .unwrap();
-        // Everything sinks a little; the top's centre vertex also slides past its
-        // neighbour at x = 0.75, which turns its faces over.
-        let mut mesh = input.clone();
-        for p in mesh.positions.iter_mut() {
-            p.z -= 0.01;
+        let mut stepped = input.clone();
+        for p in stepped.positions.iter_mut() {
+            p.z -= sink;
         }
-        mesh.positions[centre].x += 0.4;
+        stepped.positions[centre].x += 0.4;
+        (input, topo, allowed, centre, stepped)
+    }
+
+    #[test]
+    fn a_step_that_turns_faces_over_is_shortened_until_none_is() {
+        let (input, topo, allowed, centre, mut mesh) = sinking_box_with_a_slide(0.01);
+        let start = input.positions.clone();
         assert!(flipped_count(&input, &mesh) > 0);
         let report = run(&start, &mut mesh, &topo, &allowed);
         assert!(report.new_flipped > 0, "{report:?}");
@@ -530,23 +536,8 @@ mod tests {
 
     #[test]
     fn a_held_region_is_carried_along_with_its_surroundings() {
-        let input = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
-        let topo = Topology::new(&input);
-        let allowed = AllowedPairs::of(&input, &topo).unwrap();
+        let (input, topo, allowed, centre, mut carried) = sinking_box_with_a_slide(0.1);
         let start = input.positions.clone();
-        let centre = (0..start.len())
-            .find(|&v| start[v].distance(DVec3::new(0.5, 0.5, 1.0)) < 1e-12)
-            .unwrap();
-        // Everything sinks by 0.1; the top's centre vertex also slides past
-        // its neighbour, which turns its faces over.
-        let stepped = |mesh: &mut TriMesh| {
-            for p in mesh.positions.iter_mut() {
-                p.z -= 0.1;
-            }
-            mesh.positions[centre].x += 0.4;
-        };
-        let mut carried = input.clone();
-        stepped(&mut carried);
         let report = run(&start, &mut carried, &topo, &allowed);
         assert_eq!(report.remaining_flipped, 0, "{report:?}");
         assert!(report.carried_vertices > 0, "{report:?}");
@@ -558,8 +549,7 @@ mod tests {
         }
         assert!((carried.positions[centre].x - 0.7).abs() < 1e-9);
         // Held at their start instead, they stay above the rest.
-        let mut behind = input.clone();
-        stepped(&mut behind);
+        let (.., mut behind) = sinking_box_with_a_slide(0.1);
         let options = UntangleOptions {
             carry_sweeps: 0,
             ..UntangleOptions::default()
