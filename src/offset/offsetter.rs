@@ -360,38 +360,38 @@ impl Offsetter {
         }
     }
 
-    /// Median distance (normalised units, signed like the target) of smooth-region
-    /// vertices of the current mesh to the input.
-    fn measure(&self) -> f64 {
-        self.measure_where(|_| true).unwrap_or(0.0)
-    }
-
-    /// The smooth-region median over the vertices `keep` accepts (normalised
-    /// units, signed like the target); `None` when there are none.
-    fn measure_where(&self, keep: impl Fn(usize) -> bool + Sync) -> Option<f64> {
+    /// Median distances (normalised units, signed like the target) of the
+    /// current mesh's smooth-region vertices to the input: over all of them,
+    /// and over those the guard never held (`None` when it held every one).
+    /// One closest-point pass serves both.
+    fn measure(&self) -> (f64, Option<f64>) {
         let x = &self.history[self.steps_done()];
-        let mut d: Vec<f64> = (0..x.len())
+        let found: Vec<(f64, bool)> = (0..x.len())
             .into_par_iter()
-            .filter(|&v| {
-                self.roles[v] == VertexRole::Free
-                    && !self.topo.vertex_faces(v).is_empty()
-                    && keep(v)
+            .filter(|&v| self.roles[v] == VertexRole::Free && !self.topo.vertex_faces(v).is_empty())
+            .filter_map(|v| {
+                let c = self.locator.closest(x[v])?;
+                Some((c.distance, self.ever_held[v]))
             })
-            .filter_map(|v| self.locator.closest(x[v]).map(|c| c.distance))
             .collect();
-        if d.is_empty() {
-            return None;
-        }
-        let mid = d.len() / 2;
-        d.select_nth_unstable_by(mid, f64::total_cmp);
-        Some(d[mid] * self.target_unit.signum())
+        let mut all: Vec<f64> = found.iter().map(|&(d, _)| d).collect();
+        let mut unheld: Vec<f64> = found
+            .iter()
+            .filter(|(_, held)| !held)
+            .map(|&(d, _)| d)
+            .collect();
+        let sign = self.target_unit.signum();
+        (
+            median(&mut all).map_or(0.0, |m| m * sign),
+            median(&mut unheld).map(|m| m * sign),
+        )
     }
 
-    /// Measures the current mesh: the smooth-region median, and per group.
+    /// Measures the current mesh: the smooth-region median (all and unheld),
+    /// and per group.
     fn record_measurement(&mut self) {
-        let m = self.measure();
-        self.report.measured.push(m * self.norm.scale);
-        let unheld = self.measure_where(|v| !self.ever_held[v]);
+        let (all, unheld) = self.measure();
+        self.report.measured.push(all * self.norm.scale);
         self.report
             .measured_unheld
             .push(unheld.map(|m| m * self.norm.scale));
@@ -449,6 +449,11 @@ impl Offsetter {
         Some(m / self.norm.scale)
     }
 
+    /// The last measurement over the vertices the guard never held.
+    fn last_unheld_measurement(&self) -> Option<f64> {
+        self.unheld_measurement(self.report.measured_unheld.len().checked_sub(1)?)
+    }
+
     /// Whether the last measurement (after a compensating step) is further from
     /// the target than the one before it.
     fn last_compensation_made_it_worse(&self) -> bool {
@@ -489,15 +494,9 @@ impl Offsetter {
             && self.compensations < MAX_COMPENSATIONS
             && self.steps_done() >= self.plan.len()
             && self.target_unit != 0.0
-            && self
-                .report
-                .measured_unheld
-                .len()
-                .checked_sub(1)
-                .and_then(|i| self.unheld_measurement(i))
-                .is_some_and(|m| {
-                    (m - self.target_unit).abs() > COMPENSATE_ABOVE * self.target_unit.abs()
-                })
+            && self.last_unheld_measurement().is_some_and(|m| {
+                (m - self.target_unit).abs() > COMPENSATE_ABOVE * self.target_unit.abs()
+            })
     }
 
     /// Runs the next step; `Ok(None)` when the run is complete.
@@ -532,8 +531,7 @@ impl Offsetter {
                 self.plan.push(o);
                 self.plan_shares.push(Some(shares));
             } else {
-                let last = self.report.measured_unheld.len().checked_sub(1);
-                let m = last.and_then(|i| self.unheld_measurement(i)).unwrap_or(0.0);
+                let m = self.last_unheld_measurement().unwrap_or(0.0);
                 let o = compensation(self.target_unit, m, self.params.sigma, self.params.o_hat);
                 self.plan.push(o);
                 self.plan_shares.push(None);
@@ -1070,16 +1068,21 @@ impl GroupControl {
                     .filter(|&&v| !topo.vertex_faces(v as usize).is_empty())
                     .filter_map(|&v| locator.closest(x[v as usize]).map(|c| c.distance))
                     .collect();
-                if d.is_empty() {
-                    return None;
-                }
-                let mid = d.len() / 2;
-                d.select_nth_unstable_by(mid, f64::total_cmp);
                 let sign = self.targets.get(g).copied().unwrap_or(1.0).signum();
-                Some((*g, d[mid] * sign))
+                Some((*g, median(&mut d)? * sign))
             })
             .collect()
     }
+}
+
+/// The upper median of `d` (reordered in place); `None` when it is empty.
+fn median(d: &mut [f64]) -> Option<f64> {
+    if d.is_empty() {
+        return None;
+    }
+    let mid = d.len() / 2;
+    d.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(d[mid])
 }
 
 /// Offsets `mesh` (model units) by `params`, returning the new mesh (same
