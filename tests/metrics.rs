@@ -377,6 +377,60 @@ fn scaled_sphere_distances_equal_the_offset() {
     }
 }
 
+/// A mitered offset of a box moves each face plane by `d`: a vertex that
+/// slides along its moved face past an edge (or a corner) of the input is
+/// farther than `d` from the input by design, and is summarised in the miter
+/// zone by its distance to the moved planes, which stays `d`.
+#[test]
+fn vertices_slid_past_a_crease_are_in_the_miter_zone_at_the_offset_distance() {
+    let d = 0.1;
+    let box_ = box_mesh(v(-1.0, -1.0, -1.0), v(1.0, 1.0, 1.0), 4);
+    // Outward on a box facing outward (+d), and the same motion on the box
+    // turned over, where it goes against the normals (-d).
+    for (input, target) in [(box_.clone(), d), (turned_over(&box_), -d)] {
+        let topo = Topology::new(&input);
+        let mut output = input.clone();
+        for p in &mut output.positions {
+            let on_side = |c: f64| if c.abs() == 1.0 { c } else { 0.0 };
+            *p += d * DVec3::new(on_side(p.x), on_side(p.y), on_side(p.z));
+        }
+        let find = |q: DVec3| {
+            input
+                .positions
+                .iter()
+                .position(|p| p.distance(q) < 1e-12)
+                .unwrap()
+        };
+        // Past the edge x = y = 1 (closest point inside the edge), and past the
+        // corner (1, 1, 1), each along its own moved face.
+        let (past_edge, past_corner) = (find(v(1.0, 0.5, 0.0)), find(v(0.5, 0.5, 1.0)));
+        output.positions[past_edge] = v(1.0 + d, 1.0 + d / 2.0, 0.25);
+        output.positions[past_corner] = v(1.0 + d / 2.0, 1.0 + d / 2.0, 1.0 + d);
+
+        let dist = vertex_distances(&input, &topo, &output, 30.0, Some(target)).unwrap();
+        let smooth = dist.smooth.summary.unwrap();
+        let zone = dist.miter_zone.summary.unwrap();
+        let feature = dist.feature.summary.unwrap();
+        // 6 faces x 3 x 3 inner grid vertices, two of which slid.
+        assert_eq!(smooth.count, 6 * 9 - 2, "{target}");
+        assert_eq!(zone.count, 2, "{target}");
+        for x in [smooth.min, smooth.max, zone.min, zone.max] {
+            assert!((x - target).abs() < 1e-12, "{target}: {smooth:?} {zone:?}");
+        }
+        // Their plain distances: to the edge, and to the corner.
+        for (i, plain) in [(past_edge, 1.25f64), (past_corner, 1.5)] {
+            assert!((dist.signed[i] - target * plain.sqrt()).abs() < 1e-12);
+            assert!(dist.mitered[i].is_some_and(|m| (m - target).abs() < 1e-12));
+        }
+        // Feature vertices sit at the miters: d sqrt(2) on edges, d sqrt(3) at corners.
+        assert!(
+            (feature.median.abs() - d * 2f64.sqrt()).abs() < 1e-12,
+            "{feature:?}"
+        );
+        assert_eq!(dist.mitered.iter().flatten().count(), 2);
+    }
+}
+
 /// `mesh` with every face turned over (normals pointing the other way).
 fn turned_over(mesh: &TriMesh) -> TriMesh {
     let mut out = mesh.clone();

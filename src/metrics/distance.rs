@@ -1,5 +1,20 @@
 //! Signed distance of every output vertex to the input surface, summarised
-//! separately for smooth-region and feature vertices (paper Fig. 10).
+//! separately for smooth-region and feature vertices (paper Fig. 10), and for
+//! the miter zone between them (ours).
+//!
+//! The miter zone: a mitered offset keeps a convex crease sharp, where the
+//! exact offset rounds it into a cylinder of radius `|t|` about the crease.
+//! The two differ exactly where the closest input point is on a crease (or
+//! a corner): there the mitered surface is the moved face planes, farther
+//! than `|t|` from the input by design (up to `|t| / cos(theta / 2)` at a
+//! crease of dihedral `theta`). A smooth vertex that the relaxation slides
+//! into that wedge is not off its plane; counting its plain distance as a
+//! smooth-region error would blame the offset for being sharp (featuretype
+//! at +2%: 1,554 such vertices put the smooth p95 at 1.143 of the target
+//! while every one of them lay within 3% of its face's moved plane). So the
+//! zone is summarised on its own, by the distance to the mitered offset:
+//! the farthest of the planes of the faces that meet at the closest point
+//! (the nearest, on the negative side).
 //!
 //! The distance is exact point-to-triangle (closest point through a BVH);
 //! its sign comes from the input's plain generalized winding number, which
@@ -13,7 +28,7 @@
 use super::error::{MetricsError, check_mesh, check_same_connectivity};
 use super::stats::{Histogram, Summary};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
-use crate::mesh::{SurfaceLocator, Topology, TriMesh, feature_edges};
+use crate::mesh::{ClosestPoint, SurfaceLocator, Topology, TriMesh, feature_edges};
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -53,8 +68,15 @@ pub struct VertexDistances {
     pub feature_angle_deg: f64,
     /// Every vertex used by a face.
     pub all: DistanceStats,
-    /// Vertices on no input feature edge.
+    /// Vertices on no input feature edge whose closest input point is off the
+    /// feature edges too.
     pub smooth: DistanceStats,
+    /// Vertices on no input feature edge whose closest input point lies on a
+    /// feature edge or vertex: the wedge where a mitered offset differs from
+    /// the exact one (module doc). Their distances here are to the mitered
+    /// offset (the extreme of the face planes meeting at that point), not
+    /// to the input surface; `all` has the latter.
+    pub miter_zone: DistanceStats,
     /// Vertices on at least one input feature edge.
     pub feature: DistanceStats,
     /// Signed distance of every output vertex (NaN for unused vertices); not in JSON.
@@ -63,7 +85,15 @@ pub struct VertexDistances {
     /// Whether each vertex lies on an input feature edge; not in JSON.
     #[serde(skip)]
     pub is_feature: Vec<bool>,
+    /// Mitered distance of each vertex in the miter zone (`None` elsewhere); not in JSON.
+    #[serde(skip)]
+    pub mitered: Vec<Option<f64>>,
 }
+
+/// Closest points are "on" an edge or vertex within this share of the
+/// input's major axis: the closest-point routine clamps onto an edge
+/// exactly, so only rounding separates them.
+const ON_FEATURE_TOLERANCE: f64 = 1e-9;
 
 /// Signed distance (model units) from each of `points` to the surface of
 /// `input`, positive on the side its normals point to (outside, for a closed
@@ -72,20 +102,26 @@ pub struct VertexDistances {
 /// on it, up to rounding) get a non-negative distance. Errors: a malformed or
 /// empty input.
 pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, MetricsError> {
+    Ok(closest_and_signed(input, points)?.1)
+}
+
+/// [`signed_distances`] and each point's closest input point (`None` where
+/// the input has no valid face).
+fn closest_and_signed(
+    input: &TriMesh,
+    points: &[DVec3],
+) -> Result<(Vec<Option<ClosestPoint>>, Vec<f64>), MetricsError> {
     check_mesh(input)?;
     if input.faces.is_empty() {
         return Err(MetricsError::EmptyMesh);
     }
     let locator = SurfaceLocator::new(input);
-    let closest: Vec<(f64, DVec3)> = points
-        .par_iter()
-        .map(|&p| {
-            locator
-                .closest(p)
-                .map_or((f64::NAN, p), |c| (c.distance, c.point))
-        })
+    let closest: Vec<Option<ClosestPoint>> =
+        points.par_iter().map(|&p| locator.closest(p)).collect();
+    let unsigned: Vec<f64> = closest
+        .iter()
+        .map(|c| c.map_or(f64::NAN, |c| c.distance))
         .collect();
-    let unsigned: Vec<f64> = closest.iter().map(|c| c.0).collect();
     let sigma = PLAIN_GWN_SIGMA * input.major_axis().max(f64::MIN_POSITIVE);
     // Only the side is wanted (W near 0 or 1 away from the surface), so the
     // far field may be summarised more eagerly than the default's 1e-4 accuracy.
@@ -107,7 +143,10 @@ pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, M
     let queries: Vec<DVec3> = off
         .iter()
         .map(|&i| points[i])
-        .chain(off.iter().map(|&i| closest[i].1))
+        .chain(
+            off.iter()
+                .map(|&i| closest[i].map_or(points[i], |c| c.point)),
+        )
         .collect();
     let w = gwn.values(&queries);
     let (at_point, on_surface) = w.split_at(off.len());
@@ -117,7 +156,70 @@ pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, M
             signed[i] = -signed[i];
         }
     }
-    Ok(signed)
+    Ok((closest, signed))
+}
+
+/// The input's feature edges and vertices, for placing closest points.
+struct Features<'a> {
+    mesh: &'a TriMesh,
+    topo: &'a Topology,
+    /// One flag per edge of `topo`.
+    edge: &'a [bool],
+    /// One flag per vertex: on a feature edge.
+    vertex: &'a [bool],
+    /// Model units within which a closest point is on an edge or vertex.
+    tolerance: f64,
+}
+
+impl Features<'_> {
+    /// Distance from `p` (signed distance `signed` to the input) to the
+    /// mitered offset, when its closest point `c` is on a feature edge or
+    /// vertex: the largest signed distance to the planes of the faces that
+    /// meet there (the smallest, for `signed < 0`); `None` elsewhere.
+    fn mitered_distance(&self, p: DVec3, c: &ClosestPoint, signed: f64) -> Option<f64> {
+        let tri = *self.mesh.faces.get(c.face)?;
+        let corner = tri.iter().copied().find(|&v| {
+            self.vertex[v as usize]
+                && self.mesh.positions[v as usize].distance(c.point) <= self.tolerance
+        });
+        let faces: &[u32] = if let Some(v) = corner {
+            self.topo.vertex_faces(v as usize)
+        } else {
+            let e = (0..3).find_map(|i| {
+                let (a, b) = (tri[i], tri[(i + 1) % 3]);
+                let (pa, pb) = (
+                    self.mesh.positions[a as usize],
+                    self.mesh.positions[b as usize],
+                );
+                let e = self.topo.find_edge(a, b)?;
+                (self.edge[e] && distance_to_segment(c.point, pa, pb) <= self.tolerance)
+                    .then_some(e)
+            })?;
+            self.topo.edge_faces(e)
+        };
+        let planes = faces.iter().filter_map(|&f| {
+            let n = self.mesh.face_normal(f as usize);
+            let a = self.mesh.positions[self.mesh.faces[f as usize][0] as usize];
+            (n != DVec3::ZERO).then(|| n.dot(p - a))
+        });
+        let extreme = if signed >= 0.0 {
+            planes.fold(f64::NEG_INFINITY, f64::max)
+        } else {
+            planes.fold(f64::INFINITY, f64::min)
+        };
+        extreme.is_finite().then_some(extreme)
+    }
+}
+
+/// Distance from `p` to the segment `a b`.
+fn distance_to_segment(p: DVec3, a: DVec3, b: DVec3) -> f64 {
+    let ab = b - a;
+    let t = if ab.length_squared() > 0.0 {
+        ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    p.distance(a + t * ab)
 }
 
 /// Distances of the vertices of `output` (the offset of `input`, same
@@ -136,7 +238,9 @@ pub fn vertex_distances(
     check_same_connectivity(input, output)?;
     let target = target.filter(|t| t.is_finite() && *t != 0.0);
     let mut is_feature = vec![false; input.num_vertices()];
+    let mut is_feature_edge = vec![false; input_topo.num_edges()];
     for e in feature_edges(input, input_topo, feature_angle_deg) {
+        is_feature_edge[e as usize] = true;
         for v in input_topo.edge(e as usize) {
             if let Some(f) = is_feature.get_mut(v as usize) {
                 *f = true;
@@ -149,22 +253,52 @@ pub fn vertex_distances(
             used[v as usize] = true;
         }
     }
-    let mut signed = signed_distances(input, &output.positions)?;
+    let (closest, mut signed) = closest_and_signed(input, &output.positions)?;
     for (d, u) in signed.iter_mut().zip(&used) {
         if !u {
             *d = f64::NAN;
         }
     }
-    let pick = |want: Option<bool>| -> Vec<f64> {
-        signed
-            .iter()
-            .zip(&is_feature)
-            .zip(&used)
-            .filter(|&((_, &feat), &u)| u && want.is_none_or(|w| w == feat))
-            .map(|((&d, _), _)| d)
+    let features = Features {
+        mesh: input,
+        topo: input_topo,
+        edge: &is_feature_edge,
+        vertex: &is_feature,
+        tolerance: ON_FEATURE_TOLERANCE * input.major_axis(),
+    };
+    let mitered: Vec<Option<f64>> = (0..output.num_vertices())
+        .into_par_iter()
+        .map(|v| {
+            let c = closest[v].as_ref()?;
+            (used[v] && !is_feature[v])
+                .then(|| features.mitered_distance(output.positions[v], c, signed[v]))
+                .flatten()
+        })
+        .collect();
+    // Each used vertex's class: 0 smooth, 1 miter zone, 2 feature.
+    let class: Vec<Option<u8>> = (0..output.num_vertices())
+        .map(|v| {
+            used[v].then_some(if is_feature[v] {
+                2
+            } else if mitered[v].is_some() {
+                1
+            } else {
+                0
+            })
+        })
+        .collect();
+    let pick = |want: Option<u8>| -> Vec<f64> {
+        (0..output.num_vertices())
+            .filter(|&v| class[v].is_some() && (want.is_none() || class[v] == want))
+            .map(|v| mitered[v].unwrap_or(signed[v]))
             .collect()
     };
-    let all = pick(None);
+    let all: Vec<f64> = signed
+        .iter()
+        .zip(&used)
+        .filter(|(_, u)| **u)
+        .map(|(d, _)| *d)
+        .collect();
     let (lo, hi) = all
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &d| {
@@ -183,9 +317,11 @@ pub fn vertex_distances(
         target,
         feature_angle_deg,
         all: stats(all),
-        smooth: stats(pick(Some(false))),
-        feature: stats(pick(Some(true))),
+        smooth: stats(pick(Some(0))),
+        miter_zone: stats(pick(Some(1))),
+        feature: stats(pick(Some(2))),
         signed,
         is_feature,
+        mitered,
     })
 }

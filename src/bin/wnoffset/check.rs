@@ -118,6 +118,22 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     if let Some(rel) = &r.distance.smooth.relative {
         row("  / target", &five(Some(rel)));
     }
+    let zone = &r.distance.miter_zone;
+    if let Some(s) = &zone.summary {
+        row(
+            "miter zone",
+            &format!(
+                "{} smooth vertices past a crease; their distance to the mitered offset{}: {}",
+                s.count,
+                if zone.relative.is_some() {
+                    " / target"
+                } else {
+                    ""
+                },
+                five(zone.relative.as_ref().or(Some(s)))
+            ),
+        );
+    }
     let feature = &r.distance.feature;
     let mut fd = feature
         .summary
