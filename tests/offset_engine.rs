@@ -81,6 +81,45 @@ fn icosphere_offset_is_the_same_with_the_pcg_solver() {
     assert!((means[0] - means[1]).abs() <= 0.002 * d, "{means:?}");
 }
 
+/// The same offset on one, two and three threads gives the same positions
+/// bit for bit: a reduction whose order follows the thread count rounds
+/// differently, and the untangle guard's decisions carry that far (a
+/// gallery row's dihedral mean went from 1.96 to 3.61 between one thread
+/// and two).
+#[test]
+fn an_offset_does_not_depend_on_the_thread_count() {
+    // 2,402 vertices: the solver's vectors (7,206 entries) span eight of the
+    // parallel chunks its dot products add up (the four of a 14 x 14 box
+    // happened to add up alike on every thread count).
+    let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 20);
+    let params = OffsetParams {
+        distance: Distance::Absolute(-0.03),
+        sigma: 0.01,
+        ..OffsetParams::default()
+    };
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run(&mesh, &params))
+    };
+    let one = on(1);
+    for threads in [2, 3] {
+        let other = on(threads);
+        let differ = one
+            .positions
+            .iter()
+            .zip(&other.positions)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(
+            differ, 0,
+            "{differ} vertices differ between 1 and {threads} threads"
+        );
+    }
+}
+
 /// Largest |dihedral(out) - dihedral(in)| over the input's edges sharper than 30 degrees.
 fn feature_dihedral_deviation(input: &TriMesh, output: &TriMesh) -> f64 {
     let topo = Topology::new(input);

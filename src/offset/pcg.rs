@@ -429,11 +429,18 @@ fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), Solv
     }
 }
 
+/// The chunks' partial sums are added in order: a parallel `sum` adds them
+/// in an order that depends on the thread count, and that rounding, carried
+/// through the solves and the untangle guard's decisions, made the same run
+/// end differently (nut-open at -2%: dihedral mean 1.96 on one thread, 3.61
+/// on two).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.par_chunks(BLOCKS_PER_TASK)
+    let partials: Vec<f64> = a
+        .par_chunks(BLOCKS_PER_TASK)
         .zip(b.par_chunks(BLOCKS_PER_TASK))
         .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>())
-        .sum()
+        .collect();
+    partials.iter().sum()
 }
 
 /// Inverse of a symmetric positive definite 3x3 (row-major) by Cholesky;
