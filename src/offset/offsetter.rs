@@ -730,7 +730,13 @@ impl Offsetter {
             ..SliverRepairOptions::default()
         };
         let before = mesh.positions.clone();
-        let repair = repair_slivers(mesh, &self.topo, &self.roles, &options);
+        let repair = repair_slivers(
+            mesh,
+            &self.topo,
+            &self.roles,
+            self.allowed.reference(),
+            &options,
+        );
         if repair.moved_vertices == 0 {
             return Ok(None);
         }

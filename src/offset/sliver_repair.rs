@@ -11,14 +11,15 @@
 //! lines sliding, corners fixed), the free vertices of the slivers left are
 //! moved to raise their smallest angles (`angle_smoothing.rs`), and the
 //! result is kept only where the worst angle of the region got better
-//! without more faces falling below the angle (else the angle smoothing is
-//! tried alone). The caller then runs the untangle guard on the change, so a repair
+//! without more faces falling below the angle and without a face turning
+//! over (else the angle smoothing is tried alone). The caller then runs the untangle guard on the change, so a repair
 //! never adds an intersection or a flipped face.
 
 use super::angle_smoothing::raise_smallest_angles;
 use super::relax::{VertexRole, relax_region_and_project};
 use crate::mesh::{Topology, TriMesh};
 use crate::metrics::triangle_angles;
+use glam::DVec3;
 use serde::Serialize;
 
 /// What [`repair_slivers`] looks for and how far it reaches.
@@ -71,20 +72,24 @@ fn face_min_angle(mesh: &TriMesh, f: usize) -> f64 {
 }
 
 /// Relaxes the neighbourhoods of `mesh`'s slivers in place (see the module
-/// documentation). `topo` is `mesh`'s topology, `roles` one per vertex.
+/// documentation). `topo` is `mesh`'s topology, `roles` one per vertex;
+/// `reference`, a mesh with the same connectivity (the input), gives the
+/// normals a face must not newly turn against (`None`: its own normals
+/// before the repair).
 pub fn repair_slivers(
     mesh: &mut TriMesh,
     topo: &Topology,
     roles: &[VertexRole],
+    reference: Option<&TriMesh>,
     options: &SliverRepairOptions,
 ) -> SliverReport {
     let start = mesh.positions.clone();
-    let mut report = repair_round(mesh, topo, roles, options);
+    let mut report = repair_round(mesh, topo, roles, reference, options);
     for _ in 1..options.rounds {
         if report.remaining == 0 || report.moved_vertices == 0 {
             break;
         }
-        let next = repair_round(mesh, topo, roles, options);
+        let next = repair_round(mesh, topo, roles, reference, options);
         if next.moved_vertices == 0 {
             break;
         }
@@ -104,6 +109,7 @@ fn repair_round(
     mesh: &mut TriMesh,
     topo: &Topology,
     roles: &[VertexRole],
+    reference: Option<&TriMesh>,
     options: &SliverRepairOptions,
 ) -> SliverReport {
     let angles: Vec<f64> = (0..mesh.num_faces())
@@ -154,9 +160,24 @@ fn repair_round(
     // Raising the worst angle by spreading the deficit over more faces is
     // no repair (wing at -2%: 6.57 -> 6.64 degrees, but 6 -> 13 slivers, and
     // the moved vertices sent the run into a stall).
+    // Nor is one that turns a face over: the untangle guard would then hold
+    // the whole region back, sliver included (shell1 at +2%: a 0.02-degree
+    // sliver whose repair to 16.3 degrees turned one neighbour over, and the
+    // guard put back all 9 vertices it had moved).
+    let reference = reference.filter(|r| r.faces == mesh.faces);
+    // Each touched face's reference normal, if it faces along it now.
+    let facing: Vec<(usize, DVec3)> = touched
+        .iter()
+        .filter_map(|&f| {
+            let now = mesh.face_cross(f);
+            let r = reference.map_or(now, |r| r.face_cross(f));
+            (r.dot(now) > 0.0).then_some((f, r))
+        })
+        .collect();
+    let turned = |m: &TriMesh| facing.iter().any(|&(f, r)| m.face_cross(f).dot(r) <= 0.0);
     let better = |m: &TriMesh| {
         let (worst, below) = quality(m);
-        worst > worst_before && below <= below_before
+        worst > worst_before && below <= below_before && !turned(m)
     };
     // The relaxation, then angle-based smoothing of the slivers' vertices
     // that remain; else the smoothing alone.
@@ -215,7 +236,6 @@ mod tests {
     use super::*;
     use crate::mesh::box_mesh;
     use crate::offset::relax::vertex_roles;
-    use glam::DVec3;
 
     #[test]
     fn two_free_vertices_pushed_together_are_pulled_apart_and_nothing_else_moves() {
@@ -248,7 +268,13 @@ mod tests {
             .unwrap();
         let far_before = mesh.positions[far];
         mesh.positions[b] = DVec3::new(0.02, 0.0, 1.0);
-        let report = repair_slivers(&mut mesh, &topo, &roles, &SliverRepairOptions::default());
+        let report = repair_slivers(
+            &mut mesh,
+            &topo,
+            &roles,
+            None,
+            &SliverRepairOptions::default(),
+        );
         assert!(
             report.slivers > 0 && report.moved_vertices > 0,
             "{report:?}"
@@ -263,13 +289,62 @@ mod tests {
         assert_eq!(mesh.positions[far], far_before);
     }
 
+    /// Folded past its neighbour, a vertex's faces are turned against the
+    /// input: unfolding them is a repair. Against the folded faces' own
+    /// normals it turns them over, so it is not made.
+    #[test]
+    fn a_repair_may_unfold_faces_but_not_turn_faces_over() {
+        let input = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 8);
+        let topo = Topology::new(&input);
+        let roles = vertex_roles(&topo, &vec![false; topo.num_edges()]);
+        let top = |x: f64, y: f64| {
+            input
+                .positions
+                .iter()
+                .position(|p| (p.x - x).abs() < 1e-9 && (p.y - y).abs() < 1e-9 && p.z == 1.0)
+                .unwrap()
+        };
+        // The free vertex at (0.25, 0) pushed just past its neighbour at the origin.
+        let mut folded = input.clone();
+        folded.positions[top(0.25, 0.0)] = DVec3::new(-0.01, 0.002, 1.0);
+        let turned = |m: &TriMesh| {
+            (0..m.num_faces())
+                .filter(|&f| m.face_cross(f).dot(input.face_cross(f)) <= 0.0)
+                .count()
+        };
+        assert!(turned(&folded) > 0);
+        let options = SliverRepairOptions::default();
+
+        let mut unfolded = folded.clone();
+        let report = repair_slivers(&mut unfolded, &topo, &roles, Some(&input), &options);
+        assert!(report.moved_vertices > 0, "{report:?}");
+        assert_eq!(turned(&unfolded), 0, "{report:?}");
+        assert!(report.min_angle_after_deg >= 10.0, "{report:?}");
+
+        // Against its own normals no face may turn: what is repaired, is
+        // repaired around the fold, which stays.
+        let mut kept = folded.clone();
+        let report = repair_slivers(&mut kept, &topo, &roles, None, &options);
+        assert!(
+            (0..kept.num_faces()).all(|f| kept.face_cross(f).dot(folded.face_cross(f)) > 0.0),
+            "{report:?}"
+        );
+        assert!(turned(&kept) > 0, "{report:?}");
+    }
+
     #[test]
     fn a_mesh_without_slivers_is_left_alone() {
         let mut mesh = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 4);
         let topo = Topology::new(&mesh);
         let roles = vec![VertexRole::Free; mesh.num_vertices()];
         let before = mesh.positions.clone();
-        let report = repair_slivers(&mut mesh, &topo, &roles, &SliverRepairOptions::default());
+        let report = repair_slivers(
+            &mut mesh,
+            &topo,
+            &roles,
+            None,
+            &SliverRepairOptions::default(),
+        );
         assert_eq!((report.slivers, report.moved_vertices), (0, 0));
         assert_eq!(mesh.positions, before);
     }

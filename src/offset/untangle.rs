@@ -133,6 +133,12 @@ impl AllowedPairs {
         }
     }
 
+    /// The input whose face normals a face must not turn against (`None`:
+    /// flips are not checked).
+    pub fn reference(&self) -> Option<&TriMesh> {
+        self.reference.as_ref()
+    }
+
     /// Number of allowed face pairs.
     pub fn num_face_pairs(&self) -> usize {
         self.faces.len()
