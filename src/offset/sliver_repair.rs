@@ -237,6 +237,19 @@ mod tests {
     use crate::mesh::box_mesh;
     use crate::offset::relax::vertex_roles;
 
+    /// The vertex of the box's top face (z = 1) at `(x, y)`.
+    fn top(mesh: &TriMesh, x: f64, y: f64) -> usize {
+        mesh.positions
+            .iter()
+            .position(|p| (p.x - x).abs() < 1e-9 && (p.y - y).abs() < 1e-9 && p.z == 1.0)
+            .unwrap()
+    }
+
+    /// The repair with its default options and no reference mesh.
+    fn repair(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole]) -> SliverReport {
+        repair_slivers(mesh, topo, roles, None, &SliverRepairOptions::default())
+    }
+
     #[test]
     fn two_free_vertices_pushed_together_are_pulled_apart_and_nothing_else_moves() {
         let mut mesh = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 8);
@@ -252,13 +265,7 @@ mod tests {
             .collect();
         let roles = vertex_roles(&topo, &is_feature);
         // Two neighbouring free vertices of the top face, squeezed together.
-        let top = |x: f64, y: f64| {
-            mesh.positions
-                .iter()
-                .position(|p| (p.x - x).abs() < 1e-9 && (p.y - y).abs() < 1e-9 && p.z == 1.0)
-                .unwrap()
-        };
-        let (a, b) = (top(0.0, 0.0), top(0.25, 0.0));
+        let (a, b) = (top(&mesh, 0.0, 0.0), top(&mesh, 0.25, 0.0));
         assert!(topo.vertex_neighbors(a).contains(&(b as u32)));
         // Beyond three rings (and the rounds' regrowth): the bottom face.
         let far = mesh
@@ -268,13 +275,7 @@ mod tests {
             .unwrap();
         let far_before = mesh.positions[far];
         mesh.positions[b] = DVec3::new(0.02, 0.0, 1.0);
-        let report = repair_slivers(
-            &mut mesh,
-            &topo,
-            &roles,
-            None,
-            &SliverRepairOptions::default(),
-        );
+        let report = repair(&mut mesh, &topo, &roles);
         assert!(
             report.slivers > 0 && report.moved_vertices > 0,
             "{report:?}"
@@ -297,16 +298,9 @@ mod tests {
         let input = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 8);
         let topo = Topology::new(&input);
         let roles = vertex_roles(&topo, &vec![false; topo.num_edges()]);
-        let top = |x: f64, y: f64| {
-            input
-                .positions
-                .iter()
-                .position(|p| (p.x - x).abs() < 1e-9 && (p.y - y).abs() < 1e-9 && p.z == 1.0)
-                .unwrap()
-        };
         // The free vertex at (0.25, 0) pushed just past its neighbour at the origin.
         let mut folded = input.clone();
-        folded.positions[top(0.25, 0.0)] = DVec3::new(-0.01, 0.002, 1.0);
+        folded.positions[top(&input, 0.25, 0.0)] = DVec3::new(-0.01, 0.002, 1.0);
         let turned = |m: &TriMesh| {
             (0..m.num_faces())
                 .filter(|&f| m.face_cross(f).dot(input.face_cross(f)) <= 0.0)
@@ -338,13 +332,7 @@ mod tests {
         let topo = Topology::new(&mesh);
         let roles = vec![VertexRole::Free; mesh.num_vertices()];
         let before = mesh.positions.clone();
-        let report = repair_slivers(
-            &mut mesh,
-            &topo,
-            &roles,
-            None,
-            &SliverRepairOptions::default(),
-        );
+        let report = repair(&mut mesh, &topo, &roles);
         assert_eq!((report.slivers, report.moved_vertices), (0, 0));
         assert_eq!(mesh.positions, before);
     }
