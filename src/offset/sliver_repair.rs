@@ -66,6 +66,9 @@ pub struct SliverReport {
     pub min_angle_after_deg: f64,
 }
 
+/// Most rounds of putting back the vertices of the faces a repair turned over.
+const SETTLE_ROUNDS: usize = 8;
+
 /// Smallest interior angle of face `f` (degrees; 0 for a degenerate face).
 fn face_min_angle(mesh: &TriMesh, f: usize) -> f64 {
     triangle_angles(&mesh.triangle(f)).map_or(0.0, |a| a[0].min(a[1]).min(a[2]))
@@ -181,12 +184,35 @@ fn repair_round(
     };
     // The relaxation, then angle-based smoothing of the slivers' vertices
     // that remain; else the smoothing alone.
+    // Where a trial turns faces over, their vertices go back to where they
+    // were, until none is turned (a put-back can turn a neighbour): one
+    // turned face among a step's hundreds of slivers would otherwise veto
+    // every repair (featuretype at +2%: none from step 3 on, min angle 0.04).
+    let settle = |trial: &mut TriMesh| {
+        for _ in 0..SETTLE_ROUNDS {
+            let turned: Vec<usize> = facing
+                .iter()
+                .filter(|&&(f, r)| trial.face_cross(f).dot(r) <= 0.0)
+                .map(|&(f, _)| f)
+                .collect();
+            if turned.is_empty() {
+                return;
+            }
+            for f in turned {
+                for v in mesh.faces[f] {
+                    trial.positions[v as usize] = mesh.positions[v as usize];
+                }
+            }
+        }
+    };
     let mut trial = mesh.clone();
     relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
     smooth_sliver_vertices(&mut trial, topo, roles, &touched, options.min_angle_deg);
+    settle(&mut trial);
     if !better(&trial) {
         trial = mesh.clone();
         smooth_sliver_vertices(&mut trial, topo, roles, &touched, options.min_angle_deg);
+        settle(&mut trial);
         if !better(&trial) {
             return report;
         }
