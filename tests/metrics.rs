@@ -697,6 +697,12 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     assert_eq!(v["flipped_faces"]["count"], 0);
     assert_eq!(v["dihedral"]["max_deg"], 0.0);
     assert_eq!(v["distance"]["smooth"]["summary"]["max"], 0.0);
+    // On the input itself no vertex is past a crease: the zone is there, empty.
+    let zone = v["distance"]
+        .get("miter_zone")
+        .expect("distance.miter_zone");
+    assert!(zone["summary"].is_null(), "{zone}");
+    assert!(!stdout.contains("miter zone"), "{stdout}");
     assert!(!dir.join("check.json.tmp").exists());
 
     // One mesh: self-intersections and quality only.
