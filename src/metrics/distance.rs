@@ -28,6 +28,7 @@
 use super::error::{MetricsError, check_mesh, check_same_connectivity};
 use super::stats::{Histogram, Summary};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
+use crate::mesh::project::closest_point_on_segment;
 use crate::mesh::{ClosestPoint, SurfaceLocator, Topology, TriMesh, feature_edges};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -159,6 +160,14 @@ fn closest_and_signed(
     Ok((closest, signed))
 }
 
+/// Which of the three summaries a used vertex goes to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Class {
+    Smooth,
+    MiterZone,
+    Feature,
+}
+
 /// The input's feature edges and vertices, for placing closest points.
 struct Features<'a> {
     mesh: &'a TriMesh,
@@ -192,7 +201,9 @@ impl Features<'_> {
                     self.mesh.positions[b as usize],
                 );
                 let e = self.topo.find_edge(a, b)?;
-                (self.edge[e] && distance_to_segment(c.point, pa, pb) <= self.tolerance)
+                (self.edge[e]
+                    && c.point.distance(closest_point_on_segment(c.point, pa, pb))
+                        <= self.tolerance)
                     .then_some(e)
             })?;
             self.topo.edge_faces(e)
@@ -209,17 +220,6 @@ impl Features<'_> {
         };
         extreme.is_finite().then_some(extreme)
     }
-}
-
-/// Distance from `p` to the segment `a b`.
-fn distance_to_segment(p: DVec3, a: DVec3, b: DVec3) -> f64 {
-    let ab = b - a;
-    let t = if ab.length_squared() > 0.0 {
-        ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    p.distance(a + t * ab)
 }
 
 /// Distances of the vertices of `output` (the offset of `input`, same
@@ -275,21 +275,20 @@ pub fn vertex_distances(
                 .flatten()
         })
         .collect();
-    // Each used vertex's class: 0 smooth, 1 miter zone, 2 feature.
-    let class: Vec<Option<u8>> = (0..output.num_vertices())
+    let class: Vec<Option<Class>> = (0..output.num_vertices())
         .map(|v| {
             used[v].then_some(if is_feature[v] {
-                2
+                Class::Feature
             } else if mitered[v].is_some() {
-                1
+                Class::MiterZone
             } else {
-                0
+                Class::Smooth
             })
         })
         .collect();
-    let pick = |want: Option<u8>| -> Vec<f64> {
+    let pick = |want: Class| -> Vec<f64> {
         (0..output.num_vertices())
-            .filter(|&v| class[v].is_some() && (want.is_none() || class[v] == want))
+            .filter(|&v| class[v] == Some(want))
             .map(|v| mitered[v].unwrap_or(signed[v]))
             .collect()
     };
@@ -317,9 +316,9 @@ pub fn vertex_distances(
         target,
         feature_angle_deg,
         all: stats(all),
-        smooth: stats(pick(Some(0))),
-        miter_zone: stats(pick(Some(1))),
-        feature: stats(pick(Some(2))),
+        smooth: stats(pick(Class::Smooth)),
+        miter_zone: stats(pick(Class::MiterZone)),
+        feature: stats(pick(Class::Feature)),
         signed,
         is_feature,
         mitered,

@@ -11,9 +11,10 @@
 //! lines sliding, corners fixed), the free vertices of the slivers left are
 //! moved to raise their smallest angles (`angle_smoothing.rs`), and the
 //! result is kept only where the worst angle of the region got better
-//! without more faces falling below the angle and without a face turning
-//! over (else the angle smoothing is tried alone). The caller then runs the untangle guard on the change, so a repair
-//! never adds an intersection or a flipped face.
+//! without more faces falling below the angle (else the angle smoothing is
+//! tried alone). A trial never turns a face over: the vertices of a face it
+//! turns go back first. The caller then runs the untangle guard on the
+//! change, so a repair never adds an intersection or a flipped face.
 
 use super::angle_smoothing::raise_smallest_angles;
 use super::relax::{VertexRole, relax_region_and_project};
@@ -87,6 +88,7 @@ pub fn repair_slivers(
     options: &SliverRepairOptions,
 ) -> SliverReport {
     let start = mesh.positions.clone();
+    let reference = reference.filter(|r| r.faces == mesh.faces);
     let mut report = repair_round(mesh, topo, roles, reference, options);
     for _ in 1..options.rounds {
         if report.remaining == 0 || report.moved_vertices == 0 {
@@ -166,9 +168,8 @@ fn repair_round(
     // Nor is one that turns a face over: the untangle guard would then hold
     // the whole region back, sliver included (shell1 at +2%: a 0.02-degree
     // sliver whose repair to 16.3 degrees turned one neighbour over, and the
-    // guard put back all 9 vertices it had moved).
-    let reference = reference.filter(|r| r.faces == mesh.faces);
-    // Each touched face's reference normal, if it faces along it now.
+    // guard put back all 9 vertices it had moved). Each touched face's
+    // reference normal, where the face faces along it now:
     let facing: Vec<(usize, DVec3)> = touched
         .iter()
         .filter_map(|&f| {
@@ -177,34 +178,36 @@ fn repair_round(
             (r.dot(now) > 0.0).then_some((f, r))
         })
         .collect();
-    let turned = |m: &TriMesh| facing.iter().any(|&(f, r)| m.face_cross(f).dot(r) <= 0.0);
+    let turned = |m: &TriMesh| -> Vec<usize> {
+        facing
+            .iter()
+            .filter(|&&(f, r)| m.face_cross(f).dot(r) <= 0.0)
+            .map(|&(f, _)| f)
+            .collect()
+    };
     let better = |m: &TriMesh| {
         let (worst, below) = quality(m);
-        worst > worst_before && below <= below_before && !turned(m)
+        worst > worst_before && below <= below_before && turned(m).is_empty()
     };
-    // The relaxation, then angle-based smoothing of the slivers' vertices
-    // that remain; else the smoothing alone.
     // Where a trial turns faces over, their vertices go back to where they
     // were, until none is turned (a put-back can turn a neighbour): one
     // turned face among a step's hundreds of slivers would otherwise veto
     // every repair (featuretype at +2%: none from step 3 on, min angle 0.04).
     let settle = |trial: &mut TriMesh| {
         for _ in 0..SETTLE_ROUNDS {
-            let turned: Vec<usize> = facing
-                .iter()
-                .filter(|&&(f, r)| trial.face_cross(f).dot(r) <= 0.0)
-                .map(|&(f, _)| f)
-                .collect();
-            if turned.is_empty() {
+            let faces = turned(trial);
+            if faces.is_empty() {
                 return;
             }
-            for f in turned {
+            for f in faces {
                 for v in mesh.faces[f] {
                     trial.positions[v as usize] = mesh.positions[v as usize];
                 }
             }
         }
     };
+    // The relaxation, then angle-based smoothing of the slivers' vertices
+    // that remain; else the smoothing alone.
     let mut trial = mesh.clone();
     relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
     smooth_sliver_vertices(&mut trial, topo, roles, &touched, options.min_angle_deg);
