@@ -509,6 +509,13 @@ fn identical_meshes_have_zero_deviation_and_distance() {
     // The manifest: 710 edges > 30 degrees.
     assert_eq!(r.dihedral.edges, 710);
     assert_eq!(r.dihedral.max_deg, 0.0);
+    // Against the exact offset too: a mesh is its own offset by zero.
+    assert_eq!(r.dihedral.vs_offset.edges, 710);
+    assert!(
+        r.dihedral.vs_offset.max_deg < 1e-9,
+        "{:?}",
+        r.dihedral.vs_offset
+    );
     let s = r.distance.all.summary.unwrap();
     assert!(s.min.abs() < 1e-12 && s.max.abs() < 1e-12, "{s:?}");
     assert!(r.hausdorff.distance < 1e-12 * mesh.major_axis());
@@ -531,12 +538,102 @@ fn identical_meshes_have_zero_deviation_and_distance() {
     let dev = dihedral_deviation(&input, &output, &topo, 30.0).unwrap();
     assert_eq!(dev.edges, 12 * 3);
     assert!(dev.max_deg > 1.0 && dev.mean_deg > 0.0, "{dev:?}");
+    // Planar sides: the exact offset's angles are the input's.
+    assert!(
+        (dev.vs_offset.max_deg - dev.max_deg).abs() < 1e-9,
+        "{dev:?}"
+    );
     assert_eq!(
         dihedral_deviation(&input, &input, &topo, 30.0)
             .unwrap()
             .max_deg,
         0.0
     );
+}
+
+/// A half-cylinder ridge (radius `r`, along y) on a plate, as an open strip
+/// facing +z: the profile runs x = -2 .. 2, `arc` segments over the ridge.
+/// With `offset = Some(t)`, the same connectivity placed on the exact offset
+/// by `t`: the plate at z = t, the ridge at radius r + t, the concave creases
+/// where they meet (the ridge's angle there is asin(t / (r + t)) above the
+/// plate, so the exact offset's crease is that much shallower than 90 deg).
+fn ridge_on_plate(r: f64, arc: usize, offset: Option<f64>) -> TriMesh {
+    let (half, flat, rows) = (2.0, 8, 6);
+    let t = offset.unwrap_or(0.0);
+    let theta_c = (t / (r + t)).asin();
+    let crease_x = ((r + t).powi(2) - t * t).sqrt();
+    let mut profile: Vec<(f64, f64)> = Vec::new();
+    for i in 0..flat {
+        let s = i as f64 / flat as f64;
+        profile.push((-half + s * (half - crease_x), t));
+    }
+    for i in 0..=arc {
+        let theta = std::f64::consts::PI * (1.0 - i as f64 / arc as f64);
+        let theta = theta_c + theta / std::f64::consts::PI * (std::f64::consts::PI - 2.0 * theta_c);
+        profile.push(((r + t) * theta.cos(), (r + t) * theta.sin()));
+    }
+    for i in 1..=flat {
+        let s = i as f64 / flat as f64;
+        profile.push((crease_x + s * (half - crease_x), t));
+    }
+    let n = profile.len() as u32;
+    let mut positions = Vec::new();
+    for j in 0..=rows {
+        for &(x, z) in &profile {
+            positions.push(v(x, j as f64 * 0.5, z));
+        }
+    }
+    let mut faces = Vec::new();
+    for j in 0..rows as u32 {
+        for i in 0..n - 1 {
+            let (a, b) = (j * n + i, j * n + i + 1);
+            let (c, d) = (a + n, b + n);
+            // Normals up: x runs along the profile, y across the rows.
+            faces.push([a, b, d]);
+            faces.push([a, d, c]);
+        }
+    }
+    TriMesh::new(positions, faces)
+}
+
+/// The exact offset of a ridge on a plate changes its concave creases'
+/// angle (module doc of `metrics/offset_crease_angles.rs`): against the input
+/// it deviates by the ridge's new angle, against the exact offset by no more
+/// than the arc's facets; a crease the output rounds shows against both.
+#[test]
+fn creases_beside_a_curved_face_are_measured_against_the_exact_offset() {
+    let (r, t, arc) = (1.0, 0.5, 64);
+    let input = ridge_on_plate(r, arc, None);
+    let exact = ridge_on_plate(r, arc, Some(t));
+    let topo = Topology::new(&input);
+    let dev = dihedral_deviation(&input, &exact, &topo, 30.0).unwrap();
+    // Two creases along the six rows.
+    assert_eq!(dev.edges, 2 * 6, "{dev:?}");
+    let shift = (t / (r + t)).asin().to_degrees();
+    assert!(dev.mean_deg > shift - 3.0, "{dev:?} against {shift}");
+    // The output's facets span 141 of the arc's 180 degrees in 64 steps
+    // (2.2 deg each), the input's under them 2.8 deg each: their normals
+    // differ by about half a facet (measured: 0.68 deg; against the input:
+    // 19.2).
+    assert!(dev.vs_offset.max_deg < 1.0, "{:?}", dev.vs_offset);
+    assert_eq!(dev.vs_offset.left_out, 0);
+
+    // Round the creases: lift the crease rows by 2% of the offset (the
+    // faces beside them are 0.07 wide).
+    let mut rounded = exact.clone();
+    let creases: Vec<usize> = (0..rounded.num_vertices())
+        .filter(|&i| {
+            let p = exact.positions[i];
+            (p.z - t).abs() < 1e-12 && (p.x.abs() - ((r + t).powi(2) - t * t).sqrt()).abs() < 1e-12
+        })
+        .collect();
+    assert_eq!(creases.len(), 2 * 7);
+    for &i in &creases {
+        rounded.positions[i].z += 0.02 * t;
+    }
+    let dev = dihedral_deviation(&input, &rounded, &topo, 30.0).unwrap();
+    // Measured: 11.8 deg.
+    assert!(dev.vs_offset.mean_deg > 5.0, "{:?}", dev.vs_offset);
 }
 
 #[test]
@@ -777,7 +874,7 @@ fn check_command_writes_the_feature_edges_as_csv() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept")
+        Some("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept,vs_offset")
     );
     let rows: Vec<Vec<String>> = lines
         .map(|l| l.split(',').map(str::to_string).collect())
@@ -797,6 +894,8 @@ fn check_command_writes_the_feature_edges_as_csv() {
             (deviation - (angle_out - angle_in).abs()).abs() < 1e-5,
             "{r:?}"
         );
+        // A cube's faces are planar: the exact offset keeps its angles.
+        assert!((num(r, 12) - deviation).abs() < 1e-5, "{r:?}");
         let mid = DVec3::new(num(r, 3), num(r, 4), num(r, 5));
         let touches_corner = [num(r, 1), num(r, 2)].contains(&(corner as f64));
         if !touches_corner && (mid - DVec3::ONE).length() > 0.75 {
@@ -809,7 +908,7 @@ fn check_command_writes_the_feature_edges_as_csv() {
     // Without a target nothing says which creases an offset keeps; with one,
     // an outward offset of a cube keeps all twelve edges, an inward one by
     // more than half the side none.
-    assert!(rows.iter().all(|r| r.len() == 12 && r[11].is_empty()));
+    assert!(rows.iter().all(|r| r.len() == 13 && r[11].is_empty()));
     for (target, kept) in [("0.1", "1"), ("-0.6", "0")] {
         run_ok(
             wnoffset_cli()

@@ -548,6 +548,13 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                     m.kept_creases.left_out
                 ),
             );
+            row(
+                "  vs the exact offset",
+                format!(
+                    "mean {:.2}°, p95 {:.2}° (kept creases, against the angle the exact offset has there)",
+                    m.kept_vs_offset.mean_deg, m.kept_vs_offset.p95_deg
+                ),
+            );
             row("min angle", format!("{:.2}°", m.min_angle_deg));
             row("target distance", format!("{:.5}", m.target));
             row(

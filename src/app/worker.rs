@@ -98,6 +98,9 @@ pub struct MetricsResult {
     pub feature_edges: usize,
     /// The deviation over the creases the exact offset by the target keeps.
     pub kept_creases: DeviationSummary,
+    /// The deviation from the exact offset's crease angles (which differ
+    /// from the input's beside curved faces), over the kept creases.
+    pub kept_vs_offset: DeviationSummary,
     /// Smallest triangle angle of the offset, degrees.
     pub min_angle_deg: f64,
     /// Target distance, model units (signed).
@@ -729,7 +732,7 @@ fn compute_metrics(
     let dihedral = dihedral_deviation(input, &output, &topo, params.feature_angle)
         .map_err(|x| e("dihedral", x))?;
     let target = params.distance.absolute(input.major_axis());
-    let kept_creases = kept_crease_deviation(input, &topo, &dihedral, target);
+    let (kept_creases, kept_vs_offset) = kept_crease_deviation(input, &topo, &dihedral, target);
     let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
         .map_err(|x| e("distances", x))?;
     let quality = angle_quality(&output).map_err(|x| e("angles", x))?;
@@ -742,6 +745,7 @@ fn compute_metrics(
         dihedral_p95_deg: dihedral.p95_deg,
         feature_edges: dihedral.edges,
         kept_creases,
+        kept_vs_offset,
         min_angle_deg: quality.min_angle_deg,
         target,
         smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),

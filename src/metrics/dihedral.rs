@@ -4,8 +4,14 @@
 //! `theta = atan2((n_f x n_g) . e_f, n_f . n_g)` with `e_f` the shared edge
 //! as it runs in face `f`, so a crease that flips from convex to concave is a
 //! large deviation rather than zero.
+//!
+//! Two references: the input's own angle (DESIGN.md's definition), and the
+//! angle the exact offset has where the output puts the crease
+//! (`offset_crease_angles.rs`), which differs from the input's where a face
+//! beside the crease is curved.
 
 use super::error::{MetricsError, check_same_connectivity};
+use super::offset_crease_angles::{offset_crease_angles, reference_patches};
 use super::stats::percentile_sorted;
 use crate::mesh::{Topology, TriMesh, feature_edges};
 use serde::Serialize;
@@ -34,6 +40,16 @@ pub struct DihedralDeviation {
     /// The same over the feature edges that the exact offset by the target
     /// keeps as creases (`kept_creases.rs`); `None` without a target.
     pub kept: Option<DeviationSummary>,
+    /// |angle_out - angle of the exact offset there| over the measured edges
+    /// (`offset_crease_angles.rs`); `left_out` counts edges without a
+    /// reference (a patch whose normals cancel).
+    pub vs_offset: DeviationSummary,
+    /// The same over the kept creases; `None` without a target.
+    pub vs_offset_kept: Option<DeviationSummary>,
+    /// Per edge with a reference: `(edge, deviation from the exact offset's
+    /// angle in degrees)`; not in JSON.
+    #[serde(skip)]
+    pub per_edge_vs_offset: Vec<(u32, f64)>,
 }
 
 /// Mean, p95 and maximum of the deviation over a subset of the feature edges.
@@ -52,24 +68,47 @@ pub struct DeviationSummary {
 }
 
 impl DihedralDeviation {
-    /// The deviation over the measured edges for which `keep(edge)` holds.
+    /// The deviation from the input's angles over the measured edges for
+    /// which `keep(edge)` holds.
     pub fn summary_where(&self, keep: impl Fn(u32) -> bool) -> DeviationSummary {
-        let mut sorted: Vec<f64> = self
-            .per_edge
-            .iter()
-            .filter(|(e, _)| keep(*e))
-            .map(|p| p.1)
-            .collect();
-        sorted.sort_unstable_by(f64::total_cmp);
-        let (mean_deg, p95_deg, max_deg) = summary_sorted(&sorted);
-        DeviationSummary {
-            edges: sorted.len(),
-            left_out: self.per_edge.len() - sorted.len(),
-            mean_deg,
-            p95_deg,
-            max_deg,
-        }
+        summary_of(&self.per_edge, self.per_edge.len(), keep)
     }
+
+    /// The deviation from the exact offset's angles over the measured edges
+    /// for which `keep(edge)` holds (`left_out` counts the other measured
+    /// edges, those without a reference included).
+    pub fn vs_offset_where(&self, keep: impl Fn(u32) -> bool) -> DeviationSummary {
+        summary_of(&self.per_edge_vs_offset, self.per_edge.len(), keep)
+    }
+}
+
+/// Summary of the deviations in `per_edge` whose edge passes `keep`, out of
+/// `measured` edges in all.
+fn summary_of(
+    per_edge: &[(u32, f64)],
+    measured: usize,
+    keep: impl Fn(u32) -> bool,
+) -> DeviationSummary {
+    let mut sorted: Vec<f64> = per_edge
+        .iter()
+        .filter(|(e, _)| keep(*e))
+        .map(|p| p.1)
+        .collect();
+    sorted.sort_unstable_by(f64::total_cmp);
+    let (mean_deg, p95_deg, max_deg) = summary_sorted(&sorted);
+    DeviationSummary {
+        edges: sorted.len(),
+        left_out: measured - sorted.len(),
+        mean_deg,
+        p95_deg,
+        max_deg,
+    }
+}
+
+/// |b - a| in degrees, wrapped: +179 and -179 are 2 degrees apart.
+fn angle_difference(a: f64, b: f64) -> f64 {
+    let d = (b - a).rem_euclid(360.0);
+    d.min(360.0 - d)
 }
 
 /// Mean, 95th percentile and maximum of sorted values (zeros when empty).
@@ -94,13 +133,20 @@ pub fn signed_dihedral_angle(mesh: &TriMesh, topo: &Topology, e: usize) -> Optio
     if f.max(g) >= mesh.num_faces() {
         return None;
     }
-    let (nf, ng) = (mesh.face_normal(f), mesh.face_normal(g));
     let [a, b] = topo.edge(e);
     let (a, b) = (
         *mesh.positions.get(a as usize)?,
         *mesh.positions.get(b as usize)?,
     );
-    let dir = if *forward { b - a } else { a - b }.normalize_or_zero();
+    let dir = if *forward { b - a } else { a - b };
+    signed_angle_deg(mesh.face_normal(f), mesh.face_normal(g), dir)
+}
+
+/// The signed angle in degrees from unit normal `nf` to `ng` about the edge
+/// direction `dir` (as the edge runs in the first face), in (-180, 180];
+/// `None` when any of them is zero.
+pub(crate) fn signed_angle_deg(nf: glam::DVec3, ng: glam::DVec3, dir: glam::DVec3) -> Option<f64> {
+    let dir = dir.normalize_or_zero();
     if nf == glam::DVec3::ZERO || ng == glam::DVec3::ZERO || dir == glam::DVec3::ZERO {
         return None;
     }
@@ -109,7 +155,8 @@ pub fn signed_dihedral_angle(mesh: &TriMesh, topo: &Topology, e: usize) -> Optio
 
 /// |angle_out - angle_in| in degrees for every feature edge of `input`
 /// (at `feature_angle_deg`, or its patch boundaries), measured in `output`
-/// with the same connectivity (`topo` is the topology of both).
+/// with the same connectivity (`topo` is the topology of both), and
+/// |angle_out - the exact offset's angle there| (`vs_offset`).
 ///
 /// Errors: the meshes do not share connectivity.
 pub fn dihedral_deviation(
@@ -120,15 +167,25 @@ pub fn dihedral_deviation(
 ) -> Result<DihedralDeviation, MetricsError> {
     check_same_connectivity(input, output)?;
     let features = feature_edges(input, topo, feature_angle_deg);
-    let per_edge: Vec<(u32, f64)> = features
+    let measured: Vec<(u32, f64, f64)> = features
         .iter()
         .filter_map(|&e| {
             let a = signed_dihedral_angle(input, topo, e as usize)?;
             let b = signed_dihedral_angle(output, topo, e as usize)?;
-            // Wrapped difference: +179 and -179 are 2 degrees apart.
-            let d = (b - a).rem_euclid(360.0);
-            Some((e, d.min(360.0 - d)))
+            Some((e, a, b))
         })
+        .collect();
+    let per_edge: Vec<(u32, f64)> = measured
+        .iter()
+        .map(|&(e, a, b)| (e, angle_difference(a, b)))
+        .collect();
+    let edges: Vec<u32> = measured.iter().map(|m| m.0).collect();
+    let patches = reference_patches(input, topo, feature_angle_deg);
+    let reference = offset_crease_angles(input, output, topo, &patches, &edges);
+    let per_edge_vs_offset: Vec<(u32, f64)> = measured
+        .iter()
+        .zip(reference)
+        .filter_map(|(&(e, _, b), r)| Some((e, angle_difference(r?, b))))
         .collect();
     let mut sorted: Vec<f64> = per_edge.iter().map(|p| p.1).collect();
     sorted.sort_unstable_by(f64::total_cmp);
@@ -138,6 +195,7 @@ pub fn dihedral_deviation(
         .map(|p| p.0);
     let n = sorted.len();
     let (mean_deg, p95_deg, max_deg) = summary_sorted(&sorted);
+    let vs_offset = summary_of(&per_edge_vs_offset, n, |_| true);
     Ok(DihedralDeviation {
         feature_angle_deg,
         edges: n,
@@ -148,5 +206,8 @@ pub fn dihedral_deviation(
         max_edge,
         per_edge,
         kept: None,
+        vs_offset,
+        vs_offset_kept: None,
+        per_edge_vs_offset,
     })
 }

@@ -67,18 +67,22 @@ pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64
 }
 
 /// `deviation` (measured on `input`'s feature edges, `topo` its topology)
-/// over the creases that the exact offset by `target` keeps ([`kept_creases`]).
+/// over the creases that the exact offset by `target` keeps ([`kept_creases`]):
+/// against the input's angles, then against the exact offset's.
 pub fn kept_crease_deviation(
     input: &TriMesh,
     topo: &Topology,
     deviation: &DihedralDeviation,
     target: f64,
-) -> DeviationSummary {
+) -> (DeviationSummary, DeviationSummary) {
     let edges: Vec<u32> = deviation.per_edge.iter().map(|p| p.0).collect();
     let kept: HashSet<u32> = edges
         .iter()
         .zip(kept_creases(input, topo, &edges, target))
         .filter_map(|(e, k)| k.then_some(*e))
         .collect();
-    deviation.summary_where(|e| kept.contains(&e))
+    (
+        deviation.summary_where(|e| kept.contains(&e)),
+        deviation.vs_offset_where(|e| kept.contains(&e)),
+    )
 }

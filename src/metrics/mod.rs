@@ -8,6 +8,7 @@ mod distance;
 mod error;
 mod hausdorff;
 mod kept_creases;
+mod offset_crease_angles;
 mod quality;
 mod report;
 mod self_intersections;
@@ -25,6 +26,7 @@ pub use distance::{
 pub use error::{MetricsError, check_mesh, check_same_connectivity};
 pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};
 pub use kept_creases::{KEPT_CREASE_TOLERANCE, kept_crease_deviation, kept_creases};
+pub use offset_crease_angles::{offset_crease_angles, reference_patches};
 pub use quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces, triangle_angles};
 pub use report::{
     MeshCheckReport, MeshSummary, MetricsOptions, MetricsReport, Timings, check_mesh_report,

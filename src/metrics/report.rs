@@ -132,7 +132,9 @@ fn dihedral_with_kept_creases(
 ) -> Result<DihedralDeviation, MetricsError> {
     let mut d = dihedral_deviation(input, output, topo, options.feature_angle_deg)?;
     if let Some(target) = options.target {
-        d.kept = Some(kept_crease_deviation(input, topo, &d, target));
+        let (kept, vs_offset_kept) = kept_crease_deviation(input, topo, &d, target);
+        d.kept = Some(kept);
+        d.vs_offset_kept = Some(vs_offset_kept);
     }
     Ok(d)
 }

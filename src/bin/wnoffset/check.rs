@@ -114,6 +114,23 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
             ),
         );
     }
+    let v = &r.dihedral.vs_offset;
+    row(
+        "  vs exact offset",
+        &format!(
+            "mean {:.3}  p95 {:.3}  max {:.3} deg against the angle the exact offset has at each crease ({} edges without one)",
+            v.mean_deg, v.p95_deg, v.max_deg, v.left_out
+        ),
+    );
+    if let Some(k) = &r.dihedral.vs_offset_kept {
+        row(
+            "    kept creases",
+            &format!(
+                "mean {:.3}  p95 {:.3}  max {:.3} deg",
+                k.mean_deg, k.p95_deg, k.max_deg
+            ),
+        );
+    }
     row("smooth distance", &five(r.distance.smooth.summary.as_ref()));
     if let Some(rel) = &r.distance.smooth.relative {
         row("  / target", &five(Some(rel)));
@@ -209,7 +226,9 @@ fn as_offset_prepared_it(
 
 /// One line per measured feature edge (`DihedralDeviation::per_edge`), in
 /// the topology both meshes share; with a `target` (model units), whether
-/// the exact offset keeps the crease (`kept`: 1 or 0, `metrics::kept_creases`).
+/// the exact offset keeps the crease (`kept`: 1 or 0, `metrics::kept_creases`);
+/// `vs_offset`: the deviation from the exact offset's angle at the crease
+/// (`metrics::offset_crease_angles`), empty where it has none.
 fn dihedral_csv(
     input: &TriMesh,
     output: &TriMesh,
@@ -219,20 +238,26 @@ fn dihedral_csv(
     let topo = Topology::new(input);
     let edges: Vec<u32> = d.per_edge.iter().map(|&(e, _)| e).collect();
     let kept = target.map(|t| kept_creases(input, &topo, &edges, t));
+    let vs_offset: std::collections::HashMap<u32, f64> =
+        d.per_edge_vs_offset.iter().copied().collect();
     let patch = |f: Option<&u32>| {
         f.and_then(|&f| input.patches.as_ref()?.get(f as usize).copied())
             .map_or(String::new(), |p| p.to_string())
     };
-    let mut csv =
-        String::from("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept\n");
+    let mut csv = String::from(
+        "edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept,vs_offset\n",
+    );
     for (i, &(e, deviation)) in d.per_edge.iter().enumerate() {
+        let vs = vs_offset
+            .get(&e)
+            .map_or(String::new(), |v| format!("{v:.6}"));
         let e = e as usize;
         let [a, b] = topo.edge(e);
         let mid = 0.5 * (input.positions[a as usize] + input.positions[b as usize]);
         let faces = topo.edge_faces(e);
         let angle = |m: &TriMesh| signed_dihedral_angle(m, &topo, e).unwrap_or(f64::NAN);
         csv.push_str(&format!(
-            "{e},{a},{b},{},{},{},{},{},{:.6},{:.6},{deviation:.6},{}\n",
+            "{e},{a},{b},{},{},{},{},{},{:.6},{:.6},{deviation:.6},{},{vs}\n",
             mid.x,
             mid.y,
             mid.z,
