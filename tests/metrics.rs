@@ -1031,4 +1031,46 @@ fn kept_creases_are_those_no_other_part_of_the_input_swallows() {
     assert_eq!((kept.edges, kept.left_out), (0, 48));
     let without = compute_report(&plate, &plate, &options(None)).unwrap();
     assert!(without.dihedral.kept.is_none());
+
+    // Squeezed faces: inward by 0.04 the plate's four corner edges go; the
+    // faces touching them (no rings) are those with a vertex on a corner
+    // line, one ring more takes their neighbours too.
+    let topo = Topology::new(&plate);
+    let edges: Vec<u32> = wnoffset::mesh::feature_edges(&plate, &topo, 30.0);
+    let swallowed = wnoffset::metrics::swallowed_creases(&plate, &topo, &edges, -0.04);
+    assert_eq!(swallowed.len(), 4 * 4);
+    let on_corner_line = |p: DVec3| (p.x == 0.0 || p.x == 1.0) && (p.y == 0.0 || p.y == 1.0);
+    let touching: Vec<bool> = (0..plate.num_faces())
+        .map(|f| plate.triangle(f).iter().any(|&p| on_corner_line(p)))
+        .collect();
+    assert_eq!(
+        wnoffset::metrics::faces_beside_swallowed(&topo, &swallowed, 0),
+        touching
+    );
+    let ring = wnoffset::metrics::faces_beside_swallowed(&topo, &swallowed, 1);
+    let count = |v: &[bool]| v.iter().filter(|x| **x).count();
+    assert!(count(&ring) > count(&touching) && count(&ring) < plate.num_faces());
+    assert!(ring.iter().zip(&touching).all(|(r, t)| *r || !*t));
+    let u = compute_report(&plate, &plate, &options(Some(-0.04)))
+        .unwrap()
+        .unsqueezed_quality
+        .unwrap();
+    assert_eq!((u.squeezed_faces, u.rings), (count(&ring), 1));
+    let brute = (0..plate.num_faces())
+        .filter(|&f| !ring[f])
+        .filter_map(|f| wnoffset::metrics::triangle_angles(&plate.triangle(f)))
+        .flatten()
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        (u.quality.min_angle_deg - brute).abs() < 1e-12,
+        "{u:?} vs {brute}"
+    );
+    // Every crease swallowed: nothing is left to measure.
+    let all = compute_report(&plate, &plate, &options(Some(-0.08)))
+        .unwrap()
+        .unsqueezed_quality
+        .unwrap();
+    assert_eq!(all.squeezed_faces, plate.num_faces());
+    assert!(all.quality.min_angle_deg.is_nan());
+    assert!(without.unsqueezed_quality.is_none());
 }

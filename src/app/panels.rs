@@ -556,6 +556,13 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                 ),
             );
             row("min angle", format!("{:.2}°", m.min_angle_deg));
+            row(
+                "  unsqueezed",
+                format!(
+                    "{:.2}° (without the {} faces beside swallowed creases)",
+                    m.unsqueezed_min_angle_deg, m.squeezed_faces
+                ),
+            );
             row("target distance", format!("{:.5}", m.target));
             row(
                 "smooth median",

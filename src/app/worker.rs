@@ -14,8 +14,9 @@ use crate::mesh::{
     prepare, segment_by_features, suitability,
 };
 use crate::metrics::{
-    DeviationSummary, Histogram, angle_quality, dihedral_deviation, flipped_faces,
-    kept_crease_deviation, self_intersections, vertex_distances,
+    DeviationSummary, Histogram, SQUEEZED_RINGS, angle_quality, angle_quality_where,
+    dihedral_deviation, faces_beside_swallowed, flipped_faces, kept_crease_deviation,
+    self_intersections, swallowed_creases, vertex_distances,
 };
 use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
 use eframe::egui;
@@ -103,6 +104,11 @@ pub struct MetricsResult {
     pub kept_vs_offset: DeviationSummary,
     /// Smallest triangle angle of the offset, degrees.
     pub min_angle_deg: f64,
+    /// The same without the faces beside swallowed creases (which a mesh
+    /// that keeps its connectivity has to squeeze), degrees.
+    pub unsqueezed_min_angle_deg: f64,
+    /// The faces left out of the above.
+    pub squeezed_faces: usize,
     /// Target distance, model units (signed).
     pub target: f64,
     /// Median signed distance of smooth vertices, model units.
@@ -736,6 +742,10 @@ fn compute_metrics(
     let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
         .map_err(|x| e("distances", x))?;
     let quality = angle_quality(&output).map_err(|x| e("angles", x))?;
+    let edges: Vec<u32> = dihedral.per_edge.iter().map(|p| p.0).collect();
+    let swallowed = swallowed_creases(input, &topo, &edges, target);
+    let squeezed = faces_beside_swallowed(&topo, &swallowed, SQUEEZED_RINGS);
+    let unsqueezed = angle_quality_where(&output, |f| !squeezed[f]).map_err(|x| e("angles", x))?;
     Ok(MetricsResult {
         step,
         intersecting_pairs: si.num_pairs,
@@ -747,6 +757,8 @@ fn compute_metrics(
         kept_creases,
         kept_vs_offset,
         min_angle_deg: quality.min_angle_deg,
+        unsqueezed_min_angle_deg: unsqueezed.min_angle_deg,
+        squeezed_faces: squeezed.iter().filter(|s| **s).count(),
         target,
         smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),
         smooth_histogram: distances.smooth.histogram,

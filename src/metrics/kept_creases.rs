@@ -20,6 +20,12 @@ use crate::mesh::{SurfaceLocator, Topology, TriMesh};
 use rayon::prelude::*;
 use std::collections::HashSet;
 
+/// Faces within this many edges of a swallowed crease's vertex are the
+/// squeezed faces (`faces_beside_swallowed`). Why 1: on the nut at -2% all
+/// 186 faces below 10 degrees have a vertex on a swallowed crease (178) or
+/// next to one (8); the smallest angle beyond is 13.4.
+pub const SQUEEZED_RINGS: usize = 1;
+
 /// A crease whose miter point is closer to the input than this share of
 /// `|t|` is swallowed. Why not 1: beside a crease, curved or finely
 /// tessellated neighbours come within a few tenths of a percent of `|t|` of
@@ -85,4 +91,51 @@ pub fn kept_crease_deviation(
         deviation.summary_where(|e| kept.contains(&e)),
         deviation.vs_offset_where(|e| kept.contains(&e)),
     )
+}
+
+/// Per face of `topo`: whether one of its vertices is within `rings` edges
+/// of a vertex of the edges `swallowed`. Those faces lie where the exact
+/// offset has no surface left for them (a swallowed chamfer or slot): a
+/// mesh that keeps its connectivity squeezes them to no width, so their
+/// angles say nothing about the offset's quality.
+pub fn faces_beside_swallowed(topo: &Topology, swallowed: &[u32], rings: usize) -> Vec<bool> {
+    let mut near = vec![false; topo.num_vertices()];
+    let mut frontier: Vec<u32> = Vec::new();
+    for &e in swallowed {
+        for v in topo.edge(e as usize) {
+            if !near[v as usize] {
+                near[v as usize] = true;
+                frontier.push(v);
+            }
+        }
+    }
+    for _ in 0..rings {
+        let mut next = Vec::new();
+        for &v in &frontier {
+            for &w in topo.vertex_neighbors(v as usize) {
+                if !near[w as usize] {
+                    near[w as usize] = true;
+                    next.push(w);
+                }
+            }
+        }
+        frontier = next;
+    }
+    (0..topo.num_faces())
+        .map(|f| {
+            topo.face_edges(f)
+                .iter()
+                .any(|&e| topo.edge(e as usize).iter().any(|&v| near[v as usize]))
+        })
+        .collect()
+}
+
+/// The feature edges among `edges` that the exact offset by `target` does
+/// not keep ([`kept_creases`]).
+pub fn swallowed_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64) -> Vec<u32> {
+    edges
+        .iter()
+        .zip(kept_creases(input, topo, edges, target))
+        .filter_map(|(e, k)| (!k).then_some(*e))
+        .collect()
 }

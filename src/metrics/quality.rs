@@ -43,10 +43,19 @@ pub fn triangle_angles(t: &[DVec3; 3]) -> Option<[f64; 3]> {
 
 /// Angle statistics of `mesh`. Errors: bad indices or coordinates.
 pub fn angle_quality(mesh: &TriMesh) -> Result<AngleQuality, MetricsError> {
+    angle_quality_where(mesh, |_| true)
+}
+
+/// Angle statistics of the faces `f` of `mesh` for which `keep(f)` holds.
+/// Errors: bad indices or coordinates.
+pub fn angle_quality_where(
+    mesh: &TriMesh,
+    keep: impl Fn(usize) -> bool,
+) -> Result<AngleQuality, MetricsError> {
     check_mesh(mesh)?;
     let mut min_per_face = Vec::with_capacity(mesh.num_faces());
     let (mut min, mut min_face, mut max, mut degenerate) = (f64::INFINITY, None, 0.0f64, 0);
-    for f in 0..mesh.num_faces() {
+    for f in (0..mesh.num_faces()).filter(|&f| keep(f)) {
         let t = mesh.triangle(f);
         match triangle_angles(&t) {
             Some(a) if mesh.face_cross(f).length_squared() > 0.0 => {

@@ -5,8 +5,12 @@ use super::dihedral::{DihedralDeviation, dihedral_deviation};
 use super::distance::{VertexDistances, vertex_distances};
 use super::error::{MetricsError, check_same_connectivity};
 use super::hausdorff::{Hausdorff, HausdorffOptions, hausdorff};
-use super::kept_creases::kept_crease_deviation;
-use super::quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces};
+use super::kept_creases::{
+    SQUEEZED_RINGS, faces_beside_swallowed, kept_crease_deviation, swallowed_creases,
+};
+use super::quality::{
+    AngleQuality, FlippedFaces, angle_quality, angle_quality_where, flipped_faces,
+};
 use super::self_intersections::{SelfIntersections, self_intersections};
 use crate::mesh::{Topology, TriMesh};
 use serde::Serialize;
@@ -99,10 +103,25 @@ pub struct MetricsReport {
     pub output_quality: AngleQuality,
     /// Triangle angles of the input, for comparison.
     pub input_quality: AngleQuality,
+    /// Triangle angles of the output away from the swallowed creases (with a
+    /// target): the faces beside them have to be squeezed to no width.
+    pub unsqueezed_quality: Option<UnsqueezedQuality>,
     /// Two-sided Hausdorff distance, `a` = output, `b` = input.
     pub hausdorff: Hausdorff,
     /// Time spent.
     pub timings: Timings,
+}
+
+/// Triangle angles over the faces the exact offset leaves room for.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct UnsqueezedQuality {
+    /// Faces left out: those with a vertex within `rings` edges of a
+    /// swallowed crease (`metrics::faces_beside_swallowed`).
+    pub squeezed_faces: usize,
+    /// The `rings` of the above (`SQUEEZED_RINGS`).
+    pub rings: usize,
+    /// The angles of the other faces.
+    pub quality: AngleQuality,
 }
 
 /// The metrics of one mesh on its own.
@@ -168,16 +187,31 @@ pub fn compute_report(
     let t = Instant::now();
     let hausdorff = hausdorff(output, input, &options.hausdorff)?;
     timings.hausdorff_ms = ms(t);
+    let dihedral = dihedral_with_kept_creases(input, output, &topo, options)?;
+    let unsqueezed_quality = match options.target {
+        Some(target) => {
+            let edges: Vec<u32> = dihedral.per_edge.iter().map(|p| p.0).collect();
+            let swallowed = swallowed_creases(input, &topo, &edges, target);
+            let squeezed = faces_beside_swallowed(&topo, &swallowed, SQUEEZED_RINGS);
+            Some(UnsqueezedQuality {
+                squeezed_faces: squeezed.iter().filter(|s| **s).count(),
+                rings: SQUEEZED_RINGS,
+                quality: angle_quality_where(output, |f| !squeezed[f])?,
+            })
+        }
+        None => None,
+    };
     let report = MetricsReport {
         input: MeshSummary::of(input, &topo),
         output: MeshSummary::of(output, &topo),
         options: options.clone(),
         self_intersections,
         flipped_faces: flipped_faces(input, output)?,
-        dihedral: dihedral_with_kept_creases(input, output, &topo, options)?,
+        dihedral,
         distance,
         output_quality: angle_quality(output)?,
         input_quality: angle_quality(input)?,
+        unsqueezed_quality,
         hausdorff,
         timings: Timings {
             other_ms: ms(start)

@@ -168,6 +168,15 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
             r.output_quality.min_angle_deg, r.input_quality.min_angle_deg
         ),
     );
+    if let Some(u) = &r.unsqueezed_quality {
+        row(
+            "  unsqueezed",
+            &format!(
+                "output {:.3} deg without the {} faces within {} ring of a swallowed crease",
+                u.quality.min_angle_deg, u.squeezed_faces, u.rings
+            ),
+        );
+    }
     let h = &r.hausdorff;
     row(
         "hausdorff",
