@@ -126,6 +126,18 @@ fn summary_sorted(sorted: &[f64]) -> (f64, f64, f64) {
 /// Signed dihedral angle of interior edge `e` in degrees, in (-180, 180]
 /// (0 = flat); `None` for boundary or non-manifold edges or degenerate faces.
 pub fn signed_dihedral_angle(mesh: &TriMesh, topo: &Topology, e: usize) -> Option<f64> {
+    let (f, g, dir) = edge_frame(mesh, topo, e)?;
+    signed_angle_deg(mesh.face_normal(f), mesh.face_normal(g), dir)
+}
+
+/// The two faces `(f, g)` of interior edge `e` and the edge's direction as
+/// it runs in `f` (not normalised); `None` for boundary or non-manifold
+/// edges and indices out of range.
+pub(crate) fn edge_frame(
+    mesh: &TriMesh,
+    topo: &Topology,
+    e: usize,
+) -> Option<(usize, usize, glam::DVec3)> {
     let ([f, g], [forward, _]) = (topo.edge_faces(e), topo.edge_face_forward(e)) else {
         return None;
     };
@@ -138,8 +150,7 @@ pub fn signed_dihedral_angle(mesh: &TriMesh, topo: &Topology, e: usize) -> Optio
         *mesh.positions.get(a as usize)?,
         *mesh.positions.get(b as usize)?,
     );
-    let dir = if *forward { b - a } else { a - b };
-    signed_angle_deg(mesh.face_normal(f), mesh.face_normal(g), dir)
+    Some((f, g, if *forward { b - a } else { a - b }))
 }
 
 /// The signed angle in degrees from unit normal `nf` to `ng` about the edge

@@ -30,7 +30,7 @@
 //! the curvature of the patch the face lies over; where the crease slid
 //! along a curved patch is for the distance figures to show.
 
-use super::dihedral::signed_angle_deg;
+use super::dihedral::{edge_frame, signed_angle_deg};
 use crate::mesh::{SurfaceLocator, Topology, TriMesh, segment_by_features};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -122,22 +122,12 @@ pub fn offset_crease_angles(
     edges
         .par_iter()
         .map(|&e| {
-            let e = e as usize;
-            let ([f, g], [forward, _]) = (topo.edge_faces(e), topo.edge_face_forward(e)) else {
-                return None;
-            };
-            let [f, g] = [*f as usize, *g as usize];
+            // About the input's edge: the moved planes of two planar faces meet
+            // along it (parallel to `n_f x n_g`), wherever the output's edge turned.
+            let (f, g, dir) = edge_frame(input, topo, e as usize)?;
             if f.max(g) >= output.num_faces() {
                 return None;
             }
-            // About the input's edge: the moved planes of two planar faces meet
-            // along it (parallel to `n_f x n_g`), wherever the output's edge turned.
-            let [a, b] = topo.edge(e);
-            let (a, b) = (
-                *input.positions.get(a as usize)?,
-                *input.positions.get(b as usize)?,
-            );
-            let dir = if *forward { b - a } else { a - b };
             signed_angle_deg(reference_normal(f, g)?, reference_normal(g, f)?, dir)
         })
         .collect()
