@@ -10,9 +10,9 @@
 //! (free vertices in their tangent plane and back onto the surface, feature
 //! lines sliding, corners fixed), the free vertices of the slivers left are
 //! moved to raise their smallest angles (`angle_smoothing.rs`), and the
-//! result is kept only where the worst angle of the region got better
-//! without more faces falling below the angle (else the angle smoothing is
-//! tried alone). A trial never turns a face over: the vertices of a face it
+//! result is kept for each connected cluster of the region whose worst angle
+//! got better without more faces falling below the angle (else the angle
+//! smoothing is tried alone there). A trial never turns a face over: the vertices of a face it
 //! turns go back first. The caller then runs the untangle guard on the
 //! change, so a repair never adds an intersection or a flipped face.
 
@@ -148,20 +148,31 @@ fn repair_round(
             }
         }
     }
-    // The faces whose shape the moves can change: their worst angle, and
-    // how many are below the angle.
-    let touched: Vec<usize> = (0..mesh.num_faces())
-        .filter(|&f| mesh.faces[f].iter().any(|&v| region[v as usize]))
+    // The region's connected clusters are kept or dropped one by one: each
+    // moves only its own vertices, and one cluster that cannot be mended
+    // must not veto the others (sh2 at +2%: 426 slivers in a dozen strips,
+    // 211 left after four rounds).
+    let (cluster, clusters) = clusters_of(topo, &region);
+    // The faces whose shape the moves can change, each with its cluster:
+    // their worst angle, and how many are below the angle.
+    let touched: Vec<(usize, usize)> = (0..mesh.num_faces())
+        .filter_map(|f| {
+            let v = mesh.faces[f].iter().find(|&&v| region[v as usize])?;
+            Some((f, cluster[*v as usize] as usize))
+        })
         .collect();
     let quality = |m: &TriMesh| {
-        touched
-            .iter()
-            .map(|&f| face_min_angle(m, f))
-            .fold((f64::INFINITY, 0usize), |(worst, below), a| {
-                (worst.min(a), below + usize::from(a < options.min_angle_deg))
-            })
+        let mut q = vec![(f64::INFINITY, 0usize); clusters];
+        for &(f, c) in &touched {
+            let a = face_min_angle(m, f);
+            q[c] = (
+                q[c].0.min(a),
+                q[c].1 + usize::from(a < options.min_angle_deg),
+            );
+        }
+        q
     };
-    let (worst_before, below_before) = quality(mesh);
+    let before = quality(mesh);
     // Raising the worst angle by spreading the deficit over more faces is
     // no repair (wing at -2%: 6.57 -> 6.64 degrees, but 6 -> 13 slivers, and
     // the moved vertices sent the run into a stall).
@@ -170,54 +181,89 @@ fn repair_round(
     // sliver whose repair to 16.3 degrees turned one neighbour over, and the
     // guard put back all 9 vertices it had moved). Each touched face's
     // reference normal, where the face faces along it now:
-    let facing: Vec<(usize, DVec3)> = touched
+    let facing: Vec<(usize, usize, DVec3)> = touched
         .iter()
-        .filter_map(|&f| {
+        .filter_map(|&(f, c)| {
             let now = mesh.face_cross(f);
             let r = reference.map_or(now, |r| r.face_cross(f));
-            (r.dot(now) > 0.0).then_some((f, r))
+            (r.dot(now) > 0.0).then_some((f, c, r))
         })
         .collect();
-    let turned = |m: &TriMesh| -> Vec<usize> {
+    let turned = |m: &TriMesh| -> Vec<(usize, usize)> {
         facing
             .iter()
-            .filter(|&&(f, r)| m.face_cross(f).dot(r) <= 0.0)
-            .map(|&(f, _)| f)
+            .filter(|&&(f, _, r)| m.face_cross(f).dot(r) <= 0.0)
+            .map(|&(f, c, _)| (f, c))
             .collect()
     };
-    let better = |m: &TriMesh| {
-        let (worst, below) = quality(m);
-        worst > worst_before && below <= below_before && turned(m).is_empty()
+    // Per cluster: whether the trial made it better.
+    let better = |m: &TriMesh| -> Vec<bool> {
+        let mut ok: Vec<bool> = quality(m)
+            .iter()
+            .zip(&before)
+            .map(|(&(worst, below), &(worst0, below0))| worst > worst0 && below <= below0)
+            .collect();
+        for (_, c) in turned(m) {
+            ok[c] = false;
+        }
+        ok
     };
     // Where a trial turns faces over, their vertices go back to where they
     // were, until none is turned (a put-back can turn a neighbour): one
     // turned face among a step's hundreds of slivers would otherwise veto
-    // every repair (featuretype at +2%: none from step 3 on, min angle 0.04).
+    // its cluster's repair (featuretype at +2%: none from step 3 on, min
+    // angle 0.04).
     let settle = |trial: &mut TriMesh| {
         for _ in 0..SETTLE_ROUNDS {
             let faces = turned(trial);
             if faces.is_empty() {
                 return;
             }
-            for f in faces {
+            for (f, _) in faces {
                 for v in mesh.faces[f] {
                     trial.positions[v as usize] = mesh.positions[v as usize];
                 }
             }
         }
     };
+    let touched_faces: Vec<usize> = touched.iter().map(|p| p.0).collect();
     // The relaxation, then angle-based smoothing of the slivers' vertices
     // that remain; else the smoothing alone.
+    let mut relaxed = mesh.clone();
+    relax_region_and_project(&mut relaxed, topo, roles, Some(&region), options.passes);
+    smooth_sliver_vertices(
+        &mut relaxed,
+        topo,
+        roles,
+        &touched_faces,
+        options.min_angle_deg,
+    );
+    settle(&mut relaxed);
+    let relaxed_ok = better(&relaxed);
+    let mut smoothed = mesh.clone();
+    let smoothed_ok = if relaxed_ok.iter().all(|&ok| ok) {
+        vec![false; clusters]
+    } else {
+        smooth_sliver_vertices(
+            &mut smoothed,
+            topo,
+            roles,
+            &touched_faces,
+            options.min_angle_deg,
+        );
+        settle(&mut smoothed);
+        better(&smoothed)
+    };
+    if !relaxed_ok.iter().chain(&smoothed_ok).any(|&ok| ok) {
+        return report;
+    }
     let mut trial = mesh.clone();
-    relax_region_and_project(&mut trial, topo, roles, Some(&region), options.passes);
-    smooth_sliver_vertices(&mut trial, topo, roles, &touched, options.min_angle_deg);
-    settle(&mut trial);
-    if !better(&trial) {
-        trial = mesh.clone();
-        smooth_sliver_vertices(&mut trial, topo, roles, &touched, options.min_angle_deg);
-        settle(&mut trial);
-        if !better(&trial) {
-            return report;
+    for v in (0..region.len()).filter(|&v| region[v]) {
+        let c = cluster[v] as usize;
+        if relaxed_ok[c] {
+            trial.positions[v] = relaxed.positions[v];
+        } else if smoothed_ok[c] {
+            trial.positions[v] = smoothed.positions[v];
         }
     }
     report.moved_vertices = mesh
@@ -234,6 +280,32 @@ fn repair_round(
         .map(|f| face_min_angle(mesh, f))
         .fold(f64::INFINITY, f64::min);
     report
+}
+
+/// The cluster of every vertex in `region` (connected through edges between
+/// region vertices; `u32::MAX` outside it), and the number of clusters.
+fn clusters_of(topo: &Topology, region: &[bool]) -> (Vec<u32>, usize) {
+    let mut cluster = vec![u32::MAX; region.len()];
+    let mut count = 0u32;
+    let mut stack = Vec::new();
+    for seed in 0..region.len() {
+        if !region[seed] || cluster[seed] != u32::MAX {
+            continue;
+        }
+        cluster[seed] = count;
+        stack.push(seed);
+        while let Some(v) = stack.pop() {
+            for &u in topo.vertex_neighbors(v) {
+                let u = u as usize;
+                if region[u] && cluster[u] == u32::MAX {
+                    cluster[u] = count;
+                    stack.push(u);
+                }
+            }
+        }
+        count += 1;
+    }
+    (cluster, count as usize)
 }
 
 /// [`raise_smallest_angles`] on the vertices of the faces among `faces`
@@ -353,6 +425,79 @@ mod tests {
             "{report:?}"
         );
         assert!(turned(&kept) > 0, "{report:?}");
+    }
+
+    /// A sliver that cannot be mended (its face's vertices are all fixed)
+    /// does not stop the repair of another one elsewhere.
+    #[test]
+    fn each_cluster_of_slivers_is_repaired_on_its_own() {
+        let mut mesh = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 8);
+        let topo = Topology::new(&mesh);
+        // The bottom face fixed, the rest free.
+        let roles: Vec<VertexRole> = mesh
+            .positions
+            .iter()
+            .map(|p| {
+                if p.z == -1.0 {
+                    VertexRole::Fixed
+                } else {
+                    VertexRole::Free
+                }
+            })
+            .collect();
+        let (a, b) = (top(&mesh, 0.0, 0.0), top(&mesh, 0.25, 0.0));
+        mesh.positions[b] = DVec3::new(0.02, 0.0, 1.0);
+        // The worse sliver, on the fixed face.
+        let bottom = |x: f64| {
+            mesh.positions
+                .iter()
+                .position(|p| (p.x - x).abs() < 1e-9 && p.y.abs() < 1e-9 && p.z == -1.0)
+                .unwrap()
+        };
+        let (c, d) = (bottom(0.0), bottom(0.25));
+        mesh.positions[d] = DVec3::new(0.005, 0.0, -1.0);
+        let bottom_before: Vec<DVec3> = mesh
+            .positions
+            .iter()
+            .filter(|p| p.z == -1.0)
+            .copied()
+            .collect();
+        let worst_fixed = (0..mesh.num_faces())
+            .filter(|&f| {
+                mesh.faces[f]
+                    .iter()
+                    .all(|&v| mesh.positions[v as usize].z == -1.0)
+            })
+            .map(|f| face_min_angle(&mesh, f))
+            .fold(f64::INFINITY, f64::min);
+        let report = repair(&mut mesh, &topo, &roles);
+        assert!(report.moved_vertices > 0, "{report:?}");
+        assert!(
+            mesh.positions[a].distance(mesh.positions[b]) > 0.1,
+            "{report:?}"
+        );
+        let bottom_after: Vec<DVec3> = mesh
+            .positions
+            .iter()
+            .filter(|p| p.z == -1.0)
+            .copied()
+            .collect();
+        assert_eq!(bottom_after, bottom_before);
+        assert!(mesh.positions[c].distance(mesh.positions[d]) < 0.01);
+        assert!(
+            report.remaining > 0 && report.min_angle_after_deg == worst_fixed,
+            "{report:?}"
+        );
+        // The top's slivers are gone.
+        let top_worst = (0..mesh.num_faces())
+            .filter(|&f| {
+                mesh.faces[f]
+                    .iter()
+                    .all(|&v| mesh.positions[v as usize].z == 1.0)
+            })
+            .map(|f| face_min_angle(&mesh, f))
+            .fold(f64::INFINITY, f64::min);
+        assert!(top_worst >= 10.0, "{top_worst} {report:?}");
     }
 
     #[test]
