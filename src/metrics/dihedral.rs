@@ -192,7 +192,7 @@ pub fn dihedral_deviation(
         .collect();
     let edges: Vec<u32> = measured.iter().map(|m| m.0).collect();
     let patches = reference_patches(input, topo, feature_angle_deg);
-    let reference = offset_crease_angles(input, output, topo, &patches, &edges);
+    let reference = offset_crease_angles(input, output, topo, &patches, &edges)?;
     let per_edge_vs_offset: Vec<(u32, f64)> = measured
         .iter()
         .zip(reference)

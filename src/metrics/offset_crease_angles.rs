@@ -31,6 +31,7 @@
 //! along a curved patch is for the distance figures to show.
 
 use super::dihedral::{edge_frame, signed_angle_deg};
+use super::error::{MetricsError, check_same_connectivity};
 use crate::mesh::{SurfaceLocator, Topology, TriMesh, segment_by_features};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -56,18 +57,23 @@ const FACE_SAMPLES: [[f64; 3]; 7] = [
 const TIE_SLACK: f64 = 1e-9;
 
 /// For each of `edges` (interior edges of `topo`, the topology of `input`
-/// and of `output`), the signed dihedral angle in degrees (the convention of
-/// [`super::signed_dihedral_angle`], about the edge as it runs in `input`) that the exact offset of `input` has where `output` puts the
+/// and of `output`), the signed dihedral angle in degrees (the convention
+/// of [`super::signed_dihedral_angle`], about the edge as it runs in
+/// `input`) that the exact offset of `input` has where `output` puts the
 /// crease (module doc). `patches` has one id per face (`input.patches`, or
-/// [`segment_by_features`] when the input has none). `None` for a boundary
-/// edge, a degenerate face, or a patch whose normals cancel.
+/// [`segment_by_features`] when the input has none); a face without one
+/// has no reference. `None` for a boundary edge, a degenerate face, or a
+/// patch whose normals cancel.
+///
+/// Errors: the meshes do not share connectivity, or one is malformed.
 pub fn offset_crease_angles(
     input: &TriMesh,
     output: &TriMesh,
     topo: &Topology,
     patches: &[u32],
     edges: &[u32],
-) -> Vec<Option<f64>> {
+) -> Result<Vec<Option<f64>>, MetricsError> {
+    check_same_connectivity(input, output)?;
     // One locator per patch that borders a measured edge.
     let mut members: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
     for &e in edges {
@@ -119,7 +125,7 @@ pub fn offset_crease_angles(
         let n = sum.normalize_or_zero();
         (n != DVec3::ZERO).then_some(n)
     };
-    edges
+    Ok(edges
         .par_iter()
         .map(|&e| {
             // About the input's edge: the moved planes of two planar faces meet
@@ -130,7 +136,7 @@ pub fn offset_crease_angles(
             }
             signed_angle_deg(reference_normal(f, g)?, reference_normal(g, f)?, dir)
         })
-        .collect()
+        .collect())
 }
 
 /// The patch id of every face of `input` as the reference takes them: its
