@@ -475,6 +475,37 @@ fn cli_prepare_writes_output_and_never_the_input() {
 }
 
 #[test]
+fn cli_bench_prepare_times_the_same_preparation_as_prepare() {
+    let exe = env!("CARGO_BIN_EXE_wnoffset");
+    let input = data_dir().join("raw/hinge_block_occ_raw.obj");
+    let run = std::process::Command::new(exe)
+        .args(["bench", "prepare", input.to_str().unwrap()])
+        .args(["--edge-sigma", "6", "--repeat", "3"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let (mesh, _) = read_mesh(&input, &LoadOptions::default()).unwrap();
+    let options = PrepareOptions {
+        edge: wnoffset::mesh::EdgeLength::Sigmas(6.0),
+        ..PrepareOptions::default()
+    };
+    let prepared = prepare(&mesh, &options).unwrap();
+    let faces = format!(
+        "{} vertices, {} faces (target edge",
+        prepared.mesh.positions.len(),
+        prepared.mesh.num_faces()
+    );
+    assert!(stdout.contains(&faces), "expected {faces:?} in\n{stdout}");
+    assert!(stdout.contains("6.00 sigma"), "{stdout}");
+    assert!(stdout.contains("over 3 runs"), "{stdout}");
+}
+
+#[test]
 fn cli_offset_welds_a_cracked_input_before_preparing_it() {
     let exe = env!("CARGO_BIN_EXE_wnoffset");
     let dir = std::env::temp_dir().join(format!("wnoffset-crack-{}", std::process::id()));

@@ -1,12 +1,14 @@
 //! `wnoffset bench`: throughput figures (benchmarks, not tests).
 
 use crate::offset::offset_input;
-use crate::{BenchFieldArgs, BenchSolveArgs, build_field_with, load};
+use crate::{BenchFieldArgs, BenchPrepareArgs, BenchSolveArgs, build_field_with, load};
 use anyhow::Result;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
 use wnoffset::field::{FieldOptions, ReferenceOptions, reference_value};
+use wnoffset::mesh::io::read_mesh;
+use wnoffset::mesh::{LoadOptions, prepare};
 use wnoffset::offset::{
     CancelToken, Distance, JacobianPattern, LinearSolver, NoProgress, NormalEquations,
     OffsetParams, Offsetter, Pcg, PcgOptions, Preconditioner, damping_scale,
@@ -395,6 +397,59 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+/// Runs `wnoffset bench prepare`: the whole preparation (repairs, then the
+/// remeshing) `repeat` times on the mesh as read, nothing written.
+pub fn bench_prepare(a: &BenchPrepareArgs) -> Result<()> {
+    let (mesh, _) = read_mesh(&a.mesh, &LoadOptions::default())?;
+    let options = a.tuning.options(&a.mesh);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (mut total, mut repairs, mut remesh) = (Vec::new(), Vec::new(), Vec::new());
+    let mut last = None;
+    for _ in 0..a.repeat.max(1) {
+        let t = Instant::now();
+        let prepared = prepare(&mesh, &options)?;
+        total.push(t.elapsed().as_secs_f64());
+        repairs.push(prepared.report.repair_seconds);
+        remesh.push(prepared.report.remesh_seconds);
+        last = Some(prepared.report);
+    }
+    let Some(report) = last else {
+        return Ok(());
+    };
+    let sigma = report.sigma.max(f64::MIN_POSITIVE);
+    println!("mesh            {}", a.mesh.display());
+    println!(
+        "input           {} vertices, {} faces",
+        report.input_vertices, report.input_faces
+    );
+    println!(
+        "output          {} vertices, {} faces (target edge {:.3e} = {:.2} sigma, sigma {:.3e})",
+        report.output_vertices,
+        report.output_faces,
+        report.target_edge,
+        report.target_edge / sigma,
+        report.sigma
+    );
+    let (lo, hi) = total.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), &t| {
+        (lo.min(t), hi.max(t))
+    });
+    println!(
+        "time            median {:.3} s over {} run{} (min {:.3}, max {:.3}; repairs {:.3}, remeshing {:.3}), {} threads",
+        median(total.clone()),
+        total.len(),
+        if total.len() == 1 { "" } else { "s" },
+        lo,
+        hi,
+        median(repairs),
+        median(remesh),
+        rayon::current_num_threads()
+    );
     Ok(())
 }
 

@@ -59,6 +59,9 @@ enum BenchCommand {
     /// faer's sparse Cholesky against PCG (Jacobi and 3x3 block Jacobi), then runs
     /// that step with each solver.
     Solve(BenchSolveArgs),
+    /// Times `wnoffset prepare` (repairs and remeshing, nothing written) and
+    /// reports the median of the repetitions.
+    Prepare(BenchPrepareArgs),
 }
 
 /// How a mesh file is read and repaired.
@@ -322,6 +325,17 @@ struct BenchSolveArgs {
     load: LoadArgs,
 }
 
+#[derive(Args)]
+struct BenchPrepareArgs {
+    /// Mesh file (OBJ, PLY, STL, OFF), read as `wnoffset prepare` reads it.
+    mesh: PathBuf,
+    /// Timed repetitions; the median is reported.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    #[command(flatten)]
+    tuning: prepare::PrepareTuning,
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -334,6 +348,7 @@ fn main() -> Result<()> {
         Command::Check(a) => check::check(&a),
         Command::Bench(BenchCommand::Field(a)) => bench::bench_field(&a),
         Command::Bench(BenchCommand::Solve(a)) => bench::bench_solve(&a),
+        Command::Bench(BenchCommand::Prepare(a)) => bench::bench_prepare(&a),
     }
 }
 

@@ -18,6 +18,14 @@ pub(crate) struct PrepareArgs {
     /// Output mesh (OBJ keeps patch ids as `g patch_<id>` groups); never the input.
     #[arg(short, long)]
     output: PathBuf,
+    #[command(flatten)]
+    tuning: PrepareTuning,
+}
+
+/// How a mesh is repaired and remeshed: the options `wnoffset prepare` and
+/// `wnoffset bench prepare` share.
+#[derive(Args)]
+pub(crate) struct PrepareTuning {
     /// Target edge length in model units.
     #[arg(long, value_name = "L", conflicts_with = "edge_sigma")]
     edge: Option<f64>,
@@ -53,6 +61,30 @@ pub(crate) struct PrepareArgs {
     no_remesh: bool,
 }
 
+impl PrepareTuning {
+    /// The library's options for preparing the mesh read from `source`.
+    pub(crate) fn options(&self, source: &Path) -> PrepareOptions {
+        PrepareOptions {
+            sigma: self.sigma.sigma,
+            sigma_abs: self.sigma.sigma_abs,
+            edge: match (self.edge, self.edge_sigma) {
+                (Some(l), _) => EdgeLength::Absolute(l),
+                (None, Some(k)) => EdgeLength::Sigmas(k),
+                (None, None) => EdgeLength::Sigmas(DEFAULT_EDGE_SIGMAS),
+            },
+            feature_angle: self.feature_angle,
+            iterations: self.iterations,
+            weld: self.weld,
+            fix_orientation: self.fix_orientation,
+            remesh: !self.no_remesh,
+            sliver_width: self.sliver_width,
+            primitive_tolerance: self.primitive_tolerance,
+            source: source.to_path_buf(),
+            ..PrepareOptions::default()
+        }
+    }
+}
+
 /// Whether two paths name the same file (the output may not exist yet).
 fn same_file(a: &Path, b: &Path) -> bool {
     let canonical = |p: &Path| -> Option<PathBuf> {
@@ -80,24 +112,7 @@ pub(crate) fn prepare_cmd(a: &PrepareArgs) -> Result<()> {
     for w in &warnings {
         eprintln!("warning: {}: {w}", a.input.display());
     }
-    let options = PrepareOptions {
-        sigma: a.sigma.sigma,
-        sigma_abs: a.sigma.sigma_abs,
-        edge: match (a.edge, a.edge_sigma) {
-            (Some(l), _) => EdgeLength::Absolute(l),
-            (None, Some(k)) => EdgeLength::Sigmas(k),
-            (None, None) => EdgeLength::Sigmas(DEFAULT_EDGE_SIGMAS),
-        },
-        feature_angle: a.feature_angle,
-        iterations: a.iterations,
-        weld: a.weld,
-        fix_orientation: a.fix_orientation,
-        remesh: !a.no_remesh,
-        sliver_width: a.sliver_width,
-        primitive_tolerance: a.primitive_tolerance,
-        source: a.input.clone(),
-        ..PrepareOptions::default()
-    };
+    let options = a.tuning.options(&a.input);
     let before = suitability(&mesh, options.sigma_for(&mesh));
     println!("file            {}", a.input.display());
     println!("before          {before}");
