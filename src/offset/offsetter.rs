@@ -615,16 +615,24 @@ impl Offsetter {
         };
         let mut sliver_time = t_slivers.elapsed().as_secs_f64();
         let t_untangle = Instant::now();
+        // A step the guard would give back whole is split in two while it
+        // can be (below); one that can no longer be split holds wider regions
+        // at their start instead, so that the rest of the surface moves on
+        // (the v8 engine's parts: 14 of its 22 steps were given back whole
+        // and the run stalled at 0.81 of the distance).
+        let splittable = !compensating && o_hat.abs() > self.params.o_hat.abs() / MAX_STEP_SPLIT;
         let untangled = if self.params.untangle {
             let start = &self.history[self.steps_done()];
             let stepped = mesh.positions.clone();
-            let (report, pairs) = untangle(
-                start,
-                &mut mesh,
-                &self.topo,
-                &self.allowed,
-                &UntangleOptions::default(),
-            )?;
+            let options = UntangleOptions {
+                max_widened_rings: if splittable {
+                    0
+                } else {
+                    UntangleOptions::default().max_widened_rings
+                },
+                ..UntangleOptions::default()
+            };
+            let (report, pairs) = untangle(start, &mut mesh, &self.topo, &self.allowed, &options)?;
             self.allowed.advance(&pairs, &mesh)?;
             // A step given back whole is replanned, not held anywhere.
             if !report.step_given_back {
@@ -648,9 +656,7 @@ impl Offsetter {
         // from the same start: replan it as two half steps (ours; on the nut at
         // -2% four full steps in a row were given back and the offset stopped at
         // 0.74 of its target).
-        let replanned = untangled.step_given_back
-            && !compensating
-            && o_hat.abs() > self.params.o_hat.abs() / MAX_STEP_SPLIT;
+        let replanned = untangled.step_given_back && splittable;
         if replanned {
             let sigma = self.params.sigma;
             let half = o_hat_for(sigma, 0.5 * plane_step(sigma, o_hat));
@@ -751,13 +757,12 @@ impl Offsetter {
             self.miter.onto_primitives(&before, &mut mesh.positions);
         }
         let guard = if self.params.untangle && guard {
-            let (report, pairs) = untangle(
-                &before,
-                mesh,
-                &self.topo,
-                &self.allowed,
-                &UntangleOptions::default(),
-            )?;
+            // Given back whole, a repair is only undone: no wider hold.
+            let options = UntangleOptions {
+                max_widened_rings: 0,
+                ..UntangleOptions::default()
+            };
+            let (report, pairs) = untangle(&before, mesh, &self.topo, &self.allowed, &options)?;
             self.allowed.advance(&pairs, mesh)?;
             report
         } else {

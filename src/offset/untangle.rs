@@ -19,9 +19,12 @@
 //! (its mean carry: a translation turns no face over and makes no pair
 //! inside the piece), and where even that offends, `b = x_k`. Why this and
 //! not a barrier term: the step-start mesh `x_k` has no new intersections (by
-//! induction from the input), so holding at `x_k` always ends clean — in the
-//! worst case the whole step is given back, and the next step moves the
-//! region again with a field that now sees its neighbours. Everything else
+//! induction from the input), so holding at `x_k` always ends clean. Where
+//! the rounds' one ring each is not enough (a front deeper than they reach:
+//! the free vertices overrun the held ones), ever wider neighbourhoods of what
+//! still offends are held at `x_k` (2, 4, 8, ... rings); only when even that
+//! fails is the whole step given back, and the next step moves the region
+//! again with a field that now sees its neighbours. Everything else
 //! keeps its full step, so the shape terms' result stands wherever nothing
 //! collided.
 
@@ -43,6 +46,12 @@ pub struct UntangleOptions {
     /// its surroundings (see [`untangle`]); 0 holds it at its start only.
     /// Default 100.
     pub carry_sweeps: usize,
+    /// Most rings of the widened hold that comes before giving the whole step
+    /// back (2, 4, 8, ... up to this; see [`untangle`]); 0 turns it off.
+    /// Default 256. The offset engine turns it on only for a step it can no
+    /// longer split, since a step given back whole is retried as two half
+    /// steps, while a held region loses its step for good.
+    pub max_widened_rings: usize,
 }
 
 impl Default for UntangleOptions {
@@ -51,6 +60,7 @@ impl Default for UntangleOptions {
             max_rounds: 6,
             shrink: 0.5,
             carry_sweeps: 100,
+            max_widened_rings: 256,
         }
     }
 }
@@ -77,6 +87,10 @@ pub struct UntangleReport {
     /// Held vertices carried along with their surroundings at the end
     /// (the others of `held_vertices` kept part of their step from its start).
     pub carried_vertices: usize,
+    /// Rings around what still offended that were held at their start after
+    /// the rounds, before the step would have been given back whole (0: not
+    /// needed).
+    pub widened_rings: usize,
 }
 
 /// Which intersecting face pairs and flipped faces are not the step's fault.
@@ -243,6 +257,27 @@ pub fn untangle(
         hold.apply(start, &full, mesh);
         found = offending(mesh)?;
     }
+    // Held at its start, the region can still offend where the collision
+    // front is deeper than the one ring the rounds add each (two parts of an
+    // assembly closing over a whole face). Before the whole step goes back,
+    // ever wider neighbourhoods of what offends (doubling the rings) are held
+    // at their start: the rest of the mesh keeps its step.
+    let mut rings = 2;
+    while !found.faces.is_empty() && rings <= options.max_widened_rings {
+        let hit = rings_around(&found.faces, mesh, topo, rings);
+        if (0..hit.len()).all(|v| hit[v] || hold.held[v]) {
+            break;
+        }
+        for v in (0..hit.len()).filter(|&v| hit[v]) {
+            hold.held[v] = true;
+            hold.share[v] = 0.0;
+            hold.carried[v] = false;
+        }
+        hold.apply(start, &full, mesh);
+        found = offending(mesh)?;
+        report.widened_rings = rings;
+        rings *= 2;
+    }
     report.carried_vertices = (0..full.len())
         .filter(|&v| hold.held[v] && hold.carried[v])
         .count();
@@ -268,6 +303,36 @@ pub fn untangle(
     report.remaining_pairs = found.pairs;
     report.remaining_flipped = found.flipped;
     Ok((report, all))
+}
+
+/// The vertices of `faces` and their neighbours up to `rings` edges away.
+fn rings_around(faces: &[u32], mesh: &TriMesh, topo: &Topology, rings: usize) -> Vec<bool> {
+    let mut hit = vec![false; mesh.positions.len()];
+    let mut front: Vec<usize> = Vec::new();
+    for &f in faces {
+        for &v in &mesh.faces[f as usize] {
+            if !hit[v as usize] {
+                hit[v as usize] = true;
+                front.push(v as usize);
+            }
+        }
+    }
+    for _ in 0..rings {
+        let mut next = Vec::new();
+        for v in front {
+            for &u in topo.vertex_neighbors(v) {
+                if !hit[u as usize] {
+                    hit[u as usize] = true;
+                    next.push(u as usize);
+                }
+            }
+        }
+        if next.is_empty() {
+            break;
+        }
+        front = next;
+    }
+    hit
 }
 
 /// Rounds in which the part of a carried region that still offends is
@@ -487,6 +552,51 @@ mod tests {
         assert!(!far.is_empty());
         for v in far {
             assert_eq!(mesh.positions[v].x, start[v].x - 0.1, "vertex {v}");
+        }
+    }
+
+    #[test]
+    fn a_part_that_runs_into_another_is_held_and_the_others_keep_their_step() {
+        // Box a moves bodily 0.6 towards box b, 0.1 away, while box c, far
+        // from both, rises by 0.01. No hold of a few rings clears a: its free
+        // vertices overrun the held ones. The whole step used to be given back,
+        // c's rise with it.
+        let mut mesh = box_mesh(DVec3::new(-1.0, 0.0, 0.0), DVec3::new(-0.05, 1.0, 1.0), 6);
+        let b_first = mesh.positions.len() as u32;
+        for part in [
+            box_mesh(DVec3::new(0.05, 0.0, 0.0), DVec3::new(1.0, 1.0, 1.0), 3),
+            box_mesh(DVec3::new(0.0, 0.0, 3.0), DVec3::new(1.0, 1.0, 4.0), 2),
+        ] {
+            let first = mesh.positions.len() as u32;
+            mesh.positions.extend(&part.positions);
+            mesh.faces
+                .extend(part.faces.iter().map(|f| f.map(|i| i + first)));
+        }
+        let topo = Topology::new(&mesh);
+        let allowed = AllowedPairs::of(&mesh, &topo).unwrap();
+        let start = mesh.positions.clone();
+        for (v, p) in mesh.positions.iter_mut().enumerate() {
+            if (v as u32) < b_first {
+                p.x += 0.6;
+            } else if p.z >= 3.0 {
+                p.z += 0.01;
+            }
+        }
+        let options = UntangleOptions {
+            max_rounds: 1,
+            carry_sweeps: 0,
+            ..UntangleOptions::default()
+        };
+        let report = untangle(&start, &mut mesh, &topo, &allowed, &options)
+            .unwrap()
+            .0;
+        assert!(report.new_pairs > 0, "{report:?}");
+        assert!(!report.step_given_back, "{report:?}");
+        assert!(report.widened_rings >= 2, "{report:?}");
+        assert_eq!((report.remaining_pairs, report.remaining_flipped), (0, 0));
+        assert_eq!(self_intersections(&mesh, &topo, None).unwrap().num_pairs, 0);
+        for (v, s) in start.iter().enumerate().filter(|(_, s)| s.z >= 3.0) {
+            assert_eq!(mesh.positions[v].z, s.z + 0.01, "vertex {v} of c");
         }
     }
 
