@@ -287,8 +287,8 @@ impl Pcg {
                     }
                     s
                 })
-                .sum::<f64>();
-            r_norm = rr.sqrt();
+                .collect::<Vec<f64>>();
+            r_norm = sum_in_order(&rr).sqrt();
             report.iterations += 1;
             if r_norm <= target {
                 break;
@@ -363,7 +363,8 @@ impl Pcg {
     /// `z = M^-1 r`; returns `r . z`.
     fn precondition(&mut self) -> f64 {
         let inv = &self.inverse;
-        self.z
+        let partials = self
+            .z
             .par_chunks_mut(BLOCK * BLOCKS_PER_TASK)
             .zip(self.r.par_chunks(BLOCK * BLOCKS_PER_TASK))
             .enumerate()
@@ -382,7 +383,8 @@ impl Pcg {
                 }
                 s
             })
-            .sum()
+            .collect::<Vec<f64>>();
+        sum_in_order(&partials)
     }
 
     /// `q = (J^T J + diag(d)) v` for `v` = `x` or `p`; returns `v . q`.
@@ -429,17 +431,23 @@ fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), Solv
     }
 }
 
-/// The chunks' partial sums are added in order: a parallel `sum` adds them
-/// in an order that depends on the thread count, and that rounding, carried
-/// through the solves and the untangle guard's decisions, made the same run
-/// end differently (nut-open at -2%: dihedral mean 1.96 on one thread, 3.61
-/// on two).
+/// `a . b`, from partial sums over fixed chunks (see [`sum_in_order`]).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let partials: Vec<f64> = a
         .par_chunks(BLOCKS_PER_TASK)
         .zip(b.par_chunks(BLOCKS_PER_TASK))
         .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>())
         .collect();
+    sum_in_order(&partials)
+}
+
+/// The chunks' partial sums, added in order: a parallel `sum` adds them in
+/// an order that depends on the thread count, and that rounding, carried
+/// through the solves and the untangle guard's decisions, made the same run
+/// end differently (nut-open at -2%: dihedral mean 1.96 on one thread, 3.61
+/// on two; sh2 at -2%, through the residual norm and the preconditioned
+/// `r . z` that were still summed that way: 7.37 on one thread, 5.85 on two).
+fn sum_in_order(partials: &[f64]) -> f64 {
     partials.iter().sum()
 }
 
@@ -651,6 +659,39 @@ mod tests {
         pcg.assemble(&jac).unwrap();
         let (_, again) = pcg.solve(&jac, &r, &d2, &full).unwrap();
         assert!(!again.warm_started);
+    }
+
+    #[test]
+    fn the_solve_is_bit_for_bit_the_same_on_any_thread_count() {
+        // Large enough for many chunks of every reduction; a truncated solve,
+        // so that the iterations' roundings all reach the result.
+        let (p, jac, r) = random_system(13, 20_000, 30_000);
+        let d = vec![1e-3; p.num_cols];
+        let options = PcgOptions {
+            tolerance: 1e-10,
+            max_iterations: 40,
+            preconditioner: Preconditioner::BlockJacobi,
+            warm_start: false,
+        };
+        let solve_on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut pcg = Pcg::new(p.clone()).unwrap();
+                pcg.assemble(&jac).unwrap();
+                let (dx, report) = pcg.solve(&jac, &r, &d, &options).unwrap();
+                (dx.to_vec(), report.iterations)
+            })
+        };
+        let one = solve_on(1);
+        for threads in [2, 3, 8] {
+            assert!(
+                solve_on(threads) == one,
+                "{threads} threads differ from one"
+            );
+        }
     }
 
     #[test]
