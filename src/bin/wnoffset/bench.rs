@@ -439,16 +439,19 @@ pub fn bench_prepare(a: &BenchPrepareArgs) -> Result<()> {
     let (lo, hi) = total.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), &t| {
         (lo.min(t), hi.max(t))
     });
+    let plural = |n: usize| if n == 1 { "" } else { "s" };
+    let threads = rayon::current_num_threads();
     println!(
-        "time            median {:.3} s over {} run{} (min {:.3}, max {:.3}; repairs {:.3}, remeshing {:.3}), {} threads",
+        "time            median {:.3} s over {} run{} (min {:.3}, max {:.3}; repairs {:.3}, remeshing {:.3}), {} thread{}",
         median(total.clone()),
         total.len(),
-        if total.len() == 1 { "" } else { "s" },
+        plural(total.len()),
         lo,
         hi,
         median(repairs),
         median(remesh),
-        rayon::current_num_threads()
+        threads,
+        plural(threads)
     );
     Ok(())
 }
