@@ -427,6 +427,22 @@ fn inconsistent_orientation_is_fixed_only_when_asked() {
     assert!(Topology::new(&p.mesh).is_consistently_oriented());
 }
 
+/// Runs the `wnoffset` binary with `args`, asserts that it succeeded (else
+/// shows its output) and returns its standard output.
+fn run_ok(args: &[&str]) -> String {
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .args(args)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+    assert!(
+        run.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    stdout
+}
+
 #[test]
 fn cli_prepare_writes_output_and_never_the_input() {
     let exe = env!("CARGO_BIN_EXE_wnoffset");
@@ -447,22 +463,14 @@ fn cli_prepare_writes_output_and_never_the_input() {
     assert!(!same.status.success());
     assert!(String::from_utf8_lossy(&same.stderr).contains("refusing to overwrite"));
     let output = dir.join("hinge_prepared.obj");
-    let run = std::process::Command::new(exe)
-        .args([
-            "prepare",
-            input.to_str().unwrap(),
-            "-o",
-            output.to_str().unwrap(),
-        ])
-        .args(["--edge-sigma", "4"])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let stdout = run_ok(&[
+        "prepare",
+        input.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+        "--edge-sigma",
+        "4",
+    ]);
     assert!(
         stdout.contains("target edge") && stdout.contains("4.00 sigma"),
         "{stdout}"
@@ -476,19 +484,16 @@ fn cli_prepare_writes_output_and_never_the_input() {
 
 #[test]
 fn cli_bench_prepare_times_the_same_preparation_as_prepare() {
-    let exe = env!("CARGO_BIN_EXE_wnoffset");
     let input = data_dir().join("raw/hinge_block_occ_raw.obj");
-    let run = std::process::Command::new(exe)
-        .args(["bench", "prepare", input.to_str().unwrap()])
-        .args(["--edge-sigma", "6", "--repeat", "3"])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let stdout = run_ok(&[
+        "bench",
+        "prepare",
+        input.to_str().unwrap(),
+        "--edge-sigma",
+        "6",
+        "--repeat",
+        "3",
+    ]);
     let (mesh, _) = read_mesh(&input, &LoadOptions::default()).unwrap();
     let options = PrepareOptions {
         edge: wnoffset::mesh::EdgeLength::Sigmas(6.0),
