@@ -296,3 +296,48 @@ fn topology_is_fast_on_50k_faces() {
     // Generous bound (shared CI machines); typical is a few milliseconds.
     assert!(elapsed.as_secs_f64() < 0.5, "{elapsed:?}");
 }
+
+#[test]
+fn grow_rings_marks_the_vertices_within_that_many_edges() {
+    // Against edge distances from a corner of a subdivided box, found the
+    // slow way (every edge relaxed until nothing changes).
+    let mesh = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
+    let topo = Topology::new(&mesh);
+    let corner = (0..mesh.positions.len())
+        .find(|&v| mesh.positions[v] == DVec3::ZERO)
+        .unwrap();
+    let reference = |rings: usize| -> Vec<bool> {
+        let mut dist = vec![usize::MAX; mesh.positions.len()];
+        dist[corner] = 0;
+        loop {
+            let mut changed = false;
+            for &[a, b] in topo.edges() {
+                let (a, b) = (a as usize, b as usize);
+                for (x, y) in [(a, b), (b, a)] {
+                    if dist[x] != usize::MAX && dist[x] + 1 < dist[y] {
+                        dist[y] = dist[x] + 1;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        dist.iter().map(|&d| d <= rings).collect()
+    };
+    for rings in [0, 1, 2, 5, 100] {
+        let mut marked = vec![false; mesh.positions.len()];
+        marked[corner] = true;
+        topo.grow_rings(&mut marked, rings);
+        assert_eq!(marked, reference(rings), "{rings} rings");
+    }
+    let mut all = vec![false; mesh.positions.len()];
+    all[corner] = true;
+    topo.grow_rings(&mut all, 100);
+    assert!(all.iter().all(|&m| m), "a closed box is connected");
+    assert_eq!(
+        reference(1).iter().filter(|&&m| m).count(),
+        1 + topo.vertex_neighbors(corner).len()
+    );
+}

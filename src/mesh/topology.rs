@@ -343,6 +343,27 @@ impl Topology {
             [self.vertex_neighbor_offsets[v] as usize..self.vertex_neighbor_offsets[v + 1] as usize]
     }
 
+    /// Adds to `marked` (one flag per vertex) every vertex within `rings`
+    /// edges of a marked one: the neighbourhood a local operation works on.
+    pub fn grow_rings(&self, marked: &mut [bool], rings: usize) {
+        let mut frontier: Vec<usize> = (0..marked.len()).filter(|&v| marked[v]).collect();
+        for _ in 0..rings {
+            let mut next = Vec::new();
+            for v in frontier {
+                for &u in self.vertex_neighbors(v) {
+                    if !marked[u as usize] {
+                        marked[u as usize] = true;
+                        next.push(u as usize);
+                    }
+                }
+            }
+            if next.is_empty() {
+                break;
+            }
+            frontier = next;
+        }
+    }
+
     /// Edges with exactly one face.
     pub fn boundary_edges(&self) -> &[u32] {
         &self.boundary_edges

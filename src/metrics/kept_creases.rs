@@ -100,27 +100,12 @@ pub fn kept_crease_deviation(
 /// angles say nothing about the offset's quality.
 pub fn faces_beside_swallowed(topo: &Topology, swallowed: &[u32], rings: usize) -> Vec<bool> {
     let mut near = vec![false; topo.num_vertices()];
-    let mut frontier: Vec<u32> = Vec::new();
     for &e in swallowed {
         for v in topo.edge(e as usize) {
-            if !near[v as usize] {
-                near[v as usize] = true;
-                frontier.push(v);
-            }
+            near[v as usize] = true;
         }
     }
-    for _ in 0..rings {
-        let mut next = Vec::new();
-        for &v in &frontier {
-            for &w in topo.vertex_neighbors(v as usize) {
-                if !near[w as usize] {
-                    near[w as usize] = true;
-                    next.push(w);
-                }
-            }
-        }
-        frontier = next;
-    }
+    topo.grow_rings(&mut near, rings);
     (0..topo.num_faces())
         .map(|f| {
             topo.face_edges(f)

@@ -140,14 +140,7 @@ fn repair_round(
             region[v as usize] = true;
         }
     }
-    for _ in 0..options.rings {
-        let grown: Vec<usize> = (0..region.len()).filter(|&v| region[v]).collect();
-        for v in grown {
-            for &u in topo.vertex_neighbors(v) {
-                region[u as usize] = true;
-            }
-        }
-    }
+    topo.grow_rings(&mut region, options.rings);
     // The region's connected clusters are kept or dropped one by one: each
     // moves only its own vertices, and one cluster that cannot be mended
     // must not veto the others (sh2 at +2%: 426 slivers in a dozen strips,

@@ -236,7 +236,9 @@ pub fn untangle(
     while !found.faces.is_empty() && hold.round < last {
         hold.round += 1;
         let round = hold.round;
-        let hit = hold.region(&found.faces, mesh, topo);
+        // The vertices of what offends and their one-ring, so that the
+        // shortened step blends into its surroundings.
+        let hit = rings_around(&found.faces, mesh, topo, 1);
         for v in (0..full.len()).filter(|&v| hit[v]) {
             hold.held[v] = true;
             hold.share[v] = if round >= at_base {
@@ -308,30 +310,12 @@ pub fn untangle(
 /// The vertices of `faces` and their neighbours up to `rings` edges away.
 fn rings_around(faces: &[u32], mesh: &TriMesh, topo: &Topology, rings: usize) -> Vec<bool> {
     let mut hit = vec![false; mesh.positions.len()];
-    let mut front: Vec<usize> = Vec::new();
     for &f in faces {
         for &v in &mesh.faces[f as usize] {
-            if !hit[v as usize] {
-                hit[v as usize] = true;
-                front.push(v as usize);
-            }
+            hit[v as usize] = true;
         }
     }
-    for _ in 0..rings {
-        let mut next = Vec::new();
-        for v in front {
-            for &u in topo.vertex_neighbors(v) {
-                if !hit[u as usize] {
-                    hit[u as usize] = true;
-                    next.push(u as usize);
-                }
-            }
-        }
-        if next.is_empty() {
-            break;
-        }
-        front = next;
-    }
+    topo.grow_rings(&mut hit, rings);
     hit
 }
 
@@ -378,24 +362,6 @@ impl Hold {
             carrying,
             round: 0,
         }
-    }
-
-    /// The vertices of `faces` and their one-ring (so that the shortened step
-    /// blends into its surroundings).
-    fn region(&self, faces: &[u32], mesh: &TriMesh, topo: &Topology) -> Vec<bool> {
-        let mut hit = vec![false; self.share.len()];
-        for &f in faces {
-            for &v in &mesh.faces[f as usize] {
-                hit[v as usize] = true;
-            }
-        }
-        let core: Vec<usize> = (0..hit.len()).filter(|&v| hit[v]).collect();
-        for v in core {
-            for &u in topo.vertex_neighbors(v) {
-                hit[u as usize] = true;
-            }
-        }
-        hit
     }
 
     /// What vertex `v` moves by now.
