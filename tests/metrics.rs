@@ -4,6 +4,8 @@
 
 mod common;
 
+use common::{run_ok, wnoffset_cli};
+
 use glam::DVec3;
 use std::path::Path;
 use std::time::Instant;
@@ -743,23 +745,6 @@ const AS1_PART_PAIRS_CROSSING: usize = 24;
 const V8_COMPONENT_PAIRS_IN_CONTACT: usize = 18;
 /// Measured component pairs of v8_engine with crossing faces.
 const V8_COMPONENT_PAIRS_CROSSING: usize = 18;
-
-/// The `wnoffset` binary, ready for arguments.
-fn wnoffset_cli() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-}
-
-/// Runs `cmd`, which must succeed; its standard output.
-fn run_ok(cmd: &mut std::process::Command) -> String {
-    let out = cmd.output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    stdout
-}
 
 #[test]
 fn check_command_writes_json_for_a_mesh_against_itself() {

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::data_dir;
+use common::{data_dir, run_ok, wnoffset_cli};
 use glam::DVec3;
 use std::path::Path;
 use wnoffset::mesh::io::read_mesh;
@@ -427,31 +427,14 @@ fn inconsistent_orientation_is_fixed_only_when_asked() {
     assert!(Topology::new(&p.mesh).is_consistently_oriented());
 }
 
-/// Runs the `wnoffset` binary with `args`, asserts that it succeeded (else
-/// shows its output) and returns its standard output.
-fn run_ok(args: &[&str]) -> String {
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .args(args)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
-    assert!(
-        run.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    stdout
-}
-
 #[test]
 fn cli_prepare_writes_output_and_never_the_input() {
-    let exe = env!("CARGO_BIN_EXE_wnoffset");
     let dir = std::env::temp_dir().join(format!("wnoffset-prepare-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let input = dir.join("hinge.obj");
     std::fs::copy(data_dir().join("raw/hinge_block_occ_raw.obj"), &input).unwrap();
     let before = std::fs::read(&input).unwrap();
-    let same = std::process::Command::new(exe)
+    let same = wnoffset_cli()
         .args([
             "prepare",
             input.to_str().unwrap(),
@@ -463,14 +446,14 @@ fn cli_prepare_writes_output_and_never_the_input() {
     assert!(!same.status.success());
     assert!(String::from_utf8_lossy(&same.stderr).contains("refusing to overwrite"));
     let output = dir.join("hinge_prepared.obj");
-    let stdout = run_ok(&[
+    let stdout = run_ok(wnoffset_cli().args([
         "prepare",
         input.to_str().unwrap(),
         "-o",
         output.to_str().unwrap(),
         "--edge-sigma",
         "4",
-    ]);
+    ]));
     assert!(
         stdout.contains("target edge") && stdout.contains("4.00 sigma"),
         "{stdout}"
@@ -485,7 +468,7 @@ fn cli_prepare_writes_output_and_never_the_input() {
 #[test]
 fn cli_bench_prepare_times_the_same_preparation_as_prepare() {
     let input = data_dir().join("raw/hinge_block_occ_raw.obj");
-    let stdout = run_ok(&[
+    let stdout = run_ok(wnoffset_cli().args([
         "bench",
         "prepare",
         input.to_str().unwrap(),
@@ -493,7 +476,7 @@ fn cli_bench_prepare_times_the_same_preparation_as_prepare() {
         "6",
         "--repeat",
         "3",
-    ]);
+    ]));
     let (mesh, _) = read_mesh(&input, &LoadOptions::default()).unwrap();
     let options = PrepareOptions {
         edge: wnoffset::mesh::EdgeLength::Sigmas(6.0),
@@ -512,7 +495,6 @@ fn cli_bench_prepare_times_the_same_preparation_as_prepare() {
 
 #[test]
 fn cli_offset_welds_a_cracked_input_before_preparing_it() {
-    let exe = env!("CARGO_BIN_EXE_wnoffset");
     let dir = std::env::temp_dir().join(format!("wnoffset-crack-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     // A box whose top faces use their own copies of the vertices, 1e-9 away: a crack.
@@ -534,7 +516,7 @@ fn cli_offset_welds_a_cracked_input_before_preparing_it() {
     let input = dir.join("cracked.obj");
     std::fs::write(&input, text).unwrap();
     let run = |extra: &[&str]| {
-        std::process::Command::new(exe)
+        wnoffset_cli()
             .args(["offset", input.to_str().unwrap(), "-o"])
             .arg(dir.join("out.obj"))
             .args(["--distance=1%", "--sigma", "0.05", "--quiet"])
@@ -747,8 +729,7 @@ fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
 /// and its groove (three rulings over 283 degrees) are; a plane is not.
 #[test]
 fn cli_info_marks_the_patches_prepare_snaps() {
-    let exe = env!("CARGO_BIN_EXE_wnoffset");
-    let run = std::process::Command::new(exe)
+    let run = wnoffset_cli()
         .arg("info")
         .arg(data_dir().join("gallery/NH-Rep__00007974_5.obj"))
         .output()

@@ -55,3 +55,20 @@ pub fn run_offset(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
     );
     out
 }
+
+/// The `wnoffset` binary, ready for arguments.
+pub fn wnoffset_cli() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+}
+
+/// Runs `cmd`, which must succeed; its standard output.
+pub fn run_ok(cmd: &mut std::process::Command) -> String {
+    let out = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
