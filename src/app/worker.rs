@@ -14,9 +14,8 @@ use crate::mesh::{
     prepare, segment_by_features, suitability,
 };
 use crate::metrics::{
-    DeviationSummary, Histogram, SQUEEZED_RINGS, angle_quality, angle_quality_where,
-    dihedral_deviation, faces_beside_swallowed, flipped_faces, kept_crease_deviation,
-    self_intersections, swallowed_creases, vertex_distances,
+    DeviationSummary, Histogram, angle_quality, dihedral_deviation, flipped_faces,
+    kept_crease_figures, self_intersections, vertex_distances,
 };
 use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
 use eframe::egui;
@@ -738,14 +737,11 @@ fn compute_metrics(
     let dihedral = dihedral_deviation(input, &output, &topo, params.feature_angle)
         .map_err(|x| e("dihedral", x))?;
     let target = params.distance.absolute(input.major_axis());
-    let (kept_creases, kept_vs_offset) = kept_crease_deviation(input, &topo, &dihedral, target);
+    let kept = kept_crease_figures(input, &output, &topo, &dihedral, target)
+        .map_err(|x| e("kept creases", x))?;
     let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
         .map_err(|x| e("distances", x))?;
     let quality = angle_quality(&output).map_err(|x| e("angles", x))?;
-    let edges: Vec<u32> = dihedral.per_edge.iter().map(|p| p.0).collect();
-    let swallowed = swallowed_creases(input, &topo, &edges, target);
-    let squeezed = faces_beside_swallowed(&topo, &swallowed, SQUEEZED_RINGS);
-    let unsqueezed = angle_quality_where(&output, |f| !squeezed[f]).map_err(|x| e("angles", x))?;
     Ok(MetricsResult {
         step,
         intersecting_pairs: si.num_pairs,
@@ -754,11 +750,11 @@ fn compute_metrics(
         dihedral_mean_deg: dihedral.mean_deg,
         dihedral_p95_deg: dihedral.p95_deg,
         feature_edges: dihedral.edges,
-        kept_creases,
-        kept_vs_offset,
+        kept_creases: kept.deviation,
+        kept_vs_offset: kept.vs_offset,
         min_angle_deg: quality.min_angle_deg,
-        unsqueezed_min_angle_deg: unsqueezed.min_angle_deg,
-        squeezed_faces: squeezed.iter().filter(|s| **s).count(),
+        unsqueezed_min_angle_deg: kept.unsqueezed.quality.min_angle_deg,
+        squeezed_faces: kept.unsqueezed.squeezed_faces,
         target,
         smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),
         smooth_histogram: distances.smooth.histogram,

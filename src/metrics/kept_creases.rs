@@ -16,8 +16,11 @@
 //! `|t|` of a corner, offset inward; their faces keep some area there.
 
 use super::dihedral::{DeviationSummary, DihedralDeviation};
+use super::error::MetricsError;
+use super::quality::{AngleQuality, angle_quality_where};
 use crate::mesh::{SurfaceLocator, Topology, TriMesh};
 use rayon::prelude::*;
+use serde::Serialize;
 use std::collections::HashSet;
 
 /// Faces within this many edges of a swallowed crease's vertex are the
@@ -72,25 +75,63 @@ pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64
         .collect()
 }
 
+/// Triangle angles over the faces the exact offset leaves room for.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct UnsqueezedQuality {
+    /// Faces left out: those with a vertex within `rings` edges of a
+    /// swallowed crease ([`faces_beside_swallowed`]).
+    pub squeezed_faces: usize,
+    /// The `rings` of the above ([`SQUEEZED_RINGS`]).
+    pub rings: usize,
+    /// The angles of the other faces.
+    pub quality: AngleQuality,
+}
+
+/// The figures over what the exact offset keeps ([`kept_crease_figures`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct KeptCreaseFigures {
+    /// The dihedral deviation over the kept creases, against the input's angles.
+    pub deviation: DeviationSummary,
+    /// The same against the exact offset's angles.
+    pub vs_offset: DeviationSummary,
+    /// The output's triangle angles away from the swallowed creases.
+    pub unsqueezed: UnsqueezedQuality,
+}
+
 /// `deviation` (measured on `input`'s feature edges, `topo` its topology)
-/// over the creases that the exact offset by `target` keeps ([`kept_creases`]):
-/// against the input's angles, then against the exact offset's.
-pub fn kept_crease_deviation(
+/// over the creases that the exact offset by `target` keeps
+/// ([`kept_creases`]), against the input's angles and against the exact
+/// offset's, and the triangle angles of `output` (same connectivity) away
+/// from the creases it swallows. Errors: a malformed `output`.
+pub fn kept_crease_figures(
     input: &TriMesh,
+    output: &TriMesh,
     topo: &Topology,
     deviation: &DihedralDeviation,
     target: f64,
-) -> (DeviationSummary, DeviationSummary) {
+) -> Result<KeptCreaseFigures, MetricsError> {
     let edges: Vec<u32> = deviation.per_edge.iter().map(|p| p.0).collect();
+    let flags = kept_creases(input, topo, &edges, target);
     let kept: HashSet<u32> = edges
         .iter()
-        .zip(kept_creases(input, topo, &edges, target))
+        .zip(&flags)
         .filter_map(|(e, k)| k.then_some(*e))
         .collect();
-    (
-        deviation.summary_where(|e| kept.contains(&e)),
-        deviation.vs_offset_where(|e| kept.contains(&e)),
-    )
+    let swallowed: Vec<u32> = edges
+        .iter()
+        .zip(&flags)
+        .filter_map(|(e, k)| (!k).then_some(*e))
+        .collect();
+    let squeezed = faces_beside_swallowed(topo, &swallowed, SQUEEZED_RINGS);
+    Ok(KeptCreaseFigures {
+        deviation: deviation.summary_where(|e| kept.contains(&e)),
+        vs_offset: deviation.vs_offset_where(|e| kept.contains(&e)),
+        unsqueezed: UnsqueezedQuality {
+            squeezed_faces: squeezed.iter().filter(|s| **s).count(),
+            rings: SQUEEZED_RINGS,
+            quality: angle_quality_where(output, |f| !squeezed[f])?,
+        },
+    })
 }
 
 /// Per face of `topo`: whether one of its vertices is within `rings` edges

@@ -26,16 +26,16 @@ pub use distance::{
 pub use error::{MetricsError, check_mesh, check_same_connectivity};
 pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};
 pub use kept_creases::{
-    KEPT_CREASE_TOLERANCE, SQUEEZED_RINGS, faces_beside_swallowed, kept_crease_deviation,
-    kept_creases, swallowed_creases,
+    KEPT_CREASE_TOLERANCE, KeptCreaseFigures, SQUEEZED_RINGS, UnsqueezedQuality,
+    faces_beside_swallowed, kept_crease_figures, kept_creases, swallowed_creases,
 };
 pub use offset_crease_angles::{offset_crease_angles, reference_patches};
 pub use quality::{
     AngleQuality, FlippedFaces, angle_quality, angle_quality_where, flipped_faces, triangle_angles,
 };
 pub use report::{
-    MeshCheckReport, MeshSummary, MetricsOptions, MetricsReport, Timings, UnsqueezedQuality,
-    check_mesh_report, compute_report, report_to_json,
+    MeshCheckReport, MeshSummary, MetricsOptions, MetricsReport, Timings, check_mesh_report,
+    compute_report, report_to_json,
 };
 pub use self_intersections::{
     GroupCount, GroupPairCount, Grouping, SelfIntersections, self_intersections,

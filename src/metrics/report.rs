@@ -5,12 +5,8 @@ use super::dihedral::{DihedralDeviation, dihedral_deviation};
 use super::distance::{VertexDistances, vertex_distances};
 use super::error::{MetricsError, check_same_connectivity};
 use super::hausdorff::{Hausdorff, HausdorffOptions, hausdorff};
-use super::kept_creases::{
-    SQUEEZED_RINGS, faces_beside_swallowed, kept_crease_deviation, swallowed_creases,
-};
-use super::quality::{
-    AngleQuality, FlippedFaces, angle_quality, angle_quality_where, flipped_faces,
-};
+use super::kept_creases::{UnsqueezedQuality, kept_crease_figures};
+use super::quality::{AngleQuality, FlippedFaces, angle_quality, flipped_faces};
 use super::self_intersections::{SelfIntersections, self_intersections};
 use crate::mesh::{Topology, TriMesh};
 use serde::Serialize;
@@ -112,18 +108,6 @@ pub struct MetricsReport {
     pub timings: Timings,
 }
 
-/// Triangle angles over the faces the exact offset leaves room for.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct UnsqueezedQuality {
-    /// Faces left out: those with a vertex within `rings` edges of a
-    /// swallowed crease (`metrics::faces_beside_swallowed`).
-    pub squeezed_faces: usize,
-    /// The `rings` of the above (`SQUEEZED_RINGS`).
-    pub rings: usize,
-    /// The angles of the other faces.
-    pub quality: AngleQuality,
-}
-
 /// The metrics of one mesh on its own.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MeshCheckReport {
@@ -139,23 +123,6 @@ pub struct MeshCheckReport {
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
-}
-
-/// The dihedral deviation, with its share over the creases the exact offset
-/// keeps when there is a target.
-fn dihedral_with_kept_creases(
-    input: &TriMesh,
-    output: &TriMesh,
-    topo: &Topology,
-    options: &MetricsOptions,
-) -> Result<DihedralDeviation, MetricsError> {
-    let mut d = dihedral_deviation(input, output, topo, options.feature_angle_deg)?;
-    if let Some(target) = options.target {
-        let (kept, vs_offset_kept) = kept_crease_deviation(input, topo, &d, target);
-        d.kept = Some(kept);
-        d.vs_offset_kept = Some(vs_offset_kept);
-    }
-    Ok(d)
 }
 
 /// Measures `output`, an offset of `input` with the same connectivity.
@@ -187,17 +154,13 @@ pub fn compute_report(
     let t = Instant::now();
     let hausdorff = hausdorff(output, input, &options.hausdorff)?;
     timings.hausdorff_ms = ms(t);
-    let dihedral = dihedral_with_kept_creases(input, output, &topo, options)?;
+    let mut dihedral = dihedral_deviation(input, output, &topo, options.feature_angle_deg)?;
     let unsqueezed_quality = match options.target {
         Some(target) => {
-            let edges: Vec<u32> = dihedral.per_edge.iter().map(|p| p.0).collect();
-            let swallowed = swallowed_creases(input, &topo, &edges, target);
-            let squeezed = faces_beside_swallowed(&topo, &swallowed, SQUEEZED_RINGS);
-            Some(UnsqueezedQuality {
-                squeezed_faces: squeezed.iter().filter(|s| **s).count(),
-                rings: SQUEEZED_RINGS,
-                quality: angle_quality_where(output, |f| !squeezed[f])?,
-            })
+            let kept = kept_crease_figures(input, output, &topo, &dihedral, target)?;
+            dihedral.kept = Some(kept.deviation);
+            dihedral.vs_offset_kept = Some(kept.vs_offset);
+            Some(kept.unsqueezed)
         }
         None => None,
     };
