@@ -111,17 +111,8 @@ pub fn kept_crease_figures(
     target: f64,
 ) -> Result<KeptCreaseFigures, MetricsError> {
     let edges: Vec<u32> = deviation.per_edge.iter().map(|p| p.0).collect();
-    let flags = kept_creases(input, topo, &edges, target);
-    let kept: HashSet<u32> = edges
-        .iter()
-        .zip(&flags)
-        .filter_map(|(e, k)| k.then_some(*e))
-        .collect();
-    let swallowed: Vec<u32> = edges
-        .iter()
-        .zip(&flags)
-        .filter_map(|(e, k)| (!k).then_some(*e))
-        .collect();
+    let (kept, swallowed) = kept_and_swallowed(&edges, &kept_creases(input, topo, &edges, target));
+    let kept: HashSet<u32> = kept.into_iter().collect();
     let squeezed = faces_beside_swallowed(topo, &swallowed, SQUEEZED_RINGS);
     Ok(KeptCreaseFigures {
         deviation: deviation.summary_where(|e| kept.contains(&e)),
@@ -159,9 +150,15 @@ pub fn faces_beside_swallowed(topo: &Topology, swallowed: &[u32], rings: usize) 
 /// The feature edges among `edges` that the exact offset by `target` does
 /// not keep ([`kept_creases`]).
 pub fn swallowed_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64) -> Vec<u32> {
-    edges
-        .iter()
-        .zip(kept_creases(input, topo, edges, target))
-        .filter_map(|(e, k)| (!k).then_some(*e))
-        .collect()
+    kept_and_swallowed(edges, &kept_creases(input, topo, edges, target)).1
+}
+
+/// `edges` split by `kept` (one flag per edge) into the kept and the swallowed.
+fn kept_and_swallowed(edges: &[u32], kept: &[bool]) -> (Vec<u32>, Vec<u32>) {
+    let (kept, swallowed): (Vec<(&u32, &bool)>, Vec<_>) =
+        edges.iter().zip(kept).partition(|(_, k)| **k);
+    (
+        kept.into_iter().map(|(e, _)| *e).collect(),
+        swallowed.into_iter().map(|(e, _)| *e).collect(),
+    )
 }
