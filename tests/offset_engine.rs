@@ -384,3 +384,42 @@ fn a_capped_cylinder_stays_on_its_offset_cylinder() {
         assert!((lo - rim).abs() < 1e-3 * d && (hi - rim).abs() < 1e-3 * d);
     }
 }
+
+/// Offset inward, a capped cylinder's rims slide along the tube by d each, so
+/// the tube's 24 rows must close up evenly (height 2 -> 2 - 2d). The mitered
+/// start moves the tube's inner rows along their normals only; with the
+/// tangential start (`offset/tangential_start.rs`) they follow the rims.
+#[test]
+fn with_the_tangential_start_a_shrinking_tube_keeps_its_rows_even() {
+    let (n, m) = (24, 24);
+    let mesh = capped_cylinder(n, m);
+    let d = 0.3;
+    let mut spread = Vec::new();
+    for tangential_start in [false, true] {
+        let params = OffsetParams {
+            distance: Distance::Absolute(-d),
+            sigma: 0.05,
+            tangential_start,
+            ..OffsetParams::default()
+        };
+        let out = run(&mesh, &params);
+        // Each inner row's mean height against the even spacing of 2 - 2d.
+        let rows = (1..m).map(|j| {
+            let z = (j * n..(j + 1) * n)
+                .map(|v| out.positions[v as usize].z)
+                .sum::<f64>()
+                / n as f64;
+            let even = -(1.0 - d) + (2.0 - 2.0 * d) * j as f64 / m as f64;
+            (z - even).abs()
+        });
+        let worst = rows.fold(0.0, f64::max);
+        eprintln!("tangential start {tangential_start}: rows off the even spacing by {worst:.4}");
+        spread.push(worst);
+    }
+    let row = (2.0 - 2.0 * d) / m as f64;
+    // Measured: 0.125 (two rows' spacing: the rows pile up at the rims, which
+    // the relaxation's three passes a step cannot spread over 24 rows)
+    // against 0.0035.
+    assert!(spread[1] < 0.2 * row, "{spread:?}, row spacing {row}");
+    assert!(spread[0] > 5.0 * spread[1], "{spread:?}");
+}

@@ -231,6 +231,25 @@ impl MiterSheets {
         });
     }
 
+    /// The outward normal at `mesh`'s vertex `v` of its sheet that holds
+    /// `face` (the primitive's where the sheet has one, else its faces'
+    /// area-weighted mean); `crosses` are `mesh`'s face cross products.
+    /// `None` if `face` is not at `v` or the normal is undefined.
+    pub fn sheet_normal(
+        &self,
+        mesh: &TriMesh,
+        v: usize,
+        face: u32,
+        crosses: &[DVec3],
+    ) -> Option<DVec3> {
+        let (&a, &b) = (self.vertex_first.get(v)?, self.vertex_first.get(v + 1)?);
+        let p = *mesh.positions.get(v)?;
+        let sheet = self.sheets[a as usize..b as usize]
+            .iter()
+            .find(|s| self.faces[s.first as usize..(s.first + s.len) as usize].contains(&face))?;
+        self.level(sheet, p, crosses)?.eval(p).map(|(_, n)| n)
+    }
+
     /// Sheet `sheet`'s level function at `p`.
     fn level(&self, sheet: &Sheet, p: DVec3, crosses: &[DVec3]) -> Option<Level> {
         let faces = &self.faces[sheet.first as usize..(sheet.first + sheet.len) as usize];

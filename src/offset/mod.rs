@@ -17,6 +17,7 @@ mod schedule;
 mod sliver_repair;
 mod sparse_solve;
 mod step_subspace;
+mod tangential_start;
 mod untangle;
 
 pub use angle_smoothing::raise_smallest_angles;
@@ -42,4 +43,5 @@ pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
 pub use step_subspace::{SubspaceSteps, VertexFrame, vertex_frames};
+pub use tangential_start::{TangentialStart, carry_tangential};
 pub use untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};

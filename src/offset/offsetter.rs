@@ -16,6 +16,7 @@ use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 use super::sparse_solve::JacobianPattern;
 use super::step_subspace::{SubspaceSteps, vertex_frames};
+use super::tangential_start::carry_tangential;
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
@@ -884,6 +885,30 @@ impl Offsetter {
         } else {
             mesh_k.positions.clone()
         };
+        if self.params.mitered_start && self.params.tangential_start {
+            let delta = plane_step(sigma, o_hat);
+            let crosses: Vec<DVec3> = (0..mesh_k.num_faces())
+                .map(|f| mesh_k.face_cross(f))
+                .collect();
+            let moved = start.clone();
+            let topo = &self.topo;
+            let excess = |v: usize, b: usize| {
+                let mv = moved[b] - mesh_k.positions[b];
+                let face = topo
+                    .find_edge(v as u32, b as u32)
+                    .and_then(|e| topo.edge_faces(e).first().copied());
+                face.and_then(|f| self.miter.sheet_normal(mesh_k, b, f, &crosses))
+                    .map_or(DVec3::ZERO, |n| mv - n * delta)
+            };
+            carry_tangential(
+                &self.topo,
+                &self.roles,
+                &mesh_k.positions,
+                &mesh_k.vertex_normals(),
+                &excess,
+                &mut start,
+            );
+        }
         if let Some(g) = &self.groups {
             // Groups offset by a share of the step start from their share of the miter.
             let shares = self.plan_shares[step - 1].as_ref();

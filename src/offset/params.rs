@@ -129,6 +129,12 @@ pub struct OffsetParams {
     /// (ours) instead of the previous positions; LM then only corrects, which
     /// saves most iterations. Default true.
     pub mitered_start: bool,
+    /// With the mitered start, also move the vertices off the feature lines
+    /// sideways with their patch's borders: the tangential part of the
+    /// harmonic extension of the feature and boundary vertices' moves
+    /// (`offset/tangential_start.rs`). Default false: it is measured on a
+    /// few models only (README).
+    pub tangential_start: bool,
     /// Miter feature lines and corners where the patches' fitted surfaces meet
     /// (their plane, sphere, cylinder or cone) instead of where the facets'
     /// planes meet (`offset/mitered_start.rs`). Default false.
@@ -208,6 +214,7 @@ impl Default for OffsetParams {
             jacobian_vertices: 8,
             compensate: true,
             mitered_start: true,
+            tangential_start: false,
             surface_miter: false,
             untangle: true,
             normal_steps: false,

@@ -58,6 +58,10 @@ pub(crate) struct OffsetArgs {
     /// Start each step from the previous mesh instead of its mitered displacement.
     #[arg(long)]
     no_mitered_start: bool,
+    /// Also move the vertices off the feature lines sideways with their
+    /// patch's borders (the harmonic extension of the creases' moves).
+    #[arg(long)]
+    tangential_start: bool,
     /// Miter creases where the patches' fitted surfaces meet (exact for CAD
     /// planes, cylinders, cones, spheres), not where the facets' planes do;
     /// the facets at such creases then turn with the surfaces.
@@ -216,6 +220,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         },
         compensate: !a.no_compensate,
         mitered_start: !a.no_mitered_start,
+        tangential_start: a.tangential_start,
         surface_miter: a.surface_miter,
         linear_solver: a.linear_solver.map(LinearSolverArg::solver),
         untangle: !a.no_untangle,
