@@ -279,30 +279,31 @@ mod tests {
         TriMesh::new(positions, faces)
     }
 
-    #[test]
-    fn a_patch_squeezed_by_its_border_follows_it_evenly() {
-        let mesh = grid(12);
-        let topo = Topology::new(&mesh);
+    /// Carries `mesh`'s interior (its vertices off the boundary) along with
+    /// a boundary moved by `border`, the interior lifted by `lift` along z as
+    /// a mitered start lifts a smooth vertex; the carried start and the report.
+    fn carry_with_border(
+        mesh: &TriMesh,
+        border: impl Fn(DVec3) -> DVec3,
+        lift: f64,
+    ) -> (Vec<DVec3>, TangentialStart) {
+        let topo = Topology::new(mesh);
         let boundary: Vec<bool> = (0..topo.num_edges())
             .map(|e| topo.is_boundary_edge(e))
             .collect();
         let roles = vertex_roles(&topo, &boundary);
-        // The border squeezes the patch to 0.6 of its width about x = 6 and
-        // lifts it by 0.1; the interior starts lifted only, as a mitered start
-        // moves a smooth vertex.
-        let squeeze = |p: DVec3| DVec3::new(6.0 + 0.6 * (p.x - 6.0), p.y, 0.1);
         let mut start: Vec<DVec3> = mesh
             .positions
             .iter()
             .zip(&roles)
             .map(|(p, r)| match r {
-                VertexRole::Free => *p + DVec3::Z * 0.1,
-                _ => squeeze(*p),
+                VertexRole::Free => *p + DVec3::Z * lift,
+                _ => border(*p),
             })
             .collect();
-        let normals = mesh.vertex_normals();
         let moved = start.clone();
-        let excess = |_v: usize, b: usize| moved[b] - mesh.positions[b] - DVec3::Z * 0.1;
+        let excess = |_v: usize, b: usize| moved[b] - mesh.positions[b] - DVec3::Z * lift;
+        let normals = mesh.vertex_normals();
         let report = carry_tangential(
             &topo,
             &roles,
@@ -311,15 +312,29 @@ mod tests {
             &excess,
             &mut start,
         );
-        assert_eq!(report.moved, 11 * 11);
-        let worst = mesh
-            .positions
+        (start, report)
+    }
+
+    /// The farthest any vertex of `start` is from `map` of its place in `mesh`.
+    fn farthest_from(mesh: &TriMesh, start: &[DVec3], map: impl Fn(DVec3) -> DVec3) -> f64 {
+        mesh.positions
             .iter()
-            .zip(&start)
-            .map(|(p, s)| (squeeze(*p) - *s).length())
-            .fold(0.0, f64::max);
+            .zip(start)
+            .map(|(p, s)| (map(*p) - *s).length())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn a_patch_squeezed_by_its_border_follows_it_evenly() {
+        // The border squeezes the patch to 0.6 of its width about x = 6 and
+        // lifts it by 0.1.
+        let mesh = grid(12);
+        let squeeze = |p: DVec3| DVec3::new(6.0 + 0.6 * (p.x - 6.0), p.y, 0.1);
+        let (start, report) = carry_with_border(&mesh, squeeze, 0.1);
+        assert_eq!(report.moved, 11 * 11);
         // The border's linear map, up to the solver's tolerance (measured
         // 7.6e-5 of moves up to 2).
+        let worst = farthest_from(&mesh, &start, squeeze);
         assert!(worst < 1e-3, "{worst}");
         // The interior columns x = 1 and x = 11 move by 0.4 * 5.
         assert!((report.max_move - 2.0).abs() < 1e-3, "{report:?}");
@@ -334,76 +349,26 @@ mod tests {
         for p in &mut mesh.positions {
             p.x = 12.0 * (p.x / 12.0).powi(2);
         }
-        let topo = Topology::new(&mesh);
-        let boundary: Vec<bool> = (0..topo.num_edges())
-            .map(|e| topo.is_boundary_edge(e))
-            .collect();
-        let roles = vertex_roles(&topo, &boundary);
         let squeeze = |p: DVec3| DVec3::new(0.5 * p.x, p.y, 0.0);
-        let mut start: Vec<DVec3> = mesh
-            .positions
-            .iter()
-            .zip(&roles)
-            .map(|(p, r)| {
-                if *r == VertexRole::Free {
-                    *p
-                } else {
-                    squeeze(*p)
-                }
-            })
-            .collect();
-        let moved = start.clone();
-        let excess = |_v: usize, b: usize| moved[b] - mesh.positions[b];
-        let normals = mesh.vertex_normals();
-        carry_tangential(
-            &topo,
-            &roles,
-            &mesh.positions,
-            &normals,
-            &excess,
-            &mut start,
-        );
-        let worst = mesh
-            .positions
-            .iter()
-            .zip(&start)
-            .map(|(p, s)| (squeeze(*p) - *s).length())
-            .fold(0.0, f64::max);
+        let (start, _) = carry_with_border(&mesh, squeeze, 0.0);
         // Measured 8.3e-4 (the diagonals' cotangents are 0, held at
         // MIN_WEIGHT); with uniform weights 0.93.
+        let worst = farthest_from(&mesh, &start, squeeze);
         assert!(worst < 2e-3, "{worst}");
     }
 
     #[test]
     fn the_normal_part_of_the_border_moves_is_not_carried() {
-        // The border lifted by 0.3, the interior by 0.1: the extension is all
-        // along the normal, so nothing changes.
+        // The border lifted by 0.3, the interior by 0.1: what the border moves
+        // beyond the interior is all along the normal, so nothing changes.
         let mesh = grid(6);
-        let topo = Topology::new(&mesh);
-        let boundary: Vec<bool> = (0..topo.num_edges())
-            .map(|e| topo.is_boundary_edge(e))
-            .collect();
-        let roles = vertex_roles(&topo, &boundary);
-        let lifted: Vec<DVec3> = mesh
-            .positions
-            .iter()
-            .zip(&roles)
-            .map(|(p, r)| *p + DVec3::Z * if *r == VertexRole::Free { 0.1 } else { 0.3 })
-            .collect();
-        let mut start = lifted.clone();
-        // What the border moves beyond the interior's 0.1 along the normal.
-        let excess = |_v: usize, b: usize| lifted[b] - mesh.positions[b] - DVec3::Z * 0.1;
-        carry_tangential(
-            &topo,
-            &roles,
-            &mesh.positions,
-            &mesh.vertex_normals(),
-            &excess,
-            &mut start,
-        );
-        for (a, b) in start.iter().zip(&lifted) {
-            assert!((*a - *b).length() < 1e-12);
-        }
+        let (start, report) = carry_with_border(&mesh, |p| p + DVec3::Z * 0.3, 0.1);
+        assert!(report.max_move < 1e-12, "{report:?}");
+        let lifted = |p: DVec3| {
+            let border = p.x == 0.0 || p.x == 6.0 || p.y == 0.0 || p.y == 6.0;
+            p + DVec3::Z * if border { 0.3 } else { 0.1 }
+        };
+        assert!(farthest_from(&mesh, &start, lifted) < 1e-12);
     }
 
     #[test]
