@@ -37,12 +37,12 @@ pub struct TangentialStart {
 }
 
 /// Adds to each free vertex of `start` (per `roles`, the relaxation's roles
-/// over `topo`) the tangential part, about `normals[v]` (unit vertex normals
-/// of the mesh at `positions`, the step's), of the harmonic extension over
-/// the free vertices (cotangent weights) of what the others move beyond a normal move:
-/// `excess(v, b)` for a free vertex `v` and its neighbour `b` that is not
-/// free, `b`'s move minus the step's distance along the normal of its sheet
-/// on `v`'s side. Why beyond a normal move: on a curved patch the borders'
+/// over `topo`) the tangential part, about `normals[v]` (unit vertex
+/// normals of the mesh at `positions`, the step's), of the harmonic
+/// extension over the free vertices (cotangent weights) of what the others
+/// move beyond a normal move: `excess(v, b)` for a free vertex `v` and its
+/// neighbour `b` that is not free, `b`'s move minus the step's distance
+/// along the normal of its sheet on `v`'s side. Why beyond a normal move: on a curved patch the borders'
 /// normal moves point other ways than the interior's normals, and carrying
 /// them would shift the interior sideways by their difference. Free
 /// vertices of a component with no other vertex keep their start.
