@@ -42,10 +42,11 @@ pub struct TangentialStart {
 /// extension over the free vertices (cotangent weights) of what the others
 /// move beyond a normal move: `excess(v, b)` for a free vertex `v` and its
 /// neighbour `b` that is not free, `b`'s move minus the step's distance
-/// along the normal of its sheet on `v`'s side. Why beyond a normal move: on a curved patch the borders'
-/// normal moves point other ways than the interior's normals, and carrying
-/// them would shift the interior sideways by their difference. Free
-/// vertices of a component with no other vertex keep their start.
+/// along the normal of its sheet on `v`'s side. Why beyond a normal move:
+/// on a curved patch the borders' normal moves point other ways than the
+/// interior's normals, and carrying them would shift the interior sideways
+/// by their difference. Free vertices of a component with no other vertex
+/// keep their start.
 pub fn carry_tangential(
     topo: &Topology,
     roles: &[VertexRole],
@@ -78,9 +79,9 @@ pub fn carry_tangential(
 /// The harmonic extension into the `free` vertices of the values
 /// `value(v, b)` that each free `v` sees at its neighbours `b` that are not
 /// free (cotangent weights at `positions`, [`edge_weight`]), by conjugate
-/// gradients per axis with a Jacobi preconditioner; `None` at a free vertex whose
-/// component holds no fixed vertex. Sums run in vertex order, so the result
-/// does not depend on the thread count.
+/// gradients per axis with a Jacobi preconditioner; `None` at a free vertex
+/// whose component holds no fixed vertex. Sums run in vertex order, so the
+/// result does not depend on the thread count.
 fn harmonic_extension(
     topo: &Topology,
     positions: &[DVec3],
