@@ -442,6 +442,57 @@ fn turned_over(mesh: &TriMesh) -> TriMesh {
     out
 }
 
+/// A slab thinner than twice the offset, offset inward: the exact offset has
+/// no surface left for it, so a connectivity-keeping output can only fold
+/// its faces onto the mid-plane, short of the target. The smooth distance
+/// over the kept surface leaves them out; on a box thick enough it keeps
+/// every smooth vertex.
+#[test]
+fn the_kept_surface_distance_leaves_out_a_wall_the_offset_swallows() {
+    let t = -0.15;
+    // 4 x 4 x 0.2, 8 x 8 quads a side, all onto the mid-plane: the big
+    // faces end 0.1 from the input (0.67 of |t|), the rim stays on itself.
+    // The rim's inner rows lie within 0.1 of the big faces, so none of its
+    // offset points is kept either.
+    let slab = box_mesh(v(-2.0, -2.0, -0.1), v(2.0, 2.0, 0.1), 8);
+    let topo = Topology::new(&slab);
+    let mut folded = slab.clone();
+    for p in &mut folded.positions {
+        p.z = 0.0;
+    }
+    let dist = vertex_distances(&slab, &topo, &folded, 30.0, Some(t)).unwrap();
+    let smooth = dist.smooth.relative.unwrap();
+    // (Divided by a negative target, `min` is the farthest inward.)
+    assert!((smooth.min - 0.1 / 0.15).abs() < 1e-9, "{smooth:?}");
+    assert_eq!(smooth.count, 2 * 49 + 4 * 49);
+    let kept = dist.smooth_kept.unwrap();
+    assert_eq!(kept.left_out, smooth.count, "{kept:?}");
+    assert!(kept.stats.summary.is_none());
+
+    // 4 x 4 x 2: every face's inner vertices lie 0.25 or more from its
+    // edges, beyond |t|; each moves in by |t|, as in the exact offset.
+    let thick = box_mesh(v(-2.0, -2.0, -1.0), v(2.0, 2.0, 1.0), 8);
+    let topo = Topology::new(&thick);
+    let normals = thick.vertex_normals();
+    let mut moved = thick.clone();
+    for (p, n) in moved.positions.iter_mut().zip(&normals) {
+        let n = n.unwrap();
+        if n.abs().max_element() > 0.999 {
+            *p += n * t;
+        }
+    }
+    let dist = vertex_distances(&thick, &topo, &moved, 30.0, Some(t)).unwrap();
+    let kept = dist.smooth_kept.unwrap();
+    assert_eq!(kept.left_out, 0, "{kept:?}");
+    let rel = kept.stats.relative.unwrap();
+    assert_eq!(rel.count, dist.smooth.summary.unwrap().count);
+    assert_eq!(rel.count, 6 * 49);
+    assert!(
+        (rel.min - 1.0).abs() < 1e-9 && (rel.max - 1.0).abs() < 1e-9,
+        "{rel:?}"
+    );
+}
+
 #[test]
 fn distances_are_positive_on_the_side_the_normals_point_to() {
     let (r, d) = (1.0, 0.05);
@@ -824,6 +875,60 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
     assert!(Path::new(&model).is_file());
 }
 
+/// `check --distance-csv` lists every output vertex once, with its class and
+/// distance: a 2 x 2 x 2 box moved out by 0.1 along each face (its faces'
+/// inner vertices at 0.1, its edges and corners at the miter) and checked
+/// with a target of 0.1 has each face's centre vertex smooth, kept and at
+/// 1.0 of the target, and its other vertices on features.
+#[test]
+fn check_command_writes_the_vertex_distances_as_csv() {
+    let dir = std::env::temp_dir().join(format!("wnoffset-distance-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cube = box_mesh(v(-1.0, -1.0, -1.0), v(1.0, 1.0, 1.0), 2);
+    let mut moved = cube.clone();
+    for p in &mut moved.positions {
+        let side = |c: f64| if c.abs() == 1.0 { c } else { 0.0 };
+        *p += 0.1 * DVec3::new(side(p.x), side(p.y), side(p.z));
+    }
+    let (input, output, csv) = (dir.join("in.obj"), dir.join("out.obj"), dir.join("v.csv"));
+    wnoffset::mesh::io::write_obj(&input, &cube).unwrap();
+    wnoffset::mesh::io::write_obj(&output, &moved).unwrap();
+    run_ok(
+        wnoffset_cli()
+            .arg("check")
+            .arg(&input)
+            .arg(&output)
+            .args(["--samples", "1000", "--target=0.1", "--distance-csv"])
+            .arg(&csv),
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("vertex,x_in,y_in,z_in,x_out,y_out,z_out,class,distance,relative,kept")
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), cube.num_vertices());
+    let smooth: Vec<&Vec<&str>> = rows.iter().filter(|r| r[7] == "smooth").collect();
+    assert_eq!(smooth.len(), 6, "{rows:?}");
+    for r in &smooth {
+        assert!((r[9].parse::<f64>().unwrap() - 1.0).abs() < 1e-6, "{r:?}");
+        assert_eq!(r[10], "1");
+    }
+    assert!(
+        rows.iter()
+            .filter(|r| r[7] != "smooth")
+            .all(|r| r[7] == "feature")
+    );
+    // A corner sits at the miter, 0.1 sqrt 3 from the input.
+    let corner = rows
+        .iter()
+        .find(|r| r[1] == "1" && r[2] == "1" && r[3] == "1")
+        .unwrap();
+    assert!((corner[8].parse::<f64>().unwrap() - 0.1 * 3f64.sqrt()).abs() < 1e-6);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `check --dihedral-csv` lists every measured feature edge once, with the
 /// input's and output's signed angles and their difference; a cube with one
 /// corner pushed in loses its creases only at that corner.
@@ -1058,4 +1163,46 @@ fn kept_creases_are_those_no_other_part_of_the_input_swallows() {
     assert_eq!(all.squeezed_faces, plate.num_faces());
     assert!(all.quality.min_angle_deg.is_nan());
     assert!(without.unsqueezed_quality.is_none());
+}
+
+/// An open surface: a plane `z = 0` (x in [-1, 0]) folding down at a
+/// right-angled convex crease into a strip `x = 0` of height `w` with a free
+/// lower border. Offset inward by 0.1, the two moved planes meet 0.1 below
+/// the plane and 0.1 inside the strip; nothing else comes near that point,
+/// but a strip lower than 0.1 ends before it, so the crease is swallowed.
+/// Outward the miter lies outside both faces and the crease stays.
+#[test]
+fn a_crease_whose_face_ends_at_a_free_border_before_the_miter_is_swallowed() {
+    let fold = |w: f64| {
+        TriMesh::new(
+            vec![
+                v(-1.0, 0.0, 0.0),
+                v(-1.0, 1.0, 0.0),
+                v(0.0, 0.0, 0.0),
+                v(0.0, 1.0, 0.0),
+                v(0.0, 0.0, -w),
+                v(0.0, 1.0, -w),
+            ],
+            vec![[0, 2, 3], [0, 3, 1], [2, 4, 5], [2, 5, 3]],
+        )
+    };
+    for (w, target, kept) in [
+        (0.05, -0.1, false),
+        (0.2, -0.1, true),
+        (0.05, 0.1, true),
+        (0.2, 0.1, true),
+    ] {
+        let mesh = fold(w);
+        let topo = Topology::new(&mesh);
+        let crease = topo.find_edge(2, 3).unwrap() as u32;
+        assert_eq!(
+            wnoffset::mesh::feature_edges(&mesh, &topo, 30.0),
+            vec![crease]
+        );
+        assert_eq!(
+            wnoffset::metrics::kept_creases(&mesh, &topo, &[crease], target),
+            vec![kept],
+            "strip {w}, target {target}"
+        );
+    }
 }

@@ -26,6 +26,7 @@
 //! outward) for every orientation, open surface and assembly layer alike.
 
 use super::error::{MetricsError, check_mesh, check_same_connectivity};
+use super::kept_surface::kept_vertices;
 use super::stats::{Histogram, Summary};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::project::closest_point_on_segment;
@@ -80,6 +81,10 @@ pub struct VertexDistances {
     pub miter_zone: DistanceStats,
     /// Vertices on at least one input feature edge.
     pub feature: DistanceStats,
+    /// With a target: the `smooth` vertices whose offset point along their
+    /// normal the exact offset keeps ([`kept_vertices`]), i.e. the smooth
+    /// region less where the exact offset has no surface for the vertex.
+    pub smooth_kept: Option<KeptSmoothDistances>,
     /// Signed distance of every output vertex (NaN for unused vertices); not in JSON.
     #[serde(skip)]
     pub signed: Vec<f64>,
@@ -89,6 +94,20 @@ pub struct VertexDistances {
     /// Mitered distance of each vertex in the miter zone (`None` elsewhere); not in JSON.
     #[serde(skip)]
     pub mitered: Vec<Option<f64>>,
+    /// With a target, whether the exact offset keeps each vertex's offset
+    /// point ([`kept_vertices`]; empty without one); not in JSON.
+    #[serde(skip)]
+    pub kept: Vec<bool>,
+}
+
+/// The smooth-region distances over the vertices the exact offset keeps.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct KeptSmoothDistances {
+    /// Smooth vertices left out: the exact offset has no surface where their
+    /// normal takes them.
+    pub left_out: usize,
+    /// The distances of the others.
+    pub stats: DistanceStats,
 }
 
 /// Closest points are "on" an edge or vertex within this share of the
@@ -312,15 +331,32 @@ pub fn vertex_distances(
             histogram: Histogram::new(&values, lo, hi, HISTOGRAM_BINS),
         }
     };
+    let kept = target.map_or_else(Vec::new, |t| kept_vertices(input, t));
+    let smooth_kept = target.map(|_| {
+        let smooth: Vec<usize> = (0..output.num_vertices())
+            .filter(|&v| class[v] == Some(Class::Smooth))
+            .collect();
+        let values: Vec<f64> = smooth
+            .iter()
+            .filter(|&&v| kept.get(v).copied().unwrap_or(false))
+            .map(|&v| signed[v])
+            .collect();
+        KeptSmoothDistances {
+            left_out: smooth.len() - values.len(),
+            stats: stats(values),
+        }
+    });
     Ok(VertexDistances {
         target,
         feature_angle_deg,
         all: stats(all),
         smooth: stats(pick(Class::Smooth)),
+        smooth_kept,
         miter_zone: stats(pick(Class::MiterZone)),
         feature: stats(pick(Class::Feature)),
         signed,
         is_feature,
         mitered,
+        kept,
     })
 }

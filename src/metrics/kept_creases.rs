@@ -14,10 +14,24 @@
 //! out say where the input's topology had to change. A crease also counts as
 //! swallowed where it only gets shorter: the ends of a box's edges within
 //! `|t|` of a corner, offset inward; their faces keep some area there.
+//!
+//! On an open surface a face's offset can also end short of the miter
+//! point: where the offset moves into the crease's wedge (a convex crease
+//! offset inward), each face's moved plane reaches the miter point at the
+//! foot `m - t n_f`, inside the face by `|t| tan(theta / 2)`; if that foot
+//! lies past a free border of the surface, the face's offset stops at the
+//! border's offset first and the crease has no room. The ABC nut without its
+//! top face, offset inward by 2%: its chamfer runs out to nothing where the
+//! top circle touched each hex side, and within 9.6 degrees of those points
+//! the hex side's offset plane meets the chamfer's beyond the chamfer's free
+//! border (`1 / cos phi < (a - d / sqrt 2) / (a - d)` for apothem `a` and
+//! depth `d`). No other part of the input comes near, so only this test sees
+//! it.
 
 use super::dihedral::{DeviationSummary, DihedralDeviation};
 use super::error::MetricsError;
 use super::quality::{AngleQuality, angle_quality_where};
+use crate::mesh::project::closest_point_on_segment;
 use crate::mesh::{SurfaceLocator, Topology, TriMesh};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -38,7 +52,9 @@ pub const KEPT_CREASE_TOLERANCE: f64 = 0.02;
 /// For each of `edges` (indices into `topo`, the topology of `input`),
 /// whether the exact offset of `input` by `target` (model units, signed: > 0
 /// along the face normals) keeps that crease: its miter point is no closer
-/// than `(1 - KEPT_CREASE_TOLERANCE) |target|` to `input`. A boundary or
+/// than `(1 - KEPT_CREASE_TOLERANCE) |target|` to `input`, and where the
+/// offset moves into the crease's wedge, neither face's foot of it lies
+/// past a free border (module doc). A boundary or
 /// non-manifold edge, a degenerate face, a fold back onto itself
 /// (`n_f . n_g` near -1) and a zero `target` count as not kept.
 pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64) -> Vec<bool> {
@@ -69,10 +85,69 @@ pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64
             ) else {
                 return false;
             };
-            let miter = 0.5 * (*a + *b) + (nf + ng) * (target / (1.0 + cos));
-            locator.closest(miter).is_some_and(|c| c.distance >= reach)
+            let mid = 0.5 * (*a + *b);
+            let miter = mid + (nf + ng) * (target / (1.0 + cos));
+            if !locator.closest(miter).is_some_and(|c| c.distance >= reach) {
+                return false;
+            }
+            let border_tolerance = BORDER_TOLERANCE * input.major_axis();
+            [(*f, nf), (*g, ng)].into_iter().all(|(face, n)| {
+                let foot = miter - n * target;
+                // Only a foot inside its face (on the far side of the crease
+                // from the face's opposite corner it is the plain miter of a
+                // crease the offset moves away from).
+                let inside = opposite_corner(input, topo, face as usize, e)
+                    .is_some_and(|c| (foot - mid).dot(c - mid) > 0.0);
+                !inside
+                    || locator.closest(foot).is_none_or(|c| {
+                        c.distance <= KEPT_CREASE_TOLERANCE * target.abs()
+                            || !on_border(input, topo, c.face, c.point, border_tolerance)
+                    })
+            })
         })
         .collect()
+}
+
+/// Closest points this share of the major axis from a free border are on
+/// it: the closest-point routine clamps onto the edge, so only rounding
+/// separates them.
+const BORDER_TOLERANCE: f64 = 1e-9;
+
+/// The corner of `face` (of `topo`, over `input`) opposite its edge `e`.
+fn opposite_corner(input: &TriMesh, topo: &Topology, face: usize, e: usize) -> Option<glam::DVec3> {
+    let [a, b] = topo.edge(e);
+    let corner = input
+        .faces
+        .get(face)?
+        .iter()
+        .copied()
+        .find(|&v| v != a && v != b)?;
+    input.positions.get(corner as usize).copied()
+}
+
+/// Whether `point` (on `face`) lies within `tolerance` of one of the face's
+/// edges that border no other face.
+fn on_border(
+    input: &TriMesh,
+    topo: &Topology,
+    face: usize,
+    point: glam::DVec3,
+    tolerance: f64,
+) -> bool {
+    topo.face_edges(face).iter().any(|&e| {
+        let e = e as usize;
+        let [a, b] = topo.edge(e);
+        topo.edge_faces(e).len() == 1
+            && match (
+                input.positions.get(a as usize),
+                input.positions.get(b as usize),
+            ) {
+                (Some(&pa), Some(&pb)) => {
+                    closest_point_on_segment(point, pa, pb).distance(point) <= tolerance
+                }
+                _ => false,
+            }
+    })
 }
 
 /// Triangle angles over the faces the exact offset leaves room for.

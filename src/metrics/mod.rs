@@ -8,6 +8,7 @@ mod distance;
 mod error;
 mod hausdorff;
 mod kept_creases;
+mod kept_surface;
 mod offset_crease_angles;
 mod quality;
 mod report;
@@ -20,8 +21,8 @@ pub use dihedral::{
     DeviationSummary, DihedralDeviation, dihedral_deviation, signed_dihedral_angle,
 };
 pub use distance::{
-    DistanceStats, HISTOGRAM_BINS, PLAIN_GWN_SIGMA, SIGN_FIELD_BETA, VertexDistances,
-    signed_distances, vertex_distances,
+    DistanceStats, HISTOGRAM_BINS, KeptSmoothDistances, PLAIN_GWN_SIGMA, SIGN_FIELD_BETA,
+    VertexDistances, signed_distances, vertex_distances,
 };
 pub use error::{MetricsError, check_mesh, check_same_connectivity};
 pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};
@@ -29,6 +30,7 @@ pub use kept_creases::{
     KEPT_CREASE_TOLERANCE, KeptCreaseFigures, SQUEEZED_RINGS, UnsqueezedQuality,
     faces_beside_swallowed, kept_crease_figures, kept_creases, swallowed_creases,
 };
+pub use kept_surface::kept_vertices;
 pub use offset_crease_angles::{offset_crease_angles, reference_patches};
 pub use quality::{
     AngleQuality, FlippedFaces, angle_quality, angle_quality_where, flipped_faces, triangle_angles,

@@ -9,8 +9,8 @@ use wnoffset::mesh::io::{read_mesh, write_atomic};
 use wnoffset::mesh::{LoadOptions, Topology, TriMesh, prepare, suitability};
 use wnoffset::metrics::{
     DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections, Summary,
-    check_mesh_report, check_same_connectivity, compute_report, kept_creases, report_to_json,
-    signed_dihedral_angle,
+    VertexDistances, check_mesh_report, check_same_connectivity, compute_report, kept_creases,
+    report_to_json, signed_dihedral_angle,
 };
 use wnoffset::offset::OffsetParams;
 
@@ -135,6 +135,16 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     if let Some(rel) = &r.distance.smooth.relative {
         row("  / target", &five(Some(rel)));
     }
+    if let Some(k) = &r.distance.smooth_kept {
+        row(
+            "  kept surface",
+            &format!(
+                "{} / target, without the {} smooth vertices the exact offset has no surface for",
+                five(k.stats.relative.as_ref()),
+                k.left_out
+            ),
+        );
+    }
     let zone = &r.distance.miter_zone;
     if let Some(s) = &zone.summary {
         row(
@@ -205,6 +215,12 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         let csv = dihedral_csv(&input.mesh, &output, &r.dihedral, target);
         write_atomic(path, |w| w.write_all(csv.as_bytes()))?;
         row("dihedral csv", &path.display().to_string());
+    }
+    if let Some(path) = &a.distance_csv {
+        refuse_checked_mesh(a, path, "--distance-csv")?;
+        let csv = distance_csv(&input.mesh, &output, &r.distance);
+        write_atomic(path, |w| w.write_all(csv.as_bytes()))?;
+        row("distance csv", &path.display().to_string());
     }
     write_json(a, &report_to_json(&r)?)
 }
@@ -277,6 +293,41 @@ fn dihedral_csv(
             kept.as_ref()
                 .and_then(|k| k.get(i))
                 .map_or(String::new(), |&k| u8::from(k).to_string()),
+        ));
+    }
+    csv
+}
+
+/// One line per vertex of `output` (same vertex ids as `input`): both
+/// positions, the class its distance is summarised in, the distance that
+/// class uses (`VertexDistances::mitered` in the miter zone, else the signed
+/// distance), that over the target, and `kept` (1 or 0, with a target).
+fn distance_csv(input: &TriMesh, output: &TriMesh, d: &VertexDistances) -> String {
+    let mut csv =
+        String::from("vertex,x_in,y_in,z_in,x_out,y_out,z_out,class,distance,relative,kept\n");
+    for (v, (p, q)) in input.positions.iter().zip(&output.positions).enumerate() {
+        let signed = d.signed.get(v).copied().unwrap_or(f64::NAN);
+        let mitered = d.mitered.get(v).copied().flatten();
+        let class = if signed.is_nan() {
+            "unused"
+        } else if d.is_feature.get(v).copied().unwrap_or(false) {
+            "feature"
+        } else if mitered.is_some() {
+            "miter"
+        } else {
+            "smooth"
+        };
+        let distance = mitered.unwrap_or(signed);
+        let relative = d
+            .target
+            .map_or(String::new(), |t| format!("{:.6}", distance / t));
+        let kept = d
+            .kept
+            .get(v)
+            .map_or(String::new(), |&k| u8::from(k).to_string());
+        csv.push_str(&format!(
+            "{v},{},{},{},{},{},{},{class},{distance:.9},{relative},{kept}\n",
+            p.x, p.y, p.z, q.x, q.y, q.z
         ));
     }
     csv

@@ -234,6 +234,13 @@ struct CheckArgs {
     /// the output and their difference (degrees). Shows where creases were lost.
     #[arg(long, value_name = "FILE")]
     dihedral_csv: Option<PathBuf>,
+    /// Write every output vertex as a CSV line to this file (atomically): its
+    /// id, input and output position, class (smooth, miter, feature or
+    /// unused), signed distance (to the mitered offset in the miter zone) and
+    /// that over the target, and whether the exact offset keeps its offset
+    /// point (with --target). Shows where the offset fell short
+    #[arg(long, value_name = "FILE")]
+    distance_csv: Option<PathBuf>,
     /// Dihedral angle (degrees) above which an input edge is a feature edge
     /// (patch boundaries are used instead when the input has patch ids).
     #[arg(long, default_value_t = 30.0, value_name = "DEG")]
