@@ -246,6 +246,32 @@ fn two_steps_slice_and_pixels() {
     if let Ok(dir) = std::env::var("WNOFFSET_EDITOR_SNAPSHOT") {
         let _ = image.save(Path::new(&dir).join("editor_test.png"));
     }
+
+    // The metrics tab's button measures the shown step on the worker.
+    harness.state_mut().settings_mut().tab = SideTab::Metrics;
+    harness.step();
+    harness.get_by_label("Compute metrics").click();
+    wait_for(
+        &mut harness,
+        Duration::from_secs(30),
+        "the metrics of step 2",
+        |a| a.document().metrics.is_some(),
+    );
+    let m = harness
+        .state()
+        .document()
+        .metrics
+        .as_ref()
+        .expect("metrics");
+    assert_eq!(m.step, 2);
+    assert_eq!((m.intersecting_pairs, m.flipped_faces), (0, 0));
+    // Two big steps reach the 3% (median 1.008 of it); the groups part is
+    // thick enough that the exact offset keeps all its smooth surface.
+    let kept = m.kept_surface.as_ref().expect("kept-surface distances");
+    let rel = kept.stats.relative.expect("kept smooth vertices");
+    assert!((rel.median - 1.0).abs() < 0.05, "{rel:?}");
+    assert_eq!(kept.left_out, 0, "{kept:?}");
+    assert!(harness.query_by_label_contains("kept surface").is_some());
     println!("test done after {:.1} s", t.elapsed().as_secs_f64());
 }
 

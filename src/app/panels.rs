@@ -568,6 +568,17 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                 "smooth median",
                 m.smooth_median.map_or("-".into(), |d| format!("{d:.5}")),
             );
+            if let Some(k) = &m.kept_surface {
+                row(
+                    "  kept surface",
+                    k.stats.relative.as_ref().map_or("-".into(), |r| {
+                        format!(
+                            "p05 {:.3} .. p95 {:.3} of the target (without the {} smooth vertices the exact offset has no surface for)",
+                            r.p05, r.p95, k.left_out
+                        )
+                    }),
+                );
+            }
         });
     ui.label("distance to the input (smooth: blue, feature: orange)");
     let bars = |h: &crate::metrics::Histogram, shift: f64, color: egui::Color32, name: &str| {

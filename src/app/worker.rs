@@ -112,6 +112,9 @@ pub struct MetricsResult {
     pub target: f64,
     /// Median signed distance of smooth vertices, model units.
     pub smooth_median: Option<f64>,
+    /// The smooth distances over the vertices whose offset point the exact
+    /// offset keeps, relative to the target, and how many were left out.
+    pub kept_surface: Option<crate::metrics::KeptSmoothDistances>,
     /// Distance histogram of smooth-region vertices.
     pub smooth_histogram: Histogram,
     /// Distance histogram of feature vertices (same bins).
@@ -757,6 +760,7 @@ fn compute_metrics(
         squeezed_faces: kept.unsqueezed.squeezed_faces,
         target,
         smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),
+        kept_surface: distances.smooth_kept,
         smooth_histogram: distances.smooth.histogram,
         feature_histogram: distances.feature.histogram,
         signed_distances: Arc::new(distances.signed),
