@@ -103,20 +103,23 @@ def table_rows(wanted):
     vso = f'{vso["mean_deg"]:.3f} / {vsk["mean_deg"]:.3f}' if vso and vsk else "-"
     uq = m.get("unsqueezed_quality")
     uq = f'{uq["quality"]["min_angle_deg"]:.1f} ({uq["squeezed_faces"]})' if uq else "-"
+    ks = m["distance"].get("smooth_kept") or {}
+    krel = (ks.get("stats") or {}).get("relative")
+    ks = f'{krel["p05"]:.3f}..{krel["p95"]:.3f} ({ks["left_out"]})' if krel else "-"
     zone = m["distance"].get("miter_zone") or {}
     zrel = zone.get("relative")
     zone = f'{zrel["p05"]:.3f}..{zrel["p95"]:.3f} ({zrel["count"]})' if zrel else "-"
     rows.append((tag, m["output"]["faces"], si["num_faces"], m["flipped_faces"]["count"], dh["mean_deg"], dh["p95_deg"],
                  rel.get("median"), rel.get("p05"), rel.get("p95"), m["output_quality"]["min_angle_deg"],
-                 f'{len(o["steps"])}{" (stalled)" if o.get("stalled") else ""}', t, kept, zone, vso, uq))
+                 f'{len(o["steps"])}{" (stalled)" if o.get("stalled") else ""}', t, kept, zone, vso, uq, ks))
   return rows
 fmt = lambda x, p=3: "-" if x is None else (f"{x:.{p}f}" if isinstance(x, float) else str(x))
 def table(wanted):
   rows = table_rows(wanted)
-  print("| model @ distance | faces | self-int. faces | flipped | dihedral mean (deg) | dihedral p95 | dihedral mean, kept creases (swallowed) | dihedral mean vs exact offset: all / kept | dist median | dist p05 | dist p95 | miter zone p05..p95 (vertices) | min angle (deg) | min angle away from swallowed creases (squeezed faces) | steps | time (s) |")
-  print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+  print("| model @ distance | faces | self-int. faces | flipped | dihedral mean (deg) | dihedral p95 | dihedral mean, kept creases (swallowed) | dihedral mean vs exact offset: all / kept | dist median | dist p05 | dist p95 | dist p05..p95 over the kept surface (smooth vertices left out) | miter zone p05..p95 (vertices) | min angle (deg) | min angle away from swallowed creases (squeezed faces) | steps | time (s) |")
+  print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
   for r in rows:
-    print("| " + " | ".join([r[0], str(r[1]), str(r[2]), str(r[3]), fmt(r[4]), fmt(r[5]), r[12], r[14], fmt(r[6]), fmt(r[7]), fmt(r[8]), r[13], fmt(r[9], 1), r[15], str(r[10]), fmt(r[11], 0)]) + " |")
+    print("| " + " | ".join([r[0], str(r[1]), str(r[2]), str(r[3]), fmt(r[4]), fmt(r[5]), r[12], r[14], fmt(r[6]), fmt(r[7]), fmt(r[8]), r[16], r[13], fmt(r[9], 1), r[15], str(r[10]), fmt(r[11], 0)]) + " |")
   done = {r[0] for r in rows}
   missing = [t for t in wanted if t not in done]
   if missing:
@@ -127,7 +130,8 @@ print("Distances are smooth-region vertex distances to the input divided by the 
 print("Faces are the offset mesh's: an input the field cannot resolve is prepared (remeshed to edges of 3 sigma) first, as `wnoffset offset` does.\n")
 table(wanted)
 print("\nFor negative targets the relative distances are distance / target, so p05 and p95 swap sides of 1.")
-print("\"Kept creases\": the input's feature edges whose miter point (where the two moved face planes meet) is no closer than 0.98 of the target to the rest of the input, i.e. the creases the exact offset has at their place (`metrics/kept_creases.rs`); in brackets, the number of feature edges it swallows (a chamfer or slot narrower than the offset, the ends of edges by a corner of an inward offset).")
+print("\"Kept creases\": the input's feature edges whose miter point (where the two moved face planes meet) is no closer than 0.98 of the target to the rest of the input and, where the offset moves into the crease's wedge, lies within reach of both faces (neither face's foot of it past a free border of an open surface), i.e. the creases the exact offset has at their place (`metrics/kept_creases.rs`); in brackets, the number of feature edges it swallows (a chamfer or slot narrower than the offset, the ends of edges by a corner of an inward offset, the tips of nut-open's chamfer).")
+print("\"Kept surface\": the smooth vertices whose offset point along their normal is no closer than 0.98 of the target to the rest of the input, i.e. where the exact offset has surface for them (`metrics/kept_surface.rs`); in brackets, the smooth vertices left out (a wall thinner than twice the offset, the band within the offset of a crease it moves past).")
 print("\"Vs exact offset\": the deviation from the angle the exact offset has where the output puts each crease, instead of the input's angle (`metrics/offset_crease_angles.rs`): the two differ only beside curved faces, where an exact offset moves a crease to a point of another normal (sh2's ridges: 90 deg in the input, 66 deg in its exact +2% offset).")
 print("\"Away from swallowed creases\": the smallest angle over the faces with no vertex on or next to a crease that the exact offset swallows (`metrics::faces_beside_swallowed`); keeping its connectivity, a mesh has to squeeze those faces to no width.")
 print("\"(stalled)\": the run stopped early because its last 8 steps were all given back whole by the untangle guard (`MAX_STALLED_STEPS`).")
