@@ -63,6 +63,7 @@ pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64
     }
     let locator = SurfaceLocator::new(input);
     let reach = (1.0 - KEPT_CREASE_TOLERANCE) * target.abs();
+    let border_tolerance = BORDER_TOLERANCE * input.major_axis();
     edges
         .par_iter()
         .map(|&e| {
@@ -90,12 +91,11 @@ pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64
             if !locator.closest(miter).is_some_and(|c| c.distance >= reach) {
                 return false;
             }
-            let border_tolerance = BORDER_TOLERANCE * input.major_axis();
             [(*f, nf), (*g, ng)].into_iter().all(|(face, n)| {
                 let foot = miter - n * target;
-                // Only a foot inside its face (on the far side of the crease
-                // from the face's opposite corner it is the plain miter of a
-                // crease the offset moves away from).
+                // A foot beyond the crease (away from the face's opposite
+                // corner) belongs to a crease the offset moves away from,
+                // whose moved planes always reach the miter point.
                 let inside = opposite_corner(input, topo, face as usize, e)
                     .is_some_and(|c| (foot - mid).dot(c - mid) > 0.0);
                 !inside
