@@ -105,7 +105,7 @@ def table_rows(wanted):
     uq = f'{uq["quality"]["min_angle_deg"]:.1f} ({uq["squeezed_faces"]})' if uq else "-"
     ks = m["distance"].get("smooth_kept") or {}
     krel = (ks.get("stats") or {}).get("relative")
-    ks = f'{krel["p05"]:.3f}..{krel["p95"]:.3f} ({ks["left_out"]})' if krel else "-"
+    ks = f'{krel["p05"]:.3f}..{krel["p95"]:.3f} ({ks["left_out"]})' if krel else (f'none kept ({ks["left_out"]})' if ks else "-")
     zone = m["distance"].get("miter_zone") or {}
     zrel = zone.get("relative")
     zone = f'{zrel["p05"]:.3f}..{zrel["p95"]:.3f} ({zrel["count"]})' if zrel else "-"
