@@ -320,6 +320,21 @@ impl Topology {
         self.face_edges[f]
     }
 
+    /// The corner of face `f` that is not on its edge `e`; `None` when `e`
+    /// is not one of `f`'s edges or the face repeats a corner.
+    pub fn opposite_vertex(&self, f: usize, e: usize) -> Option<u32> {
+        let [a, b] = self.edge(e);
+        self.face_edges(f)
+            .contains(&(e as u32))
+            .then(|| {
+                self.face_edges(f)
+                    .iter()
+                    .flat_map(|&g| self.edge(g as usize))
+                    .find(|&v| v != a && v != b)
+            })
+            .flatten()
+    }
+
     /// The face across edge `e` from face `f`, when `e` is an interior manifold edge.
     pub fn opposite_face(&self, e: usize, f: u32) -> Option<u32> {
         match self.edge_faces(e) {

@@ -115,13 +115,7 @@ const BORDER_TOLERANCE: f64 = 1e-9;
 
 /// The corner of `face` (of `topo`, over `input`) opposite its edge `e`.
 fn opposite_corner(input: &TriMesh, topo: &Topology, face: usize, e: usize) -> Option<glam::DVec3> {
-    let [a, b] = topo.edge(e);
-    let corner = input
-        .faces
-        .get(face)?
-        .iter()
-        .copied()
-        .find(|&v| v != a && v != b)?;
+    let corner = topo.opposite_vertex(face, e)?;
     input.positions.get(corner as usize).copied()
 }
 
@@ -137,7 +131,7 @@ fn on_border(
     topo.face_edges(face).iter().any(|&e| {
         let e = e as usize;
         let [a, b] = topo.edge(e);
-        topo.edge_faces(e).len() == 1
+        topo.is_boundary_edge(e)
             && match (
                 input.positions.get(a as usize),
                 input.positions.get(b as usize),

@@ -179,12 +179,7 @@ fn edge_weight(topo: &Topology, positions: &[DVec3], e: usize) -> f64 {
     let [a, b] = topo.edge(e);
     let mut sum = 0.0;
     for &f in topo.edge_faces(e) {
-        let Some(c) = topo
-            .face_edges(f as usize)
-            .iter()
-            .flat_map(|&g| topo.edge(g as usize))
-            .find(|&v| v != a && v != b)
-        else {
+        let Some(c) = topo.opposite_vertex(f as usize, e) else {
             continue;
         };
         let (Some(&pa), Some(&pb), Some(&pc)) = (
