@@ -1206,3 +1206,98 @@ fn a_crease_whose_face_ends_at_a_free_border_before_the_miter_is_swallowed() {
         );
     }
 }
+
+/// A mesh of the quads `quads` (corners counter-clockwise about their
+/// outward normal, integer coordinates in steps of `unit`), two triangles
+/// each, corners shared by position.
+fn quad_mesh(quads: &[[[i32; 3]; 4]], unit: f64) -> TriMesh {
+    let mut positions = Vec::new();
+    let mut index = std::collections::HashMap::new();
+    let mut faces = Vec::new();
+    for q in quads {
+        let q = q.map(|p| {
+            *index.entry(p).or_insert_with(|| {
+                positions.push(unit * DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                (positions.len() - 1) as u32
+            })
+        });
+        faces.push([q[0], q[1], q[2]]);
+        faces.push([q[0], q[2], q[3]]);
+    }
+    TriMesh::new(positions, faces)
+}
+
+/// An open surface with a concave vertical corner: a top `z = 0` over
+/// [-1, 1]^2 without its first quadrant, whose two walls `y = 0` (x in
+/// [0, 1]) and `x = 0` (y in [0, 1]) run down to `z = -1` and meet at the
+/// corner, grid spacing 0.1. Offset outward by 0.25, each wall's moved
+/// sheet ends 0.25 from the corner where the other's begins, so the rim
+/// edges near the corner are no creases of the offset; their miter points,
+/// 0.25 above the top, stay clear of the other wall, so only the test
+/// beside the miter point sees it (halfway to the wall's own offset of the
+/// rim, 0.125 below: within 0.98 of 0.25 of the other wall for rims closer
+/// than 0.21 to the corner). Inward the rims are kept and the corner line
+/// loses its top 0.25 to the lowered top, as a box's corner edges do. Then
+/// a counterbore's floor 0.09 wide, offset outward by 0.1: its moved floor
+/// still reaches the hole's rim, though the floor's own offset of the rim
+/// lies 0.09 from the counterbore's wall.
+#[test]
+fn a_rim_whose_wall_ends_at_a_concave_corner_before_it_is_swallowed() {
+    let mut quads = Vec::new();
+    for i in -10..10 {
+        for j in -10..10 {
+            if i < 0 || j < 0 {
+                quads.push([[i, j, 0], [i + 1, j, 0], [i + 1, j + 1, 0], [i, j + 1, 0]]);
+            }
+        }
+    }
+    for a in 0..10 {
+        for z in -10..0 {
+            quads.push([[a, 0, z], [a, 0, z + 1], [a + 1, 0, z + 1], [a + 1, 0, z]]);
+            quads.push([[0, a, z], [0, a + 1, z], [0, a + 1, z + 1], [0, a, z + 1]]);
+        }
+    }
+    let mesh = quad_mesh(&quads, 0.1);
+    let topo = Topology::new(&mesh);
+    let edges = wnoffset::mesh::feature_edges(&mesh, &topo, 30.0);
+    assert_eq!(edges.len(), 2 * 10 + 10, "two rims and the corner line");
+    for target in [0.25, -0.25] {
+        let kept = wnoffset::metrics::kept_creases(&mesh, &topo, &edges, target);
+        for (&e, k) in edges.iter().zip(kept) {
+            let [a, b] = topo.edge(e as usize);
+            let mid = 0.5 * (mesh.positions[a as usize] + mesh.positions[b as usize]);
+            let expected = if mid.z != 0.0 {
+                target > 0.0 || mid.z < -0.245
+            } else {
+                target < 0.0 || mid.x.max(mid.y).hypot(0.125) >= 0.245
+            };
+            assert_eq!(k, expected, "target {target}, crease at {mid}");
+        }
+    }
+
+    // The counterbore, extruded along y: the hole's wall x = 0 up to the
+    // floor z = 0, the floor to x = 0.09, the counterbore's wall up from it.
+    let profile = [
+        [0, -30],
+        [0, -20],
+        [0, -10],
+        [0, 0],
+        [9, 0],
+        [9, 10],
+        [9, 20],
+    ];
+    let quads: Vec<_> = (0..10)
+        .flat_map(|y| {
+            profile.windows(2).map(move |s| {
+                let ([px, pz], [qx, qz]) = (s[0], s[1]);
+                [[px, y, pz], [qx, y, qz], [qx, y + 1, qz], [px, y + 1, pz]]
+            })
+        })
+        .collect();
+    let mesh = quad_mesh(&quads, 0.01);
+    let topo = Topology::new(&mesh);
+    let edges = wnoffset::mesh::feature_edges(&mesh, &topo, 30.0);
+    assert_eq!(edges.len(), 2 * 10, "the rim and the floor's inner crease");
+    let kept = wnoffset::metrics::kept_creases(&mesh, &topo, &edges, 0.1);
+    assert!(kept.iter().all(|k| *k), "{kept:?}");
+}

@@ -27,6 +27,18 @@
 //! border (`1 / cos phi < (a - d / sqrt 2) / (a - d)` for apothem `a` and
 //! depth `d`). No other part of the input comes near, so only this test sees
 //! it.
+//!
+//! Where the offset moves away from the wedge, each face's moved plane
+//! runs from its own offset of the crease, `mid + t n_f`, out to the miter
+//! point, and its sheet must be there beside the miter point too: a wall
+//! meeting another wall in a concave corner (or bending tighter than the
+//! offset, as featuretype's S-shaped step does at +2%) has its moved sheet
+//! end where the other wall's begins, so its rim within `|t|` of the corner
+//! is no crease of the offset, while the miter point, `|t|` above the top,
+//! stays clear of the other wall. The test point is halfway from the miter
+//! point to `mid + t n_f`, not `mid + t n_f` itself: a counterbore's floor
+//! narrower than the offset has that point within `|t|` of the counterbore's
+//! wall, yet its moved floor still reaches the hole's rim.
 
 use super::dihedral::{DeviationSummary, DihedralDeviation};
 use super::error::MetricsError;
@@ -54,7 +66,9 @@ pub const KEPT_CREASE_TOLERANCE: f64 = 0.02;
 /// along the face normals) keeps that crease: its miter point is no closer
 /// than `(1 - KEPT_CREASE_TOLERANCE) |target|` to `input`, and where the
 /// offset moves into the crease's wedge, neither face's foot of it lies
-/// past a free border (module doc). A boundary or
+/// past a free border, and where it moves away, the point of each face's
+/// moved plane halfway from the miter point to that face's own offset of
+/// the crease's midpoint is as far from `input` (module doc). A boundary or
 /// non-manifold edge, a degenerate face, a fold back onto itself
 /// (`n_f . n_g` near -1) and a zero `target` count as not kept.
 pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64) -> Vec<bool> {
@@ -98,11 +112,15 @@ pub fn kept_creases(input: &TriMesh, topo: &Topology, edges: &[u32], target: f64
                 // whose moved planes always reach the miter point.
                 let inside = opposite_corner(input, topo, face as usize, e)
                     .is_some_and(|c| (foot - mid).dot(c - mid) > 0.0);
-                !inside
-                    || locator.closest(foot).is_none_or(|c| {
+                if inside {
+                    locator.closest(foot).is_none_or(|c| {
                         c.distance <= KEPT_CREASE_TOLERANCE * target.abs()
                             || !on_border(input, topo, c.face, c.point, border_tolerance)
                     })
+                } else {
+                    let beside = 0.5 * (miter + mid + n * target);
+                    locator.closest(beside).is_some_and(|c| c.distance >= reach)
+                }
             })
         })
         .collect()
