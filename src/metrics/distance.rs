@@ -26,7 +26,7 @@
 //! outward) for every orientation, open surface and assembly layer alike.
 
 use super::error::{MetricsError, check_mesh, check_same_connectivity};
-use super::kept_surface::kept_vertices;
+use super::kept_surface::kept_vertices_with;
 use super::stats::{Histogram, Summary};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::project::closest_point_on_segment;
@@ -82,20 +82,20 @@ pub struct VertexDistances {
     /// Vertices on at least one input feature edge.
     pub feature: DistanceStats,
     /// With a target: the `smooth` vertices whose offset point along their
-    /// normal the exact offset keeps ([`kept_vertices`]), i.e. the smooth
+    /// normal the exact offset keeps ([`super::kept_vertices`]), i.e. the smooth
     /// region less where the exact offset has no surface for the vertex.
     pub smooth_kept: Option<KeptSmoothDistances>,
     /// Signed distance of every output vertex (NaN for unused vertices); not in JSON.
     #[serde(skip)]
     pub signed: Vec<f64>,
-    /// Whether each vertex lies on an input feature edge; not in JSON.
+    /// Each vertex's class (`None` for unused vertices); not in JSON.
     #[serde(skip)]
-    pub is_feature: Vec<bool>,
+    pub class: Vec<Option<VertexClass>>,
     /// Mitered distance of each vertex in the miter zone (`None` elsewhere); not in JSON.
     #[serde(skip)]
     pub mitered: Vec<Option<f64>>,
     /// With a target, whether the exact offset keeps each vertex's offset
-    /// point ([`kept_vertices`]; empty without one); not in JSON.
+    /// point ([`super::kept_vertices`]; empty without one); not in JSON.
     #[serde(skip)]
     pub kept: Vec<bool>,
 }
@@ -122,20 +122,20 @@ const ON_FEATURE_TOLERANCE: f64 = 1e-9;
 /// on it, up to rounding) get a non-negative distance. Errors: a malformed or
 /// empty input.
 pub fn signed_distances(input: &TriMesh, points: &[DVec3]) -> Result<Vec<f64>, MetricsError> {
-    Ok(closest_and_signed(input, points)?.1)
+    check_mesh(input)?;
+    Ok(closest_and_signed(input, &SurfaceLocator::new(input), points)?.1)
 }
 
 /// [`signed_distances`] and each point's closest input point (`None` where
-/// the input has no valid face).
+/// the input has no valid face), `locator` being over `input` (checked).
 fn closest_and_signed(
     input: &TriMesh,
+    locator: &SurfaceLocator,
     points: &[DVec3],
 ) -> Result<(Vec<Option<ClosestPoint>>, Vec<f64>), MetricsError> {
-    check_mesh(input)?;
     if input.faces.is_empty() {
         return Err(MetricsError::EmptyMesh);
     }
-    let locator = SurfaceLocator::new(input);
     let closest: Vec<Option<ClosestPoint>> =
         points.par_iter().map(|&p| locator.closest(p)).collect();
     let unsigned: Vec<f64> = closest
@@ -179,12 +179,26 @@ fn closest_and_signed(
     Ok((closest, signed))
 }
 
-/// Which of the three summaries a used vertex goes to.
+/// Which of the three summaries of [`VertexDistances`] a used vertex goes to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Class {
+pub enum VertexClass {
+    /// On no input feature edge, closest to the input off its feature edges.
     Smooth,
+    /// On no input feature edge, closest to a feature edge or vertex.
     MiterZone,
+    /// On an input feature edge.
     Feature,
+}
+
+impl VertexClass {
+    /// The class as one lower-case word (`smooth`, `miter`, `feature`).
+    pub fn name(self) -> &'static str {
+        match self {
+            VertexClass::Smooth => "smooth",
+            VertexClass::MiterZone => "miter",
+            VertexClass::Feature => "feature",
+        }
+    }
 }
 
 /// The input's feature edges and vertices, for placing closest points.
@@ -272,7 +286,9 @@ pub fn vertex_distances(
             used[v as usize] = true;
         }
     }
-    let (closest, mut signed) = closest_and_signed(input, &output.positions)?;
+    check_mesh(input)?;
+    let locator = SurfaceLocator::new(input);
+    let (closest, mut signed) = closest_and_signed(input, &locator, &output.positions)?;
     for (d, u) in signed.iter_mut().zip(&used) {
         if !u {
             *d = f64::NAN;
@@ -294,18 +310,18 @@ pub fn vertex_distances(
                 .flatten()
         })
         .collect();
-    let class: Vec<Option<Class>> = (0..output.num_vertices())
+    let class: Vec<Option<VertexClass>> = (0..output.num_vertices())
         .map(|v| {
             used[v].then_some(if is_feature[v] {
-                Class::Feature
+                VertexClass::Feature
             } else if mitered[v].is_some() {
-                Class::MiterZone
+                VertexClass::MiterZone
             } else {
-                Class::Smooth
+                VertexClass::Smooth
             })
         })
         .collect();
-    let pick = |want: Class| -> Vec<f64> {
+    let pick = |want: VertexClass| -> Vec<f64> {
         (0..output.num_vertices())
             .filter(|&v| class[v] == Some(want))
             .map(|v| mitered[v].unwrap_or(signed[v]))
@@ -331,10 +347,10 @@ pub fn vertex_distances(
             histogram: Histogram::new(&values, lo, hi, HISTOGRAM_BINS),
         }
     };
-    let kept = target.map_or_else(Vec::new, |t| kept_vertices(input, t));
+    let kept = target.map_or_else(Vec::new, |t| kept_vertices_with(input, &locator, t));
     let smooth_kept = target.map(|_| {
         let smooth: Vec<usize> = (0..output.num_vertices())
-            .filter(|&v| class[v] == Some(Class::Smooth))
+            .filter(|&v| class[v] == Some(VertexClass::Smooth))
             .collect();
         let values: Vec<f64> = smooth
             .iter()
@@ -350,12 +366,12 @@ pub fn vertex_distances(
         target,
         feature_angle_deg,
         all: stats(all),
-        smooth: stats(pick(Class::Smooth)),
+        smooth: stats(pick(VertexClass::Smooth)),
         smooth_kept,
-        miter_zone: stats(pick(Class::MiterZone)),
-        feature: stats(pick(Class::Feature)),
+        miter_zone: stats(pick(VertexClass::MiterZone)),
+        feature: stats(pick(VertexClass::Feature)),
         signed,
-        is_feature,
+        class,
         mitered,
         kept,
     })

@@ -29,10 +29,18 @@ use rayon::prelude::*;
 /// without a normal (no faces, or faces that cancel) and a zero or
 /// non-finite `target` count as not kept.
 pub fn kept_vertices(input: &TriMesh, target: f64) -> Vec<bool> {
+    kept_vertices_with(input, &SurfaceLocator::new(input), target)
+}
+
+/// [`kept_vertices`] with `locator`, built over `input`, reused.
+pub(crate) fn kept_vertices_with(
+    input: &TriMesh,
+    locator: &SurfaceLocator,
+    target: f64,
+) -> Vec<bool> {
     if target == 0.0 || !target.is_finite() {
         return vec![false; input.num_vertices()];
     }
-    let locator = SurfaceLocator::new(input);
     let reach = (1.0 - KEPT_CREASE_TOLERANCE) * target.abs();
     input
         .vertex_normals()

@@ -22,7 +22,7 @@ pub use dihedral::{
 };
 pub use distance::{
     DistanceStats, HISTOGRAM_BINS, KeptSmoothDistances, PLAIN_GWN_SIGMA, SIGN_FIELD_BETA,
-    VertexDistances, signed_distances, vertex_distances,
+    VertexClass, VertexDistances, signed_distances, vertex_distances,
 };
 pub use error::{MetricsError, check_mesh, check_same_connectivity};
 pub use hausdorff::{Hausdorff, HausdorffOptions, OneSided, Sampling, hausdorff, surface_samples};

@@ -308,15 +308,12 @@ fn distance_csv(input: &TriMesh, output: &TriMesh, d: &VertexDistances) -> Strin
     for (v, (p, q)) in input.positions.iter().zip(&output.positions).enumerate() {
         let signed = d.signed.get(v).copied().unwrap_or(f64::NAN);
         let mitered = d.mitered.get(v).copied().flatten();
-        let class = if signed.is_nan() {
-            "unused"
-        } else if d.is_feature.get(v).copied().unwrap_or(false) {
-            "feature"
-        } else if mitered.is_some() {
-            "miter"
-        } else {
-            "smooth"
-        };
+        let class = d
+            .class
+            .get(v)
+            .copied()
+            .flatten()
+            .map_or("unused", |c| c.name());
         let distance = mitered.unwrap_or(signed);
         let relative = d
             .target
