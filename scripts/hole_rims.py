@@ -47,8 +47,9 @@ def angle(pos, faces, f, g):
 
 
 def centres(points, radius):
-    """Clusters the rim points by hole and fits each hole's axis (Kasa's
-    circle fit, then points on the circle only)."""
+    """Clusters the rim points by hole and fits each hole's axis: from the
+    points' mean, the centre moves along the mean radial error of the points
+    within 5% of the radius (a fixed-point iteration, 50 rounds)."""
     groups = []
     for p in points:
         for g in groups:
