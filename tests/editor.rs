@@ -272,6 +272,13 @@ fn two_steps_slice_and_pixels() {
     assert!((rel.median - 1.0).abs() < 0.05, "{rel:?}");
     assert_eq!(kept.left_out, 0, "{kept:?}");
     assert!(harness.query_by_label_contains("kept surface").is_some());
+    // The curve that accounts for most of the dihedral mean, with its share.
+    let worst = m.worst_curve.as_ref().expect("a worst feature curve");
+    assert!(
+        worst.edges > 0 && worst.share_deg <= m.dihedral_mean_deg + 1e-12,
+        "{worst:?}"
+    );
+    assert!(harness.query_by_label_contains("worst curve").is_some());
     println!("test done after {:.1} s", t.elapsed().as_secs_f64());
 }
 

@@ -11,9 +11,10 @@ use std::path::Path;
 use std::time::Instant;
 use wnoffset::mesh::{LoadOptions, Topology, TriMesh, box_mesh, icosphere, load_mesh};
 use wnoffset::metrics::{
-    Grouping, HausdorffOptions, MetricsError, MetricsOptions, TargetDistance, angle_quality,
-    compute_report, dihedral_deviation, flipped_faces, hausdorff, report_to_json,
-    self_intersections, signed_distances, triangles_intersect, vertex_distances,
+    Grouping, HausdorffOptions, MetricsError, MetricsOptions, TargetDistance, WORST_CURVES,
+    angle_quality, compute_report, curve_deviations, dihedral_deviation, feature_curves,
+    flipped_faces, hausdorff, report_to_json, self_intersections, signed_distances,
+    triangles_intersect, vertex_distances,
 };
 
 fn v(x: f64, y: f64, z: f64) -> DVec3 {
@@ -604,6 +605,87 @@ fn identical_meshes_have_zero_deviation_and_distance() {
     );
 }
 
+/// The feature edges chain into curves between the corners, and each
+/// curve's share is its part of the mean: a box edge's middle vertex pushed
+/// out changes that edge's curve and no other.
+#[test]
+fn the_dihedral_mean_splits_into_the_shares_of_the_feature_curves() {
+    let input = box_mesh(v(0., 0., 0.), v(1., 1., 1.), 4);
+    let topo = Topology::new(&input);
+    let mut output = input.clone();
+    let middle = output
+        .positions
+        .iter()
+        .position(|p| *p == v(0.5, 0., 1.))
+        .unwrap();
+    output.positions[middle] += v(0., -0.1, 0.05);
+    let dev = dihedral_deviation(&input, &output, &topo, 30.0).unwrap();
+    assert_eq!(dev.edges, 12 * 4);
+    let edges: Vec<u32> = dev.per_edge.iter().map(|p| p.0).collect();
+    // Twelve curves of four edges: the corners (three feature edges) end them.
+    let labels = feature_curves(&input, &topo, &edges);
+    let mut sizes = vec![0; 12];
+    for &l in &labels {
+        sizes[l as usize] += 1;
+    }
+    assert_eq!(sizes, vec![4; 12], "{labels:?}");
+    let (all, ranks) = curve_deviations(&input, &topo, &dev, None);
+    assert_eq!(all.len(), 12);
+    assert_eq!(ranks.len(), dev.per_edge.len());
+    let total: f64 = all.iter().map(|c| c.share_deg).sum();
+    assert!(
+        (total - dev.mean_deg).abs() < 1e-12,
+        "{total} vs {}",
+        dev.mean_deg
+    );
+    let worst = &all[0];
+    assert!(dev.mean_deg > 0.1);
+    assert!((worst.share_deg - dev.mean_deg).abs() < 1e-12, "{worst:?}");
+    assert_eq!(worst.edges, 4);
+    assert_eq!(worst.kept, None);
+    assert!((worst.max_deg - dev.max_deg).abs() < 1e-12);
+    assert_eq!(Some(worst.max_edge), dev.max_edge);
+    assert!((worst.angle_in_deg - 90.0).abs() < 1e-9, "{worst:?}");
+    // The box edge along x at y = 0, z = 1, in input positions.
+    assert_eq!((worst.min, worst.max), ([0., 0., 1.], [1., 0., 1.]));
+    assert!(all[1..].iter().all(|c| c.share_deg == 0.0), "{all:?}");
+    assert!(all.windows(2).all(|w| w[0].share_deg >= w[1].share_deg));
+    assert!(all.iter().enumerate().all(|(i, c)| c.rank == i));
+    for (&(e, deviation), &rank) in dev.per_edge.iter().zip(&ranks) {
+        if rank != 0 {
+            assert_eq!(deviation, 0.0, "edge {e}");
+        }
+    }
+    // The report keeps the worst ones, with the kept creases counted.
+    assert_eq!(dev.curves.len(), WORST_CURVES);
+    let options = MetricsOptions {
+        target: Some(0.05),
+        hausdorff: HausdorffOptions {
+            min_random: 1000,
+            ..HausdorffOptions::default()
+        },
+        ..MetricsOptions::default()
+    };
+    let r = compute_report(&input, &output, &options).unwrap();
+    assert_eq!(r.dihedral.curves[0].kept, Some(4));
+    assert_eq!(r.dihedral.per_edge_kept.as_ref().map(Vec::len), Some(48));
+
+    // Where two feature edges meet at a right angle the curve ends too: the
+    // border of one side, as an edge list, is four curves, not one loop.
+    let top: Vec<u32> = (0..topo.num_edges() as u32)
+        .filter(|&e| {
+            let [a, b] = topo.edge(e as usize);
+            let (p, q) = (input.positions[a as usize], input.positions[b as usize]);
+            let side = |a: f64, b: f64| a == b && (a == 0.0 || a == 1.0);
+            p.z == 1.0 && q.z == 1.0 && (side(p.x, q.x) || side(p.y, q.y))
+        })
+        .collect();
+    assert_eq!(top.len(), 16);
+    let labels = feature_curves(&input, &topo, &top);
+    let curves = labels.iter().copied().max().map_or(0, |m| m + 1);
+    assert_eq!(curves, 4, "{labels:?}");
+}
+
 /// A half-cylinder ridge (radius `r`, along y) on a plate, as an open strip
 /// facing +z: the profile runs x = -2 .. 2, `arc` segments over the ridge.
 /// With `offset = Some(t)`, the same connectivity placed on the exact offset
@@ -816,6 +898,7 @@ fn check_command_writes_json_for_a_mesh_against_itself() {
         "self-intersections",
         "flipped faces",
         "dihedral deviation",
+        "worst curves",
         "smooth distance",
         "/ target",
         "feature distance",
@@ -964,7 +1047,7 @@ fn check_command_writes_the_feature_edges_as_csv() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept,vs_offset")
+        Some("edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept,vs_offset,curve")
     );
     let rows: Vec<Vec<String>> = lines
         .map(|l| l.split(',').map(str::to_string).collect())
@@ -998,7 +1081,24 @@ fn check_command_writes_the_feature_edges_as_csv() {
     // Without a target nothing says which creases an offset keeps; with one,
     // an outward offset of a cube keeps all twelve edges, an inward one by
     // more than half the side none.
-    assert!(rows.iter().all(|r| r.len() == 13 && r[11].is_empty()));
+    assert!(rows.iter().all(|r| r.len() == 14 && r[11].is_empty()));
+    // The three box edges at the dented corner are the three worst curves
+    // (their shares add up to the mean), and every edge that changed lies
+    // on one of them.
+    let curves = report["dihedral"]["curves"].as_array().unwrap();
+    assert_eq!(curves.len(), 10);
+    let share = |c: &serde_json::Value| c["share_deg"].as_f64().unwrap();
+    let three: f64 = curves[..3].iter().map(share).sum();
+    let mean = report["dihedral"]["mean_deg"].as_f64().unwrap();
+    assert!((three - mean).abs() < 1e-9, "{three} vs {mean}");
+    assert!(curves[3..].iter().all(|c| share(c) == 0.0));
+    for r in &rows {
+        let rank: usize = r[13].parse().unwrap();
+        assert!(rank < 12, "{r:?}");
+        if num(r, 10) > 1e-6 {
+            assert!(rank < 3, "{r:?}");
+        }
+    }
     for (target, kept) in [("0.1", "1"), ("-0.6", "0")] {
         run_ok(
             wnoffset_cli()

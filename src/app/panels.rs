@@ -555,6 +555,22 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                     m.kept_vs_offset.mean_deg, m.kept_vs_offset.p95_deg
                 ),
             );
+            if let Some(c) = &m.worst_curve {
+                let centre = |k: usize| 0.5 * (c.min[k] + c.max[k]);
+                row(
+                    "  worst curve",
+                    format!(
+                        "{:.2}° of the mean: {} edges ({} kept), mean {:.2}°, around ({:.3}, {:.3}, {:.3})",
+                        c.share_deg,
+                        c.edges,
+                        c.kept.unwrap_or(0),
+                        c.mean_deg,
+                        centre(0),
+                        centre(1),
+                        centre(2)
+                    ),
+                );
+            }
             row("min angle", format!("{:.2}°", m.min_angle_deg));
             row(
                 "  unsqueezed",

@@ -14,7 +14,7 @@ use crate::mesh::{
     prepare, segment_by_features, suitability,
 };
 use crate::metrics::{
-    DeviationSummary, Histogram, angle_quality, dihedral_deviation, flipped_faces,
+    CurveDeviation, DeviationSummary, Histogram, angle_quality, dihedral_deviation, flipped_faces,
     kept_crease_figures, self_intersections, vertex_distances,
 };
 use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
@@ -101,6 +101,9 @@ pub struct MetricsResult {
     /// The deviation from the exact offset's crease angles (which differ
     /// from the input's beside curved faces), over the kept creases.
     pub kept_vs_offset: DeviationSummary,
+    /// The feature curve that accounts for most of the dihedral mean
+    /// (`metrics::crease_curves`); `None` without feature edges.
+    pub worst_curve: Option<CurveDeviation>,
     /// Smallest triangle angle of the offset, degrees.
     pub min_angle_deg: f64,
     /// The same without the faces beside swallowed creases (which a mesh
@@ -737,11 +740,12 @@ fn compute_metrics(
     let topo = Topology::new(input);
     let si = self_intersections(&output, &topo, None).map_err(|x| e("self-intersections", x))?;
     let flipped = flipped_faces(input, &output).map_err(|x| e("flipped faces", x))?;
-    let dihedral = dihedral_deviation(input, &output, &topo, params.feature_angle)
+    let mut dihedral = dihedral_deviation(input, &output, &topo, params.feature_angle)
         .map_err(|x| e("dihedral", x))?;
     let target = params.distance.absolute(input.major_axis());
     let kept = kept_crease_figures(input, &output, &topo, &dihedral, target)
         .map_err(|x| e("kept creases", x))?;
+    dihedral.set_kept(input, &topo, kept.flags);
     let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
         .map_err(|x| e("distances", x))?;
     let quality = angle_quality(&output).map_err(|x| e("angles", x))?;
@@ -755,6 +759,7 @@ fn compute_metrics(
         feature_edges: dihedral.edges,
         kept_creases: kept.deviation,
         kept_vs_offset: kept.vs_offset,
+        worst_curve: dihedral.curves.into_iter().next(),
         min_angle_deg: quality.min_angle_deg,
         unsqueezed_min_angle_deg: kept.unsqueezed.quality.min_angle_deg,
         squeezed_faces: kept.unsqueezed.squeezed_faces,

@@ -10,6 +10,7 @@
 //! (`offset_crease_angles.rs`), which differs from the input's where a face
 //! beside the crease is curved.
 
+use super::crease_curves::{CurveDeviation, WORST_CURVES, curve_deviations};
 use super::error::{MetricsError, check_same_connectivity};
 use super::offset_crease_angles::{offset_crease_angles, reference_patches};
 use super::stats::percentile_sorted;
@@ -50,6 +51,17 @@ pub struct DihedralDeviation {
     /// angle in degrees)`; not in JSON.
     #[serde(skip)]
     pub per_edge_vs_offset: Vec<(u32, f64)>,
+    /// Per entry of `per_edge`: whether the exact offset by the target keeps
+    /// that crease (`kept_creases.rs`); `None` without a target. Not in JSON.
+    #[serde(skip)]
+    pub per_edge_kept: Option<Vec<bool>>,
+    /// The feature curves that account for most of the mean, worst first
+    /// (at most [`WORST_CURVES`]; `crease_curves.rs`).
+    pub curves: Vec<CurveDeviation>,
+    /// Per entry of `per_edge`: the rank of its curve among all curves (0:
+    /// the worst). Not in JSON.
+    #[serde(skip)]
+    pub per_edge_curve: Vec<usize>,
 }
 
 /// Mean, p95 and maximum of the deviation over a subset of the feature edges.
@@ -68,6 +80,22 @@ pub struct DeviationSummary {
 }
 
 impl DihedralDeviation {
+    /// Records which creases the exact offset keeps (`kept`: one flag per
+    /// entry of `per_edge`) and counts them in the curves. `input` and
+    /// `topo` are those the deviation was measured on.
+    pub fn set_kept(&mut self, input: &TriMesh, topo: &Topology, kept: Vec<bool>) {
+        self.per_edge_kept = Some(kept);
+        self.rank_curves(input, topo);
+    }
+
+    fn rank_curves(&mut self, input: &TriMesh, topo: &Topology) {
+        let (mut curves, ranks) =
+            curve_deviations(input, topo, self, self.per_edge_kept.as_deref());
+        curves.truncate(WORST_CURVES);
+        self.curves = curves;
+        self.per_edge_curve = ranks;
+    }
+
     /// The deviation from the input's angles over the measured edges for
     /// which `keep(edge)` holds.
     pub fn summary_where(&self, keep: impl Fn(u32) -> bool) -> DeviationSummary {
@@ -207,7 +235,7 @@ pub fn dihedral_deviation(
     let n = sorted.len();
     let (mean_deg, p95_deg, max_deg) = summary_sorted(&sorted);
     let vs_offset = summary_of(&per_edge_vs_offset, n, |_| true);
-    Ok(DihedralDeviation {
+    let mut deviation = DihedralDeviation {
         feature_angle_deg,
         edges: n,
         skipped: features.len() - n,
@@ -220,5 +248,10 @@ pub fn dihedral_deviation(
         vs_offset,
         vs_offset_kept: None,
         per_edge_vs_offset,
-    })
+        per_edge_kept: None,
+        curves: Vec::new(),
+        per_edge_curve: Vec::new(),
+    };
+    deviation.rank_curves(input, topo);
+    Ok(deviation)
 }

@@ -183,6 +183,9 @@ pub struct KeptCreaseFigures {
     pub vs_offset: DeviationSummary,
     /// The output's triangle angles away from the swallowed creases.
     pub unsqueezed: UnsqueezedQuality,
+    /// Per entry of the deviation's `per_edge`, in its order: whether the
+    /// exact offset keeps that crease.
+    pub flags: Vec<bool>,
 }
 
 /// `deviation` (measured on `input`'s feature edges, `topo` its topology)
@@ -198,7 +201,8 @@ pub fn kept_crease_figures(
     target: f64,
 ) -> Result<KeptCreaseFigures, MetricsError> {
     let edges: Vec<u32> = deviation.per_edge.iter().map(|p| p.0).collect();
-    let (kept, swallowed) = kept_and_swallowed(&edges, &kept_creases(input, topo, &edges, target));
+    let flags = kept_creases(input, topo, &edges, target);
+    let (kept, swallowed) = kept_and_swallowed(&edges, &flags);
     let kept: HashSet<u32> = kept.into_iter().collect();
     let squeezed = faces_beside_swallowed(topo, &swallowed, SQUEEZED_RINGS);
     Ok(KeptCreaseFigures {
@@ -209,6 +213,7 @@ pub fn kept_crease_figures(
             rings: SQUEEZED_RINGS,
             quality: angle_quality_where(output, |f| !squeezed[f])?,
         },
+        flags,
     })
 }
 

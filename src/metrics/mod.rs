@@ -3,6 +3,7 @@
 //! quality, flipped faces, Hausdorff distance, and the JSON report that
 //! bundles them (`wnoffset check`).
 
+mod crease_curves;
 mod dihedral;
 mod distance;
 mod error;
@@ -17,6 +18,9 @@ mod stats;
 mod target;
 pub mod tri_tri;
 
+pub use crease_curves::{
+    CURVE_BREAK_ANGLE_DEG, CurveDeviation, WORST_CURVES, curve_deviations, feature_curves,
+};
 pub use dihedral::{
     DeviationSummary, DihedralDeviation, dihedral_deviation, signed_dihedral_angle,
 };

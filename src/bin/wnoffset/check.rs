@@ -8,9 +8,9 @@ use std::path::Path;
 use wnoffset::mesh::io::{read_mesh, write_atomic};
 use wnoffset::mesh::{LoadOptions, Topology, TriMesh, prepare, suitability};
 use wnoffset::metrics::{
-    DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections, Summary,
-    VertexDistances, check_mesh_report, check_same_connectivity, compute_report, kept_creases,
-    report_to_json, signed_dihedral_angle,
+    CurveDeviation, DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections,
+    Summary, VertexDistances, check_mesh_report, check_same_connectivity, compute_report,
+    kept_creases, report_to_json, signed_dihedral_angle,
 };
 use wnoffset::offset::OffsetParams;
 
@@ -131,6 +131,12 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
             ),
         );
     }
+    for c in r.dihedral.curves.iter().take(SHOWN_CURVES) {
+        row(
+            if c.rank == 0 { "  worst curves" } else { "" },
+            &curve_line(c),
+        );
+    }
     row("smooth distance", &five(r.distance.smooth.summary.as_ref()));
     if let Some(rel) = &r.distance.smooth.relative {
         row("  / target", &five(Some(rel)));
@@ -249,11 +255,39 @@ fn as_offset_prepared_it(
     Ok(true)
 }
 
+/// The feature curves `check` prints (the JSON has `metrics::WORST_CURVES`).
+const SHOWN_CURVES: usize = 3;
+
+/// A feature curve's share of the dihedral mean, its edges and where it lies.
+fn curve_line(c: &CurveDeviation) -> String {
+    let kept = c.kept.map_or(String::new(), |k| format!(" ({k} kept)"));
+    let span = |k: usize| {
+        if (c.max[k] - c.min[k]).abs() < 5e-4 * (1.0 + c.min[k].abs()) {
+            format!("{:.3}", c.min[k])
+        } else {
+            format!("{:.3}..{:.3}", c.min[k], c.max[k])
+        }
+    };
+    format!(
+        "{:.3} of the mean: {} edges{kept}, mean {:.2}, max {:.2} deg, input angle {:.0}, at x {} y {} z {}",
+        c.share_deg,
+        c.edges,
+        c.mean_deg,
+        c.max_deg,
+        c.angle_in_deg,
+        span(0),
+        span(1),
+        span(2)
+    )
+}
+
 /// One line per measured feature edge (`DihedralDeviation::per_edge`), in
 /// the topology both meshes share; with a `target` (model units), whether
 /// the exact offset keeps the crease (`kept`: 1 or 0, `metrics::kept_creases`);
 /// `vs_offset`: the deviation from the exact offset's angle at the crease
-/// (`metrics::offset_crease_angles`), empty where it has none.
+/// (`metrics::offset_crease_angles`), empty where it has none; `curve`: the
+/// rank of the edge's feature curve by its share of the mean (0: the worst,
+/// `metrics::crease_curves`).
 fn dihedral_csv(
     input: &TriMesh,
     output: &TriMesh,
@@ -261,8 +295,10 @@ fn dihedral_csv(
     target: Option<f64>,
 ) -> String {
     let topo = Topology::new(input);
-    let edges: Vec<u32> = d.per_edge.iter().map(|&(e, _)| e).collect();
-    let kept = target.map(|t| kept_creases(input, &topo, &edges, t));
+    let kept = d.per_edge_kept.clone().or_else(|| {
+        let edges: Vec<u32> = d.per_edge.iter().map(|&(e, _)| e).collect();
+        target.map(|t| kept_creases(input, &topo, &edges, t))
+    });
     let vs_offset: std::collections::HashMap<u32, f64> =
         d.per_edge_vs_offset.iter().copied().collect();
     let patch = |f: Option<&u32>| {
@@ -270,7 +306,7 @@ fn dihedral_csv(
             .map_or(String::new(), |p| p.to_string())
     };
     let mut csv = String::from(
-        "edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept,vs_offset\n",
+        "edge,a,b,x,y,z,patch_f,patch_g,angle_in,angle_out,deviation,kept,vs_offset,curve\n",
     );
     for (i, &(e, deviation)) in d.per_edge.iter().enumerate() {
         let vs = vs_offset
@@ -282,7 +318,7 @@ fn dihedral_csv(
         let faces = topo.edge_faces(e);
         let angle = |m: &TriMesh| signed_dihedral_angle(m, &topo, e).unwrap_or(f64::NAN);
         csv.push_str(&format!(
-            "{e},{a},{b},{},{},{},{},{},{:.6},{:.6},{deviation:.6},{},{vs}\n",
+            "{e},{a},{b},{},{},{},{},{},{:.6},{:.6},{deviation:.6},{},{vs},{}\n",
             mid.x,
             mid.y,
             mid.z,
@@ -293,6 +329,9 @@ fn dihedral_csv(
             kept.as_ref()
                 .and_then(|k| k.get(i))
                 .map_or(String::new(), |&k| u8::from(k).to_string()),
+            d.per_edge_curve
+                .get(i)
+                .map_or(String::new(), |c| c.to_string()),
         ));
     }
     csv
