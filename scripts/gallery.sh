@@ -135,10 +135,34 @@ print("\"Kept surface\": the smooth vertices whose offset point along their norm
 print("\"Vs exact offset\": the deviation from the angle the exact offset has where the output puts each crease, instead of the input's angle (`metrics/offset_crease_angles.rs`): the two differ only beside curved faces, where an exact offset moves a crease to a point of another normal (sh2's ridges: 90 deg in the input, 66 deg in its exact +2% offset).")
 print("\"Away from swallowed creases\": the smallest angle over the faces with no vertex on or next to a crease that the exact offset swallows (`metrics::faces_beside_swallowed`); keeping its connectivity, a mesh has to squeeze those faces to no width.")
 print("\"(stalled)\": the run stopped early because its last 8 steps were all given back whole by the untangle guard (`MAX_STALLED_STEPS`).")
+def worst_curves(wanted):
+  """Rows whose dihedral mean misses the 1 degree target, with the feature
+  curves that account for most of it (`metrics/crease_curves.rs`)."""
+  rows = []
+  for tag in wanted:
+    f = os.path.join(out, tag + ".json")
+    if not os.path.exists(f):
+      continue
+    dh = json.load(open(f))["metrics"]["dihedral"]
+    curves = dh.get("curves")
+    if dh["mean_deg"] < 1.0 or not curves:
+      continue
+    where = lambda c: ", ".join(f'{a:.2f}' if abs(b - a) < 5e-4 * (1 + abs(a)) else f'{a:.2f}..{b:.2f}' for a, b in zip(c["min"], c["max"]))
+    kept = lambda c: "" if c.get("kept") is None else f', {c["kept"]} kept'
+    worst = curves[0]
+    rows.append(f'| {tag} | {dh["mean_deg"]:.3f} | {worst["share_deg"]:.3f}: {worst["edges"]} edges{kept(worst)}, mean {worst["mean_deg"]:.2f}, input angle {worst["angle_in_deg"]:.0f}, at ({where(worst)}) | {sum(c["share_deg"] for c in curves[:3]):.3f} | {sum(c["share_deg"] for c in curves):.3f} |')
+  if rows:
+    print("\nWhere the rows that miss the dihedral target lose it: the feature curves (chains of feature edges between corners) that account for most of the mean, each curve's share being its deviations' sum over all measured edges (`wnoffset check`'s \"worst curves\", `metrics/crease_curves.rs`).\n")
+    print("| model @ distance | dihedral mean | worst curve: share of the mean (edges, kept creases, mean, input angle, bounding box x, y, z) | share of the worst 3 | of the worst 10 |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+      print(r)
+worst_curves(wanted)
 if table_rows(exports):
     print("\n## Prepared CAD exports\n")
     print("The raw OpenCascade tessellations of ../shared/data/raw and the cracked STL export dirty/trimesh__featuretype.STL, which `wnoffset offset` welds and remeshes (`wnoffset prepare`, edges of 3 sigma) before the offset; the metrics are against the prepared mesh. Same columns and defaults as above.\n")
     table(exports)
+    worst_curves(exports)
 asm = sorted(glob.glob(os.path.join(out, "*.input-check.json")))
 if asm:
     print("\n## Assemblies\n")
