@@ -759,3 +759,43 @@ fn cli_info_marks_the_patches_prepare_snaps() {
         line("2")
     );
 }
+
+/// The curvature bounds are the user's to loosen: on a sphere twice as
+/// large a turn per edge gives about a quarter of the faces, the chordal
+/// bound on top of it shortens them again, and nonsense values are refused.
+#[test]
+fn the_curvature_bounds_set_the_edge_length_on_curved_patches() {
+    let sphere = wnoffset::mesh::icosphere(2, 1.0);
+    let options = |curvature_angle: f64, max_deviation: f64| PrepareOptions {
+        sigma_abs: Some(0.2),
+        curvature_angle,
+        max_deviation,
+        ..PrepareOptions::default()
+    };
+    let faces = |o: &PrepareOptions| prepare(&sphere, o).unwrap().mesh.num_faces();
+    // Target 0.6; on radius 1 an edge turning by 15 degrees is 0.26 long,
+    // by 30 degrees 0.52.
+    let (fine, coarse) = (faces(&options(15.0, 0.0)), faces(&options(30.0, 0.0)));
+    let ratio = fine as f64 / coarse as f64;
+    assert!((3.0..7.0).contains(&ratio), "{fine} vs {coarse} faces");
+    // A chord of 0.52 leaves the unit sphere by 0.52^2 / 8 = 0.034; allowing
+    // 0.005 (of the major axis 2) asks for edges of sqrt(8 * 0.005) = 0.2.
+    let chordal = faces(&options(30.0, 0.0025));
+    println!("sphere: {fine} faces at 15 degrees, {coarse} at 30, {chordal} at 30 with the chordal bound");
+    assert!(
+        chordal as f64 > 1.5 * coarse as f64,
+        "{chordal} vs {coarse}"
+    );
+    for bad in [
+        options(0.0, 0.0),
+        options(f64::NAN, 0.0),
+        options(95.0, 0.0),
+        options(15.0, -1.0),
+    ] {
+        let err = prepare(&sphere, &bad).unwrap_err().to_string();
+        assert!(
+            err.contains("curvature angle") || err.contains("deviation"),
+            "{err}"
+        );
+    }
+}

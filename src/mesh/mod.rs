@@ -27,13 +27,15 @@ pub use inverted_faces::inverted_faces;
 pub use io::{LoadOptions, LoadedMesh, MeshFormat, PlyEncoding, load_mesh, read_partid, save_mesh};
 pub use normalize::Normalization;
 pub use prepare::{
-    DEFAULT_EDGE_SIGMAS, DEFAULT_PRIMITIVE_TOLERANCE, DEFAULT_SIGMA, DEFAULT_SLIVER_SIGMAS,
-    DEFAULT_WELD_RELATIVE, EdgeLength, PrepareError, PrepareOptions, PrepareReport, Prepared,
-    SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG, SUITABLE_REACH_SIGMAS, Suitability,
-    max_edge_length, min_angle_deg, prepare, suitability,
+    DEFAULT_EDGE_SIGMAS, DEFAULT_MAX_DEVIATION, DEFAULT_PRIMITIVE_TOLERANCE, DEFAULT_SIGMA,
+    DEFAULT_SLIVER_SIGMAS, DEFAULT_WELD_RELATIVE, EdgeLength, PrepareError, PrepareOptions,
+    PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG,
+    SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg, prepare, suitability,
 };
 pub use raycast::{RayCaster, RayHit, ray_triangle};
-pub use remesh::{RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh};
+pub use remesh::{
+    DEFAULT_CURVATURE_ANGLE, RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh,
+};
 pub use segment::segment_by_features;
 pub use shapes::{box_mesh, box_quads, icosphere};
 pub use sliver_patches::{MergedSliver, merge_sliver_patches};

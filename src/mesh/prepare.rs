@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use glam::DVec3;
 
-use super::remesh::{RemeshError, RemeshOptions, remesh};
+use super::remesh::{DEFAULT_CURVATURE_ANGLE, RemeshError, RemeshOptions, remesh};
 use super::sliver_patches::MergedSliver;
 use super::validation::{ValidateOptions, find_cracks, validate_tracked};
 use super::{MeshError, Topology, TriMesh, Warning, inverted_faces};
@@ -40,6 +40,10 @@ pub const DEFAULT_EDGE_SIGMAS: f64 = 3.0;
 /// gallery besides the 0.007-sigma chamfer of NH-Rep 00007974_5 is 0.74 sigma
 /// wide, well clear of this.
 pub const DEFAULT_SLIVER_SIGMAS: f64 = 0.1;
+
+/// Default of [`PrepareOptions::max_deviation`], a fraction of the major
+/// axis: a fifth of the 1e-3 the offset tolerates.
+pub const DEFAULT_MAX_DEVIATION: f64 = 2e-4;
 
 /// Default RMS distance, as a fraction of the major axis, within which a
 /// patch's vertices count as lying on a plane, sphere, cylinder or cone
@@ -97,10 +101,16 @@ pub struct PrepareOptions {
     /// Remeshing iterations (default 10, as in pmp-library).
     pub iterations: usize,
     /// Largest chordal deviation of a remeshed edge from a curved input
-    /// surface, as a fraction of the major axis (default 2e-4, a fifth of
-    /// the 1e-3 the offset tolerates): edges get shorter than the target
+    /// surface, as a fraction of the major axis (default
+    /// [`DEFAULT_MAX_DEVIATION`]): edges get shorter than the target
     /// where a small radius needs it. 0 leaves only the angle bound.
     pub max_deviation: f64,
+    /// Largest angle (degrees) one remeshed edge may turn through on a
+    /// curved patch or feature curve (default 15, see
+    /// [`RemeshOptions::curvature_angle`]): with `max_deviation`, what makes
+    /// edges shorter than the target on small radii. Larger values give
+    /// fewer, longer edges on fillets and small holes.
+    pub curvature_angle: f64,
     /// Weld distance in model units, applied to all vertices; `None` (the
     /// default) welds only when the mesh has cracks (boundary vertices with
     /// a twin within [`DEFAULT_WELD_RELATIVE`] of the bounding-box diagonal),
@@ -137,7 +147,8 @@ impl Default for PrepareOptions {
             edge: EdgeLength::Sigmas(DEFAULT_EDGE_SIGMAS),
             feature_angle: 30.0,
             iterations: 10,
-            max_deviation: 2e-4,
+            max_deviation: DEFAULT_MAX_DEVIATION,
+            curvature_angle: DEFAULT_CURVATURE_ANGLE,
             weld: None,
             fix_orientation: false,
             remesh: true,
@@ -442,6 +453,21 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
             options.sliver_width
         )));
     }
+    if !(options.curvature_angle.is_finite()
+        && options.curvature_angle > 0.0
+        && options.curvature_angle <= 90.0)
+    {
+        return Err(PrepareError::BadOption(format!(
+            "curvature angle {} must be a number of degrees in (0, 90]",
+            options.curvature_angle
+        )));
+    }
+    if !(options.max_deviation.is_finite() && options.max_deviation >= 0.0) {
+        return Err(PrepareError::BadOption(format!(
+            "maximum deviation {} must be a non-negative fraction of the major axis",
+            options.max_deviation
+        )));
+    }
     if !options.feature_angle.is_finite() {
         return Err(PrepareError::BadOption(format!(
             "feature angle {} must be a number of degrees",
@@ -507,7 +533,8 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
                 target_edge: target,
                 iterations: options.iterations,
                 feature_angle: options.feature_angle,
-                max_deviation: options.max_deviation.max(0.0) * m.major_axis(),
+                max_deviation: options.max_deviation * m.major_axis(),
+                curvature_angle: options.curvature_angle,
                 sliver_width: options.sliver_width * report.sigma,
                 primitive_tolerance: options.primitive_tolerance * m.major_axis(),
                 ..RemeshOptions::default()

@@ -38,6 +38,11 @@ const NONE: u32 = u32::MAX;
 /// longer means a corrupt structure, and stopping beats looping forever.
 const MAX_VALENCE: usize = 4096;
 
+/// Default of [`RemeshOptions::curvature_angle`], degrees: half the
+/// default feature angle, so no remeshed edge on a curved patch turns far
+/// enough to look like a crease.
+pub const DEFAULT_CURVATURE_ANGLE: f64 = 15.0;
+
 /// Settings of [`remesh`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct RemeshOptions {
@@ -99,7 +104,7 @@ impl Default for RemeshOptions {
             relaxation_steps: 5,
             feature_angle: 30.0,
             corner_angle: 30.0,
-            curvature_angle: 15.0,
+            curvature_angle: DEFAULT_CURVATURE_ANGLE,
             max_deviation: 0.0,
             min_edge_fraction: 0.05,
             gradation: 0.5,

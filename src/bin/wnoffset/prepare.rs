@@ -6,8 +6,9 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use wnoffset::mesh::io::read_mesh;
 use wnoffset::mesh::{
-    DEFAULT_EDGE_SIGMAS, DEFAULT_PRIMITIVE_TOLERANCE, DEFAULT_SLIVER_SIGMAS, EdgeLength,
-    LoadOptions, PrepareOptions, prepare, save_mesh, suitability,
+    DEFAULT_CURVATURE_ANGLE, DEFAULT_EDGE_SIGMAS, DEFAULT_MAX_DEVIATION,
+    DEFAULT_PRIMITIVE_TOLERANCE, DEFAULT_SLIVER_SIGMAS, EdgeLength, LoadOptions, PrepareOptions,
+    prepare, save_mesh, suitability,
 };
 
 /// Arguments of `wnoffset prepare`.
@@ -56,6 +57,14 @@ pub(crate) struct PrepareTuning {
     /// this off.
     #[arg(long, default_value_t = DEFAULT_PRIMITIVE_TOLERANCE, value_name = "TOL")]
     primitive_tolerance: f64,
+    /// Largest angle (degrees) one remeshed edge may turn through on a curved patch or
+    /// feature curve; larger values give fewer, longer edges on fillets and small holes.
+    #[arg(long, default_value_t = DEFAULT_CURVATURE_ANGLE, value_name = "DEG")]
+    curvature_angle: f64,
+    /// Largest chordal deviation of a remeshed edge from a curved input surface, as a
+    /// fraction of the major axis; 0 leaves only the angle bound.
+    #[arg(long, default_value_t = DEFAULT_MAX_DEVIATION, value_name = "F")]
+    max_deviation: f64,
     /// Only repair (weld, drop degenerate faces, orientation); do not remesh.
     #[arg(long)]
     no_remesh: bool,
@@ -79,6 +88,8 @@ impl PrepareTuning {
             remesh: !self.no_remesh,
             sliver_width: self.sliver_width,
             primitive_tolerance: self.primitive_tolerance,
+            curvature_angle: self.curvature_angle,
+            max_deviation: self.max_deviation,
             source: source.to_path_buf(),
             ..PrepareOptions::default()
         }
