@@ -423,3 +423,67 @@ fn with_the_tangential_start_a_shrinking_tube_keeps_its_rows_even() {
     assert!(spread[1] < 0.2 * row, "{spread:?}, row spacing {row}");
     assert!(spread[0] > 5.0 * spread[1], "{spread:?}");
 }
+
+/// An inward offset deeper than half the part's thinnest side leaves
+/// nothing of a closed mesh: it is refused with the figures, before any
+/// step, while an open sheet or a mesh whose normals face in may go there.
+#[test]
+fn an_inward_offset_that_would_leave_nothing_is_refused() {
+    use wnoffset::offset::{OffsetError, Offsetter};
+    let slab = box_mesh(DVec3::ZERO, DVec3::new(2.0, 2.0, 1.0), 2);
+    let params = |d: f64| OffsetParams {
+        distance: Distance::Absolute(d),
+        sigma: 0.05,
+        ..OffsetParams::default()
+    };
+    match Offsetter::new(&slab, &params(-0.6)) {
+        Err(OffsetError::NothingLeft {
+            distance,
+            half_side,
+        }) => assert_eq!((distance, half_side), (-0.6, 0.5)),
+        other => panic!("expected NothingLeft, got {:?}", other.err()),
+    }
+    let message = Offsetter::new(&slab, &params(-0.6))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(message.contains("smaller distance"), "{message}");
+    for d in [-0.4, 0.6] {
+        assert!(Offsetter::new(&slab, &params(d)).is_ok(), "{d}");
+    }
+    // The normals facing in: -0.6 moves the faces out.
+    let mut inside_out = slab.clone();
+    for f in &mut inside_out.faces {
+        f.swap(1, 2);
+    }
+    assert!(Offsetter::new(&inside_out, &params(-0.6)).is_ok());
+    // Without its top the slab is an open sheet: no inside to run out of.
+    let mut open = slab.clone();
+    open.faces
+        .retain(|f| f.iter().any(|&v| slab.positions[v as usize].z < 1.0));
+    assert!(Offsetter::new(&open, &params(-0.6)).is_ok());
+}
+
+/// The CLI refuses such an offset before it prepares the raw input, and
+/// writes nothing.
+#[test]
+fn cli_refuses_an_offset_that_would_leave_nothing_before_preparing() {
+    let dir = std::env::temp_dir().join(format!("wnoffset-nothing-left-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("o.obj");
+    let run = common::wnoffset_cli()
+        .arg("offset")
+        .arg(common::data_dir().join("gallery/trimesh__groups.obj"))
+        .arg("-o")
+        .arg(&out)
+        .args(["--distance=-200%", "--quiet"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success());
+    assert!(stderr.contains("nothing of the closed mesh"), "{stderr}");
+    // groups is unsuitable as it is: the refusal came first.
+    assert!(!stderr.contains("preparing the input"), "{stderr}");
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -781,7 +781,9 @@ fn the_curvature_bounds_set_the_edge_length_on_curved_patches() {
     // A chord of 0.52 leaves the unit sphere by 0.52^2 / 8 = 0.034; allowing
     // 0.005 (of the major axis 2) asks for edges of sqrt(8 * 0.005) = 0.2.
     let chordal = faces(&options(30.0, 0.0025));
-    println!("sphere: {fine} faces at 15 degrees, {coarse} at 30, {chordal} at 30 with the chordal bound");
+    println!(
+        "sphere: {fine} faces at 15 degrees, {coarse} at 30, {chordal} at 30 with the chordal bound"
+    );
     assert!(
         chordal as f64 > 1.5 * coarse as f64,
         "{chordal} vs {coarse}"

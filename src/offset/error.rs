@@ -21,6 +21,18 @@ pub enum OffsetError {
     /// The self-intersection check failed (malformed mesh).
     #[error("self-intersection check: {0}")]
     Metrics(#[from] crate::metrics::MetricsError),
+    /// An inward offset of a closed mesh deeper than any part of it is
+    /// thick: the exact offset is empty.
+    #[error(
+        "an inward offset by {distance:.6e} is deeper than half the bounding box's shortest side ({half_side:.6e}), \
+         so nothing of the closed mesh would be left; choose a smaller distance (e.g. --distance=-2%)"
+    )]
+    NothingLeft {
+        /// The distance asked for, model units (negative).
+        distance: f64,
+        /// Half the bounding box's shortest side, model units: no ball inside the mesh is larger.
+        half_side: f64,
+    },
     /// The optimisation produced non-finite coordinates.
     #[error(
         "step {step} produced non-finite vertex positions; try a smaller --o-hat or a larger --sigma"

@@ -30,7 +30,8 @@ pub use lm::{
 };
 pub use mitered_start::MiterSheets;
 pub use offsetter::{
-    MAX_STALLED_STEPS, OffsetReport, Offsetter, StepReport, StepSystem, StepTimes, offset,
+    MAX_STALLED_STEPS, OffsetReport, Offsetter, StepReport, StepSystem, StepTimes,
+    check_offset_request, offset,
 };
 pub use params::{
     AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, OffsetParams, QuadricPatches,

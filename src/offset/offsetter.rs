@@ -190,6 +190,36 @@ pub struct Offsetter {
     report: OffsetReport,
 }
 
+/// Checks an offset request before any work (the CLI calls it before it
+/// prepares an input): `params` must be valid, and an inward offset of a
+/// closed, outward-facing `mesh` (model units) may not go deeper than half
+/// its bounding box's shortest side. Every ball inside the mesh fits in that
+/// box, so the exact offset would be empty and the run would only crush the
+/// mesh over many steps (a typed -200% ran for minutes). `Offsetter::new`
+/// applies the same checks.
+pub fn check_offset_request(mesh: &TriMesh, params: &OffsetParams) -> Result<(), OffsetError> {
+    params.validate().map_err(OffsetError::InvalidParams)?;
+    if Topology::new(mesh).is_closed() {
+        refuse_nothing_left(mesh, params.distance.absolute(mesh.major_axis()))?;
+    }
+    Ok(())
+}
+
+fn refuse_nothing_left(mesh: &TriMesh, distance: f64) -> Result<(), OffsetError> {
+    // Normals facing in: a negative distance moves out.
+    let Some((lo, hi)) = mesh.bounding_box().filter(|_| mesh.signed_volume() > 0.0) else {
+        return Ok(());
+    };
+    let half_side = 0.5 * (hi - lo).min_element();
+    if distance < 0.0 && -distance > half_side {
+        return Err(OffsetError::NothingLeft {
+            distance,
+            half_side,
+        });
+    }
+    Ok(())
+}
+
 impl Offsetter {
     /// Prepares a run on `mesh` (model units) with `params`.
     pub fn new(mesh: &TriMesh, params: &OffsetParams) -> Result<Self, OffsetError> {
@@ -240,6 +270,9 @@ impl Offsetter {
         let quadric_patches =
             select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
         let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
+        if !controls.is_active() && topo.is_closed() {
+            refuse_nothing_left(mesh, target_unit * norm.scale)?;
+        }
         let groups = controls
             .is_active()
             .then(|| GroupControl::new(mesh, &unit, controls, target_unit, norm.scale));

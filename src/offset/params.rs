@@ -249,6 +249,20 @@ impl OffsetParams {
                 self.feature_angle
             ));
         }
+        // A triangle's smallest angle is at most 60 degrees: a threshold of
+        // 60 or more would relax every face again after every step.
+        if !(self.sliver_angle.is_finite() && (0.0..60.0).contains(&self.sliver_angle)) {
+            return Err(format!(
+                "sliver angle = {} must be in [0, 60) degrees (0 turns the sliver pass off)",
+                self.sliver_angle
+            ));
+        }
+        if !(self.forward_stability.is_finite() && self.forward_stability >= 0.0) {
+            return Err(format!(
+                "forward stability = {} must be >= 0",
+                self.forward_stability
+            ));
+        }
         if !(self.quadric_weight.is_finite() && self.quadric_weight > 0.0) {
             return Err(format!(
                 "quadric weight = {} must be > 0",
@@ -284,6 +298,21 @@ impl OffsetParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sliver_angle_no_triangle_can_pass_is_refused() {
+        let with = |sliver_angle: f64| OffsetParams {
+            sliver_angle,
+            ..OffsetParams::default()
+        };
+        for ok in [0.0, 10.0, 59.9] {
+            assert_eq!(with(ok).validate(), Ok(()), "{ok}");
+        }
+        for bad in [60.0, 200.0, -1.0, f64::NAN] {
+            let err = with(bad).validate().unwrap_err();
+            assert!(err.contains("sliver angle"), "{bad}: {err}");
+        }
+    }
 
     #[test]
     fn the_solver_is_pcg_from_a_miter_cholesky_without_and_a_given_one_wins() {

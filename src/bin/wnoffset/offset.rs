@@ -11,7 +11,8 @@ use wnoffset::mesh::{
 use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{
     CancelToken, Controls, Distance, LinearSolver, OffsetParams, Offsetter, PcgOptions,
-    Preconditioner, ProgressEvent, QuadricPatches, Scheme, parse_distance_map,
+    Preconditioner, ProgressEvent, QuadricPatches, Scheme, check_offset_request,
+    parse_distance_map,
 };
 
 /// Arguments of `wnoffset offset`.
@@ -202,8 +203,6 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
     }
     a.patches
         .apply(&mut loaded, a.feature_angle, segment_if_none)?;
-    let (input, prepared_summary) =
-        offset_input(&loaded, &a.input, a.sigma, a.feature_angle, a.no_prepare)?;
     let params = OffsetParams {
         distance,
         sigma: a.sigma,
@@ -229,6 +228,15 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         quadric_weight: a.quadric_weight,
         ..OffsetParams::default()
     };
+    // Before a preparation that can take longer than the refusal; per-group
+    // distances are checked by the engine.
+    if a.distance_map.is_none() && a.fix.is_none() {
+        check_offset_request(&loaded.mesh, &params)?;
+    } else {
+        params.validate().map_err(anyhow::Error::msg)?;
+    }
+    let (input, prepared_summary) =
+        offset_input(&loaded, &a.input, a.sigma, a.feature_angle, a.no_prepare)?;
     let controls = controls(a, &loaded, &input, prepared_summary.is_some())?;
     let mut run = Offsetter::with_controls(&input, &params, &controls)?;
     if params.quadric != QuadricPatches::None {
