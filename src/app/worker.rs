@@ -745,7 +745,7 @@ fn compute_metrics(
     let target = params.distance.absolute(input.major_axis());
     let kept = kept_crease_figures(input, &output, &topo, &dihedral, target)
         .map_err(|x| e("kept creases", x))?;
-    dihedral.set_kept(input, &topo, kept.flags);
+    dihedral.set_kept(kept.flags);
     let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
         .map_err(|x| e("distances", x))?;
     let quality = angle_quality(&output).map_err(|x| e("angles", x))?;

@@ -117,14 +117,13 @@ pub fn feature_curves(mesh: &TriMesh, topo: &Topology, edges: &[u32]) -> Vec<u32
 }
 
 /// Every feature curve of the edges `d` measured (input `input`, topology
-/// `topo`), worst share first, with `kept` (one flag per entry of
-/// `d.per_edge`, in its order) counted per curve when given; and the rank of
-/// each measured edge's curve, in the order of `d.per_edge`.
+/// `topo`), worst share first, with `kept` still `None`
+/// ([`DihedralDeviation::set_kept`] counts them); and the rank of each
+/// measured edge's curve, in the order of `d.per_edge`.
 pub fn curve_deviations(
     input: &TriMesh,
     topo: &Topology,
     d: &DihedralDeviation,
-    kept: Option<&[bool]>,
 ) -> (Vec<CurveDeviation>, Vec<usize>) {
     let edges: Vec<u32> = d.per_edge.iter().map(|p| p.0).collect();
     let labels = feature_curves(input, topo, &edges);
@@ -133,7 +132,7 @@ pub fn curve_deviations(
         .map(|_| CurveDeviation {
             rank: 0,
             edges: 0,
-            kept: kept.map(|_| 0),
+            kept: None,
             mean_deg: 0.0,
             max_deg: f64::NEG_INFINITY,
             max_edge: 0,
@@ -143,18 +142,13 @@ pub fn curve_deviations(
             max: [f64::NEG_INFINITY; 3],
         })
         .collect();
-    for (i, (&(e, deviation), &l)) in d.per_edge.iter().zip(&labels).enumerate() {
+    for (&(e, deviation), &l) in d.per_edge.iter().zip(&labels) {
         let c = &mut curves[l as usize];
         c.edges += 1;
         c.mean_deg += deviation;
         if deviation > c.max_deg {
             c.max_deg = deviation;
             c.max_edge = e;
-        }
-        if let (Some(count), Some(flags)) = (c.kept.as_mut(), kept)
-            && flags.get(i).copied().unwrap_or(false)
-        {
-            *count += 1;
         }
         c.angle_in_deg += signed_dihedral_angle(input, topo, e as usize).unwrap_or(0.0);
         for v in topo.edge(e as usize) {

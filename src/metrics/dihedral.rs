@@ -81,19 +81,19 @@ pub struct DeviationSummary {
 
 impl DihedralDeviation {
     /// Records which creases the exact offset keeps (`kept`: one flag per
-    /// entry of `per_edge`) and counts them in the curves. `input` and
-    /// `topo` are those the deviation was measured on.
-    pub fn set_kept(&mut self, input: &TriMesh, topo: &Topology, kept: Vec<bool>) {
+    /// entry of `per_edge`) and counts them in the curves.
+    /// The curves' ranks do not depend on it, so only their counts change.
+    pub fn set_kept(&mut self, kept: Vec<bool>) {
+        for c in &mut self.curves {
+            c.kept = Some(0);
+        }
+        for (_, &rank) in kept.iter().zip(&self.per_edge_curve).filter(|(k, _)| **k) {
+            // `curves` holds the worst ones in rank order: rank r is entry r.
+            if let Some(count) = self.curves.get_mut(rank).and_then(|c| c.kept.as_mut()) {
+                *count += 1;
+            }
+        }
         self.per_edge_kept = Some(kept);
-        self.rank_curves(input, topo);
-    }
-
-    fn rank_curves(&mut self, input: &TriMesh, topo: &Topology) {
-        let (mut curves, ranks) =
-            curve_deviations(input, topo, self, self.per_edge_kept.as_deref());
-        curves.truncate(WORST_CURVES);
-        self.curves = curves;
-        self.per_edge_curve = ranks;
     }
 
     /// The deviation from the input's angles over the measured edges for
@@ -252,6 +252,9 @@ pub fn dihedral_deviation(
         curves: Vec::new(),
         per_edge_curve: Vec::new(),
     };
-    deviation.rank_curves(input, topo);
+    let (mut curves, ranks) = curve_deviations(input, topo, &deviation);
+    curves.truncate(WORST_CURVES);
+    deviation.curves = curves;
+    deviation.per_edge_curve = ranks;
     Ok(deviation)
 }

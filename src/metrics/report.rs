@@ -160,7 +160,7 @@ pub fn compute_report(
             let kept = kept_crease_figures(input, output, &topo, &dihedral, target)?;
             dihedral.kept = Some(kept.deviation);
             dihedral.vs_offset_kept = Some(kept.vs_offset);
-            dihedral.set_kept(input, &topo, kept.flags);
+            dihedral.set_kept(kept.flags);
             Some(kept.unsqueezed)
         }
         None => None,

@@ -199,17 +199,24 @@ pub struct Offsetter {
 /// applies the same checks.
 pub fn check_offset_request(mesh: &TriMesh, params: &OffsetParams) -> Result<(), OffsetError> {
     params.validate().map_err(OffsetError::InvalidParams)?;
-    if Topology::new(mesh).is_closed() {
-        refuse_nothing_left(mesh, params.distance.absolute(mesh.major_axis()))?;
-    }
-    Ok(())
+    refuse_nothing_left(mesh, &Topology::new(mesh), params)
 }
 
-fn refuse_nothing_left(mesh: &TriMesh, distance: f64) -> Result<(), OffsetError> {
+/// The depth check of [`check_offset_request`]; `topo` is the topology of
+/// `mesh` (or of a mesh with its connectivity).
+fn refuse_nothing_left(
+    mesh: &TriMesh,
+    topo: &Topology,
+    params: &OffsetParams,
+) -> Result<(), OffsetError> {
     // Normals facing in: a negative distance moves out.
-    let Some((lo, hi)) = mesh.bounding_box().filter(|_| mesh.signed_volume() > 0.0) else {
+    let Some((lo, hi)) = mesh
+        .bounding_box()
+        .filter(|_| topo.is_closed() && mesh.signed_volume() > 0.0)
+    else {
         return Ok(());
     };
+    let distance = params.distance.absolute(mesh.major_axis());
     let half_side = 0.5 * (hi - lo).min_element();
     if distance < 0.0 && -distance > half_side {
         return Err(OffsetError::NothingLeft {
@@ -270,8 +277,8 @@ impl Offsetter {
         let quadric_patches =
             select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
         let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
-        if !controls.is_active() && topo.is_closed() {
-            refuse_nothing_left(mesh, target_unit * norm.scale)?;
+        if !controls.is_active() {
+            refuse_nothing_left(mesh, &topo, params)?;
         }
         let groups = controls
             .is_active()

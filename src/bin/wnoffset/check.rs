@@ -10,7 +10,7 @@ use wnoffset::mesh::{LoadOptions, Topology, TriMesh, prepare, suitability};
 use wnoffset::metrics::{
     CurveDeviation, DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections,
     Summary, VertexDistances, check_mesh_report, check_same_connectivity, compute_report,
-    kept_creases, report_to_json, signed_dihedral_angle,
+    report_to_json, signed_dihedral_angle,
 };
 use wnoffset::offset::OffsetParams;
 
@@ -218,7 +218,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     );
     if let Some(path) = &a.dihedral_csv {
         refuse_checked_mesh(a, path, "--dihedral-csv")?;
-        let csv = dihedral_csv(&input.mesh, &output, &r.dihedral, target);
+        let csv = dihedral_csv(&input.mesh, &output, &r.dihedral);
         write_atomic(path, |w| w.write_all(csv.as_bytes()))?;
         row("dihedral csv", &path.display().to_string());
     }
@@ -282,23 +282,14 @@ fn curve_line(c: &CurveDeviation) -> String {
 }
 
 /// One line per measured feature edge (`DihedralDeviation::per_edge`), in
-/// the topology both meshes share; with a `target` (model units), whether
+/// the topology both meshes share; when the report had a target, whether
 /// the exact offset keeps the crease (`kept`: 1 or 0, `metrics::kept_creases`);
 /// `vs_offset`: the deviation from the exact offset's angle at the crease
 /// (`metrics::offset_crease_angles`), empty where it has none; `curve`: the
 /// rank of the edge's feature curve by its share of the mean (0: the worst,
 /// `metrics::crease_curves`).
-fn dihedral_csv(
-    input: &TriMesh,
-    output: &TriMesh,
-    d: &DihedralDeviation,
-    target: Option<f64>,
-) -> String {
+fn dihedral_csv(input: &TriMesh, output: &TriMesh, d: &DihedralDeviation) -> String {
     let topo = Topology::new(input);
-    let kept = d.per_edge_kept.clone().or_else(|| {
-        let edges: Vec<u32> = d.per_edge.iter().map(|&(e, _)| e).collect();
-        target.map(|t| kept_creases(input, &topo, &edges, t))
-    });
     let vs_offset: std::collections::HashMap<u32, f64> =
         d.per_edge_vs_offset.iter().copied().collect();
     let patch = |f: Option<&u32>| {
@@ -326,7 +317,8 @@ fn dihedral_csv(
             patch(faces.get(1)),
             angle(input),
             angle(output),
-            kept.as_ref()
+            d.per_edge_kept
+                .as_ref()
                 .and_then(|k| k.get(i))
                 .map_or(String::new(), |&k| u8::from(k).to_string()),
             d.per_edge_curve
