@@ -487,3 +487,52 @@ fn cli_refuses_an_offset_that_would_leave_nothing_before_preparing() {
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A mesh without patch ids (an STL or OFF export) gets the primitives of
+/// its regions between feature edges for the mitered start, the same as
+/// when the patches are given, so its planes move as planes: every vertex
+/// of a box, creases and corners too, lands exactly on the moved sides.
+#[test]
+fn a_mesh_without_patches_starts_its_steps_on_the_planes_of_its_faces() {
+    use wnoffset::offset::Offsetter;
+    let bare = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
+    let mut sided = bare.clone();
+    let per_side = (bare.num_faces() / 6) as u32;
+    sided.patches = Some((0..bare.num_faces() as u32).map(|f| f / per_side).collect());
+    let params = OffsetParams {
+        distance: Distance::Absolute(0.05),
+        sigma: 0.05,
+        ..OffsetParams::default()
+    };
+    let start = |mesh: &TriMesh| -> Vec<f64> {
+        let run = Offsetter::new(mesh, &params).unwrap();
+        run.next_system().unwrap().unwrap().start
+    };
+    let (from_bare, from_sided) = (start(&bare), start(&sided));
+    assert_eq!(from_bare, from_sided);
+    // In normalised units (the box's centre at 0, its major axis 1) one
+    // step moves each side out by the same distance; coordinates off the
+    // sides stay.
+    let unit: Vec<DVec3> = bare
+        .positions
+        .iter()
+        .map(|p| *p - DVec3::splat(0.5))
+        .collect();
+    let side = unit.iter().position(|p| p.x == -0.5).unwrap();
+    let step = unit[side].x - from_bare[3 * side];
+    assert!(step > 0.0);
+    for (v, p) in unit.iter().enumerate() {
+        for k in 0..3 {
+            let expect = if p[k].abs() == 0.5 {
+                p[k] + step * p[k].signum()
+            } else {
+                p[k]
+            };
+            let got = from_bare[3 * v + k];
+            assert!(
+                (got - expect).abs() < 1e-12,
+                "vertex {v} axis {k}: {got} against {expect}"
+            );
+        }
+    }
+}

@@ -192,7 +192,14 @@ impl MiterSheets {
                     // before sheets, so its offsets are the same bit for bit.
                     let faces = topo.vertex_faces(v).iter();
                     let d = facet_miter(faces.map(|&f| crosses[f as usize]), delta);
-                    return p + d.clamp_length_max(limit);
+                    // A sheet on a plane still lands exactly on the moved
+                    // plane (see `onto_planes`).
+                    let planes: Vec<Level> = sheets
+                        .iter()
+                        .filter_map(|sheet| self.plane_level(sheet, p, &crosses))
+                        .collect();
+                    let x = onto_planes(p + d, &planes, delta);
+                    return p + (x - p).clamp_length_max(limit);
                 }
                 let levels: Vec<Level> = levels.collect();
                 p + miter(p, &levels, delta).clamp_length_max(limit)
@@ -202,12 +209,17 @@ impl MiterSheets {
 
     /// Puts every vertex with one sheet on a primitive (a smooth vertex of a
     /// plane, sphere, cylinder or cone patch) back on the parallel surface
-    /// it was on in `before`, along the primitive's normal line through it;
+    /// it was on in `before`, along the primitive's normal line through it,
+    /// and every vertex on a crease or corner back on the parallel planes
+    /// of its sheets that lie on planes (the least move onto all of them);
     /// the others stay. `before` and `after` are positions of the mesh these
     /// sheets were built on. Why: relaxation projects onto the facets of the
     /// pre-relaxation mesh, whose chords are off the offset cylinder; on
     /// 00007974_5 (sigma 0.002, d = 0.2%) that left patch 10's vertices
-    /// up to 0.03 inside it, a sixth of d.
+    /// up to 0.03 inside it, a sixth of d. A crease vertex slides along the
+    /// chord of its neighbours, which leaves the plane wherever they are
+    /// off it by a little, and the facets' miter of the next step builds
+    /// on that (see `onto_planes`).
     pub fn onto_primitives(&self, before: &[DVec3], after: &mut [DVec3]) {
         after.par_iter_mut().enumerate().for_each(|(v, x)| {
             let (Some(&a), Some(&b), Some(&p)) = (
@@ -217,7 +229,27 @@ impl MiterSheets {
             ) else {
                 return;
             };
-            let [sheet] = &self.sheets[a as usize..b as usize] else {
+            let sheets = &self.sheets[a as usize..b as usize];
+            if sheets.len() > 1 {
+                let planes: Vec<Level> = sheets
+                    .iter()
+                    .filter_map(|sheet| {
+                        let shape = self.shapes[sheet.shape? as usize];
+                        let Shape::Plane { .. } = shape else {
+                            return None;
+                        };
+                        let (at_start, _) = shape.signed_distance(p)?;
+                        Some(Level::Primitive {
+                            shape,
+                            sign: 1.0,
+                            at_start,
+                        })
+                    })
+                    .collect();
+                *x = onto_planes(*x, &planes, 0.0);
+                return;
+            }
+            let [sheet] = sheets else {
                 return;
             };
             let Some(shape) = sheet.shape.map(|s| self.shapes[s as usize]) else {
@@ -248,6 +280,19 @@ impl MiterSheets {
             .iter()
             .find(|s| self.faces[s.first as usize..(s.first + s.len) as usize].contains(&face))?;
         self.level(sheet, p, crosses)?.eval(p).map(|(_, n)| n)
+    }
+
+    /// Sheet `sheet`'s level at `p` where it lies on a plane primitive.
+    fn plane_level(&self, sheet: &Sheet, p: DVec3, crosses: &[DVec3]) -> Option<Level> {
+        let level = self.level(sheet, p, crosses)?;
+        matches!(
+            level,
+            Level::Primitive {
+                shape: Shape::Plane { .. },
+                ..
+            }
+        )
+        .then_some(level)
     }
 
     /// Sheet `sheet`'s level function at `p`.
@@ -350,6 +395,50 @@ fn miter(p: DVec3, levels: &[Level], delta: f64) -> DVec3 {
     }
     x - p
 }
+
+/// `x` moved the least distance that puts it at `delta` beyond each of the
+/// plane levels `planes` (their conditions are linear: one solve; parallel
+/// or repeated planes are reconciled in least squares).
+///
+/// Why (ours, session 26): the facets' miter is a least squares over all
+/// of a crease vertex's facets, held towards the mean normal, so it lands
+/// a little off each plane, and the relaxation's slide along a crease's
+/// chord adds to that. Step after step the error grows, because the next
+/// miter starts from the tilted facets: on the prepared featuretype export
+/// at +2% the bottom rims of its holes ended at heights spread by 4.2e-4
+/// (standard deviation, 1/240 of the offset) against 0 for the plane's
+/// other vertices, and the faces between turned by up to 27 degrees.
+fn onto_planes(x: DVec3, planes: &[Level], delta: f64) -> DVec3 {
+    if planes.is_empty() {
+        return x;
+    }
+    let mut m = DMat3::IDENTITY * PLANE_REGULARISE;
+    for level in planes {
+        if let Some((_, n)) = level.eval(x) {
+            m += DMat3::from_cols(n * n.x, n * n.y, n * n.z);
+        }
+    }
+    let inverse = m.inverse();
+    if !inverse.is_finite() {
+        return x;
+    }
+    // The damping leaves PLANE_REGULARISE of each residual; a second solve
+    // takes that to rounding.
+    let mut y = x;
+    for _ in 0..2 {
+        let rhs: DVec3 = planes
+            .iter()
+            .filter_map(|level| level.eval(y))
+            .map(|(value, n)| n * (delta - value))
+            .sum();
+        y += inverse * rhs;
+    }
+    y
+}
+
+/// Damping of [`onto_planes`]' solve: it only picks the least move along
+/// the directions the planes leave free (a crease's line, a plane's own).
+const PLANE_REGULARISE: f64 = 1e-9;
 
 /// The move that puts every facet's plane (`crosses`: the facets' cross
 /// products, twice their area along their normals) at `delta`, in least
@@ -532,6 +621,62 @@ mod tests {
             assert!((radius(q) - 0.9).abs() < 1e-12, "vertex {v}: {q}");
             assert!((q.z - 0.03).abs() < 1e-12, "along the axis: {q}");
         }
-        assert_eq!(relaxed[0], exact[0] + DVec3::new(0.01, -0.02, 0.03));
+        // The rim goes back onto the plane it was on, and keeps its error
+        // along it.
+        let rim = exact[0] + DVec3::new(0.01, 0.0, 0.03);
+        assert!((relaxed[0] - rim).length() < 1e-12, "{}", relaxed[0]);
+        // The facets' miter puts the rim on the moved plane too.
+        assert!((facets[0].y + d).abs() < 1e-12, "{}", facets[0]);
+    }
+
+    /// The box of [`box_mesh`] with one patch per side and its six planes.
+    fn box_with_planes(n: u32) -> (TriMesh, BTreeMap<u32, Shape>) {
+        let mut cube = box_mesh(DVec3::ZERO, DVec3::ONE, n);
+        let per_side = cube.num_faces() / 6;
+        cube.patches = Some(
+            (0..cube.num_faces())
+                .map(|f| (f / per_side) as u32)
+                .collect(),
+        );
+        let mut shapes = BTreeMap::new();
+        for f in (0..cube.num_faces()).step_by(per_side) {
+            let normal = cube.face_cross(f).normalize();
+            let offset = normal.dot(cube.positions[cube.faces[f][0] as usize]);
+            shapes.insert((f / per_side) as u32, Shape::Plane { normal, offset });
+        }
+        (cube, shapes)
+    }
+
+    #[test]
+    fn on_planes_the_facets_miter_and_the_return_after_relaxing_are_exact() {
+        let (cube, shapes) = box_with_planes(3);
+        let (sheets, topo) = sheets_of(&cube, &shapes);
+        let moved = sheets.start(&cube, &topo, 0.1, false);
+        // Without the planes this miter is only within 3e-3 of 0.1 (above).
+        for (p, q) in cube.positions.iter().zip(&moved) {
+            for k in 0..3 {
+                let expect = match p[k] {
+                    0.0 => -0.1,
+                    1.0 => 0.1,
+                    _ => 0.0,
+                };
+                assert!((q[k] - p[k] - expect).abs() < 1e-12, "{p} -> {q}");
+            }
+        }
+        // Every vertex slid off its planes goes back: an edge's along the
+        // edge only, a corner to the corner.
+        let mut slid = moved.clone();
+        for q in slid.iter_mut() {
+            *q += DVec3::new(0.01, -0.02, 0.03);
+        }
+        sheets.onto_primitives(&moved, &mut slid);
+        for ((p, q), s) in cube.positions.iter().zip(&moved).zip(&slid) {
+            for k in 0..3 {
+                let on_plane = p[k] == 0.0 || p[k] == 1.0;
+                let slide = [0.01, -0.02, 0.03][k];
+                let expect = if on_plane { q[k] } else { q[k] + slide };
+                assert!((s[k] - expect).abs() < 1e-12, "{p}: {q} -> {s}");
+            }
+        }
     }
 }

@@ -21,7 +21,9 @@ use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
 use crate::mesh::quadric_fit::{Shape, SurfaceKind};
-use crate::mesh::{EdgeKind, Normalization, SurfaceLocator, Topology, TriMesh, classify_edges};
+use crate::mesh::{
+    EdgeKind, Normalization, SurfaceLocator, Topology, TriMesh, classify_edges, segment_by_features,
+};
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -258,11 +260,14 @@ impl Offsetter {
         let kinds = classify_edges(&unit, &topo, params.feature_angle);
         let is_feature: Vec<bool> = kinds.iter().map(|k| *k != EdgeKind::Smooth).collect();
         let mut roles = vertex_roles(&topo, &is_feature);
+        let patches = miter_patches(&unit, &topo, params);
         let miter = MiterSheets::new(
             &topo,
             &is_feature,
-            unit.patches.as_deref(),
-            &primitive_shapes(&unit),
+            patches.as_deref(),
+            &patches
+                .as_deref()
+                .map_or_else(BTreeMap::new, |p| primitive_shapes(&unit, p)),
         );
         let allowed = if params.untangle {
             AllowedPairs::of(&unit, &topo)?
@@ -1179,17 +1184,35 @@ pub fn offset(
 /// uncapped Gauss-Newton steps (up to 8 sigma) were all rejected.
 const MAX_STEP_SIGMAS: f64 = 0.5;
 
-/// The input's patches (normalised units) that fit a plane, sphere, cylinder
-/// or cone within [`DEFAULT_CLASSIFY_TOLERANCE`] of the major axis, by id:
-/// their normal lines guide the mitered start.
-fn primitive_shapes(unit: &TriMesh) -> BTreeMap<u32, Shape> {
-    let Some(ids) = unit
-        .patches
-        .as_deref()
-        .filter(|p| p.len() == unit.num_faces())
-    else {
+/// The patches whose primitives guide the mitered start: the input's own
+/// (one id per face), else, with the mitered start, its regions bounded by
+/// feature edges (dihedral angle above `params.feature_angle`), the patches
+/// `--segment` makes. Without the mitered start (the paper's scheme, for
+/// comparison) a mesh without patch ids keeps none.
+///
+/// Why a mesh without patch ids gets them here (ours, session 26): without
+/// primitives every vertex of an STL or OFF export takes the facets' miter,
+/// whose least squares over the facets drifts step after step, so its
+/// planes stop being planes. On the prepared featuretype export at +2% the
+/// bottom rims of its through holes ended at a height spread (standard
+/// deviation) of 4.2e-4 instead of 0, and the faces next to them turned by
+/// up to 27 degrees. The segments change nothing else: the feature edges
+/// and the relaxation's roles still come from the dihedral angles.
+fn miter_patches(unit: &TriMesh, topo: &Topology, params: &OffsetParams) -> Option<Vec<u32>> {
+    match unit.patches.as_deref() {
+        Some(ids) if ids.len() == unit.num_faces() => Some(ids.to_vec()),
+        _ if params.mitered_start => Some(segment_by_features(unit, topo, params.feature_angle)),
+        _ => None,
+    }
+}
+
+/// The patches `ids` (one per face of `unit`, normalised units) that fit a
+/// plane, sphere, cylinder or cone within [`DEFAULT_CLASSIFY_TOLERANCE`] of
+/// the major axis, by id: their normal lines guide the mitered start.
+fn primitive_shapes(unit: &TriMesh, ids: &[u32]) -> BTreeMap<u32, Shape> {
+    if ids.len() != unit.num_faces() {
         return BTreeMap::new();
-    };
+    }
     classify_patches(unit, ids, DEFAULT_CLASSIFY_TOLERANCE)
         .into_iter()
         .filter(|p| {
