@@ -496,6 +496,21 @@ mod tests {
         sheets.start(mesh, &topo, d, surfaces)
     }
 
+    /// Each coordinate of a vertex of the unit box `cube` on a side moved
+    /// out by `d` in `moved`, the others where they were, within `tolerance`.
+    fn assert_unit_box_moved_out(cube: &TriMesh, moved: &[DVec3], d: f64, tolerance: f64) {
+        for (p, q) in cube.positions.iter().zip(moved) {
+            for k in 0..3 {
+                let expect = match p[k] {
+                    0.0 => -d,
+                    1.0 => d,
+                    _ => 0.0,
+                };
+                assert!((q[k] - p[k] - expect).abs() < tolerance, "{p} -> {q}");
+            }
+        }
+    }
+
     #[test]
     fn a_cube_gets_the_exact_miter() {
         let cube = box_mesh(DVec3::ZERO, DVec3::ONE, 3);
@@ -503,17 +518,7 @@ mod tests {
         // The facets' miter is held towards the mean normal by 1e-3 of the area.
         for (surfaces, tolerance) in [(true, 1e-5), (false, 3e-3)] {
             let moved = sheets.start(&cube, &topo, 0.1, surfaces);
-            for (p, q) in cube.positions.iter().zip(&moved) {
-                // Each coordinate on a face of the box moves out by 0.1, the others stay.
-                for k in 0..3 {
-                    let expect = match p[k] {
-                        0.0 => -0.1,
-                        1.0 => 0.1,
-                        _ => 0.0,
-                    };
-                    assert!((q[k] - p[k] - expect).abs() < tolerance * 0.1, "{p} -> {q}");
-                }
-            }
+            assert_unit_box_moved_out(&cube, &moved, 0.1, tolerance * 0.1);
         }
         let corners = (0..cube.num_vertices())
             .filter(|&v| sheets.num_sheets(v) == 3)
@@ -653,16 +658,7 @@ mod tests {
         let (sheets, topo) = sheets_of(&cube, &shapes);
         let moved = sheets.start(&cube, &topo, 0.1, false);
         // Without the planes this miter is only within 3e-3 of 0.1 (above).
-        for (p, q) in cube.positions.iter().zip(&moved) {
-            for k in 0..3 {
-                let expect = match p[k] {
-                    0.0 => -0.1,
-                    1.0 => 0.1,
-                    _ => 0.0,
-                };
-                assert!((q[k] - p[k] - expect).abs() < 1e-12, "{p} -> {q}");
-            }
-        }
+        assert_unit_box_moved_out(&cube, &moved, 0.1, 1e-12);
         // Every vertex slid off its planes goes back: an edge's along the
         // edge only, a corner to the corner.
         let mut slid = moved.clone();
