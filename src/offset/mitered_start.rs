@@ -409,14 +409,36 @@ fn miter(p: DVec3, levels: &[Level], delta: f64) -> DVec3 {
 /// (standard deviation, 1/240 of the offset) against 0 for the plane's
 /// other vertices, and the faces between turned by up to 27 degrees.
 fn onto_planes(x: DVec3, planes: &[Level], delta: f64) -> DVec3 {
+    // A plane nearly parallel to those taken would set the point across
+    // their line by the levels' error over the sine of the angle between
+    // them: two patches of a B-rep meeting at a few degrees slid a crease
+    // vertex of shell1 at -2% by half its neighbours' spacing (min angle
+    // 11.6 -> 8.9). Such a plane is left to the facets.
+    let min_sin = MIN_PLANE_ANGLE_DEGREES.to_radians().sin();
+    let mut normals: Vec<DVec3> = Vec::with_capacity(3);
+    let mut taken: Vec<Level> = Vec::with_capacity(3);
+    for level in planes {
+        let Some((_, n)) = level.eval(x) else {
+            continue;
+        };
+        let clear = match normals.as_slice() {
+            [] => true,
+            [a] => a.cross(n).length() >= min_sin,
+            [a, b] => a.cross(*b).normalize_or_zero().dot(n).abs() >= min_sin,
+            _ => false,
+        };
+        if clear {
+            normals.push(n);
+            taken.push(*level);
+        }
+    }
+    let planes = &taken[..];
     if planes.is_empty() {
         return x;
     }
     let mut m = DMat3::IDENTITY * PLANE_REGULARISE;
-    for level in planes {
-        if let Some((_, n)) = level.eval(x) {
-            m += DMat3::from_cols(n * n.x, n * n.y, n * n.z);
-        }
+    for n in &normals {
+        m += DMat3::from_cols(*n * n.x, *n * n.y, *n * n.z);
     }
     let inverse = m.inverse();
     if !inverse.is_finite() {
@@ -435,6 +457,10 @@ fn onto_planes(x: DVec3, planes: &[Level], delta: f64) -> DVec3 {
     }
     y
 }
+
+/// Smallest angle (degrees) between the planes [`onto_planes`] puts a
+/// point on together.
+const MIN_PLANE_ANGLE_DEGREES: f64 = 15.0;
 
 /// Damping of [`onto_planes`]' solve: it only picks the least move along
 /// the directions the planes leave free (a crease's line, a plane's own).
@@ -650,6 +676,34 @@ mod tests {
             shapes.insert((f / per_side) as u32, Shape::Plane { normal, offset });
         }
         (cube, shapes)
+    }
+
+    #[test]
+    fn a_point_goes_onto_planes_that_cross_clearly_and_not_across_nearly_parallel_ones() {
+        let level = |normal: DVec3| Level::Primitive {
+            shape: Shape::Plane {
+                normal,
+                offset: 0.0,
+            },
+            sign: 1.0,
+            at_start: 0.0,
+        };
+        let floor = level(DVec3::Z);
+        let wall = level(DVec3::Y);
+        let tilt = 5.0f64.to_radians();
+        let slope = level(DVec3::new(0.0, -tilt.sin(), tilt.cos()));
+        let x = DVec3::new(0.3, 0.002, 0.001);
+        // Onto the crease of the floor and the wall: the least move.
+        let y = onto_planes(x, &[floor, wall], 0.0);
+        assert!((y - DVec3::new(0.3, 0.0, 0.0)).length() < 1e-15, "{y}");
+        // At 5 degrees the floor's and the slope's line lies 0.001 / sin 5
+        // away across it; only the floor is taken.
+        let y = onto_planes(x, &[floor, slope], 0.0);
+        assert!((y - DVec3::new(0.3, 0.002, 0.0)).length() < 1e-15, "{y}");
+        // Three planes meet at a point; the slope beside the floor adds nothing.
+        let side = level(DVec3::X);
+        let y = onto_planes(x, &[floor, slope, wall, side], 0.0);
+        assert!(y.length() < 1e-15, "{y}");
     }
 
     #[test]
