@@ -397,8 +397,9 @@ fn miter(p: DVec3, levels: &[Level], delta: f64) -> DVec3 {
 }
 
 /// `x` moved the least distance that puts it at `delta` beyond each of the
-/// plane levels `planes` (their conditions are linear: one solve; parallel
-/// or repeated planes are reconciled in least squares).
+/// plane levels `planes` (their conditions are linear: one solve), in
+/// their order, skipping a plane within [`MIN_PLANE_ANGLE_DEGREES`] of the
+/// ones taken before it (or of their line) and any beyond three.
 ///
 /// Why (ours, session 26): the facets' miter is a least squares over all
 /// of a crease vertex's facets, held towards the mean normal, so it lands
