@@ -177,15 +177,15 @@ impl MiterSheets {
                     return p;
                 };
                 let sheets = &self.sheets[a as usize..b as usize];
-                let mut levels = sheets
+                let levels: Vec<Level> = sheets
                     .iter()
-                    .filter_map(|sheet| self.level(sheet, p, &crosses));
+                    .filter_map(|sheet| self.level(sheet, p, &crosses))
+                    .collect();
                 let limit = MAX_MITER_STEPS * delta.abs();
                 if !surfaces {
                     // Only a vertex with a single usable sheet, on a primitive,
                     // leaves the facets' miter.
-                    let single = levels.next().filter(|_| levels.next().is_none());
-                    if let Some(level @ Level::Primitive { .. }) = single {
+                    if let [level @ Level::Primitive { .. }] = levels[..] {
                         return p + miter(p, &[level], delta).clamp_length_max(limit);
                     }
                     // In the fan's own order: the sums of the facets' miter
@@ -194,14 +194,10 @@ impl MiterSheets {
                     let d = facet_miter(faces.map(|&f| crosses[f as usize]), delta);
                     // A sheet on a plane still lands exactly on the moved
                     // plane (see `onto_planes`).
-                    let planes: Vec<Level> = sheets
-                        .iter()
-                        .filter_map(|sheet| self.plane_level(sheet, p, &crosses))
-                        .collect();
+                    let planes: Vec<Level> = levels.into_iter().filter(Level::is_plane).collect();
                     let x = onto_planes(p + d, &planes, delta);
                     return p + (x - p).clamp_length_max(limit);
                 }
-                let levels: Vec<Level> = levels.collect();
                 p + miter(p, &levels, delta).clamp_length_max(limit)
             })
             .collect()
@@ -282,19 +278,6 @@ impl MiterSheets {
         self.level(sheet, p, crosses)?.eval(p).map(|(_, n)| n)
     }
 
-    /// Sheet `sheet`'s level at `p` where it lies on a plane primitive.
-    fn plane_level(&self, sheet: &Sheet, p: DVec3, crosses: &[DVec3]) -> Option<Level> {
-        let level = self.level(sheet, p, crosses)?;
-        matches!(
-            level,
-            Level::Primitive {
-                shape: Shape::Plane { .. },
-                ..
-            }
-        )
-        .then_some(level)
-    }
-
     /// Sheet `sheet`'s level function at `p`.
     fn level(&self, sheet: &Sheet, p: DVec3, crosses: &[DVec3]) -> Option<Level> {
         let faces = &self.faces[sheet.first as usize..(sheet.first + sheet.len) as usize];
@@ -336,6 +319,17 @@ enum Level {
 }
 
 impl Level {
+    /// Whether this is a plane primitive's level.
+    fn is_plane(&self) -> bool {
+        matches!(
+            self,
+            Level::Primitive {
+                shape: Shape::Plane { .. },
+                ..
+            }
+        )
+    }
+
     /// How far `x` is beyond this sheet's level at the vertex, and the
     /// gradient (unit); `None` where the primitive has none (its axis).
     fn eval(&self, x: DVec3) -> Option<(f64, DVec3)> {
