@@ -34,8 +34,8 @@ pub use offsetter::{
     check_offset_request, offset,
 };
 pub use params::{
-    AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, OffsetParams, QuadricPatches,
-    Scheme, SharpResidual,
+    AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS, OffsetParams,
+    QuadricPatches, Scheme, SharpResidual,
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};

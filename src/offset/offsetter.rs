@@ -9,9 +9,9 @@ use super::energy::sharp::{self, Hinge};
 use super::error::OffsetError;
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use super::mitered_start::MiterSheets;
-use super::params::{OffsetParams, Scheme, SharpResidual};
+use super::params::{HELD_RELAX_RINGS, OffsetParams, Scheme, SharpResidual};
 use super::progress::{CancelToken, Progress, ProgressEvent};
-use super::relax::{VertexRole, relax_and_project, vertex_roles};
+use super::relax::{VertexRole, relax_and_project, relax_region_and_project, vertex_roles};
 use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 use super::sparse_solve::JacobianPattern;
@@ -640,6 +640,7 @@ impl Offsetter {
         if self.params.relax {
             let before = mesh.positions.clone();
             relax_and_project(&mut mesh, &self.topo, &self.roles, self.params.relax_passes);
+            self.relax_around_held(&mut mesh);
             self.miter.onto_primitives(&before, &mut mesh.positions);
         }
         let relax_time = t_relax.elapsed().as_secs_f64();
@@ -844,6 +845,19 @@ impl Offsetter {
         let mesh_k = self.current_unit();
         self.build_system(self.steps_done() + 1, &mesh_k, o_hat)
             .map(Some)
+    }
+
+    /// [`OffsetParams::held_relax_passes`] more passes of the relaxation over
+    /// the vertices the untangle guard has ever held and their
+    /// [`HELD_RELAX_RINGS`] rings, projected like the step's own.
+    fn relax_around_held(&self, mesh: &mut TriMesh) {
+        let passes = self.params.held_relax_passes;
+        if passes == 0 || !self.ever_held.iter().any(|&h| h) {
+            return;
+        }
+        let mut region = self.ever_held.clone();
+        self.topo.grow_rings(&mut region, HELD_RELAX_RINGS);
+        relax_region_and_project(mesh, &self.topo, &self.roles, Some(&region), passes);
     }
 
     /// Smooth (non-feature) hinges take their rest angle from the step-start
@@ -1496,6 +1510,63 @@ mod tests {
                 .is_none()
         );
         assert_eq!(run.steps_done(), 0);
+    }
+
+    #[test]
+    fn the_held_relaxation_moves_only_the_held_vertices_surroundings() {
+        let (params, mut run) = cube_run(24, 0.03);
+        let mut mesh = run.current_unit();
+        // A smooth vertex at the middle of the face z = 0.5, pushed off the
+        // centre of its neighbours along the face.
+        let centre = run.norm.to_unit(DVec3::new(0.0, 0.0, 0.5));
+        let v = (0..mesh.num_vertices())
+            .min_by(|&a, &b| {
+                let da = mesh.positions[a].distance(centre);
+                da.total_cmp(&mesh.positions[b].distance(centre))
+            })
+            .unwrap();
+        assert_eq!(run.roles[v], VertexRole::Free);
+        let ring = run.topo.vertex_neighbors(v).to_vec();
+        let spacing = mesh.positions[v].distance(mesh.positions[ring[0] as usize]);
+        mesh.positions[v] += DVec3::new(0.3 * spacing, 0.0, 0.0);
+        let off_centre = |m: &TriMesh| {
+            let mean =
+                ring.iter().map(|&u| m.positions[u as usize]).sum::<DVec3>() / ring.len() as f64;
+            m.positions[v].distance(mean)
+        };
+        let before = mesh.clone();
+        // Nothing held yet: nothing moves.
+        run.relax_around_held(&mut mesh);
+        assert_eq!(mesh.positions, before.positions);
+        run.ever_held[v] = true;
+        run.relax_around_held(&mut mesh);
+        assert!(
+            off_centre(&mesh) < 0.5 * off_centre(&before),
+            "{} -> {}",
+            off_centre(&before),
+            off_centre(&mesh)
+        );
+        let mut near = vec![false; mesh.num_vertices()];
+        near[v] = true;
+        run.topo.grow_rings(&mut near, HELD_RELAX_RINGS);
+        let moved = (0..mesh.num_vertices()).filter(|&u| mesh.positions[u] != before.positions[u]);
+        assert!(
+            moved.clone().count() > ring.len(),
+            "the surroundings relax too"
+        );
+        assert!(moved.clone().all(|u| near[u]), "only within the rings");
+        // The face stays flat.
+        for u in moved {
+            assert!((mesh.positions[u].z - before.positions[u].z).abs() < 1e-12);
+        }
+        // Turned off, the held vertex keeps its place.
+        run.params = OffsetParams {
+            held_relax_passes: 0,
+            ..params
+        };
+        let mut off = before.clone();
+        run.relax_around_held(&mut off);
+        assert_eq!(off.positions, before.positions);
     }
 
     #[test]

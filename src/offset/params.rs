@@ -112,6 +112,17 @@ pub struct OffsetParams {
     /// overrun where an inward offset trims faces (fandisk at -2%: dihedral
     /// deviation 3.40 degrees mean, against 1.46 with three passes).
     pub relax_passes: usize,
+    /// Further Jacobi passes of that relaxation, after each step's own,
+    /// for the vertices the untangle guard has held in an earlier step and
+    /// their surroundings ([`HELD_RELAX_RINGS`] rings): where a step was
+    /// shortened (a swallowed notch, a crease overrunning the faces ahead
+    /// of it) the mesh is squeezed and folded, and the step's own passes
+    /// do not spread it again; more passes everywhere turn the chords of
+    /// curved rims and cost their dihedral angles (the prepared
+    /// featuretype export at +2% with ten passes everywhere: counterbore
+    /// rims 0.15 -> 0.41 degrees of the mean). 0 turns it off. Default 7
+    /// (ten passes there; see docs/RESULTS.md for what it changed).
+    pub held_relax_passes: usize,
     /// After each step (with `relax` on), faces whose smallest angle is below
     /// this many degrees get their neighbourhood relaxed again, guarded like
     /// the step (`offset/sliver_repair.rs`); 0 turns it off. Default 10.
@@ -196,6 +207,13 @@ impl OffsetParams {
     }
 }
 
+/// Rings around the vertices the untangle guard has held over which
+/// [`OffsetParams::held_relax_passes`] relax (ours; measured on the prepared
+/// featuretype export at +2%, seven passes: dihedral mean 1.68 with 2
+/// rings, 1.36 with 4, 1.37 with 8, 1.60 with 32, where the rims of its
+/// holes are relaxed too).
+pub const HELD_RELAX_RINGS: usize = 8;
+
 impl Default for OffsetParams {
     fn default() -> Self {
         Self {
@@ -208,6 +226,7 @@ impl Default for OffsetParams {
             feature_angle: 30.0,
             relax: true,
             relax_passes: 3,
+            held_relax_passes: 7,
             sliver_angle: 10.0,
             scheme: Scheme::Backward,
             max_lm_iterations: 30,

@@ -47,6 +47,9 @@ pub(crate) struct OffsetArgs {
     /// Passes of tangential relaxation after each step.
     #[arg(long, default_value_t = OffsetParams::default().relax_passes)]
     relax_passes: usize,
+    /// More passes of it each step around the vertices an earlier step's untangle guard held.
+    #[arg(long, default_value_t = OffsetParams::default().held_relax_passes)]
+    held_relax_passes: usize,
     /// After each step, relax again around faces with an angle below this (degrees; 0: off).
     #[arg(long, default_value_t = OffsetParams::default().sliver_angle)]
     sliver_angle: f64,
@@ -212,6 +215,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         feature_angle: a.feature_angle,
         relax: !a.no_relax,
         relax_passes: a.relax_passes,
+        held_relax_passes: a.held_relax_passes,
         sliver_angle: a.sliver_angle,
         scheme: match a.scheme {
             SchemeArg::Backward => Scheme::Backward,
