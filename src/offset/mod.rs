@@ -39,7 +39,9 @@ pub use params::{
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
-pub use relax::{VertexRole, relax, relax_and_project, relax_region_and_project, vertex_roles};
+pub use relax::{
+    LineSpacing, VertexRole, relax, relax_and_project, relax_region_and_project, vertex_roles,
+};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};

@@ -11,7 +11,9 @@ use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use super::mitered_start::MiterSheets;
 use super::params::{HELD_RELAX_RINGS, OffsetParams, Scheme, SharpResidual};
 use super::progress::{CancelToken, Progress, ProgressEvent};
-use super::relax::{VertexRole, relax_and_project, relax_region_and_project, vertex_roles};
+use super::relax::{
+    LineSpacing, VertexRole, relax_and_project, relax_region_and_project, vertex_roles,
+};
 use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 use super::sparse_solve::JacobianPattern;
@@ -259,7 +261,7 @@ impl Offsetter {
         let topo = Topology::new(&unit);
         let kinds = classify_edges(&unit, &topo, params.feature_angle);
         let is_feature: Vec<bool> = kinds.iter().map(|k| *k != EdgeKind::Smooth).collect();
-        let mut roles = vertex_roles(&topo, &is_feature);
+        let mut roles = vertex_roles(&unit.positions, &topo, &is_feature);
         let patches = miter_patches(&unit, &topo, params);
         let miter = MiterSheets::new(
             &topo,
@@ -857,7 +859,14 @@ impl Offsetter {
         }
         let mut region = self.ever_held.clone();
         self.topo.grow_rings(&mut region, HELD_RELAX_RINGS);
-        relax_region_and_project(mesh, &self.topo, &self.roles, Some(&region), passes);
+        relax_region_and_project(
+            mesh,
+            &self.topo,
+            &self.roles,
+            Some(&region),
+            passes,
+            LineSpacing::Input,
+        );
     }
 
     /// Smooth (non-feature) hinges take their rest angle from the step-start

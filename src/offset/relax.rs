@@ -8,19 +8,45 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 /// How a vertex may move during relaxation.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum VertexRole {
     /// No feature edge: tangential smoothing.
     Free,
-    /// Exactly two feature edges, to these neighbours: slide along the line.
-    Line(u32, u32),
+    /// Exactly two feature edges, to neighbours `.0` and `.1`: slide along
+    /// the line, towards `.2` of the way from `.0` to `.1` (where the vertex
+    /// projected onto that chord in the mesh the roles were made from), or
+    /// evenly where `.2` is `None`: next to a corner or a line's end, which
+    /// moves with its corner's miter, not the line's, so that the offset
+    /// does not keep the share there (the nut at +2% with the share kept
+    /// there too: the chamfer's arcs 26-32 degrees off beside the hex
+    /// corners, 0.858 mean instead of 0.64).
+    Line(u32, u32, Option<f64>),
     /// One or more than two feature edges (a corner or a line end): fixed.
     Fixed,
 }
 
+/// Where [`relax`] moves a vertex inside a feature line along its chord.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LineSpacing {
+    /// To the share its [`VertexRole::Line`] keeps (the input's spacing):
+    /// the step's relaxation, which is to undo what the step did to the
+    /// line's spacing, not to change the input's.
+    Input,
+    /// To the length-weighted middle of its two edges, which evens the
+    /// spacing out: the sliver repair, whose job is to change the shapes.
+    /// With the input's spacing there too (and at the lines' ends, which now
+    /// even out), the nut at +2% kept faces of 0.25 degrees by its chamfer
+    /// from step 5 on (10.0 evened out).
+    Even,
+}
+
 /// Roles of all vertices from the feature edges (`is_feature[e]`; boundary edges
 /// should be marked too so open boundaries keep their shape).
-pub fn vertex_roles(topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
+///
+/// - `positions`: the `|V|` positions whose spacing along each feature line
+///   the relaxation keeps (the input's: see [`relax`]).
+/// - `topo`: the connectivity; `is_feature`: one flag per edge of `topo`.
+pub fn vertex_roles(positions: &[DVec3], topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
     let mut incident: Vec<Vec<u32>> = vec![Vec::new(); topo.num_vertices()];
     for (e, &f) in is_feature.iter().enumerate() {
         if f {
@@ -29,14 +55,41 @@ pub fn vertex_roles(topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
             incident[b as usize].push(a);
         }
     }
+    let inside_a_line = |n: u32| incident.get(n as usize).is_some_and(|i| i.len() == 2);
     incident
-        .into_iter()
-        .map(|n| match n.as_slice() {
+        .iter()
+        .enumerate()
+        .map(|(v, n)| match n.as_slice() {
             [] => VertexRole::Free,
-            [p, q] => VertexRole::Line(*p, *q),
+            [p, q] => {
+                let rest = (inside_a_line(*p) && inside_a_line(*q))
+                    .then(|| rest_share(positions, v, *p, *q));
+                VertexRole::Line(*p, *q, rest)
+            }
             _ => VertexRole::Fixed,
         })
         .collect()
+}
+
+/// Where `v` projects onto the chord from `a` to `b`, as a share of the
+/// chord from `a`; a half where the positions are missing or `a` and `b`
+/// coincide. So the positions are a fixed point of [`relax`], and so is any
+/// scaled and moved copy of them.
+fn rest_share(positions: &[DVec3], v: usize, a: u32, b: u32) -> f64 {
+    let (Some(p), Some(pa), Some(pb)) = (
+        positions.get(v),
+        positions.get(a as usize),
+        positions.get(b as usize),
+    ) else {
+        return 0.5;
+    };
+    let chord = *pb - *pa;
+    let length2 = chord.length_squared();
+    if length2 > 0.0 {
+        (*p - *pa).dot(chord) / length2
+    } else {
+        0.5
+    }
 }
 
 /// `passes` Jacobi passes of [`relax`], after which the free vertices are put
@@ -50,7 +103,7 @@ pub fn vertex_roles(topo: &Topology, is_feature: &[bool]) -> Vec<VertexRole> {
 /// trade the drift for their own chordal error (a coarse sphere's radial
 /// spread grew to 1.6% of the offset).
 pub fn relax_and_project(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole], passes: usize) {
-    relax_region_and_project(mesh, topo, roles, None, passes);
+    relax_region_and_project(mesh, topo, roles, None, passes, LineSpacing::Input);
 }
 
 /// [`relax_and_project`] moving only the vertices inside `region` (one flag
@@ -62,6 +115,7 @@ pub fn relax_region_and_project(
     roles: &[VertexRole],
     region: Option<&[bool]>,
     passes: usize,
+    spacing: LineSpacing,
 ) {
     if passes == 0 {
         return;
@@ -75,7 +129,7 @@ pub fn relax_region_and_project(
         .map(|(v, &r)| if inside(v) { r } else { VertexRole::Fixed })
         .collect();
     for _ in 0..passes {
-        relax(mesh, topo, &moving);
+        relax(mesh, topo, &moving, spacing);
     }
     mesh.positions
         .par_iter_mut()
@@ -89,7 +143,7 @@ pub fn relax_region_and_project(
             // Next to a corner or a line's end the line need not be an arc
             // (the nut at +2% without this guard: 0.86 degrees mean instead
             // of 0.70, min angle 1.7 instead of 3.3).
-            Some(&VertexRole::Line(a, b))
+            Some(&VertexRole::Line(a, b, _))
                 if [a, b]
                     .iter()
                     .all(|&n| matches!(roles.get(n as usize), Some(VertexRole::Line(..)))) =>
@@ -234,7 +288,21 @@ impl StartSurface {
 }
 
 /// One Jacobi pass of tangential relaxation of `mesh` in place.
-pub fn relax(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole]) {
+///
+/// With [`LineSpacing::Input`] a vertex inside a feature line moves along the
+/// chord of its two line neighbours to where it projected onto that chord
+/// in the mesh its role was made from (the input), not to the middle of
+/// its edges. Why: the two feature lines at the ends of a wall (a hole's
+/// two rims, a pocket's rim and its floor crease) evened out their spacing
+/// each on its own, which turned the wall's faces between them. On
+/// featuretype at +2% a hole's bottom rim turned by up to 13 degrees around
+/// its axis against the input's angles, and the pocket rims whose corner
+/// radius the offset takes to nothing (0.1, the distance) lost up to 22
+/// degrees of their angle beside the corners. An exact offset maps a line
+/// smoothly, so to first order it keeps the shares; a scaled and moved copy
+/// of the input keeps them exactly. Measured: README, "feature lines keep
+/// the input's spacing".
+pub fn relax(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole], spacing: LineSpacing) {
     let x = &mesh.positions;
     let faces = &mesh.faces;
     let area_centroid: Vec<(f64, DVec3, DVec3)> = faces
@@ -251,13 +319,18 @@ pub fn relax(mesh: &mut TriMesh, topo: &Topology, roles: &[VertexRole]) {
             let p = x[v];
             match roles.get(v).copied().unwrap_or(VertexRole::Fixed) {
                 VertexRole::Fixed => p,
-                VertexRole::Line(a, b) => {
+                VertexRole::Line(a, b, rest) => {
                     let (pa, pb) = (x[a as usize], x[b as usize]);
-                    let (la, lb) = ((pa - p).length(), (pb - p).length());
-                    if la + lb <= 0.0 {
-                        return p;
-                    }
-                    let target = (la * 0.5 * (p + pa) + lb * 0.5 * (p + pb)) / (la + lb);
+                    let target = match (spacing, rest) {
+                        (LineSpacing::Input, Some(rest)) => pa + rest * (pb - pa),
+                        _ => {
+                            let (la, lb) = ((pa - p).length(), (pb - p).length());
+                            if la + lb <= 0.0 {
+                                return p;
+                            }
+                            (la * 0.5 * (p + pa) + lb * 0.5 * (p + pb)) / (la + lb)
+                        }
+                    };
                     let dir = (pb - pa).normalize_or_zero();
                     p + dir * (target - p).dot(dir)
                 }
@@ -298,7 +371,7 @@ mod tests {
             *p = (*p + DVec3::new(t, -0.7 * t, 0.3 * t)).normalize();
         }
         let topo = Topology::new(&sphere);
-        let roles = vertex_roles(&topo, &vec![false; topo.num_edges()]);
+        let roles = vertex_roles(&sphere.positions, &topo, &vec![false; topo.num_edges()]);
         // Vertices start on the unit sphere; how far off it they end.
         let off_sphere = |m: &TriMesh| -> f64 {
             m.positions
@@ -308,7 +381,7 @@ mod tests {
         };
         let mut plain = sphere.clone();
         for _ in 0..3 {
-            relax(&mut plain, &topo, &roles);
+            relax(&mut plain, &topo, &roles, LineSpacing::Input);
         }
         let mut projected = sphere.clone();
         relax_and_project(&mut projected, &topo, &roles, 3);
@@ -343,16 +416,14 @@ mod tests {
         assert!(moved > 5e-2, "{moved}");
     }
 
-    #[test]
-    fn a_round_feature_line_stays_on_its_circle() {
-        // A cylinder's rims are feature lines; jitter the rim vertices along
-        // the rim, relax, and they must stay on the circle of radius 1.
-        let n = 48;
+    /// A tube of three rings of `n` vertices at `z` 0, 0.1 and 0.2, the
+    /// `i`th at angle `angle(i)` on the circle of radius 1; its end rings as
+    /// feature lines.
+    fn tube(n: usize, angle: impl Fn(usize) -> f64) -> (TriMesh, Topology, Vec<bool>) {
         let mut positions = Vec::new();
         for ring in 0..3 {
             for i in 0..n {
-                let t =
-                    std::f64::consts::TAU * (i as f64 + 0.3 * ((i * 7) as f64).sin()) / n as f64;
+                let t = angle(i);
                 positions.push(DVec3::new(t.cos(), t.sin(), ring as f64 * 0.1));
             }
         }
@@ -366,7 +437,7 @@ mod tests {
                 faces.push([a, d, c]);
             }
         }
-        let mut mesh = TriMesh::new(positions, faces);
+        let mesh = TriMesh::new(positions, faces);
         let topo = Topology::new(&mesh);
         let rim = |v: u32| (v as usize) < n || (v as usize) >= 2 * n;
         let feat: Vec<bool> = (0..topo.num_edges())
@@ -375,7 +446,19 @@ mod tests {
                 rim(a) && rim(b) && (a as usize / n == b as usize / n)
             })
             .collect();
-        let roles = vertex_roles(&topo, &feat);
+        (mesh, topo, feat)
+    }
+
+    #[test]
+    fn a_round_feature_line_stays_on_its_circle() {
+        // A cylinder's rims are feature lines; jitter the rim vertices along
+        // the rim, relax, and they must stay on the circle of radius 1.
+        let n = 48;
+        let even = |i: usize| std::f64::consts::TAU * i as f64 / n as f64;
+        let (input, topo, feat) = tube(n, even);
+        let (mut mesh, _, _) = tube(n, |i| even(i) + 0.3 * ((i * 7) as f64).sin() / n as f64);
+        let rim = |v: u32| (v as usize) < n || (v as usize) >= 2 * n;
+        let roles = vertex_roles(&input.positions, &topo, &feat);
         assert_eq!(
             roles
                 .iter()
@@ -396,6 +479,81 @@ mod tests {
         }
         // The relaxation did move them (along the rim).
         assert!(moved > 1e-3, "{moved}");
+    }
+
+    /// A hole's rim shrunk to a quarter of its radius (as a -2% offset does
+    /// to featuretype's holes) keeps the input's uneven angles: the rest
+    /// shares are a fixed point of the relaxation on a scaled line. The rims
+    /// used to even out their spacing, each on its own.
+    #[test]
+    fn a_shrunk_rim_keeps_the_angles_of_its_input() {
+        let n = 32;
+        let uneven = |i: usize| {
+            std::f64::consts::TAU * (i as f64 + 0.35 * ((i * 5) as f64).sin()) / n as f64
+        };
+        let (input, topo, feat) = tube(n, uneven);
+        let roles = vertex_roles(&input.positions, &topo, &feat);
+        let mut mesh = input.clone();
+        for p in &mut mesh.positions {
+            *p = DVec3::new(0.25 * p.x, 0.25 * p.y, p.z);
+        }
+        relax_and_project(&mut mesh, &topo, &roles, 5);
+        let turn = |v: usize| {
+            let (p, q) = (mesh.positions[v], input.positions[v]);
+            (p.y.atan2(p.x) - q.y.atan2(q.x)).abs()
+        };
+        let worst = (0..n).chain(2 * n..3 * n).map(turn).fold(0.0, f64::max);
+        assert!(worst < 1e-9, "a rim vertex turned by {worst} rad");
+        // The middle ring is free: it does even out, so the pass ran.
+        let middle = (n..2 * n).map(turn).fold(0.0, f64::max);
+        assert!(middle > 1e-3, "{middle}");
+    }
+
+    /// On a straight line the rest share is kept too: a vertex a quarter of
+    /// the way along its neighbours' chord goes back there when pushed to
+    /// the middle (evening out takes it to the middle). Next to a corner
+    /// the line evens out.
+    #[test]
+    fn a_straight_feature_line_keeps_the_input_spacing() {
+        let cube = box_mesh(DVec3::ZERO, DVec3::ONE, 4);
+        let topo = Topology::new(&cube);
+        let feat: Vec<bool> = (0..topo.num_edges())
+            .map(|e| crate::mesh::dihedral_angle(&cube, &topo, e).is_some_and(|a| a > 30.0))
+            .collect();
+        let at = |x: f64| {
+            cube.positions
+                .iter()
+                .position(|p| *p == DVec3::new(x, 0.0, 0.0))
+                .unwrap()
+        };
+        // The middle of the bottom front edge, a quarter of the way from its
+        // neighbour at x = 0.25 to the one at 0.75 in the input.
+        let mid = at(0.5);
+        let mut input = cube.clone();
+        input.positions[mid].x = 0.375;
+        let roles = vertex_roles(&input.positions, &topo, &feat);
+        assert!(
+            matches!(roles[mid], VertexRole::Line(_, _, Some(r)) if (r - 0.25).abs() < 1e-12 || (r - 0.75).abs() < 1e-12),
+            "{:?}",
+            roles[mid]
+        );
+        assert!(
+            matches!(roles[at(0.25)], VertexRole::Line(_, _, None)),
+            "{:?}",
+            roles[at(0.25)]
+        );
+        let mut mesh = cube.clone();
+        relax(&mut mesh, &topo, &roles, LineSpacing::Input);
+        let p = mesh.positions[mid];
+        assert!(
+            (p.x - 0.375).abs() < 1e-12 && p.y == 0.0 && p.z == 0.0,
+            "{p}"
+        );
+        // Evened out (the sliver repair's spacing) it goes to the middle.
+        let mut evened = input.clone();
+        relax(&mut evened, &topo, &roles, LineSpacing::Even);
+        let q = evened.positions[mid];
+        assert!((q.x - 0.5).abs() < 1e-12 && q.y == 0.0 && q.z == 0.0, "{q}");
     }
 
     #[test]
@@ -420,11 +578,11 @@ mod tests {
         let feat: Vec<bool> = (0..topo.num_edges())
             .map(|e| crate::mesh::dihedral_angle(&cube, &topo, e).is_some_and(|a| a > 30.0))
             .collect();
-        let roles = vertex_roles(&topo, &feat);
+        let roles = vertex_roles(&cube.positions, &topo, &feat);
         assert_eq!(roles.iter().filter(|r| **r == VertexRole::Fixed).count(), 8);
         let before = cube.clone();
         for _ in 0..5 {
-            relax(&mut cube, &topo, &roles);
+            relax(&mut cube, &topo, &roles, LineSpacing::Input);
         }
         // Every vertex stays on its face planes; corners do not move.
         for (p, q) in cube.positions.iter().zip(&before.positions) {

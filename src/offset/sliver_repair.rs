@@ -17,7 +17,7 @@
 //! change, so a repair never adds an intersection or a flipped face.
 
 use super::angle_smoothing::raise_smallest_angles;
-use super::relax::{VertexRole, relax_region_and_project};
+use super::relax::{LineSpacing, VertexRole, relax_region_and_project};
 use crate::mesh::{Topology, TriMesh};
 use crate::metrics::triangle_angles;
 use glam::DVec3;
@@ -223,7 +223,14 @@ fn repair_round(
     // The relaxation, then angle-based smoothing of the slivers' vertices
     // that remain; else the smoothing alone.
     let mut relaxed = mesh.clone();
-    relax_region_and_project(&mut relaxed, topo, roles, Some(&region), options.passes);
+    relax_region_and_project(
+        &mut relaxed,
+        topo,
+        roles,
+        Some(&region),
+        options.passes,
+        LineSpacing::Even,
+    );
     smooth_sliver_vertices(
         &mut relaxed,
         topo,
@@ -357,7 +364,7 @@ mod tests {
                 on(p) && on(q)
             })
             .collect();
-        let roles = vertex_roles(&topo, &is_feature);
+        let roles = vertex_roles(&mesh.positions, &topo, &is_feature);
         // Two neighbouring free vertices of the top face, squeezed together.
         let (a, b) = (top(&mesh, 0.0, 0.0), top(&mesh, 0.25, 0.0));
         assert!(topo.vertex_neighbors(a).contains(&(b as u32)));
@@ -391,7 +398,7 @@ mod tests {
     fn a_repair_may_unfold_faces_but_not_turn_faces_over() {
         let input = box_mesh(DVec3::splat(-1.0), DVec3::splat(1.0), 8);
         let topo = Topology::new(&input);
-        let roles = vertex_roles(&topo, &vec![false; topo.num_edges()]);
+        let roles = vertex_roles(&input.positions, &topo, &vec![false; topo.num_edges()]);
         // The free vertex at (0.25, 0) pushed just past its neighbour at the origin.
         let mut folded = input.clone();
         folded.positions[top(&input, 0.25, 0.0)] = DVec3::new(-0.01, 0.002, 1.0);

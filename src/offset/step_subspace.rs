@@ -79,7 +79,7 @@ pub fn vertex_frames(mesh: &TriMesh, roles: &[VertexRole]) -> Vec<VertexFrame> {
         .zip(roles)
         .map(|(n, role)| match *role {
             VertexRole::Free => n.map_or(VertexFrame::FREE, VertexFrame::normal),
-            VertexRole::Line(p, q) => (mesh.positions[q as usize] - mesh.positions[p as usize])
+            VertexRole::Line(p, q, _) => (mesh.positions[q as usize] - mesh.positions[p as usize])
                 .try_normalize()
                 .map_or(VertexFrame::FREE, VertexFrame::across),
             VertexRole::Fixed => VertexFrame::FREE,
@@ -293,7 +293,7 @@ mod tests {
         );
         let roles = [
             VertexRole::Free,
-            VertexRole::Line(0, 2),
+            VertexRole::Line(0, 2, None),
             VertexRole::Fixed,
             VertexRole::Free,
         ];

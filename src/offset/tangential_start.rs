@@ -287,7 +287,7 @@ mod tests {
         let boundary: Vec<bool> = (0..topo.num_edges())
             .map(|e| topo.is_boundary_edge(e))
             .collect();
-        let roles = vertex_roles(&topo, &boundary);
+        let roles = vertex_roles(&mesh.positions, &topo, &boundary);
         let mut start: Vec<DVec3> = mesh
             .positions
             .iter()
@@ -371,7 +371,7 @@ mod tests {
     fn a_surface_without_creases_keeps_its_start() {
         let sphere = icosphere(2, 1.0);
         let topo = Topology::new(&sphere);
-        let roles = vertex_roles(&topo, &vec![false; topo.num_edges()]);
+        let roles = vertex_roles(&sphere.positions, &topo, &vec![false; topo.num_edges()]);
         let grown: Vec<DVec3> = sphere.positions.iter().map(|p| *p * 1.1).collect();
         let mut start = grown.clone();
         let excess = |_v: usize, _b: usize| DVec3::X;
