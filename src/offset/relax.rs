@@ -295,10 +295,10 @@ impl StartSurface {
 /// its edges. Why: the two feature lines at the ends of a wall (a hole's
 /// two rims, a pocket's rim and its floor crease) evened out their spacing
 /// each on its own, which turned the wall's faces between them. On
-/// featuretype at +2% a hole's bottom rim turned by up to 13 degrees around
-/// its axis against the input's angles, and the pocket rims whose corner
-/// radius the offset takes to nothing (0.1, the distance) lost up to 22
-/// degrees of their angle beside the corners. An exact offset maps a line
+/// featuretype at +2% a hole's bottom rim turned by up to 15 degrees around
+/// its axis against the input's angles (12 now), and the rim of a pocket
+/// whose corner radius the offset takes to nothing (0.1, the distance)
+/// deviated by 3.7 degrees on average (1.8 now). An exact offset maps a line
 /// smoothly, so to first order it keeps the shares; a scaled and moved copy
 /// of the input keeps them exactly. Measured: README, "feature lines keep
 /// the input's spacing".
