@@ -19,7 +19,7 @@ pub enum VertexRole {
     /// moves with its corner's miter, not the line's, so that the offset
     /// does not keep the share there (the nut at +2% with the share kept
     /// there too: the chamfer's arcs 26-32 degrees off beside the hex
-    /// corners, 0.858 mean instead of 0.64).
+    /// corners, 0.858 mean instead of 0.612).
     Line(u32, u32, Option<f64>),
     /// One or more than two feature edges (a corner or a line end): fixed.
     Fixed,
