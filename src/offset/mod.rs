@@ -5,6 +5,7 @@ mod angle_smoothing;
 mod controls;
 pub mod energy;
 mod error;
+mod held_shape;
 mod linear_solver;
 mod lm;
 mod mitered_start;
@@ -23,6 +24,7 @@ mod untangle;
 pub use angle_smoothing::raise_smallest_angles;
 pub use controls::{Controls, parse_distance_map};
 pub use error::OffsetError;
+pub use held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 pub use linear_solver::LinearSolver;
 pub use lm::{
     FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, damping_scale,
@@ -34,8 +36,8 @@ pub use offsetter::{
     check_offset_request, offset,
 };
 pub use params::{
-    AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS, OffsetParams,
-    QuadricPatches, Scheme, SharpResidual,
+    AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS,
+    HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual,
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};

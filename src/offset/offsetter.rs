@@ -7,9 +7,10 @@ use super::energy::forward::ForwardField;
 use super::energy::quadric::{QuadricPatch, QuadricTerm, select_patches};
 use super::energy::sharp::{self, Hinge};
 use super::error::OffsetError;
+use super::held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use super::mitered_start::MiterSheets;
-use super::params::{HELD_RELAX_RINGS, OffsetParams, Scheme, SharpResidual};
+use super::params::{HELD_RELAX_RINGS, HELD_SHAPE_RINGS, OffsetParams, Scheme, SharpResidual};
 use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{
     LineSpacing, VertexRole, relax_and_project, relax_region_and_project, vertex_roles,
@@ -83,6 +84,9 @@ pub struct StepReport {
     /// guard's report on it; with `surface_miter` the repair runs before the
     /// step's guard, and this guard report is empty.
     pub slivers: Option<(SliverReport, UntangleReport)>,
+    /// The shape solve over the vertices the guard has held (`None` when it
+    /// did not run), and the guard's report on it.
+    pub held_shape: Option<(HeldShapeReport, UntangleReport)>,
     /// A compensating step that left the distance further from its target than
     /// before it was given back: the mesh after it is the mesh before it, and
     /// compensation stops there.
@@ -109,6 +113,8 @@ pub struct StepTimes {
     pub untangle: f64,
     /// Sliver repair, its guard included.
     pub slivers: f64,
+    /// Shape solve over the held vertices, its guard included.
+    pub held_shape: f64,
 }
 
 /// One step's nonlinear least-squares system, as [`Offsetter::step`] solves it.
@@ -696,6 +702,9 @@ impl Offsetter {
             UntangleReport::default()
         };
         let untangle_time = t_untangle.elapsed().as_secs_f64();
+        let t_held = Instant::now();
+        let held_shape = self.solve_held_shape(&mut mesh, untangled.step_given_back)?;
+        let held_shape_time = t_held.elapsed().as_secs_f64();
         if !repair_first {
             let t_slivers = Instant::now();
             slivers = self.repair_slivers(&mut mesh, untangled.step_given_back, true)?;
@@ -736,9 +745,11 @@ impl Offsetter {
                 relax: relax_time,
                 untangle: untangle_time,
                 slivers: sliver_time,
+                held_shape: held_shape_time,
             },
             untangle: untangled,
             slivers,
+            held_shape,
             given_back: false,
             replanned,
         };
@@ -818,6 +829,52 @@ impl Offsetter {
             UntangleReport::default()
         };
         Ok(Some((repair, guard)))
+    }
+
+    /// Places the vertices the untangle guard has ever held, and their
+    /// [`HELD_SHAPE_RINGS`] ring, by the hinge energy alone
+    /// (`offset/held_shape.rs`), then guards that move as the step was
+    /// guarded. Skipped when relaxation or the guard is off, the step was
+    /// given back whole, or nothing was ever held.
+    fn solve_held_shape(
+        &mut self,
+        mesh: &mut TriMesh,
+        given_back: bool,
+    ) -> Result<Option<(HeldShapeReport, UntangleReport)>, OffsetError> {
+        let iterations = self.params.held_shape_iterations;
+        if iterations == 0
+            || !self.params.relax
+            || !self.params.untangle
+            || given_back
+            || !self.ever_held.iter().any(|&h| h)
+        {
+            return Ok(None);
+        }
+        let mut region = self.ever_held.clone();
+        self.topo.grow_rings(&mut region, HELD_SHAPE_RINGS);
+        let before = mesh.positions.clone();
+        let options = HeldShapeOptions {
+            iterations,
+            ..HeldShapeOptions::default()
+        };
+        let report = solve_held_shape(
+            mesh,
+            &self.topo,
+            &self.history[0],
+            &self.hinges,
+            self.params.sharp_residual,
+            &region,
+            &options,
+        )?;
+        // Undone where it crosses or turns faces over, never held wider: the
+        // vertices it moves were the step's already.
+        let options = UntangleOptions {
+            max_widened_rings: 0,
+            ..UntangleOptions::default()
+        };
+        let (guard, pairs) = untangle(&before, mesh, &self.topo, &self.allowed, &options)?;
+        self.allowed.advance(&pairs, mesh)?;
+        Ok(Some((report, guard)))
     }
 
     /// Counts the steps given back whole in a row, and stops the run after

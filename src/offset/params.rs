@@ -123,6 +123,13 @@ pub struct OffsetParams {
     /// rims 0.15 -> 0.41 degrees of the mean). 0 turns it off. Default 7
     /// (ten passes there; see docs/RESULTS.md for what it changed).
     pub held_relax_passes: usize,
+    /// Levenberg–Marquardt iterations per step of the shape solve over the
+    /// vertices the untangle guard has held and their
+    /// [`HELD_SHAPE_RINGS`] ring (`offset/held_shape.rs`): there the hinge
+    /// energy alone places them, guarded like the step. 0 turns it off.
+    /// Default 20 (featuretype at +2%: dihedral mean 1.256 -> 0.934
+    /// degrees; see docs/RESULTS.md for the gallery).
+    pub held_shape_iterations: usize,
     /// After each step (with `relax` on), faces whose smallest angle is below
     /// this many degrees get their neighbourhood relaxed again, guarded like
     /// the step (`offset/sliver_repair.rs`); 0 turns it off. Default 10.
@@ -214,6 +221,11 @@ impl OffsetParams {
 /// holes are relaxed too).
 pub const HELD_RELAX_RINGS: usize = 8;
 
+/// Rings around the vertices the untangle guard has held that the shape
+/// solve ([`OffsetParams::held_shape_iterations`]) moves too (ours;
+/// featuretype at +2%: dihedral mean 0.962 with none, 0.934 with one).
+pub const HELD_SHAPE_RINGS: usize = 1;
+
 impl Default for OffsetParams {
     fn default() -> Self {
         Self {
@@ -227,6 +239,7 @@ impl Default for OffsetParams {
             relax: true,
             relax_passes: 3,
             held_relax_passes: 7,
+            held_shape_iterations: 20,
             sliver_angle: 10.0,
             scheme: Scheme::Backward,
             max_lm_iterations: 30,

@@ -50,6 +50,9 @@ pub(crate) struct OffsetArgs {
     /// More passes of it each step around the vertices an earlier step's untangle guard held.
     #[arg(long, default_value_t = OffsetParams::default().held_relax_passes)]
     held_relax_passes: usize,
+    /// Levenberg-Marquardt iterations each step placing the vertices the untangle guard has held (and one ring) by the hinge energy alone; 0 turns it off.
+    #[arg(long, default_value_t = OffsetParams::default().held_shape_iterations)]
+    held_shape_iterations: usize,
     /// After each step, relax again around faces with an angle below this (degrees; 0: off).
     #[arg(long, default_value_t = OffsetParams::default().sliver_angle)]
     sliver_angle: f64,
@@ -216,6 +219,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         relax: !a.no_relax,
         relax_passes: a.relax_passes,
         held_relax_passes: a.held_relax_passes,
+        held_shape_iterations: a.held_shape_iterations,
         sliver_angle: a.sliver_angle,
         scheme: match a.scheme {
             SchemeArg::Backward => Scheme::Backward,

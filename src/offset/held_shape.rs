@@ -1,0 +1,514 @@
+//! Shape solve over the vertices the untangle guard has held (ours): where
+//! the guard keeps vertices back, the field's target is out of reach (a
+//! swallowed notch, faces a moving crease overruns), so their positions are
+//! chosen by the hinge energy alone (E_sharp: feature hinges at their input
+//! angle, smooth ones at the step start's), with a weak pull to where they
+//! are. The relaxation there only evens the faces out; in a swallowed notch
+//! it left the walls folded into a spike (featuretype at +2%: 15 degrees
+//! mean over the S-shaped step's 40 swallowed floor-crease edges).
+
+use crate::mesh::{Topology, TriMesh};
+use crate::offset::energy::sharp::{self, Hinge};
+use crate::offset::lm::{LeastSquares, LmOptions, levenberg_marquardt};
+use crate::offset::params::SharpResidual;
+use crate::offset::sparse_solve::{JacobianPattern, SolveError};
+use glam::DVec3;
+use serde::Serialize;
+
+/// Options of [`solve_held_shape`].
+#[derive(Clone, Copy, Debug)]
+pub struct HeldShapeOptions {
+    /// Levenberg–Marquardt iterations. Default 20.
+    pub iterations: usize,
+    /// Weight of a vertex's pull to its start, per mean edge length of the
+    /// region, against a hinge's angle error in radians. Default 0.01.
+    pub stay_weight: f64,
+    /// Weight of a face's change of shape against its rest shape (what is
+    /// left of its edges after the best scaling, over its rest size),
+    /// against a hinge's angle error in radians: the hinges alone are
+    /// indifferent to a face squeezed to no width. Default 0.1.
+    pub shape_weight: f64,
+}
+
+impl Default for HeldShapeOptions {
+    fn default() -> Self {
+        Self {
+            iterations: 20,
+            stay_weight: 0.01,
+            shape_weight: 0.1,
+        }
+    }
+}
+
+/// What [`solve_held_shape`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct HeldShapeReport {
+    /// Vertices that could move.
+    pub vertices: usize,
+    /// Hinges with a corner among them.
+    pub hinges: usize,
+    /// Sum of the squared hinge residuals (radians or cosines) before.
+    pub hinge_energy_before: f64,
+    /// The same after (before any guard).
+    pub hinge_energy_after: f64,
+    /// Levenberg–Marquardt iterations run.
+    pub iterations: usize,
+}
+
+/// Moves the vertices flagged in `region` (one flag per vertex of `mesh`)
+/// so that the hinges touching them come closer to their rest values; the
+/// other vertices stay.
+///
+/// - `mesh`: the positions to change; `topo`: its connectivity.
+/// - `rest`: the `|V|` positions whose face shapes the faces keep up to
+///   scale (the input's).
+/// - `hinges`: the hinges of `mesh` with their rest values (those without a
+///   corner in `region` are skipped); `kind` says how they are measured.
+///
+/// Errors: a linear solve failed.
+pub fn solve_held_shape(
+    mesh: &mut TriMesh,
+    topo: &Topology,
+    rest: &[DVec3],
+    hinges: &[Hinge],
+    kind: SharpResidual,
+    region: &[bool],
+    options: &HeldShapeOptions,
+) -> Result<HeldShapeReport, SolveError> {
+    let inside = |v: u32| region.get(v as usize).copied().unwrap_or(false);
+    let vertices: Vec<u32> = (0..mesh.num_vertices() as u32)
+        .filter(|&v| inside(v))
+        .collect();
+    if vertices.is_empty() || options.iterations == 0 {
+        return Ok(HeldShapeReport::default());
+    }
+    let mut column = vec![u32::MAX; mesh.num_vertices()];
+    for (k, &v) in vertices.iter().enumerate() {
+        column[v as usize] = k as u32;
+    }
+    let local: Vec<Hinge> = hinges
+        .iter()
+        .filter(|h| [h.a, h.b, h.c, h.d].into_iter().any(inside))
+        .copied()
+        .collect();
+    let shapes: Vec<FaceShape> = mesh
+        .faces
+        .iter()
+        .filter(|f| f.iter().any(|&v| inside(v)))
+        .filter_map(|&f| FaceShape::new(f, rest, options.shape_weight))
+        .collect();
+    let mut length = 0.0;
+    let mut count = 0usize;
+    for e in 0..topo.num_edges() {
+        let [a, b] = topo.edge(e);
+        if inside(a) || inside(b) {
+            length += (mesh.positions[a as usize] - mesh.positions[b as usize]).length();
+            count += 1;
+        }
+    }
+    let length = if count > 0 {
+        length / count as f64
+    } else {
+        1.0
+    };
+    let start: Vec<DVec3> = vertices
+        .iter()
+        .map(|&v| mesh.positions[v as usize])
+        .collect();
+    let mut problem = HeldShape {
+        positions: mesh.positions.clone(),
+        vertices: &vertices,
+        column: &column,
+        hinges: &local,
+        shapes: &shapes,
+        kind,
+        start: &start,
+        stay: options.stay_weight / length,
+    };
+    let mut x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+    let lm = LmOptions {
+        max_iterations: options.iterations,
+        max_step: 0.5 * length,
+        ..LmOptions::default()
+    };
+    let report = levenberg_marquardt(&mut problem, &mut x, &lm, &mut |_| true)?;
+    for (k, &v) in vertices.iter().enumerate() {
+        mesh.positions[v as usize] = DVec3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]);
+    }
+    let hinge_energy = |r: &[f64]| r.iter().take(local.len()).map(|r| r * r).sum::<f64>();
+    let before = {
+        let mut r = Vec::new();
+        let start_x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        problem.residuals(&start_x, &mut r);
+        hinge_energy(&r)
+    };
+    Ok(HeldShapeReport {
+        vertices: vertices.len(),
+        hinges: local.len(),
+        hinge_energy_before: before,
+        hinge_energy_after: hinge_energy(&report.residuals),
+        iterations: report.iterations,
+    })
+}
+
+/// A face's shape rows: its three edge vectors (`b - a`, `c - b`, `a - c`)
+/// less their best multiple of the rest edges, over the rest size; linear
+/// in the corners, so the rows are a constant matrix.
+struct FaceShape {
+    corners: [u32; 3],
+    /// Row `3 e + i` (edge `e`, coordinate `i`) against corner `k`'s
+    /// coordinate `j`: `d[3 e + i][3 k + j]`.
+    d: [[f64; 9]; 9],
+}
+
+impl FaceShape {
+    /// `None` for a face degenerate at rest or with an index past `rest`.
+    fn new(corners: [u32; 3], rest: &[DVec3], weight: f64) -> Option<Self> {
+        let p = corners.map(|v| rest.get(v as usize).copied());
+        let [Some(a), Some(b), Some(c)] = p else {
+            return None;
+        };
+        let e: Vec<f64> = [b - a, c - b, a - c]
+            .iter()
+            .flat_map(|v| v.to_array())
+            .collect();
+        let e2: f64 = e.iter().map(|x| x * x).sum();
+        if e2 <= 0.0 || !e2.is_finite() {
+            return None;
+        }
+        // Projection off the rest edges, then the edge operator: edge m
+        // runs from corner m to corner m + 1.
+        let scale = weight / e2.sqrt();
+        let mut d = [[0.0; 9]; 9];
+        for (r, row) in d.iter_mut().enumerate() {
+            for m in 0..3 {
+                for i in 0..3 {
+                    let col = 3 * m + i;
+                    let p = f64::from(u8::from(r == col)) - e[r] * e[col] / e2;
+                    // Edge m = corner (m + 1) - corner m.
+                    row[3 * ((m + 1) % 3) + i] += scale * p;
+                    row[3 * m + i] -= scale * p;
+                }
+            }
+        }
+        Some(Self { corners, d })
+    }
+}
+
+/// Hinge rows, shape rows, then three stay rows per region vertex.
+struct HeldShape<'a> {
+    /// Every vertex's position; the region's are overwritten from `x`.
+    positions: Vec<DVec3>,
+    vertices: &'a [u32],
+    /// Per vertex, its unknowns' index in `vertices` (`u32::MAX`: fixed).
+    column: &'a [u32],
+    hinges: &'a [Hinge],
+    shapes: &'a [FaceShape],
+    kind: SharpResidual,
+    start: &'a [DVec3],
+    stay: f64,
+}
+
+impl HeldShape<'_> {
+    fn load(&mut self, x: &[f64]) {
+        for (k, &v) in self.vertices.iter().enumerate() {
+            self.positions[v as usize] = DVec3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]);
+        }
+    }
+
+    fn free(&self, v: u32) -> Option<u32> {
+        self.column
+            .get(v as usize)
+            .copied()
+            .filter(|&c| c != u32::MAX)
+    }
+}
+
+impl LeastSquares for HeldShape<'_> {
+    fn pattern(&self) -> JacobianPattern {
+        let mut p = JacobianPattern::new(3 * self.vertices.len());
+        for h in self.hinges {
+            p.push_row(
+                [h.a, h.b, h.c, h.d]
+                    .into_iter()
+                    .filter_map(|v| self.free(v))
+                    .flat_map(|c| [3 * c, 3 * c + 1, 3 * c + 2]),
+            );
+        }
+        for f in self.shapes {
+            for _ in 0..9 {
+                p.push_row(
+                    f.corners
+                        .iter()
+                        .filter_map(|&v| self.free(v))
+                        .flat_map(|c| [3 * c, 3 * c + 1, 3 * c + 2]),
+                );
+            }
+        }
+        for c in 0..3 * self.vertices.len() as u32 {
+            p.push_row([c]);
+        }
+        p
+    }
+
+    fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        self.load(x);
+        out.clear();
+        out.extend(
+            self.hinges
+                .iter()
+                .map(|h| sharp::residual(h, &self.positions, self.kind)),
+        );
+        for f in self.shapes {
+            let x: Vec<f64> = f
+                .corners
+                .iter()
+                .flat_map(|&v| self.positions[v as usize].to_array())
+                .collect();
+            out.extend(
+                f.d.iter()
+                    .map(|row| row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>()),
+            );
+        }
+        for (k, s) in self.start.iter().enumerate() {
+            for (i, si) in s.to_array().into_iter().enumerate() {
+                out.push(self.stay * (x[3 * k + i] - si));
+            }
+        }
+    }
+
+    fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        self.load(x);
+        out.clear();
+        for h in self.hinges {
+            let g = sharp::gradient(h, &self.positions, self.kind);
+            for (v, g) in [h.a, h.b, h.c, h.d].into_iter().zip(g) {
+                if self.free(v).is_some() {
+                    out.extend([g.x, g.y, g.z]);
+                }
+            }
+        }
+        for f in self.shapes {
+            for row in &f.d {
+                for (k, &v) in f.corners.iter().enumerate() {
+                    if self.free(v).is_some() {
+                        out.extend(&row[3 * k..3 * k + 3]);
+                    }
+                }
+            }
+        }
+        out.extend(std::iter::repeat_n(self.stay, 3 * self.vertices.len()));
+    }
+
+    fn damping_rows(&self) -> usize {
+        self.hinges.len()
+    }
+
+    fn converged(&self, _r: &[f64]) -> bool {
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::box_mesh;
+    use crate::metrics::triangle_angles;
+
+    /// A unit box of `n` segments per edge, its topology and its hinges
+    /// (rest: the box's own angles).
+    fn box_with_hinges(n: u32) -> (TriMesh, Topology, Vec<Hinge>) {
+        let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), n);
+        let topo = Topology::new(&mesh);
+        let hinges = sharp::hinges(&mesh, &topo, SharpResidual::Angle);
+        (mesh, topo, hinges)
+    }
+
+    fn nearest(mesh: &TriMesh, p: DVec3) -> usize {
+        (0..mesh.num_vertices())
+            .min_by(|&a, &b| {
+                (mesh.positions[a].distance(p)).total_cmp(&mesh.positions[b].distance(p))
+            })
+            .unwrap()
+    }
+
+    #[test]
+    fn the_jacobian_matches_finite_differences() {
+        let (mut mesh, topo, hinges) = box_with_hinges(3);
+        // Off the box, so that no hinge sits at its rest.
+        for (k, p) in mesh.positions.iter_mut().enumerate() {
+            let t = k as f64;
+            *p += 0.02 * DVec3::new(t.sin(), (1.7 * t).cos(), (2.3 * t).sin());
+        }
+        let rest = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 3).positions;
+        let mut region = vec![false; mesh.num_vertices()];
+        region[nearest(&mesh, DVec3::new(0.5, 0.5, 0.5))] = true;
+        region[nearest(&mesh, DVec3::new(0.5, 0.17, 0.5))] = true;
+        topo.grow_rings(&mut region, 1);
+        let vertices: Vec<u32> = (0..mesh.num_vertices() as u32)
+            .filter(|&v| region[v as usize])
+            .collect();
+        let mut column = vec![u32::MAX; mesh.num_vertices()];
+        for (k, &v) in vertices.iter().enumerate() {
+            column[v as usize] = k as u32;
+        }
+        let local: Vec<Hinge> = hinges
+            .iter()
+            .filter(|h| [h.a, h.b, h.c, h.d].iter().any(|&v| region[v as usize]))
+            .copied()
+            .collect();
+        let shapes: Vec<FaceShape> = mesh
+            .faces
+            .iter()
+            .filter(|f| f.iter().any(|&v| region[v as usize]))
+            .filter_map(|&f| FaceShape::new(f, &rest, 0.3))
+            .collect();
+        let start: Vec<DVec3> = vertices
+            .iter()
+            .map(|&v| mesh.positions[v as usize])
+            .collect();
+        let mut problem = HeldShape {
+            positions: mesh.positions.clone(),
+            vertices: &vertices,
+            column: &column,
+            hinges: &local,
+            shapes: &shapes,
+            kind: SharpResidual::Angle,
+            start: &start,
+            stay: 0.05,
+        };
+        let x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        let pattern = problem.pattern();
+        let mut jac = Vec::new();
+        problem.jacobian(&x, &mut jac);
+        assert_eq!(jac.len(), pattern.nnz());
+        let mut r0 = Vec::new();
+        problem.residuals(&x, &mut r0);
+        assert_eq!(r0.len(), pattern.num_rows());
+        let h = 1e-7;
+        let mut worst: f64 = 0.0;
+        for c in 0..x.len() {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[c] += h;
+            xm[c] -= h;
+            let (mut rp, mut rm) = (Vec::new(), Vec::new());
+            problem.residuals(&xp, &mut rp);
+            problem.residuals(&xm, &mut rm);
+            for row in 0..pattern.num_rows() {
+                let fd = (rp[row] - rm[row]) / (2.0 * h);
+                let analytic = (pattern.row_ptr[row]..pattern.row_ptr[row + 1])
+                    .find(|&k| pattern.cols[k] as usize == c)
+                    .map_or(0.0, |k| jac[k]);
+                worst = worst.max((fd - analytic).abs());
+            }
+        }
+        // Hinge rows are O(1 / edge) per unit move; central differences at
+        // 1e-7 are good to about 1e-6 there.
+        assert!(worst < 1e-5, "largest mismatch {worst}");
+    }
+
+    #[test]
+    fn a_bent_box_edge_gets_its_angles_back_and_only_the_region_moves() {
+        let (mut mesh, topo, hinges) = box_with_hinges(6);
+        let rest = mesh.positions.clone();
+        // A vertex inside the box edge x = y = 0.5, pushed out diagonally:
+        // the edge's dihedral angles there and on its faces break.
+        let v = nearest(&mesh, DVec3::new(0.5, 0.5, 0.0));
+        mesh.positions[v] += DVec3::new(0.04, 0.04, 0.0);
+        let energy = |m: &TriMesh| {
+            hinges
+                .iter()
+                .map(|h| sharp::residual(h, &m.positions, SharpResidual::Angle).powi(2))
+                .sum::<f64>()
+        };
+        let mut region = vec![false; mesh.num_vertices()];
+        region[v] = true;
+        topo.grow_rings(&mut region, 1);
+        let before = mesh.clone();
+        let report = solve_held_shape(
+            &mut mesh,
+            &topo,
+            &rest,
+            &hinges,
+            SharpResidual::Angle,
+            &region,
+            &HeldShapeOptions::default(),
+        )
+        .unwrap();
+        assert!(
+            energy(&mesh) < 0.01 * energy(&before),
+            "{} -> {}",
+            energy(&before),
+            energy(&mesh)
+        );
+        assert!(report.hinge_energy_after < 0.01 * report.hinge_energy_before);
+        assert_eq!(report.vertices, region.iter().filter(|&&r| r).count());
+        for u in 0..mesh.num_vertices() {
+            if !region[u] {
+                assert_eq!(mesh.positions[u], before.positions[u], "vertex {u} moved");
+            }
+        }
+        // No iterations: nothing moves.
+        let mut off = before.clone();
+        let options = HeldShapeOptions {
+            iterations: 0,
+            ..HeldShapeOptions::default()
+        };
+        solve_held_shape(
+            &mut off,
+            &topo,
+            &rest,
+            &hinges,
+            SharpResidual::Angle,
+            &region,
+            &options,
+        )
+        .unwrap();
+        assert_eq!(off.positions, before.positions);
+    }
+
+    #[test]
+    fn a_face_squeezed_flat_in_its_plane_widens_again_with_the_shape_rows() {
+        // Within a flat face every hinge is at rest, so only the shape rows
+        // see a vertex pushed almost onto its neighbours' chord.
+        let (mut mesh, topo, hinges) = box_with_hinges(6);
+        let rest = mesh.positions.clone();
+        let v = nearest(&mesh, DVec3::new(0.0, 0.0, 0.5));
+        let ring = topo.vertex_neighbors(v).to_vec();
+        let spacing = rest[v].distance(rest[ring[0] as usize]);
+        mesh.positions[v] += DVec3::new(0.9 * spacing, 0.0, 0.0);
+        let min_angle = |m: &TriMesh| {
+            topo.vertex_faces(v)
+                .iter()
+                .filter_map(|&f| triangle_angles(&m.triangle(f as usize)))
+                .map(|a| a[0].min(a[1]).min(a[2]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut region = vec![false; mesh.num_vertices()];
+        region[v] = true;
+        let squeezed = min_angle(&mesh);
+        for (weight, widens) in [(0.0, false), (0.1, true)] {
+            let mut m = mesh.clone();
+            let options = HeldShapeOptions {
+                shape_weight: weight,
+                ..HeldShapeOptions::default()
+            };
+            solve_held_shape(
+                &mut m,
+                &topo,
+                &rest,
+                &hinges,
+                SharpResidual::Angle,
+                &region,
+                &options,
+            )
+            .unwrap();
+            let after = min_angle(&m);
+            assert_eq!(
+                after > squeezed + 10.0,
+                widens,
+                "weight {weight}: {squeezed} -> {after}"
+            );
+        }
+    }
+}
