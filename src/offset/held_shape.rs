@@ -8,6 +8,7 @@
 //! mean over the S-shaped step's 40 swallowed floor-crease edges).
 
 use crate::mesh::{Topology, TriMesh};
+use crate::metrics::triangle_angles;
 use crate::offset::energy::sharp::{self, Hinge};
 use crate::offset::lm::{LeastSquares, LmOptions, levenberg_marquardt};
 use crate::offset::params::SharpResidual;
@@ -28,6 +29,14 @@ pub struct HeldShapeOptions {
     /// against a hinge's angle error in radians: the hinges alone are
     /// indifferent to a face squeezed to no width. Default 0.1.
     pub shape_weight: f64,
+    /// A face the solve leaves with a smaller angle than this (degrees)
+    /// and than it had before gets its corners back, for a few rounds
+    /// (0: never). Default 1: without it the solve squeezed faces the
+    /// sliver repair could not mend (fandisk at -2%: min angle 2.9 ->
+    /// 0.002 degrees); at 10, the sliver repair's angle, it undid much of
+    /// what the solve is for (the nut at -2%: dihedral mean 2.740 instead
+    /// of 0.790, featuretype at +2% 1.099).
+    pub min_angle_deg: f64,
 }
 
 impl Default for HeldShapeOptions {
@@ -36,6 +45,7 @@ impl Default for HeldShapeOptions {
             iterations: 20,
             stay_weight: 0.01,
             shape_weight: 0.1,
+            min_angle_deg: 1.0,
         }
     }
 }
@@ -49,10 +59,13 @@ pub struct HeldShapeReport {
     pub hinges: usize,
     /// Sum of the squared hinge residuals (radians or cosines) before.
     pub hinge_energy_before: f64,
-    /// The same after (before any guard).
+    /// The same after (before the step's guard).
     pub hinge_energy_after: f64,
     /// Levenberg–Marquardt iterations run.
     pub iterations: usize,
+    /// Vertices put back because a face of theirs fell below
+    /// [`HeldShapeOptions::min_angle_deg`].
+    pub put_back: usize,
 }
 
 /// Moves the vertices flagged in `region` (one flag per vertex of `mesh`)
@@ -132,23 +145,83 @@ pub fn solve_held_shape(
         ..LmOptions::default()
     };
     let report = levenberg_marquardt(&mut problem, &mut x, &lm, &mut |_| true)?;
+    let before_mesh = mesh.clone();
     for (k, &v) in vertices.iter().enumerate() {
         mesh.positions[v as usize] = DVec3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]);
     }
-    let hinge_energy = |r: &[f64]| r.iter().take(local.len()).map(|r| r * r).sum::<f64>();
-    let before = {
+    let put_back = put_back_squeezed(mesh, &before_mesh, topo, &vertices, options.min_angle_deg);
+    let mut hinge_energy = |at: &[DVec3]| {
         let mut r = Vec::new();
-        let start_x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-        problem.residuals(&start_x, &mut r);
-        hinge_energy(&r)
+        let x: Vec<f64> = at.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        problem.residuals(&x, &mut r);
+        r.iter().take(local.len()).map(|r| r * r).sum::<f64>()
     };
+    let now: Vec<DVec3> = vertices
+        .iter()
+        .map(|&v| mesh.positions[v as usize])
+        .collect();
+    let (before, after) = (hinge_energy(&start), hinge_energy(&now));
     Ok(HeldShapeReport {
         vertices: vertices.len(),
         hinges: local.len(),
         hinge_energy_before: before,
-        hinge_energy_after: hinge_energy(&report.residuals),
+        hinge_energy_after: after,
         iterations: report.iterations,
+        put_back,
     })
+}
+
+/// Most rounds of [`put_back_squeezed`]: each can squeeze a neighbour of a
+/// face it mends.
+const PUT_BACK_ROUNDS: usize = 8;
+
+/// Puts the corners of every face around `vertices` whose smallest angle
+/// fell below `min_angle_deg` and below its own in `before` back where
+/// `before` has them, for up to [`PUT_BACK_ROUNDS`] rounds; returns how
+/// many vertices went back.
+fn put_back_squeezed(
+    mesh: &mut TriMesh,
+    before: &TriMesh,
+    topo: &Topology,
+    vertices: &[u32],
+    min_angle_deg: f64,
+) -> usize {
+    if min_angle_deg <= 0.0 {
+        return 0;
+    }
+    let smallest = |m: &TriMesh, f: usize| {
+        triangle_angles(&m.triangle(f)).map_or(0.0, |a| a[0].min(a[1]).min(a[2]))
+    };
+    let mut faces: Vec<usize> = vertices
+        .iter()
+        .flat_map(|&v| topo.vertex_faces(v as usize).iter().map(|&f| f as usize))
+        .collect();
+    faces.sort_unstable();
+    faces.dedup();
+    let mut back = vec![false; mesh.num_vertices()];
+    for _ in 0..PUT_BACK_ROUNDS {
+        let squeezed: Vec<usize> = faces
+            .iter()
+            .copied()
+            .filter(|&f| {
+                let now = smallest(mesh, f);
+                now < min_angle_deg && now < smallest(before, f)
+            })
+            .collect();
+        if squeezed.is_empty() {
+            break;
+        }
+        for f in squeezed {
+            for v in mesh.faces[f] {
+                let v = v as usize;
+                if mesh.positions[v] != before.positions[v] {
+                    mesh.positions[v] = before.positions[v];
+                    back[v] = true;
+                }
+            }
+        }
+    }
+    back.iter().filter(|&&b| b).count()
 }
 
 /// A face's shape rows: its three edge vectors (`b - a`, `c - b`, `a - c`)
@@ -313,7 +386,6 @@ impl LeastSquares for HeldShape<'_> {
 mod tests {
     use super::*;
     use crate::mesh::box_mesh;
-    use crate::metrics::triangle_angles;
 
     /// A unit box of `n` segments per edge, its topology and its hinges
     /// (rest: the box's own angles).
@@ -510,5 +582,32 @@ mod tests {
                 "weight {weight}: {squeezed} -> {after}"
             );
         }
+    }
+
+    #[test]
+    fn a_face_the_solve_squeezes_gets_its_corners_back_and_a_fair_move_stays() {
+        let (before, topo, _) = box_with_hinges(6);
+        let v = nearest(&before, DVec3::new(0.0, 0.0, 0.5));
+        let u = nearest(&before, DVec3::new(1.0 / 3.0, -1.0 / 3.0, 0.5));
+        let spacing =
+            before.positions[v].distance(before.positions[topo.vertex_neighbors(v)[0] as usize]);
+        let mut mesh = before.clone();
+        // `v` almost onto a neighbour's chord, `u` a little within its ring.
+        mesh.positions[v] += DVec3::new(0.9 * spacing, 0.0, 0.0);
+        mesh.positions[u] += DVec3::new(0.05 * spacing, 0.0, 0.0);
+        let moved = mesh.clone();
+        assert_eq!(
+            put_back_squeezed(&mut mesh, &before, &topo, &[v as u32, u as u32], 10.0),
+            1
+        );
+        assert_eq!(mesh.positions[v], before.positions[v]);
+        assert_eq!(mesh.positions[u], moved.positions[u]);
+        // With no floor, both stay.
+        let mut kept = moved.clone();
+        assert_eq!(
+            put_back_squeezed(&mut kept, &before, &topo, &[v as u32, u as u32], 0.0),
+            0
+        );
+        assert_eq!(kept.positions, moved.positions);
     }
 }

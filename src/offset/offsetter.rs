@@ -1636,6 +1636,67 @@ mod tests {
     }
 
     #[test]
+    fn the_held_shape_solve_moves_only_the_held_vertices_and_their_ring() {
+        let (params, mut run) = cube_run(12, 0.03);
+        let mut mesh = run.current_unit();
+        // A vertex inside the cube's edge x = y = 0.5, pushed off the edge
+        // diagonally: the edge's dihedral angles there break.
+        let target = run.norm.to_unit(DVec3::new(0.5, 0.5, 0.0));
+        let v = (0..mesh.num_vertices())
+            .min_by(|&a, &b| {
+                let da = mesh.positions[a].distance(target);
+                da.total_cmp(&mesh.positions[b].distance(target))
+            })
+            .unwrap();
+        assert!(matches!(run.roles[v], VertexRole::Line(..)));
+        let spacing =
+            mesh.positions[v].distance(mesh.positions[run.topo.vertex_neighbors(v)[0] as usize]);
+        mesh.positions[v] += DVec3::new(0.3 * spacing, 0.3 * spacing, 0.0);
+        let hinges = run.hinges.clone();
+        let error = |m: &TriMesh| {
+            hinges
+                .iter()
+                .map(|h| sharp::residual(h, &m.positions, params.sharp_residual).abs())
+                .fold(0.0, f64::max)
+        };
+        let before = mesh.clone();
+        // Nothing held yet: nothing moves.
+        assert!(run.solve_held_shape(&mut mesh, false).unwrap().is_none());
+        assert_eq!(mesh.positions, before.positions);
+        run.ever_held[v] = true;
+        let (report, guard) = run.solve_held_shape(&mut mesh, false).unwrap().unwrap();
+        assert!(
+            report.hinge_energy_after < 0.01 * report.hinge_energy_before,
+            "{report:?}"
+        );
+        assert_eq!(guard.held_vertices, 0);
+        assert!(
+            error(&mesh) < 0.1 * error(&before),
+            "largest hinge error {} -> {} rad",
+            error(&before),
+            error(&mesh)
+        );
+        let mut near = vec![false; mesh.num_vertices()];
+        near[v] = true;
+        run.topo.grow_rings(&mut near, HELD_SHAPE_RINGS);
+        assert_eq!(report.vertices, near.iter().filter(|&&n| n).count());
+        for u in 0..mesh.num_vertices() {
+            if !near[u] {
+                assert_eq!(mesh.positions[u], before.positions[u], "vertex {u} moved");
+            }
+        }
+        // Given back whole, or turned off: nothing moves.
+        let mut off = before.clone();
+        assert!(run.solve_held_shape(&mut off, true).unwrap().is_none());
+        run.params = OffsetParams {
+            held_shape_iterations: 0,
+            ..params
+        };
+        assert!(run.solve_held_shape(&mut off, false).unwrap().is_none());
+        assert_eq!(off.positions, before.positions);
+    }
+
+    #[test]
     fn the_compensation_goes_by_the_vertices_the_guard_never_held() {
         let (_, mut run) = cube_run(4, 0.03);
         while run.steps_done() < run.plan.len() {
