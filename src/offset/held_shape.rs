@@ -4,8 +4,9 @@
 //! chosen by the hinge energy alone (E_sharp: feature hinges at their input
 //! angle, smooth ones at the step start's), with a weak pull to where they
 //! are. The relaxation there only evens the faces out; in a swallowed notch
-//! it left the walls folded into a spike (featuretype at +2%: 15 degrees
-//! mean over the S-shaped step's 40 swallowed floor-crease edges).
+//! it left the walls folded into a spike (featuretype at +2%: 15.4 degrees
+//! mean over the S-shaped step's 40 swallowed floor-crease edges, 2.6 with
+//! this solve).
 
 use crate::mesh::{Topology, TriMesh};
 use crate::metrics::triangle_angles;
@@ -119,11 +120,10 @@ pub fn solve_held_shape(
             count += 1;
         }
     }
-    let length = if count > 0 {
-        length / count as f64
-    } else {
-        1.0
-    };
+    // A region of coincident vertices has no scale of its own: unit length.
+    let length = Some(length / count.max(1) as f64)
+        .filter(|l| *l > 0.0 && l.is_finite())
+        .unwrap_or(1.0);
     let start: Vec<DVec3> = vertices
         .iter()
         .map(|&v| mesh.positions[v as usize])
@@ -515,10 +515,8 @@ mod tests {
         );
         assert!(report.hinge_energy_after < 0.01 * report.hinge_energy_before);
         assert_eq!(report.vertices, region.iter().filter(|&&r| r).count());
-        for u in 0..mesh.num_vertices() {
-            if !region[u] {
-                assert_eq!(mesh.positions[u], before.positions[u], "vertex {u} moved");
-            }
+        for (u, _) in region.iter().enumerate().filter(|(_, inside)| !**inside) {
+            assert_eq!(mesh.positions[u], before.positions[u], "vertex {u} moved");
         }
         // No iterations: nothing moves.
         let mut off = before.clone();

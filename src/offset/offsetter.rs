@@ -1680,10 +1680,8 @@ mod tests {
         near[v] = true;
         run.topo.grow_rings(&mut near, HELD_SHAPE_RINGS);
         assert_eq!(report.vertices, near.iter().filter(|&&n| n).count());
-        for u in 0..mesh.num_vertices() {
-            if !near[u] {
-                assert_eq!(mesh.positions[u], before.positions[u], "vertex {u} moved");
-            }
+        for (u, _) in near.iter().enumerate().filter(|(_, inside)| !**inside) {
+            assert_eq!(mesh.positions[u], before.positions[u], "vertex {u} moved");
         }
         // Given back whole, or turned off: nothing moves.
         let mut off = before.clone();

@@ -127,8 +127,9 @@ pub struct OffsetParams {
     /// vertices the untangle guard has held and their
     /// [`HELD_SHAPE_RINGS`] ring (`offset/held_shape.rs`): there the hinge
     /// energy alone places them, guarded like the step. 0 turns it off.
-    /// Default 20 (featuretype at +2%: dihedral mean 1.256 -> 0.934
-    /// degrees; see docs/RESULTS.md for the gallery).
+    /// Default 20 (featuretype at +2%: dihedral mean 1.256 -> 0.913
+    /// degrees, the nut at -2% 4.135 -> 0.790; see docs/RESULTS.md for
+    /// the gallery).
     pub held_shape_iterations: usize,
     /// After each step (with `relax` on), faces whose smallest angle is below
     /// this many degrees get their neighbourhood relaxed again, guarded like
@@ -223,7 +224,8 @@ pub const HELD_RELAX_RINGS: usize = 8;
 
 /// Rings around the vertices the untangle guard has held that the shape
 /// solve ([`OffsetParams::held_shape_iterations`]) moves too (ours;
-/// featuretype at +2%: dihedral mean 0.962 with none, 0.934 with one).
+/// featuretype at +2%, measured before the solve had its shape rows and
+/// angle floor: dihedral mean 0.962 with none, 0.934 with one).
 pub const HELD_SHAPE_RINGS: usize = 1;
 
 impl Default for OffsetParams {
