@@ -223,9 +223,9 @@ impl OffsetParams {
 pub const HELD_RELAX_RINGS: usize = 8;
 
 /// Rings around the vertices the untangle guard has held that the shape
-/// solve ([`OffsetParams::held_shape_iterations`]) moves too (ours;
-/// featuretype at +2%, measured before the solve had its shape rows and
-/// angle floor: dihedral mean 0.962 with none, 0.934 with one).
+/// solve ([`OffsetParams::held_shape_iterations`]) moves too (ours; one
+/// thread, dihedral mean with none / one: featuretype at +2% 0.920 /
+/// 0.913, the nut at -2% 1.214 / 0.790).
 pub const HELD_SHAPE_RINGS: usize = 1;
 
 impl Default for OffsetParams {
