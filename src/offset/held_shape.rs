@@ -89,55 +89,17 @@ pub fn solve_held_shape(
     region: &[bool],
     options: &HeldShapeOptions,
 ) -> Result<HeldShapeReport, SolveError> {
-    let inside = |v: u32| region.get(v as usize).copied().unwrap_or(false);
-    let vertices: Vec<u32> = (0..mesh.num_vertices() as u32)
-        .filter(|&v| inside(v))
-        .collect();
-    if vertices.is_empty() || options.iterations == 0 {
+    if options.iterations == 0 {
         return Ok(HeldShapeReport::default());
     }
-    let mut column = vec![u32::MAX; mesh.num_vertices()];
-    for (k, &v) in vertices.iter().enumerate() {
-        column[v as usize] = k as u32;
-    }
-    let local: Vec<Hinge> = hinges
-        .iter()
-        .filter(|h| [h.a, h.b, h.c, h.d].into_iter().any(inside))
-        .copied()
-        .collect();
-    let shapes: Vec<FaceShape> = mesh
-        .faces
-        .iter()
-        .filter(|f| f.iter().any(|&v| inside(v)))
-        .filter_map(|&f| FaceShape::new(f, rest, options.shape_weight))
-        .collect();
-    let mut length = 0.0;
-    let mut count = 0usize;
-    for e in 0..topo.num_edges() {
-        let [a, b] = topo.edge(e);
-        if inside(a) || inside(b) {
-            length += (mesh.positions[a as usize] - mesh.positions[b as usize]).length();
-            count += 1;
-        }
-    }
-    // A region of coincident vertices has no scale of its own: unit length.
-    let length = Some(length / count.max(1) as f64)
-        .filter(|l| *l > 0.0 && l.is_finite())
-        .unwrap_or(1.0);
-    let start: Vec<DVec3> = vertices
-        .iter()
-        .map(|&v| mesh.positions[v as usize])
-        .collect();
-    let mut problem = HeldShape {
-        positions: mesh.positions.clone(),
-        vertices: &vertices,
-        column: &column,
-        hinges: &local,
-        shapes: &shapes,
-        kind,
-        start: &start,
-        stay: options.stay_weight / length,
+    let Some(mut problem) = HeldShape::new(mesh, topo, rest, hinges, kind, region, options) else {
+        return Ok(HeldShapeReport::default());
     };
+    let (vertices, start, length) = (
+        problem.vertices.clone(),
+        problem.start.clone(),
+        problem.length,
+    );
     let mut x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
     let lm = LmOptions {
         max_iterations: options.iterations,
@@ -154,7 +116,10 @@ pub fn solve_held_shape(
         let mut r = Vec::new();
         let x: Vec<f64> = at.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
         problem.residuals(&x, &mut r);
-        r.iter().take(local.len()).map(|r| r * r).sum::<f64>()
+        r.iter()
+            .take(problem.hinges.len())
+            .map(|r| r * r)
+            .sum::<f64>()
     };
     let now: Vec<DVec3> = vertices
         .iter()
@@ -163,7 +128,7 @@ pub fn solve_held_shape(
     let (before, after) = (hinge_energy(&start), hinge_energy(&now));
     Ok(HeldShapeReport {
         vertices: vertices.len(),
-        hinges: local.len(),
+        hinges: problem.hinges.len(),
         hinge_energy_before: before,
         hinge_energy_after: after,
         iterations: report.iterations,
@@ -269,20 +234,89 @@ impl FaceShape {
 }
 
 /// Hinge rows, shape rows, then three stay rows per region vertex.
-struct HeldShape<'a> {
+struct HeldShape {
     /// Every vertex's position; the region's are overwritten from `x`.
     positions: Vec<DVec3>,
-    vertices: &'a [u32],
+    /// The region's vertices, in unknown order.
+    vertices: Vec<u32>,
     /// Per vertex, its unknowns' index in `vertices` (`u32::MAX`: fixed).
-    column: &'a [u32],
-    hinges: &'a [Hinge],
-    shapes: &'a [FaceShape],
+    column: Vec<u32>,
+    /// The hinges with a corner in the region.
+    hinges: Vec<Hinge>,
+    /// The faces with a corner in the region.
+    shapes: Vec<FaceShape>,
     kind: SharpResidual,
-    start: &'a [DVec3],
+    /// The region's positions before the solve.
+    start: Vec<DVec3>,
+    /// Mean length of the edges with an end in the region.
+    length: f64,
+    /// Weight of a stay row per unit of move.
     stay: f64,
 }
 
-impl HeldShape<'_> {
+impl HeldShape {
+    /// The problem over the vertices flagged in `region` (see
+    /// [`solve_held_shape`]); `None` when none is.
+    fn new(
+        mesh: &TriMesh,
+        topo: &Topology,
+        rest: &[DVec3],
+        hinges: &[Hinge],
+        kind: SharpResidual,
+        region: &[bool],
+        options: &HeldShapeOptions,
+    ) -> Option<Self> {
+        let inside = |v: u32| region.get(v as usize).copied().unwrap_or(false);
+        let vertices: Vec<u32> = (0..mesh.num_vertices() as u32)
+            .filter(|&v| inside(v))
+            .collect();
+        if vertices.is_empty() {
+            return None;
+        }
+        let mut column = vec![u32::MAX; mesh.num_vertices()];
+        for (k, &v) in vertices.iter().enumerate() {
+            column[v as usize] = k as u32;
+        }
+        let hinges: Vec<Hinge> = hinges
+            .iter()
+            .filter(|h| [h.a, h.b, h.c, h.d].into_iter().any(inside))
+            .copied()
+            .collect();
+        let shapes: Vec<FaceShape> = mesh
+            .faces
+            .iter()
+            .filter(|f| f.iter().any(|&v| inside(v)))
+            .filter_map(|&f| FaceShape::new(f, rest, options.shape_weight))
+            .collect();
+        let (mut length, mut count) = (0.0, 0usize);
+        for e in 0..topo.num_edges() {
+            let [a, b] = topo.edge(e);
+            if inside(a) || inside(b) {
+                length += (mesh.positions[a as usize] - mesh.positions[b as usize]).length();
+                count += 1;
+            }
+        }
+        // A region of coincident vertices has no scale of its own: unit length.
+        let length = Some(length / count.max(1) as f64)
+            .filter(|l| *l > 0.0 && l.is_finite())
+            .unwrap_or(1.0);
+        let start = vertices
+            .iter()
+            .map(|&v| mesh.positions[v as usize])
+            .collect();
+        Some(Self {
+            positions: mesh.positions.clone(),
+            vertices,
+            column,
+            hinges,
+            shapes,
+            kind,
+            start,
+            length,
+            stay: options.stay_weight / length,
+        })
+    }
+
     fn load(&mut self, x: &[f64]) {
         for (k, &v) in self.vertices.iter().enumerate() {
             self.positions[v as usize] = DVec3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]);
@@ -297,10 +331,10 @@ impl HeldShape<'_> {
     }
 }
 
-impl LeastSquares for HeldShape<'_> {
+impl LeastSquares for HeldShape {
     fn pattern(&self) -> JacobianPattern {
         let mut p = JacobianPattern::new(3 * self.vertices.len());
-        for h in self.hinges {
+        for h in &self.hinges {
             p.push_row(
                 [h.a, h.b, h.c, h.d]
                     .into_iter()
@@ -308,7 +342,7 @@ impl LeastSquares for HeldShape<'_> {
                     .flat_map(|c| [3 * c, 3 * c + 1, 3 * c + 2]),
             );
         }
-        for f in self.shapes {
+        for f in &self.shapes {
             for _ in 0..9 {
                 p.push_row(
                     f.corners
@@ -332,7 +366,7 @@ impl LeastSquares for HeldShape<'_> {
                 .iter()
                 .map(|h| sharp::residual(h, &self.positions, self.kind)),
         );
-        for f in self.shapes {
+        for f in &self.shapes {
             let x: Vec<f64> = f
                 .corners
                 .iter()
@@ -353,7 +387,7 @@ impl LeastSquares for HeldShape<'_> {
     fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
         self.load(x);
         out.clear();
-        for h in self.hinges {
+        for h in &self.hinges {
             let g = sharp::gradient(h, &self.positions, self.kind);
             for (v, g) in [h.a, h.b, h.c, h.d].into_iter().zip(g) {
                 if self.free(v).is_some() {
@@ -361,7 +395,7 @@ impl LeastSquares for HeldShape<'_> {
                 }
             }
         }
-        for f in self.shapes {
+        for f in &self.shapes {
             for row in &f.d {
                 for (k, &v) in f.corners.iter().enumerate() {
                     if self.free(v).is_some() {
@@ -417,39 +451,23 @@ mod tests {
         region[nearest(&mesh, DVec3::new(0.5, 0.5, 0.5))] = true;
         region[nearest(&mesh, DVec3::new(0.5, 0.17, 0.5))] = true;
         topo.grow_rings(&mut region, 1);
-        let vertices: Vec<u32> = (0..mesh.num_vertices() as u32)
-            .filter(|&v| region[v as usize])
-            .collect();
-        let mut column = vec![u32::MAX; mesh.num_vertices()];
-        for (k, &v) in vertices.iter().enumerate() {
-            column[v as usize] = k as u32;
-        }
-        let local: Vec<Hinge> = hinges
-            .iter()
-            .filter(|h| [h.a, h.b, h.c, h.d].iter().any(|&v| region[v as usize]))
-            .copied()
-            .collect();
-        let shapes: Vec<FaceShape> = mesh
-            .faces
-            .iter()
-            .filter(|f| f.iter().any(|&v| region[v as usize]))
-            .filter_map(|&f| FaceShape::new(f, &rest, 0.3))
-            .collect();
-        let start: Vec<DVec3> = vertices
-            .iter()
-            .map(|&v| mesh.positions[v as usize])
-            .collect();
-        let mut problem = HeldShape {
-            positions: mesh.positions.clone(),
-            vertices: &vertices,
-            column: &column,
-            hinges: &local,
-            shapes: &shapes,
-            kind: SharpResidual::Angle,
-            start: &start,
-            stay: 0.05,
+        let options = HeldShapeOptions {
+            stay_weight: 0.05,
+            shape_weight: 0.3,
+            ..HeldShapeOptions::default()
         };
-        let x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        let mut problem = HeldShape::new(
+            &mesh,
+            &topo,
+            &rest,
+            &hinges,
+            SharpResidual::Angle,
+            &region,
+            &options,
+        )
+        .unwrap();
+        assert!(!problem.shapes.is_empty() && !problem.hinges.is_empty());
+        let x: Vec<f64> = problem.start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
         let pattern = problem.pattern();
         let mut jac = Vec::new();
         problem.jacobian(&x, &mut jac);
