@@ -421,13 +421,33 @@ mod tests {
     use super::*;
     use crate::mesh::box_mesh;
 
-    /// A unit box of `n` segments per edge, its topology and its hinges
-    /// (rest: the box's own angles).
-    fn box_with_hinges(n: u32) -> (TriMesh, Topology, Vec<Hinge>) {
-        let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), n);
-        let topo = Topology::new(&mesh);
-        let hinges = sharp::hinges(&mesh, &topo, SharpResidual::Angle);
-        (mesh, topo, hinges)
+    /// A unit box of `n` segments per edge with its topology and hinges
+    /// (rest: the box's own angles and faces).
+    struct BoxCase {
+        mesh: TriMesh,
+        topo: Topology,
+        hinges: Vec<Hinge>,
+    }
+
+    impl BoxCase {
+        fn new(n: u32) -> Self {
+            let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), n);
+            let topo = Topology::new(&mesh);
+            let hinges = sharp::hinges(&mesh, &topo, SharpResidual::Angle);
+            Self { mesh, topo, hinges }
+        }
+
+        /// [`solve_held_shape`] on `mesh` (a moved copy of the box).
+        fn solve(
+            &self,
+            mesh: &mut TriMesh,
+            region: &[bool],
+            options: &HeldShapeOptions,
+        ) -> HeldShapeReport {
+            let rest = &self.mesh.positions;
+            let kind = SharpResidual::Angle;
+            solve_held_shape(mesh, &self.topo, rest, &self.hinges, kind, region, options).unwrap()
+        }
     }
 
     fn nearest(mesh: &TriMesh, p: DVec3) -> usize {
@@ -440,13 +460,13 @@ mod tests {
 
     #[test]
     fn the_jacobian_matches_finite_differences() {
-        let (mut mesh, topo, hinges) = box_with_hinges(3);
+        let case = BoxCase::new(3);
+        let (mut mesh, topo) = (case.mesh.clone(), &case.topo);
         // Off the box, so that no hinge sits at its rest.
         for (k, p) in mesh.positions.iter_mut().enumerate() {
             let t = k as f64;
             *p += 0.02 * DVec3::new(t.sin(), (1.7 * t).cos(), (2.3 * t).sin());
         }
-        let rest = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 3).positions;
         let mut region = vec![false; mesh.num_vertices()];
         region[nearest(&mesh, DVec3::new(0.5, 0.5, 0.5))] = true;
         region[nearest(&mesh, DVec3::new(0.5, 0.17, 0.5))] = true;
@@ -456,16 +476,10 @@ mod tests {
             shape_weight: 0.3,
             ..HeldShapeOptions::default()
         };
-        let mut problem = HeldShape::new(
-            &mesh,
-            &topo,
-            &rest,
-            &hinges,
-            SharpResidual::Angle,
-            &region,
-            &options,
-        )
-        .unwrap();
+        let rest = &case.mesh.positions;
+        let kind = SharpResidual::Angle;
+        let mut problem =
+            HeldShape::new(&mesh, topo, rest, &case.hinges, kind, &region, &options).unwrap();
         assert!(!problem.shapes.is_empty() && !problem.hinges.is_empty());
         let x: Vec<f64> = problem.start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
         let pattern = problem.pattern();
@@ -499,8 +513,8 @@ mod tests {
 
     #[test]
     fn a_bent_box_edge_gets_its_angles_back_and_only_the_region_moves() {
-        let (mut mesh, topo, hinges) = box_with_hinges(6);
-        let rest = mesh.positions.clone();
+        let case = BoxCase::new(6);
+        let (mut mesh, topo, hinges) = (case.mesh.clone(), &case.topo, &case.hinges);
         // A vertex inside the box edge x = y = 0.5, pushed out diagonally:
         // the edge's dihedral angles there and on its faces break.
         let v = nearest(&mesh, DVec3::new(0.5, 0.5, 0.0));
@@ -515,16 +529,7 @@ mod tests {
         region[v] = true;
         topo.grow_rings(&mut region, 1);
         let before = mesh.clone();
-        let report = solve_held_shape(
-            &mut mesh,
-            &topo,
-            &rest,
-            &hinges,
-            SharpResidual::Angle,
-            &region,
-            &HeldShapeOptions::default(),
-        )
-        .unwrap();
+        let report = case.solve(&mut mesh, &region, &HeldShapeOptions::default());
         assert!(
             energy(&mesh) < 0.01 * energy(&before),
             "{} -> {}",
@@ -542,16 +547,7 @@ mod tests {
             iterations: 0,
             ..HeldShapeOptions::default()
         };
-        solve_held_shape(
-            &mut off,
-            &topo,
-            &rest,
-            &hinges,
-            SharpResidual::Angle,
-            &region,
-            &options,
-        )
-        .unwrap();
+        case.solve(&mut off, &region, &options);
         assert_eq!(off.positions, before.positions);
     }
 
@@ -559,8 +555,8 @@ mod tests {
     fn a_face_squeezed_flat_in_its_plane_widens_again_with_the_shape_rows() {
         // Within a flat face every hinge is at rest, so only the shape rows
         // see a vertex pushed almost onto its neighbours' chord.
-        let (mut mesh, topo, hinges) = box_with_hinges(6);
-        let rest = mesh.positions.clone();
+        let case = BoxCase::new(6);
+        let (mut mesh, topo, rest) = (case.mesh.clone(), &case.topo, &case.mesh.positions);
         let v = nearest(&mesh, DVec3::new(0.0, 0.0, 0.5));
         let ring = topo.vertex_neighbors(v).to_vec();
         let spacing = rest[v].distance(rest[ring[0] as usize]);
@@ -581,16 +577,7 @@ mod tests {
                 shape_weight: weight,
                 ..HeldShapeOptions::default()
             };
-            solve_held_shape(
-                &mut m,
-                &topo,
-                &rest,
-                &hinges,
-                SharpResidual::Angle,
-                &region,
-                &options,
-            )
-            .unwrap();
+            case.solve(&mut m, &region, &options);
             let after = min_angle(&m);
             assert_eq!(
                 after > squeezed + 10.0,
@@ -602,7 +589,8 @@ mod tests {
 
     #[test]
     fn a_face_the_solve_squeezes_gets_its_corners_back_and_a_fair_move_stays() {
-        let (before, topo, _) = box_with_hinges(6);
+        let case = BoxCase::new(6);
+        let (before, topo) = (case.mesh.clone(), &case.topo);
         let v = nearest(&before, DVec3::new(0.0, 0.0, 0.5));
         let u = nearest(&before, DVec3::new(1.0 / 3.0, -1.0 / 3.0, 0.5));
         let spacing =
