@@ -601,7 +601,7 @@ mod tests {
         mesh.positions[u] += DVec3::new(0.05 * spacing, 0.0, 0.0);
         let moved = mesh.clone();
         assert_eq!(
-            put_back_squeezed(&mut mesh, &before, &topo, &[v as u32, u as u32], 10.0),
+            put_back_squeezed(&mut mesh, &before, topo, &[v as u32, u as u32], 10.0),
             1
         );
         assert_eq!(mesh.positions[v], before.positions[v]);
@@ -609,7 +609,7 @@ mod tests {
         // With no floor, both stay.
         let mut kept = moved.clone();
         assert_eq!(
-            put_back_squeezed(&mut kept, &before, &topo, &[v as u32, u as u32], 0.0),
+            put_back_squeezed(&mut kept, &before, topo, &[v as u32, u as u32], 0.0),
             0
         );
         assert_eq!(kept.positions, moved.positions);
