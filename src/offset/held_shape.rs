@@ -1,9 +1,10 @@
 //! Shape solve over the vertices the untangle guard has held (ours): where
 //! the guard keeps vertices back, the field's target is out of reach (a
 //! swallowed notch, faces a moving crease overruns), so their positions are
-//! chosen by the hinge energy alone (E_sharp: feature hinges at their input
-//! angle, smooth ones at the step start's), with a weak pull to where they
-//! are. The relaxation there only evens the faces out; in a swallowed notch
+//! chosen by the hinge energy (E_sharp: feature hinges at their input
+//! angle, smooth ones at the step start's), with rows that keep each face
+//! a scaled and moved copy of its input face and a weak pull to where they
+//! are; a face the solve squeezes below a floor gets its corners back. The relaxation there only evens the faces out; in a swallowed notch
 //! it left the walls folded into a spike (featuretype at +2%: 15.4 degrees
 //! mean over the S-shaped step's 40 swallowed floor-crease edges, 2.6 with
 //! this solve).
@@ -25,10 +26,11 @@ pub struct HeldShapeOptions {
     /// Weight of a vertex's pull to its start, per mean edge length of the
     /// region, against a hinge's angle error in radians. Default 0.01.
     pub stay_weight: f64,
-    /// Weight of a face's change of shape against its rest shape (what is
-    /// left of its edges after the best scaling, over its rest size),
-    /// against a hinge's angle error in radians: the hinges alone are
-    /// indifferent to a face squeezed to no width. Default 0.1.
+    /// Weight of a face's departure from a scaled copy of its rest face
+    /// (what is left of its edges after the best scaling of the rest edges,
+    /// over the rest size; a turned face departs too, by about the sine of
+    /// the turn), against a hinge's angle error in radians: the hinges
+    /// alone are indifferent to a face squeezed to no width. Default 0.1.
     pub shape_weight: f64,
     /// A face the solve leaves with a smaller angle than this (degrees)
     /// and than it had before gets its corners back, for a few rounds
@@ -60,7 +62,7 @@ pub struct HeldShapeReport {
     pub hinges: usize,
     /// Sum of the squared hinge residuals (radians or cosines) before.
     pub hinge_energy_before: f64,
-    /// The same after (before the step's guard).
+    /// The same after, the put-back included (before the step's guard).
     pub hinge_energy_after: f64,
     /// Levenberg–Marquardt iterations run.
     pub iterations: usize,
@@ -70,8 +72,11 @@ pub struct HeldShapeReport {
 }
 
 /// Moves the vertices flagged in `region` (one flag per vertex of `mesh`)
-/// so that the hinges touching them come closer to their rest values; the
-/// other vertices stay.
+/// so that the hinges touching them come closer to their rest values and
+/// their faces stay near scaled copies of the rest faces; the other
+/// vertices stay. Then a face left below
+/// [`HeldShapeOptions::min_angle_deg`] (and below its angle before) gets
+/// its corners back.
 ///
 /// - `mesh`: the positions to change; `topo`: its connectivity.
 /// - `rest`: the `|V|` positions whose face shapes the faces keep up to
@@ -613,5 +618,75 @@ mod tests {
             0
         );
         assert_eq!(kept.positions, moved.positions);
+    }
+
+    /// `FaceShape`'s rows applied to the corners `p`.
+    fn shape_rows(f: &FaceShape, p: [DVec3; 3]) -> Vec<f64> {
+        let x: Vec<f64> = p.iter().flat_map(|q| q.to_array()).collect();
+        f.d.iter()
+            .map(|row| row.iter().zip(&x).map(|(a, b)| a * b).sum())
+            .collect()
+    }
+
+    #[test]
+    fn the_shape_rows_vanish_on_scaled_copies_and_measure_the_rest() {
+        let rest = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.2, 0.1),
+            DVec3::new(0.3, 0.8, -0.2),
+        ];
+        let weight = 0.7;
+        let f = FaceShape::new([0, 1, 2], &rest, weight).unwrap();
+        let shift = DVec3::new(3.0, -1.0, 2.0);
+        for p in [rest, rest.map(|q| 0.25 * q + shift)] {
+            let r = shape_rows(&f, p);
+            assert!(r.iter().all(|v| v.abs() < 1e-12), "{r:?}");
+        }
+        // Elsewhere: the edges less their best multiple of the rest edges,
+        // written out here, over the rest size.
+        let p = [
+            DVec3::new(0.1, -0.3, 0.2),
+            DVec3::new(0.9, 0.5, 0.0),
+            DVec3::new(0.2, 0.4, 0.6),
+        ];
+        let edges = |c: [DVec3; 3]| [c[1] - c[0], c[2] - c[1], c[0] - c[2]];
+        let (e, q) = (edges(rest), edges(p));
+        let e2: f64 = e.iter().map(|v| v.length_squared()).sum();
+        let best: f64 = e.iter().zip(&q).map(|(a, b)| a.dot(*b)).sum::<f64>() / e2;
+        let expected: Vec<f64> = e
+            .iter()
+            .zip(&q)
+            .flat_map(|(a, b)| ((*b - best * *a) * weight / e2.sqrt()).to_array())
+            .collect();
+        let r = shape_rows(&f, p);
+        for (got, want) in r.iter().zip(&expected) {
+            assert!((got - want).abs() < 1e-12, "{r:?} against {expected:?}");
+        }
+        assert!(expected.iter().any(|v| v.abs() > 0.05));
+    }
+
+    #[test]
+    fn a_face_already_thin_goes_back_only_where_the_solve_made_it_thinner() {
+        let case = BoxCase::new(6);
+        let topo = &case.topo;
+        let v = nearest(&case.mesh, DVec3::new(0.0, 0.0, 0.5));
+        // The grid's spacing: `v` slides towards its neighbour at +x.
+        let spacing = 1.0 / 6.0;
+        // Before the solve `v` already squeezes faces below the floor.
+        let mut before = case.mesh.clone();
+        before.positions[v] += DVec3::new(0.9 * spacing, 0.0, 0.0);
+        for (further, goes_back) in [(0.05, true), (-0.3, false)] {
+            let mut mesh = before.clone();
+            mesh.positions[v] += DVec3::new(further * spacing, 0.0, 0.0);
+            let moved = mesh.positions[v];
+            let back = put_back_squeezed(&mut mesh, &before, topo, &[v as u32], 10.0);
+            assert_eq!(back == 1, goes_back, "moved by {further}");
+            let want = if goes_back {
+                before.positions[v]
+            } else {
+                moved
+            };
+            assert_eq!(mesh.positions[v], want);
+        }
     }
 }

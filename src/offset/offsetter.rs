@@ -832,10 +832,11 @@ impl Offsetter {
     }
 
     /// Places the vertices the untangle guard has ever held, and their
-    /// [`HELD_SHAPE_RINGS`] ring, by the hinge energy alone
-    /// (`offset/held_shape.rs`), then guards that move as the step was
-    /// guarded. Skipped when relaxation or the guard is off, the step was
-    /// given back whole, or nothing was ever held.
+    /// [`HELD_SHAPE_RINGS`] ring, by the hinge energy with shape rows
+    /// (`offset/held_shape.rs`; the user's fixed parts stay), then guards
+    /// that move as the step was guarded. Skipped when relaxation, the
+    /// guard or the sharp term is off, the step was given back whole, or
+    /// nothing was ever held.
     fn solve_held_shape(
         &mut self,
         mesh: &mut TriMesh,
@@ -845,6 +846,7 @@ impl Offsetter {
         if iterations == 0
             || !self.params.relax
             || !self.params.untangle
+            || !self.params.sharp
             || given_back
             || !self.ever_held.iter().any(|&h| h)
         {
@@ -852,6 +854,12 @@ impl Offsetter {
         }
         let mut region = self.ever_held.clone();
         self.topo.grow_rings(&mut region, HELD_SHAPE_RINGS);
+        // The user's fixed parts stay where the step's solve pins them.
+        if let Some(g) = &self.groups {
+            for (r, &fixed) in region.iter_mut().zip(&g.fixed_vertex) {
+                *r &= !fixed;
+            }
+        }
         let before = mesh.positions.clone();
         let options = HeldShapeOptions {
             iterations,
@@ -1688,6 +1696,12 @@ mod tests {
         assert!(run.solve_held_shape(&mut off, true).unwrap().is_none());
         run.params = OffsetParams {
             held_shape_iterations: 0,
+            ..params.clone()
+        };
+        assert!(run.solve_held_shape(&mut off, false).unwrap().is_none());
+        // Without the sharp term there are no input angles to go back to.
+        run.params = OffsetParams {
+            sharp: false,
             ..params
         };
         assert!(run.solve_held_shape(&mut off, false).unwrap().is_none());

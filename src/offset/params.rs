@@ -126,7 +126,9 @@ pub struct OffsetParams {
     /// Levenberg–Marquardt iterations per step of the shape solve over the
     /// vertices the untangle guard has held and their
     /// [`HELD_SHAPE_RINGS`] ring (`offset/held_shape.rs`): there the hinge
-    /// energy alone places them, guarded like the step. 0 turns it off.
+    /// energy places them, with rows that keep each face a scaled copy of
+    /// its input face, guarded like the step (not with `sharp` off, and
+    /// the user's fixed parts stay). 0 turns it off.
     /// Default 20 (featuretype at +2%: dihedral mean 1.256 -> 0.913
     /// degrees, the nut at -2% 4.135 -> 0.790; see docs/RESULTS.md for
     /// the gallery).
