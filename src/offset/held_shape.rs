@@ -10,10 +10,10 @@
 //! this solve).
 
 use crate::mesh::{Topology, TriMesh};
-use crate::metrics::triangle_angles;
 use crate::offset::energy::sharp::{self, Hinge};
 use crate::offset::lm::{LeastSquares, LmOptions, levenberg_marquardt};
 use crate::offset::params::SharpResidual;
+use crate::offset::sliver_repair::face_min_angle;
 use crate::offset::sparse_solve::{JacobianPattern, SolveError};
 use glam::DVec3;
 use serde::Serialize;
@@ -159,9 +159,6 @@ fn put_back_squeezed(
     if min_angle_deg <= 0.0 {
         return 0;
     }
-    let smallest = |m: &TriMesh, f: usize| {
-        triangle_angles(&m.triangle(f)).map_or(0.0, |a| a[0].min(a[1]).min(a[2]))
-    };
     let mut faces: Vec<usize> = vertices
         .iter()
         .flat_map(|&v| topo.vertex_faces(v as usize).iter().map(|&f| f as usize))
@@ -174,8 +171,8 @@ fn put_back_squeezed(
             .iter()
             .copied()
             .filter(|&f| {
-                let now = smallest(mesh, f);
-                now < min_angle_deg && now < smallest(before, f)
+                let now = face_min_angle(mesh, f);
+                now < min_angle_deg && now < face_min_angle(before, f)
             })
             .collect();
         if squeezed.is_empty() {
@@ -235,6 +232,13 @@ impl FaceShape {
             }
         }
         Some(Self { corners, d })
+    }
+
+    /// The rows' values with the corners at `positions` (one per vertex).
+    fn rows(&self, positions: &[DVec3]) -> [f64; 9] {
+        let x = self.corners.map(|v| positions[v as usize]);
+        self.d
+            .map(|row| (0..9).map(|c| row[c] * x[c / 3][c % 3]).sum::<f64>())
     }
 }
 
@@ -372,15 +376,7 @@ impl LeastSquares for HeldShape {
                 .map(|h| sharp::residual(h, &self.positions, self.kind)),
         );
         for f in &self.shapes {
-            let x: Vec<f64> = f
-                .corners
-                .iter()
-                .flat_map(|&v| self.positions[v as usize].to_array())
-                .collect();
-            out.extend(
-                f.d.iter()
-                    .map(|row| row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>()),
-            );
+            out.extend(f.rows(&self.positions));
         }
         for (k, s) in self.start.iter().enumerate() {
             for (i, si) in s.to_array().into_iter().enumerate() {
@@ -569,8 +565,7 @@ mod tests {
         let min_angle = |m: &TriMesh| {
             topo.vertex_faces(v)
                 .iter()
-                .filter_map(|&f| triangle_angles(&m.triangle(f as usize)))
-                .map(|a| a[0].min(a[1]).min(a[2]))
+                .map(|&f| face_min_angle(m, f as usize))
                 .fold(f64::INFINITY, f64::min)
         };
         let mut region = vec![false; mesh.num_vertices()];
@@ -620,14 +615,6 @@ mod tests {
         assert_eq!(kept.positions, moved.positions);
     }
 
-    /// `FaceShape`'s rows applied to the corners `p`.
-    fn shape_rows(f: &FaceShape, p: [DVec3; 3]) -> Vec<f64> {
-        let x: Vec<f64> = p.iter().flat_map(|q| q.to_array()).collect();
-        f.d.iter()
-            .map(|row| row.iter().zip(&x).map(|(a, b)| a * b).sum())
-            .collect()
-    }
-
     #[test]
     fn the_shape_rows_vanish_on_scaled_copies_and_measure_the_rest() {
         let rest = [
@@ -639,7 +626,7 @@ mod tests {
         let f = FaceShape::new([0, 1, 2], &rest, weight).unwrap();
         let shift = DVec3::new(3.0, -1.0, 2.0);
         for p in [rest, rest.map(|q| 0.25 * q + shift)] {
-            let r = shape_rows(&f, p);
+            let r = f.rows(&p);
             assert!(r.iter().all(|v| v.abs() < 1e-12), "{r:?}");
         }
         // Elsewhere: the edges less their best multiple of the rest edges,
@@ -658,7 +645,7 @@ mod tests {
             .zip(&q)
             .flat_map(|(a, b)| ((*b - best * *a) * weight / e2.sqrt()).to_array())
             .collect();
-        let r = shape_rows(&f, p);
+        let r = f.rows(&p);
         for (got, want) in r.iter().zip(&expected) {
             assert!((got - want).abs() < 1e-12, "{r:?} against {expected:?}");
         }

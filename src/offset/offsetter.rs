@@ -817,18 +817,28 @@ impl Offsetter {
             self.miter.onto_primitives(&before, &mut mesh.positions);
         }
         let guard = if self.params.untangle && guard {
-            // Given back whole, a repair is only undone: no wider hold.
-            let options = UntangleOptions {
-                max_widened_rings: 0,
-                ..UntangleOptions::default()
-            };
-            let (report, pairs) = untangle(&before, mesh, &self.topo, &self.allowed, &options)?;
-            self.allowed.advance(&pairs, mesh)?;
-            report
+            self.guard_move(&before, mesh)?
         } else {
             UntangleReport::default()
         };
         Ok(Some((repair, guard)))
+    }
+
+    /// Guards a move of `mesh` from `before` (the step's result) made after
+    /// the step's guard: undone where it crosses or turns faces over, never
+    /// held wider, since the vertices it moved were the step's already.
+    fn guard_move(
+        &mut self,
+        before: &[DVec3],
+        mesh: &mut TriMesh,
+    ) -> Result<UntangleReport, OffsetError> {
+        let options = UntangleOptions {
+            max_widened_rings: 0,
+            ..UntangleOptions::default()
+        };
+        let (report, pairs) = untangle(before, mesh, &self.topo, &self.allowed, &options)?;
+        self.allowed.advance(&pairs, mesh)?;
+        Ok(report)
     }
 
     /// Places the vertices the untangle guard has ever held, and their
@@ -874,14 +884,7 @@ impl Offsetter {
             &region,
             &options,
         )?;
-        // Undone where it crosses or turns faces over, never held wider: the
-        // vertices it moves were the step's already.
-        let options = UntangleOptions {
-            max_widened_rings: 0,
-            ..UntangleOptions::default()
-        };
-        let (guard, pairs) = untangle(&before, mesh, &self.topo, &self.allowed, &options)?;
-        self.allowed.advance(&pairs, mesh)?;
+        let guard = self.guard_move(&before, mesh)?;
         Ok(Some((report, guard)))
     }
 

@@ -71,7 +71,7 @@ pub struct SliverReport {
 const SETTLE_ROUNDS: usize = 8;
 
 /// Smallest interior angle of face `f` (degrees; 0 for a degenerate face).
-fn face_min_angle(mesh: &TriMesh, f: usize) -> f64 {
+pub(super) fn face_min_angle(mesh: &TriMesh, f: usize) -> f64 {
     triangle_angles(&mesh.triangle(f)).map_or(0.0, |a| a[0].min(a[1]).min(a[2]))
 }
 

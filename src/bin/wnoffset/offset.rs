@@ -50,7 +50,7 @@ pub(crate) struct OffsetArgs {
     /// More passes of it each step around the vertices an earlier step's untangle guard held.
     #[arg(long, default_value_t = OffsetParams::default().held_relax_passes)]
     held_relax_passes: usize,
-    /// Levenberg-Marquardt iterations each step placing the vertices the untangle guard has held (and one ring) by the hinge energy alone; 0 turns it off.
+    /// Levenberg-Marquardt iterations each step placing the vertices the untangle guard has held (and one ring) by the hinge energy and the input's face shapes; 0 turns it off.
     #[arg(long, default_value_t = OffsetParams::default().held_shape_iterations)]
     held_shape_iterations: usize,
     /// After each step, relax again around faces with an angle below this (degrees; 0: off).
