@@ -1,6 +1,7 @@
 //! wnoffset: feature-preserving, intersection-free offsetting of triangle meshes
 //! by the variational smoothed-winding-number method.
 //!
+//! - [`spatial`]: the BVH and the queries over it (closest point, ray cast, projection).
 //! - [`mesh`]: the triangle mesh, its connectivity, file IO and validation.
 //! - [`field`]: the Gaussian-smoothed winding number and its gradients.
 //! - [`layer`]: the padding (prism / hexahedron) layer between a surface and its offsets.
@@ -13,3 +14,4 @@ pub mod layer;
 pub mod mesh;
 pub mod metrics;
 pub mod offset;
+pub mod spatial;

@@ -5,8 +5,9 @@ use glam::DVec3;
 use std::collections::BTreeMap;
 mod common;
 
-use wnoffset::mesh::{LoadOptions, SurfaceLocator, TriMesh, box_mesh, load_mesh};
+use wnoffset::mesh::{LoadOptions, TriMesh, box_mesh, load_mesh};
 use wnoffset::offset::{CancelToken, Controls, Distance, NoProgress, OffsetParams, Offsetter};
+use wnoffset::spatial::SurfaceLocator;
 
 /// Two boxes side by side, part 0 on the left, part 1 on the right.
 fn two_boxes() -> (TriMesh, Vec<u32>) {

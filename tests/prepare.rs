@@ -12,12 +12,12 @@ use common::{data_dir, run_ok, wnoffset_cli};
 use glam::DVec3;
 use std::path::Path;
 use wnoffset::mesh::io::read_mesh;
-use wnoffset::mesh::project::{SegmentProjector, TriangleProjector};
 use wnoffset::mesh::{
     EdgeKind, LoadOptions, PrepareOptions, Prepared, Topology, TriMesh, classify_edges,
     min_angle_deg, prepare, suitability,
 };
 use wnoffset::metrics::self_intersections;
+use wnoffset::spatial::{SegmentProjector, TriangleProjector};
 
 /// The files the preparation must handle.
 const RAW: [&str; 4] = [

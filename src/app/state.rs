@@ -3,9 +3,10 @@
 
 use super::worker::{MetricsResult, SlicePlane, SliceResult, SliceSource};
 use crate::field::Axis;
+use crate::mesh::TriMesh;
 use crate::mesh::patches::PatchInfo;
-use crate::mesh::{RayCaster, TriMesh};
 use crate::offset::{Distance, OffsetParams, OffsetReport, ProgressEvent, Scheme};
+use crate::spatial::RayCaster;
 use eframe::egui;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};

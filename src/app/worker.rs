@@ -9,7 +9,7 @@ use crate::field::{
     Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned, slice_plane,
 };
 use crate::mesh::{
-    LoadOptions, PrepareOptions, RayCaster, Topology, TriMesh, feature_edges, load_mesh,
+    LoadOptions, PrepareOptions, Topology, TriMesh, feature_edges, load_mesh,
     patches::{PatchInfo, classify_patches},
     prepare, segment_by_features, suitability,
 };
@@ -18,6 +18,7 @@ use crate::metrics::{
     kept_crease_figures, self_intersections, vertex_distances,
 };
 use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
+use crate::spatial::RayCaster;
 use eframe::egui;
 use glam::DVec3;
 use std::path::PathBuf;

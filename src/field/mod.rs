@@ -1,6 +1,5 @@
 //! The Gaussian-smoothed winding number field (paper IV-A, supp. A.1, A.3).
 
-mod bvh;
 mod far_field;
 mod kernel;
 mod quadrature;
@@ -9,12 +8,9 @@ mod slice;
 mod swn;
 mod triangle;
 
-pub use bvh::{Bvh, BvhNode};
 pub use kernel::Kernel;
 pub use quadrature::{DUNAVANT_6, DUNAVANT_7, MAX_GAUSS_ORDER, TriangleRule, gauss_legendre};
-pub use reference::{
-    ReferenceOptions, closest_point_on_triangle, point_triangle_distance, reference_value,
-};
+pub use reference::{ReferenceOptions, reference_value};
 pub use slice::{Axis, SliceGrid, slice_axis_aligned, slice_plane};
 pub use swn::{
     FieldError, FieldOptions, FieldSample, FieldWorkspace, SmoothedWindingNumber, solid_angle,

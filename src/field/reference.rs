@@ -5,6 +5,7 @@
 use super::kernel::Kernel;
 use super::quadrature::DUNAVANT_7;
 use crate::mesh::TriMesh;
+use crate::spatial::point_triangle_distance;
 use glam::DVec3;
 
 /// Accuracy knob of the reference: a (sub)triangle is split into four while its
@@ -79,50 +80,4 @@ fn subdivide(
             w * area * n.dot(k.x(q, x))
         })
         .sum()
-}
-
-/// Euclidean distance from `p` to triangle `t` (Ericson, Real-Time Collision Detection 5.1.5).
-pub fn point_triangle_distance(p: DVec3, t: &[DVec3; 3]) -> f64 {
-    (p - closest_point_on_triangle(p, t)).length()
-}
-
-/// The point of triangle `t` closest to `p`.
-pub fn closest_point_on_triangle(p: DVec3, t: &[DVec3; 3]) -> DVec3 {
-    let (a, b, c) = (t[0], t[1], t[2]);
-    let ab = b - a;
-    let ac = c - a;
-    let ap = p - a;
-    let d1 = ab.dot(ap);
-    let d2 = ac.dot(ap);
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = p - b;
-    let d3 = ab.dot(bp);
-    let d4 = ac.dot(bp);
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return a + ab * (d1 / (d1 - d3));
-    }
-    let cp = p - c;
-    let d5 = ab.dot(cp);
-    let d6 = ac.dot(cp);
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return a + ac * (d2 / (d2 - d6));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let v = vb * denom;
-    let w = vc * denom;
-    a + ab * v + ac * w
 }

@@ -2,7 +2,6 @@
 //! gradient and vertex gradients, accelerated by a BVH whose nodes carry
 //! far-field expansions (`far_field.rs`).
 
-use super::bvh::{Bvh, group_order};
 use super::far_field::{FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::{Kernel, fast_atan2, fast_atan2_lanes};
 use super::triangle::{
@@ -10,6 +9,7 @@ use super::triangle::{
     triangle_integrals_sharing,
 };
 use crate::mesh::TriMesh;
+use crate::spatial::{Bvh, BvhNode, Traversal, group_order};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -414,34 +414,21 @@ impl SmoothedWindingNumber {
         want_gradient: bool,
         stack: &mut Vec<u32>,
     ) {
-        let near = self.rule.near;
-        let near2 = near * near;
-        let (glo, ghi) = points.iter().fold(
+        let (lo, hi) = points.iter().fold(
             (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
         );
-        stack.clear();
-        stack.push(0);
-        while let Some(i) = stack.pop() {
-            let node = &self.bvh.nodes[i as usize];
-            let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
-            if gap.length_squared() > near2 {
-                let centre = node.centre();
-                let to_box = (glo - centre).max(centre - ghi).max(DVec3::ZERO);
-                if to_box.length_squared() > self.reach2[i as usize] {
-                    self.clusters[i as usize].add_values(points, |k, w| out[k].value += w);
-                    continue;
-                }
-            }
-            if !node.is_leaf() {
-                stack.push(node.first);
-                stack.push(node.first + 1);
-                continue;
-            }
-            for (block, block_out) in points.chunks(LANES).zip(out.chunks_mut(LANES)) {
-                self.leaf_block(i as usize, block, block_out, want_gradient);
-            }
-        }
+        let near = self.rule.near;
+        let mut group = GroupWalk {
+            field: self,
+            points,
+            out,
+            want_gradient,
+            lo,
+            hi,
+            near2: near * near,
+        };
+        self.bvh.traverse(stack, &mut group);
     }
 
     /// Adds the field of leaf `leaf` at up to [`LANES`] points.
@@ -517,6 +504,47 @@ impl SmoothedWindingNumber {
     }
 }
 
+/// The treecode walk of [`SmoothedWindingNumber::evaluate_group`] for one
+/// group of points with the box `lo..hi`.
+struct GroupWalk<'a> {
+    field: &'a SmoothedWindingNumber,
+    points: &'a [DVec3],
+    out: &'a mut [FieldSample],
+    want_gradient: bool,
+    lo: DVec3,
+    hi: DVec3,
+    near2: f64,
+}
+
+impl Traversal for GroupWalk<'_> {
+    /// A cluster farther than `near` from the group's box and beyond its
+    /// expansion's reach from every point is taken whole, as its expansion.
+    #[inline(always)]
+    fn enter(&mut self, index: u32, node: &BvhNode) -> bool {
+        let (glo, ghi) = (self.lo, self.hi);
+        let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
+        if gap.length_squared() > self.near2 {
+            let centre = node.centre();
+            let to_box = (glo - centre).max(centre - ghi).max(DVec3::ZERO);
+            if to_box.length_squared() > self.field.reach2[index as usize] {
+                let out = &mut *self.out;
+                self.field.clusters[index as usize]
+                    .add_values(self.points, |k, w| out[k].value += w);
+                return false;
+            }
+        }
+        true
+    }
+
+    #[inline(always)]
+    fn leaf(&mut self, index: u32, _: &BvhNode) {
+        for (block, block_out) in self.points.chunks(LANES).zip(self.out.chunks_mut(LANES)) {
+            self.field
+                .leaf_block(index as usize, block, block_out, self.want_gradient);
+        }
+    }
+}
+
 /// Query points evaluated together, one SIMD lane each, by the leaf stage of
 /// the treecode.
 const LANES: usize = 4;
@@ -576,7 +604,7 @@ fn solid_angles<const L: usize>(v: &[DVec3; 3], q: &[[f64; L]; 3]) -> [f64; L] {
 }
 
 /// The moments of every BVH node about its box centre
-/// ([`BvhNode::centre`](super::bvh::BvhNode::centre)),
+/// ([`BvhNode::centre`]),
 /// children before parents: of the leaves from their faces, of inner nodes by
 /// shifting their children's moments (O(n) in all).
 ///
@@ -656,7 +684,7 @@ fn coplanar_shared_edges(faces: &[Face]) -> Vec<u8> {
 }
 
 /// The contiguous run of faces (in leaf order) below `node`.
-fn leaf_range(bvh: &Bvh, node: &super::bvh::BvhNode) -> (usize, usize) {
+fn leaf_range(bvh: &Bvh, node: &BvhNode) -> (usize, usize) {
     let mut lo = node;
     while !lo.is_leaf() {
         lo = &bvh.nodes[lo.first as usize];

@@ -1,7 +1,8 @@
 //! Faces of a remeshed surface that face the wrong way (ours): a check of a
 //! preparation against the surface it was made from.
 
-use super::{SurfaceLocator, TriMesh};
+use super::TriMesh;
+use crate::spatial::SurfaceLocator;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 

@@ -1,6 +1,5 @@
 //! Triangle meshes: storage, connectivity, file IO, validation and features.
 
-mod closest_point;
 mod error;
 mod features;
 mod inverted_faces;
@@ -9,9 +8,7 @@ mod normalize;
 pub mod patches;
 mod prepare;
 pub mod primitive_snap;
-pub mod project;
 pub mod quadric_fit;
-mod raycast;
 mod remesh;
 mod segment;
 mod shapes;
@@ -20,7 +17,6 @@ mod topology;
 mod trimesh;
 pub mod validation;
 
-pub use closest_point::{ClosestPoint, SurfaceLocator};
 pub use error::{MeshError, Warning};
 pub use features::{EdgeKind, classify_edges, dihedral_angle, feature_edges, sharp_edges};
 pub use inverted_faces::inverted_faces;
@@ -32,7 +28,6 @@ pub use prepare::{
     PrepareReport, Prepared, SUITABLE_MAX_EDGE_SIGMAS, SUITABLE_MIN_ANGLE_DEG,
     SUITABLE_REACH_SIGMAS, Suitability, max_edge_length, min_angle_deg, prepare, suitability,
 };
-pub use raycast::{RayCaster, RayHit, ray_triangle};
 pub use remesh::{
     DEFAULT_CURVATURE_ANGLE, RemeshError, RemeshOptions, RemeshStats, Remeshed, remesh,
 };

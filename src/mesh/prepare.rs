@@ -19,7 +19,7 @@ use super::remesh::{DEFAULT_CURVATURE_ANGLE, RemeshError, RemeshOptions, remesh}
 use super::sliver_patches::MergedSliver;
 use super::validation::{ValidateOptions, find_cracks, validate_tracked};
 use super::{MeshError, Topology, TriMesh, Warning, inverted_faces};
-use crate::field::Bvh;
+use crate::spatial::Bvh;
 
 /// Default smoothing width as a fraction of the bounding box's major axis
 /// (the offset's default, see DESIGN.md section 2).

@@ -26,10 +26,10 @@ use rayon::prelude::*;
 
 use super::patches::{Members, patch_members};
 use super::primitive_snap::{exact_primitive, project_onto_all};
-use super::project::{SegmentProjector, TriangleProjector};
 use super::quadric_fit::Shape;
 use super::sliver_patches::{MergedSliver, merge_sliver_patches};
 use super::{EdgeKind, Topology, TriMesh, classify_edges};
+use crate::spatial::{SegmentProjector, TriangleProjector};
 
 /// "No element" marker for halfedge, face and curve indices.
 const NONE: u32 = u32::MAX;

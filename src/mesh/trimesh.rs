@@ -151,3 +151,12 @@ impl TriMesh {
             .unwrap_or(0.0)
     }
 }
+
+impl crate::spatial::IndexedTriangles for TriMesh {
+    fn positions(&self) -> &[DVec3] {
+        &self.positions
+    }
+    fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+}

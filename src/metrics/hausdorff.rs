@@ -11,7 +11,8 @@
 //! surface.
 
 use super::error::{MetricsError, check_mesh};
-use crate::mesh::{SurfaceLocator, TriMesh};
+use crate::mesh::TriMesh;
+use crate::spatial::SurfaceLocator;
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;

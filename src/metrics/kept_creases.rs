@@ -43,8 +43,8 @@
 use super::dihedral::{DeviationSummary, DihedralDeviation};
 use super::error::MetricsError;
 use super::quality::{AngleQuality, angle_quality_where};
-use crate::mesh::project::closest_point_on_segment;
-use crate::mesh::{SurfaceLocator, Topology, TriMesh};
+use crate::mesh::{Topology, TriMesh};
+use crate::spatial::{SurfaceLocator, closest_point_on_segment};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashSet;

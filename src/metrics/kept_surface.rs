@@ -17,7 +17,8 @@
 //! point is [`super::kept_creases`].
 
 use super::kept_creases::KEPT_CREASE_TOLERANCE;
-use crate::mesh::{SurfaceLocator, TriMesh};
+use crate::mesh::TriMesh;
+use crate::spatial::SurfaceLocator;
 use rayon::prelude::*;
 
 /// Per vertex of `input`: whether its offset point `p + target n` (`n` its

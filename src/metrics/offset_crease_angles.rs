@@ -32,7 +32,8 @@
 
 use super::dihedral::{edge_frame, signed_angle_deg};
 use super::error::{MetricsError, check_same_connectivity};
-use crate::mesh::{SurfaceLocator, Topology, TriMesh, segment_by_features};
+use crate::mesh::{Topology, TriMesh, segment_by_features};
+use crate::spatial::SurfaceLocator;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;

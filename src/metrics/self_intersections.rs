@@ -17,8 +17,8 @@ use super::tri_tri::{
     edge_adjacent_overlap, is_degenerate, triangles_cross, triangles_intersect,
     vertex_adjacent_overlap,
 };
-use crate::field::Bvh;
 use crate::mesh::{Topology, TriMesh};
+use crate::spatial::Bvh;
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -255,25 +255,9 @@ fn candidates(
     stack: &mut Vec<u32>,
     mut visit: impl FnMut(usize),
 ) {
-    if bvh.nodes.is_empty() {
-        return;
-    }
-    stack.clear();
-    stack.push(0);
-    while let Some(i) = stack.pop() {
-        let node = &bvh.nodes[i as usize];
-        if !boxes_overlap((node.lo, node.hi), query) {
-            continue;
-        }
-        if node.is_leaf() {
-            for slot in node.first..node.first + node.count {
-                visit(bvh.order[slot as usize] as usize);
-            }
-        } else {
-            stack.push(node.first);
-            stack.push(node.first + 1);
-        }
-    }
+    bvh.for_each_overlapping(query.0, query.1, stack, |slot| {
+        visit(bvh.order[slot] as usize)
+    });
 }
 
 /// The exact test for one face pair, chosen by what the faces share by index.

@@ -25,8 +25,9 @@ use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
 use crate::mesh::quadric_fit::{Shape, SurfaceKind};
 use crate::mesh::{
-    EdgeKind, Normalization, SurfaceLocator, Topology, TriMesh, classify_edges, segment_by_features,
+    EdgeKind, Normalization, Topology, TriMesh, classify_edges, segment_by_features,
 };
+use crate::spatial::SurfaceLocator;
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;

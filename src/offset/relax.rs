@@ -2,8 +2,8 @@
 //! without changing the shape: free vertices move in their tangent plane,
 //! vertices on a feature line slide along it, corners stay.
 
-use crate::mesh::project::TriangleProjector;
 use crate::mesh::{Topology, TriMesh};
+use crate::spatial::TriangleProjector;
 use glam::DVec3;
 use rayon::prelude::*;
 

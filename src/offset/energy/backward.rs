@@ -2,11 +2,12 @@
 //! step-start mesh, the field of the new mesh must reach `W_k(s_i) + o_i`.
 
 use crate::field::{
-    AngularRule, Bvh, Kernel, SmoothedWindingNumber, TriangleFrame, corner_gradients,
+    AngularRule, Kernel, SmoothedWindingNumber, TriangleFrame, corner_gradients,
     triangle_gradient_integrals,
 };
 use crate::mesh::{Topology, TriMesh};
 use crate::offset::sparse_solve::{JacobianPattern, split_runs};
+use crate::spatial::Bvh;
 use glam::DVec3;
 use rayon::prelude::*;
 

@@ -1,4 +1,5 @@
-//! A binary bounding-volume hierarchy over triangles (median split).
+//! A binary bounding-volume hierarchy over boxes (median split), and the
+//! grouping of query points into compact runs.
 
 use glam::DVec3;
 
@@ -110,38 +111,6 @@ impl Bvh {
             todo.push((left + 1, start + mid, end));
         }
         Self { nodes, order }
-    }
-
-    /// Calls `visit(slot)` (an index into [`Bvh::order`]) for every item of every
-    /// leaf whose box lies within `radius` of `q`: a superset of the items within
-    /// `radius`, each visited once. `stack` is scratch space reused between calls.
-    pub fn for_each_near(
-        &self,
-        q: DVec3,
-        radius: f64,
-        stack: &mut Vec<u32>,
-        mut visit: impl FnMut(usize),
-    ) {
-        if self.nodes.is_empty() {
-            return;
-        }
-        let r2 = radius * radius;
-        stack.clear();
-        stack.push(0);
-        while let Some(i) = stack.pop() {
-            let node = &self.nodes[i as usize];
-            if node.distance_squared(q) > r2 {
-                continue;
-            }
-            if node.is_leaf() {
-                for slot in node.first..node.first + node.count {
-                    visit(slot as usize);
-                }
-            } else {
-                stack.push(node.first);
-                stack.push(node.first + 1);
-            }
-        }
     }
 }
 
