@@ -629,7 +629,7 @@ fn the_dihedral_mean_splits_into_the_shares_of_the_feature_curves() {
         sizes[l as usize] += 1;
     }
     assert_eq!(sizes, vec![4; 12], "{labels:?}");
-    let (all, ranks) = curve_deviations(&input, &topo, &dev);
+    let (all, ranks) = curve_deviations(&input, &topo, &dev.per_edge);
     assert_eq!(all.len(), 12);
     assert_eq!(ranks.len(), dev.per_edge.len());
     let total: f64 = all.iter().map(|c| c.share_deg).sum();

@@ -10,11 +10,13 @@
 
 pub mod camera;
 mod editor;
+mod frame_history;
+mod palette;
 pub mod panels;
 pub mod state;
 pub mod viewport;
 pub mod worker;
 
-pub use editor::{
-    EditorApp, FrameHistory, FrameTime, StartOptions, default_model_path, patch_color, save_png,
-};
+pub use editor::{EditorApp, StartOptions, default_model_path, save_png};
+pub use frame_history::{FrameHistory, FrameTime};
+pub use palette::patch_color;

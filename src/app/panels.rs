@@ -749,7 +749,7 @@ pub fn patches_ui(
                 for row in rows {
                     let id = row.id;
                     let selected = doc.selected_patch == Some(id);
-                    let color = super::editor::patch_color(id);
+                    let color = super::palette::patch_color(id);
                     let label =
                         egui::RichText::new(format!("patch {id}")).color(egui::Color32::from_rgb(
                             (color[0] * 255.0) as u8,

@@ -171,7 +171,7 @@ struct Want {
 /// `grad` asks for `gauss` and `gauss_moment` as well; they cost two more
 /// special-function evaluations per quadrature node. `solid_angle` is the
 /// triangle's solid angle at `q` where the caller has it (bit for bit what
-/// [`super::solid_angle`] gives), `None` to compute it here.
+/// [`super::solid_angle()`] gives), `None` to compute it here.
 pub fn triangle_integrals(
     k: &Kernel,
     rule: &AngularRule,
@@ -360,7 +360,7 @@ fn integrals(
     let plain = if h == 0.0 || !want.value {
         0.0
     } else {
-        let omega = solid_angle.unwrap_or_else(|| super::swn::solid_angle(tri, q));
+        let omega = solid_angle.unwrap_or_else(|| super::solid_angle::solid_angle(tri, q));
         if winding == 0.0 {
             omega / (4.0 * PI)
         } else {

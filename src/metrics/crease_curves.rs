@@ -10,7 +10,7 @@
 //! deviations' sum over the number of measured edges, so the shares of all
 //! curves add up to the row's mean.
 
-use super::dihedral::{DihedralDeviation, signed_dihedral_angle};
+use super::signed_angle::signed_dihedral_angle;
 use crate::mesh::{Topology, TriMesh};
 use glam::DVec3;
 use serde::Serialize;
@@ -21,7 +21,7 @@ use serde::Serialize;
 /// its sides, whose figures differ.
 pub const CURVE_BREAK_ANGLE_DEG: f64 = 60.0;
 
-/// The curves [`DihedralDeviation::curves`] keeps: the worst ten.
+/// The curves [`crate::metrics::DihedralDeviation::curves`] keeps: the worst ten.
 pub const WORST_CURVES: usize = 10;
 
 /// The dihedral deviation along one feature curve of the input.
@@ -116,16 +116,17 @@ pub fn feature_curves(mesh: &TriMesh, topo: &Topology, edges: &[u32]) -> Vec<u32
     labels
 }
 
-/// Every feature curve of the edges `d` measured (input `input`, topology
-/// `topo`), worst share first, with `kept` still `None`
-/// ([`DihedralDeviation::set_kept`] counts them); and the rank of each
-/// measured edge's curve, in the order of `d.per_edge`.
+/// Every feature curve of the measured edges `per_edge` (`(edge, deviation
+/// in degrees)` of input `input` with topology `topo`), worst share first,
+/// with `kept` still `None` ([`crate::metrics::DihedralDeviation::set_kept`]
+/// counts them); and the rank of each measured edge's curve, in the order of
+/// `per_edge`.
 pub fn curve_deviations(
     input: &TriMesh,
     topo: &Topology,
-    d: &DihedralDeviation,
+    per_edge: &[(u32, f64)],
 ) -> (Vec<CurveDeviation>, Vec<usize>) {
-    let edges: Vec<u32> = d.per_edge.iter().map(|p| p.0).collect();
+    let edges: Vec<u32> = per_edge.iter().map(|p| p.0).collect();
     let labels = feature_curves(input, topo, &edges);
     let n = labels.iter().map(|&l| l as usize + 1).max().unwrap_or(0);
     let mut curves: Vec<CurveDeviation> = (0..n)
@@ -142,7 +143,7 @@ pub fn curve_deviations(
             max: [f64::NEG_INFINITY; 3],
         })
         .collect();
-    for (&(e, deviation), &l) in d.per_edge.iter().zip(&labels) {
+    for (&(e, deviation), &l) in per_edge.iter().zip(&labels) {
         let c = &mut curves[l as usize];
         c.edges += 1;
         c.mean_deg += deviation;
@@ -160,7 +161,7 @@ pub fn curve_deviations(
             }
         }
     }
-    let measured = d.per_edge.len().max(1) as f64;
+    let measured = per_edge.len().max(1) as f64;
     for c in &mut curves {
         c.share_deg = c.mean_deg / measured;
         c.mean_deg /= c.edges.max(1) as f64;

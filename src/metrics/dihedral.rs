@@ -5,7 +5,7 @@
 //! as it runs in face `f`, so a crease that flips from convex to concave is a
 //! large deviation rather than zero.
 //!
-//! Two references: the input's own angle (DESIGN.md's definition), and the
+//! Two references: the input's own angle (the paper's measure), and the
 //! angle the exact offset has where the output puts the crease
 //! (`offset_crease_angles.rs`), which differs from the input's where a face
 //! beside the crease is curved.
@@ -13,6 +13,7 @@
 use super::crease_curves::{CurveDeviation, WORST_CURVES, curve_deviations};
 use super::error::{MetricsError, check_same_connectivity};
 use super::offset_crease_angles::{offset_crease_angles, reference_patches};
+use super::signed_angle::signed_dihedral_angle;
 use super::stats::percentile_sorted;
 use crate::mesh::{Topology, TriMesh, feature_edges};
 use serde::Serialize;
@@ -151,47 +152,6 @@ fn summary_sorted(sorted: &[f64]) -> (f64, f64, f64) {
     )
 }
 
-/// Signed dihedral angle of interior edge `e` in degrees, in (-180, 180]
-/// (0 = flat); `None` for boundary or non-manifold edges or degenerate faces.
-pub fn signed_dihedral_angle(mesh: &TriMesh, topo: &Topology, e: usize) -> Option<f64> {
-    let (f, g, dir) = edge_frame(mesh, topo, e)?;
-    signed_angle_deg(mesh.face_normal(f), mesh.face_normal(g), dir)
-}
-
-/// The two faces `(f, g)` of interior edge `e` and the edge's direction as
-/// it runs in `f` (not normalised); `None` for boundary or non-manifold
-/// edges and indices out of range.
-pub(crate) fn edge_frame(
-    mesh: &TriMesh,
-    topo: &Topology,
-    e: usize,
-) -> Option<(usize, usize, glam::DVec3)> {
-    let ([f, g], [forward, _]) = (topo.edge_faces(e), topo.edge_face_forward(e)) else {
-        return None;
-    };
-    let [f, g] = [*f as usize, *g as usize];
-    if f.max(g) >= mesh.num_faces() {
-        return None;
-    }
-    let [a, b] = topo.edge(e);
-    let (a, b) = (
-        *mesh.positions.get(a as usize)?,
-        *mesh.positions.get(b as usize)?,
-    );
-    Some((f, g, if *forward { b - a } else { a - b }))
-}
-
-/// The signed angle in degrees from unit normal `nf` to `ng` about the edge
-/// direction `dir` (as the edge runs in the first face), in (-180, 180];
-/// `None` when any of them is zero.
-pub(crate) fn signed_angle_deg(nf: glam::DVec3, ng: glam::DVec3, dir: glam::DVec3) -> Option<f64> {
-    let dir = dir.normalize_or_zero();
-    if nf == glam::DVec3::ZERO || ng == glam::DVec3::ZERO || dir == glam::DVec3::ZERO {
-        return None;
-    }
-    Some(nf.cross(ng).dot(dir).atan2(nf.dot(ng)).to_degrees())
-}
-
 /// |angle_out - angle_in| in degrees for every feature edge of `input`
 /// (at `feature_angle_deg`, or its patch boundaries), measured in `output`
 /// with the same connectivity (`topo` is the topology of both), and
@@ -252,7 +212,7 @@ pub fn dihedral_deviation(
         curves: Vec::new(),
         per_edge_curve: Vec::new(),
     };
-    let (mut curves, ranks) = curve_deviations(input, topo, &deviation);
+    let (mut curves, ranks) = curve_deviations(input, topo, &deviation.per_edge);
     curves.truncate(WORST_CURVES);
     deviation.curves = curves;
     deviation.per_edge_curve = ranks;

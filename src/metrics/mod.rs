@@ -14,6 +14,7 @@ mod offset_crease_angles;
 mod quality;
 mod report;
 mod self_intersections;
+mod signed_angle;
 mod stats;
 mod target;
 pub mod tri_tri;
@@ -21,9 +22,7 @@ pub mod tri_tri;
 pub use crease_curves::{
     CURVE_BREAK_ANGLE_DEG, CurveDeviation, WORST_CURVES, curve_deviations, feature_curves,
 };
-pub use dihedral::{
-    DeviationSummary, DihedralDeviation, dihedral_deviation, signed_dihedral_angle,
-};
+pub use dihedral::{DeviationSummary, DihedralDeviation, dihedral_deviation};
 pub use distance::{
     DistanceStats, HISTOGRAM_BINS, KeptSmoothDistances, PLAIN_GWN_SIGMA, SIGN_FIELD_BETA,
     VertexClass, VertexDistances, signed_distances, vertex_distances,
@@ -46,6 +45,7 @@ pub use report::{
 pub use self_intersections::{
     GroupCount, GroupPairCount, Grouping, SelfIntersections, self_intersections,
 };
+pub use signed_angle::signed_dihedral_angle;
 pub use stats::{Histogram, Summary, percentile_sorted};
 pub use target::TargetDistance;
 pub use tri_tri::triangles_intersect;

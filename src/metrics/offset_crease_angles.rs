@@ -30,8 +30,8 @@
 //! the curvature of the patch the face lies over; where the crease slid
 //! along a curved patch is for the distance figures to show.
 
-use super::dihedral::{edge_frame, signed_angle_deg};
 use super::error::{MetricsError, check_same_connectivity};
+use super::signed_angle::{edge_frame, signed_angle_deg};
 use crate::mesh::{Topology, TriMesh, segment_by_features};
 use crate::spatial::SurfaceLocator;
 use glam::DVec3;
