@@ -14,6 +14,7 @@ mod params;
 mod pcg;
 mod progress;
 mod relax;
+mod report;
 mod schedule;
 mod sliver_repair;
 mod sparse_solve;
@@ -31,10 +32,7 @@ pub use lm::{
     levenberg_marquardt,
 };
 pub use mitered_start::MiterSheets;
-pub use offsetter::{
-    MAX_STALLED_STEPS, OffsetReport, Offsetter, StepReport, StepSystem, StepTimes,
-    check_offset_request, offset,
-};
+pub use offsetter::{MAX_STALLED_STEPS, Offsetter, StepSystem, check_offset_request, offset};
 pub use params::{
     AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS,
     HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual,
@@ -44,6 +42,7 @@ pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
 pub use relax::{
     LineSpacing, VertexRole, relax, relax_and_project, relax_region_and_project, vertex_roles,
 };
+pub use report::{OffsetReport, StepReport, StepTimes};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};

@@ -1,0 +1,231 @@
+//! The least-squares problem of one step for Levenberg–Marquardt: the field
+//! rows of the backward (eq. 12) or forward (eq. 2) scheme, the hinge rows of
+//! E_sharp and the quadric rows, with their Jacobian.
+
+use super::backward::BackwardField;
+use super::forward::ForwardField;
+use super::quadric::QuadricTerm;
+use super::sharp::{self, Hinge};
+use crate::field::{FieldOptions, SmoothedWindingNumber};
+use crate::mesh::{Topology, TriMesh};
+use crate::offset::lm::LeastSquares;
+use crate::offset::params::SharpResidual;
+use crate::offset::sparse_solve::JacobianPattern;
+use glam::DVec3;
+use rayon::prelude::*;
+
+pub(crate) fn positions(x: &[f64]) -> Vec<DVec3> {
+    x.chunks_exact(3)
+        .map(|c| DVec3::new(c[0], c[1], c[2]))
+        .collect()
+}
+
+pub(crate) fn push_sharp_pattern(p: &mut JacobianPattern, hinges: &[Hinge]) {
+    for h in hinges {
+        p.push_row(
+            [h.a, h.b, h.c, h.d]
+                .into_iter()
+                .flat_map(|v| [3 * v, 3 * v + 1, 3 * v + 2]),
+        );
+    }
+}
+
+pub(crate) fn sharp_residuals(
+    hinges: &[Hinge],
+    x: &[DVec3],
+    w: f64,
+    kind: SharpResidual,
+    out: &mut [f64],
+) {
+    out.par_iter_mut()
+        .zip(hinges)
+        .for_each(|(o, h)| *o = w * sharp::residual(h, x, kind));
+}
+
+pub(crate) fn sharp_jacobian(
+    hinges: &[Hinge],
+    x: &[DVec3],
+    w: f64,
+    kind: SharpResidual,
+    out: &mut [f64],
+) {
+    out.par_chunks_mut(12).zip(hinges).for_each(|(o, h)| {
+        for (k, g) in sharp::gradient(h, x, kind).iter().enumerate() {
+            o[3 * k] = w * g.x;
+            o[3 * k + 1] = w * g.y;
+            o[3 * k + 2] = w * g.z;
+        }
+    });
+}
+
+/// The backward step: field rows, then sharp rows.
+pub(crate) struct BackwardProblem<'a> {
+    pub(crate) field: BackwardField,
+    pub(crate) mesh: TriMesh,
+    pub(crate) topo: &'a Topology,
+    pub(crate) hinges: &'a [Hinge],
+    pub(crate) sharp_weight: f64,
+    pub(crate) kind: SharpResidual,
+    pub(crate) sigma: f64,
+    pub(crate) tolerance: f64,
+    /// Quadric rows; their parameters follow the `3 |V|` coordinates in `x`.
+    pub(crate) quadric: Option<QuadricTerm>,
+    /// RMS distance of the quadric patches to their quadrics at the last
+    /// residual evaluation (LM tests convergence right after evaluating).
+    pub(crate) quadric_rms: f64,
+    /// The solve has converged only once `quadric_rms` is at most this.
+    pub(crate) quadric_tolerance: f64,
+}
+
+impl BackwardProblem<'_> {
+    /// `x` split into vertex coordinates and quadric parameters.
+    fn split<'x>(&self, x: &'x [f64]) -> (&'x [f64], &'x [f64]) {
+        x.split_at((3 * self.mesh.num_vertices()).min(x.len()))
+    }
+
+    fn quadric_rows(&self) -> usize {
+        self.quadric.as_ref().map_or(0, QuadricTerm::num_rows)
+    }
+
+    fn field_of(&mut self, x: &[f64]) -> Option<SmoothedWindingNumber> {
+        self.mesh.positions = positions(self.split(x).0);
+        SmoothedWindingNumber::new(&self.mesh, self.sigma, FieldOptions::offsetting()).ok()
+    }
+}
+
+impl LeastSquares for BackwardProblem<'_> {
+    fn pattern(&self) -> JacobianPattern {
+        let extra = self.quadric.as_ref().map_or(0, QuadricTerm::num_params);
+        let mut p = JacobianPattern::new(3 * self.mesh.num_vertices() + extra);
+        self.field.push_pattern(&mut p);
+        push_sharp_pattern(&mut p, self.hinges);
+        if let Some(q) = &self.quadric {
+            q.push_pattern(&mut p);
+        }
+        p
+    }
+
+    fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        let rows = self.field.num_rows();
+        let sharp_end = rows + self.hinges.len();
+        out.clear();
+        out.resize(sharp_end + self.quadric_rows(), f64::NAN);
+        if let Some(f) = self.field_of(x) {
+            self.field.residuals(&f, &mut out[..rows]);
+        }
+        sharp_residuals(
+            self.hinges,
+            &self.mesh.positions,
+            self.sharp_weight,
+            self.kind,
+            &mut out[rows..sharp_end],
+        );
+        if let Some(q) = &self.quadric {
+            let params = self.split(x).1;
+            q.residuals(&self.mesh.positions, params, &mut out[sharp_end..]);
+            self.quadric_rms = q.distance_rms(&self.mesh.positions, params);
+        }
+    }
+
+    fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        let nnz = self.field.nnz();
+        let sharp_end = nnz + 12 * self.hinges.len();
+        let quadric_nnz = self.quadric.as_ref().map_or(0, QuadricTerm::nnz);
+        out.clear();
+        out.resize(sharp_end + quadric_nnz, 0.0);
+        self.mesh.positions = positions(self.split(x).0);
+        self.field.jacobian(
+            &self.mesh.positions,
+            self.topo,
+            &self.mesh.faces,
+            self.sigma,
+            super::JACOBIAN_ORDER,
+            &mut out[..nnz],
+        );
+        sharp_jacobian(
+            self.hinges,
+            &self.mesh.positions,
+            self.sharp_weight,
+            self.kind,
+            &mut out[nnz..sharp_end],
+        );
+        if let Some(q) = &self.quadric {
+            q.jacobian(&self.mesh.positions, self.split(x).1, &mut out[sharp_end..]);
+        }
+    }
+
+    fn damping_rows(&self) -> usize {
+        self.field.num_rows()
+    }
+
+    fn converged(&self, r: &[f64]) -> bool {
+        // Without the quadric test a good mitered start would end the solve
+        // before the quadric rows had any say.
+        self.field_error_rms(r)
+            .is_some_and(|rms| rms < self.tolerance)
+            && (self.quadric.is_none() || self.quadric_rms <= self.quadric_tolerance)
+    }
+
+    fn field_error_rms(&self, r: &[f64]) -> Option<f64> {
+        let rows = self.field.num_rows();
+        let sum: f64 = self.field.field_errors(r.get(..rows)?).map(|e| e * e).sum();
+        Some((sum / rows.max(1) as f64).sqrt())
+    }
+}
+
+/// The forward step: field rows, stability rows, then sharp rows.
+pub(crate) struct ForwardProblem<'a> {
+    pub(crate) field: ForwardField,
+    pub(crate) old: SmoothedWindingNumber,
+    pub(crate) hinges: &'a [Hinge],
+    pub(crate) sharp_weight: f64,
+    pub(crate) kind: SharpResidual,
+    pub(crate) num_vertices: usize,
+}
+
+impl LeastSquares for ForwardProblem<'_> {
+    fn pattern(&self) -> JacobianPattern {
+        let mut p = JacobianPattern::new(3 * self.num_vertices);
+        self.field.push_pattern(&mut p);
+        push_sharp_pattern(&mut p, self.hinges);
+        p
+    }
+
+    fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        let rows = self.field.num_rows();
+        let x = positions(x);
+        out.clear();
+        out.resize(rows + self.hinges.len(), 0.0);
+        self.field.residuals(&self.old, &x, &mut out[..rows]);
+        sharp_residuals(
+            self.hinges,
+            &x,
+            self.sharp_weight,
+            self.kind,
+            &mut out[rows..],
+        );
+    }
+
+    fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        let nnz = self.field.nnz();
+        let x = positions(x);
+        out.clear();
+        out.resize(nnz + 12 * self.hinges.len(), 0.0);
+        self.field.jacobian(&self.old, &x, &mut out[..nnz]);
+        sharp_jacobian(
+            self.hinges,
+            &x,
+            self.sharp_weight,
+            self.kind,
+            &mut out[nnz..],
+        );
+    }
+
+    fn damping_rows(&self) -> usize {
+        self.field.num_field_rows()
+    }
+
+    fn converged(&self, _r: &[f64]) -> bool {
+        false
+    }
+}
