@@ -6,8 +6,12 @@
 //! - [`field`]: the Gaussian-smoothed winding number and its gradients.
 //! - [`layer`]: the padding (prism / hexahedron) layer between a surface and its offsets.
 //! - [`metrics`]: self-intersections, distances, dihedral deviation, quality, reports.
-//! - [`app`]: the desktop editor (used by the `wnoffset-editor` binary).
+//! - `app` (cargo feature `gui`): the desktop editor (used by the `wnoffset-editor` binary).
+//!
+//! Without default features (`--no-default-features`) the crate is the
+//! library alone: no GUI, no command line.
 
+#[cfg(feature = "gui")]
 pub mod app;
 pub mod field;
 pub mod layer;

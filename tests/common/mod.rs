@@ -58,7 +58,12 @@ pub fn run_offset(mesh: &TriMesh, params: &OffsetParams) -> TriMesh {
 
 /// The `wnoffset` binary, ready for arguments.
 pub fn wnoffset_cli() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+    // `option_env!`: test files that never call this also build without the
+    // `cli` feature, when Cargo builds no `wnoffset` binary.
+    let Some(bin) = option_env!("CARGO_BIN_EXE_wnoffset") else {
+        panic!("the wnoffset binary is not built: enable the `cli` feature");
+    };
+    std::process::Command::new(bin)
 }
 
 /// Runs `cmd`, which must succeed; its standard output.
