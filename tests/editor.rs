@@ -17,9 +17,11 @@ use wnoffset::field::Axis;
 use wnoffset::mesh::patches::classify_patches;
 use wnoffset::mesh::{Topology, segment_by_features};
 
-fn gallery(name: &str) -> PathBuf {
+/// A model of the repository's own data (`assets/`), or a path there that
+/// does not exist (for the tests of a failed load).
+fn asset(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/gallery")
+        .join("assets")
         .join(name)
 }
 
@@ -119,7 +121,7 @@ fn two_steps_slice_and_pixels() {
         egui_wgpu::RendererOptions::PREDICTABLE,
     );
     let options = StartOptions {
-        open: Some(gallery("trimesh__groups.obj")),
+        open: Some(asset("trimesh__groups.obj")),
         // A wide kernel and big steps keep the solve short.
         params: Some(ParamsUi {
             distance: 3.0,
@@ -284,7 +286,7 @@ fn two_steps_slice_and_pixels() {
 
 #[test]
 fn bad_file_is_an_error_in_the_window() {
-    let mut harness = scripted_without_renderer(gallery("does-not-exist.obj"), 900.0, 600.0);
+    let mut harness = scripted_without_renderer(asset("does-not-exist.obj"), 900.0, 600.0);
     wait_for(
         &mut harness,
         Duration::from_secs(10),
@@ -373,7 +375,7 @@ fn pick_paint_segment_and_free_slice() {
         egui_wgpu::RendererOptions::PREDICTABLE,
     );
     let options = StartOptions {
-        open: Some(gallery("trimesh__groups.obj")),
+        open: Some(asset("trimesh__groups.obj")),
         tab: Some(SideTab::Patches),
         fresh: true,
         ..StartOptions::default()
@@ -673,7 +675,7 @@ fn settings_persist_through_eframe_storage() {
             None,
             Some(storage),
             StartOptions {
-                open: Some(gallery("does-not-exist.obj")),
+                open: Some(asset("does-not-exist.obj")),
                 fresh,
                 ..StartOptions::default()
             },
@@ -706,7 +708,7 @@ fn settings_persist_through_eframe_storage() {
 fn unsuitable_mesh_is_offered_preparation() {
     // At the default sigma (0.005) trimesh's groups has edges of 7.7 sigma:
     // the field cannot resolve them, and the offset panel says so.
-    let mut harness = scripted_without_renderer(gallery("trimesh__groups.obj"), 1100.0, 800.0);
+    let mut harness = scripted_without_renderer(asset("trimesh__groups.obj"), 1100.0, 800.0);
     wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
         a.document().input.is_some()
     });

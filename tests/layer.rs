@@ -65,7 +65,9 @@ fn a_quad_box_gets_a_valid_hexahedral_layer() {
 #[test]
 #[ignore = "slow: two gallery offsets"]
 fn a_triangle_gallery_model_gets_a_valid_prism_layer() {
-    let mesh = common::load_unit("gallery/trimesh__groups.obj");
+    let Some(mesh) = common::load_unit("gallery/trimesh__groups.obj") else {
+        return;
+    };
     let tris: Vec<Vec<u32>> = mesh.faces.iter().map(|f| f.to_vec()).collect();
     let (surfaces, _) = offset_surfaces(&mesh, 0.01, 2, &OffsetParams::default()).unwrap();
     let layer = build_layer(&surfaces, &tris, true).unwrap();

@@ -1,5 +1,7 @@
-//! Mesh IO and validation: every shared data file, round trips, and the
+//! Mesh IO and validation: every test data file, round trips, and the
 //! typed errors for bad input (built in code in a temporary folder).
+
+mod common;
 
 use std::path::{Path, PathBuf};
 
@@ -10,17 +12,6 @@ use wnoffset::mesh::{
     LoadOptions, MeshError, Topology, TriMesh, ValidateOptions, Warning, box_mesh, icosphere,
     load_mesh, read_partid, save_mesh,
 };
-
-/// The shared test data folder; a missing folder is a setup error, not a skip.
-fn data_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    assert!(
-        dir.join("MANIFEST.md").is_file(),
-        "test data not found at {} (expected the shared data checkout next to the repository)",
-        dir.display()
-    );
-    dir
-}
 
 /// A fresh empty folder for one test's files, removed when the test ends
 /// (also when it fails), so test runs do not pile up folders in the temp dir.
@@ -95,7 +86,6 @@ fn cube_obj(faces: &[&str]) -> String {
 
 #[test]
 fn every_good_data_file_loads_with_manifest_counts() {
-    let data = data_dir();
     // (file, V, F, distinct patch ids)
     let cases: [(&str, usize, usize, Option<usize>); 14] = [
         (
@@ -134,7 +124,10 @@ fn every_good_data_file_loads_with_manifest_counts() {
         ("raw/stepped_shaft_occ_raw.obj", 473, 942, Some(8)),
     ];
     for (file, v, f, patches) in cases {
-        let path = data.join(file);
+        let Some(path) = common::data_file(file) else {
+            common::skip(file);
+            continue;
+        };
         let loaded = load(&path).unwrap_or_else(|e| panic!("{file} failed to load: {e}"));
         let m = &loaded.mesh;
         assert_eq!((m.num_vertices(), m.num_faces()), (v, f), "{file}");
@@ -161,7 +154,7 @@ fn every_good_data_file_loads_with_manifest_counts() {
 
 #[test]
 fn assembly_partid_sidecar_gives_18_parts() {
-    let path = data_dir().join("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj");
+    let path = require_data!("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj");
     let loaded = load(&path).expect("as1 loads");
     let parts = loaded.parts.expect("partid sidecar read");
     assert_eq!(parts.len(), loaded.mesh.num_faces());
@@ -173,7 +166,7 @@ fn assembly_partid_sidecar_gives_18_parts() {
 
 #[test]
 fn groups_obj_keeps_vertices_shared_between_groups() {
-    let m = load(&data_dir().join("gallery/trimesh__groups.obj"))
+    let m = load(&require_data!("gallery/trimesh__groups.obj"))
         .expect("loads")
         .mesh;
     let topo = Topology::new(&m);
@@ -184,7 +177,7 @@ fn groups_obj_keeps_vertices_shared_between_groups() {
 
 #[test]
 fn dirty_motor_is_non_manifold_by_default() {
-    let path = data_dir().join("dirty/OCCT__motor.stl");
+    let path = require_data!("dirty/OCCT__motor.stl");
     match load(&path) {
         // 166 in the raw file; 144 remain once duplicate faces are dropped.
         Err(MeshError::NonManifoldEdges { count, first, .. }) => {
@@ -225,7 +218,7 @@ fn dirty_motor_is_non_manifold_by_default() {
 
 #[test]
 fn dirty_featuretype_has_cracks_then_welds_closed() {
-    let path = data_dir().join("dirty/trimesh__featuretype.STL");
+    let path = require_data!("dirty/trimesh__featuretype.STL");
     let eps = match load(&path) {
         Err(MeshError::Cracks {
             count,
@@ -259,7 +252,7 @@ fn dirty_featuretype_has_cracks_then_welds_closed() {
 
 #[test]
 fn dirty_video_part_reports_orientation_and_keeps_t_junction_boundary() {
-    let path = data_dir().join("dirty/OCCT__video_part.stl");
+    let path = require_data!("dirty/OCCT__video_part.stl");
     match load(&path) {
         Err(MeshError::InconsistentOrientation { count, .. }) => assert!(count > 100, "{count}"),
         other => panic!("expected InconsistentOrientation, got {other:?}"),
@@ -297,7 +290,7 @@ fn dirty_video_part_reports_orientation_and_keeps_t_junction_boundary() {
 
 #[test]
 fn dirty_cycloidal_ply_is_non_manifold_with_colour_patches() {
-    let path = data_dir().join("dirty/trimesh__cycloidal.ply");
+    let path = require_data!("dirty/trimesh__cycloidal.ply");
     match load(&path) {
         Err(MeshError::NonManifoldEdges { count, .. }) => assert_eq!(count, 242),
         other => panic!("expected NonManifoldEdges, got {other:?}"),
@@ -704,7 +697,7 @@ fn error_messages_name_the_file_and_a_fix() {
         msg.contains("broken.off") && msg.contains("export"),
         "{msg}"
     );
-    let e = load(&data_dir().join("dirty/trimesh__featuretype.STL")).expect_err("cracks");
+    let e = load(&require_data!("dirty/trimesh__featuretype.STL")).expect_err("cracks");
     let msg = e.to_string();
     assert!(
         msg.contains("featuretype.STL") && msg.contains("--weld "),

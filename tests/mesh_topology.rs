@@ -1,7 +1,7 @@
 //! Topology, features, normalization and procedural shapes on real and
 //! synthetic meshes.
 
-use std::path::{Path, PathBuf};
+mod common;
 
 use glam::DVec3;
 use wnoffset::mesh::{
@@ -9,26 +9,21 @@ use wnoffset::mesh::{
     dihedral_angle, feature_edges, icosphere, load_mesh, sharp_edges,
 };
 
-/// The shared test data folder; a missing folder is a setup error, not a skip.
-fn data_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    assert!(
-        dir.join("MANIFEST.md").is_file(),
-        "test data not found at {} (expected the shared data checkout next to the repository)",
-        dir.display()
-    );
-    dir
-}
-
-fn load(rel: &str) -> TriMesh {
-    load_mesh(data_dir().join(rel), &LoadOptions::default())
-        .unwrap_or_else(|e| panic!("{rel}: {e}"))
-        .mesh
+/// A test mesh ([`common::data_file`]), or `None` with a skip message.
+fn load(rel: &str) -> Option<TriMesh> {
+    let Some(path) = common::data_file(rel) else {
+        common::skip(rel);
+        return None;
+    };
+    let loaded = load_mesh(path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{rel}: {e}"));
+    Some(loaded.mesh)
 }
 
 #[test]
 fn fandisk_is_one_closed_genus_0_part_with_710_sharp_edges() {
-    let m = load("gallery/libigl-tutorial-data__fandisk.off");
+    let Some(m) = load("gallery/libigl-tutorial-data__fandisk.off") else {
+        return;
+    };
     let t = Topology::new(&m);
     assert!(t.is_closed() && t.is_manifold() && t.is_consistently_oriented());
     assert_eq!(t.num_components(), 1);
@@ -49,7 +44,9 @@ fn genus_from_euler_characteristic() {
         ("gallery/trimesh__groups.obj", 0),
         ("gallery/OCCT__sh2.stl", 0),
     ] {
-        let m = load(file);
+        let Some(m) = load(file) else {
+            continue;
+        };
         let t = Topology::new(&m);
         assert_eq!(t.num_components(), 1, "{file}");
         assert_eq!(t.genus(), Some(genus), "{file}");
@@ -64,7 +61,9 @@ fn open_models_have_their_boundary_loops() {
         ("open/OCCT__wing.brep__gmsh-sewn.obj", 2),
         ("open/NH-Rep__00000006__open-minus-patch7.obj", 2),
     ] {
-        let m = load(file);
+        let Some(m) = load(file) else {
+            continue;
+        };
         let t = Topology::new(&m);
         assert!(!t.is_closed(), "{file}");
         assert_eq!(t.genus(), None, "{file}");
@@ -85,16 +84,24 @@ fn open_models_have_their_boundary_loops() {
 
 #[test]
 fn assemblies_split_into_their_parts() {
-    let t = Topology::new(&load("assembly/geogram.data__v8_engine.obj"));
+    let Some(v8) = load("assembly/geogram.data__v8_engine.obj") else {
+        return;
+    };
+    let t = Topology::new(&v8);
     assert_eq!(t.num_components(), 13);
     assert!(t.is_closed());
-    let t = Topology::new(&load("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj"));
+    let Some(as1) = load("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj") else {
+        return;
+    };
+    let t = Topology::new(&as1);
     assert_eq!(t.num_components(), 18);
 }
 
 #[test]
 fn incidences_are_consistent_on_a_real_mesh() {
-    let m = load("gallery/NH-Rep__00000006.obj");
+    let Some(m) = load("gallery/NH-Rep__00000006.obj") else {
+        return;
+    };
     let t = Topology::new(&m);
     for f in 0..m.num_faces() {
         let tri = m.faces[f];
@@ -125,7 +132,9 @@ fn incidences_are_consistent_on_a_real_mesh() {
 
 #[test]
 fn patch_features_are_patch_boundaries() {
-    let m = load("gallery/NH-Rep__00000006.obj");
+    let Some(m) = load("gallery/NH-Rep__00000006.obj") else {
+        return;
+    };
     let t = Topology::new(&m);
     let patches = m.patches.as_deref().expect("faceid patches");
     let features = feature_edges(&m, &t, 30.0);
@@ -142,7 +151,9 @@ fn patch_features_are_patch_boundaries() {
         features.len()
     );
     // An open model flags its boundary separately.
-    let m = load("open/OCCT__shell1.brep__gmsh.obj");
+    let Some(m) = load("open/OCCT__shell1.brep__gmsh.obj") else {
+        return;
+    };
     let t = Topology::new(&m);
     let kinds = classify_edges(&m, &t, 30.0);
     let boundary = kinds.iter().filter(|k| **k == EdgeKind::Boundary).count();
@@ -259,7 +270,9 @@ fn topology_never_panics_on_unvalidated_faces() {
 
 #[test]
 fn normalization_maps_major_axis_to_one_and_inverts_exactly() {
-    let mut m = load("gallery/NH-Rep__00000006.obj");
+    let Some(mut m) = load("gallery/NH-Rep__00000006.obj") else {
+        return;
+    };
     let original = m.clone();
     let n = Normalization::from_mesh(&m);
     n.apply(&mut m);
@@ -288,7 +301,9 @@ fn normalization_maps_major_axis_to_one_and_inverts_exactly() {
 
 #[test]
 fn topology_is_fast_on_50k_faces() {
-    let m = load("gallery/avaxman-DirectionalFields-school__joint.off");
+    let Some(m) = load("gallery/avaxman-DirectionalFields-school__joint.off") else {
+        return;
+    };
     let start = std::time::Instant::now();
     let t = Topology::new(&m);
     let elapsed = start.elapsed();

@@ -542,9 +542,8 @@ fn distances_are_positive_on_the_side_the_normals_point_to() {
 
 #[test]
 fn identical_meshes_have_zero_deviation_and_distance() {
-    let data = common::data_dir();
     let loaded = load_mesh(
-        data.join("gallery/libigl-tutorial-data__fandisk.off"),
+        require_data!("gallery/libigl-tutorial-data__fandisk.off"),
         &LoadOptions::default(),
     )
     .unwrap();
@@ -806,9 +805,8 @@ fn target_distance_parses_percent_and_absolute() {
 /// depth; the numbers below are what the exact test measures.
 #[test]
 fn assembly_part_pairs_intersect() {
-    let data = common::data_dir();
     let as1 = load_mesh(
-        data.join("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj"),
+        require_data!("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj"),
         &LoadOptions::default(),
     )
     .unwrap();
@@ -825,7 +823,7 @@ fn assembly_part_pairs_intersect() {
     assert_eq!(si.pairs_within(), 0, "the parts themselves are clean");
 
     let v8 = load_mesh(
-        data.join("assembly/geogram.data__v8_engine.obj"),
+        require_data!("assembly/geogram.data__v8_engine.obj"),
         &LoadOptions::default(),
     )
     .unwrap();
@@ -881,8 +879,7 @@ const V8_COMPONENT_PAIRS_CROSSING: usize = 18;
 
 #[test]
 fn check_command_writes_json_for_a_mesh_against_itself() {
-    let data = common::data_dir();
-    let model = data.join("gallery/NH-Rep__00007974_5.obj");
+    let model = require_data!("gallery/NH-Rep__00007974_5.obj");
     let dir = std::env::temp_dir().join(format!("wnoffset-metrics-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("check.json");
@@ -1133,8 +1130,7 @@ fn check_command_writes_the_feature_edges_as_csv() {
 /// compares with that (here the prepared mesh itself, so nothing moved).
 #[test]
 fn check_command_prepares_an_unsuitable_input_as_offset_does() {
-    let data = common::data_dir();
-    let model = data.join("gallery/libigl-tutorial-data__fandisk.off");
+    let model = require_data!("gallery/libigl-tutorial-data__fandisk.off");
     let dir = std::env::temp_dir().join(format!("wnoffset-check-prepared-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let prepared = dir.join("prepared.obj");
@@ -1165,7 +1161,7 @@ fn check_command_prepares_an_unsuitable_input_as_offset_does() {
     // An unrelated mesh is still refused, with the hint for other sigmas.
     let out = wnoffset_cli()
         .arg("check")
-        .arg(data.join("gallery/trimesh__groups.obj"))
+        .arg(require_data!("gallery/trimesh__groups.obj"))
         .arg(&prepared)
         .output()
         .unwrap();

@@ -125,7 +125,7 @@ fn each_part_reaches_its_own_distance() {
 #[test]
 #[ignore = "slow: an assembly offset (about a minute)"]
 fn as1_with_a_fixed_part() {
-    let path = common::data_dir().join("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj");
+    let path = require_data!("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj");
     let loaded = load_mesh(&path, &LoadOptions::default()).unwrap();
     let parts = loaded.parts.clone().expect("as1 has a .partid");
     let mesh = loaded.mesh;

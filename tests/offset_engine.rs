@@ -473,7 +473,7 @@ fn cli_refuses_an_offset_that_would_leave_nothing_before_preparing() {
     let out = dir.join("o.obj");
     let run = common::wnoffset_cli()
         .arg("offset")
-        .arg(common::data_dir().join("gallery/trimesh__groups.obj"))
+        .arg(require_data!("gallery/trimesh__groups.obj"))
         .arg("-o")
         .arg(&out)
         .args(["--distance=-200%", "--quiet"])

@@ -10,7 +10,9 @@ use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{CancelToken, Distance, NoProgress, OffsetParams, offset};
 
 fn check(rel: &str, distance: f64) {
-    let raw = load_unit(rel);
+    let Some(raw) = load_unit(rel) else {
+        return;
+    };
     // As `wnoffset offset` does: raw CAD tessellations (needles) are prepared
     // first, and connectivity is then kept from the prepared mesh.
     let sigma = OffsetParams::default().sigma;

@@ -113,7 +113,10 @@ fn gallery_cylinders_stay_cylinders() {
         ("gallery/NH-Rep__00000006.obj", 0.005, 0.01),
         ("gallery/NH-Rep__00007974_5.obj", 0.002, 0.002),
     ] {
-        let path = common::data_dir().join(file);
+        let Some(path) = common::data_file(file) else {
+            common::skip(file);
+            continue;
+        };
         let mesh = load_mesh(&path, &LoadOptions::default()).unwrap().mesh;
         let major = mesh.major_axis();
         let d = distance * major;

@@ -38,7 +38,9 @@ fn brep_faces_are_classified_as_their_manifest_types() {
             vec![(Plane, 14), (Cylinder, 10)],
         ),
     ] {
-        let mesh = common::load_unit(file);
+        let Some(mesh) = common::load_unit(file) else {
+            continue;
+        };
         let ids = mesh.patches.clone().expect("a .faceid sidecar");
         let got = kinds(&mesh, &ids);
         assert_eq!(got, expect.into_iter().collect(), "{file}");
@@ -49,7 +51,9 @@ fn brep_faces_are_classified_as_their_manifest_types() {
 fn feature_segmentation_recovers_the_nut_faces() {
     // The nut's B-rep faces meet at creases sharper than 30 degrees and are
     // smooth inside, so segmenting by angle must reproduce the .faceid partition.
-    let mut mesh = common::load_unit("gallery/NH-Rep__00000006.obj");
+    let Some(mut mesh) = common::load_unit("gallery/NH-Rep__00000006.obj") else {
+        return;
+    };
     let truth = mesh.patches.take().expect("a .faceid sidecar");
     let topo = Topology::new(&mesh);
     let ids = segment_by_features(&mesh, &topo, 30.0);

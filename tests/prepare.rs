@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{data_dir, run_ok, wnoffset_cli};
+use common::{run_ok, wnoffset_cli};
 use glam::DVec3;
 use std::path::Path;
 use wnoffset::mesh::io::read_mesh;
@@ -27,9 +27,15 @@ const RAW: [&str; 4] = [
     "dirty/trimesh__featuretype.STL",
 ];
 
+/// A mesh of the repository's test data (`tests/data`), which always has
+/// the raw exports and the meshes below.
+fn data_dir_file(rel: &str) -> std::path::PathBuf {
+    common::data_file(rel).unwrap_or_else(|| panic!("{rel} is missing from tests/data"))
+}
+
 /// Reads a data file exactly as stored (no validation: preparation repairs).
 fn read_raw(rel: &str) -> TriMesh {
-    let path = data_dir().join(rel);
+    let path = data_dir_file(rel);
     read_mesh(&path, &LoadOptions::default())
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
         .0
@@ -432,7 +438,7 @@ fn cli_prepare_writes_output_and_never_the_input() {
     let dir = std::env::temp_dir().join(format!("wnoffset-prepare-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let input = dir.join("hinge.obj");
-    std::fs::copy(data_dir().join("raw/hinge_block_occ_raw.obj"), &input).unwrap();
+    std::fs::copy(data_dir_file("raw/hinge_block_occ_raw.obj"), &input).unwrap();
     let before = std::fs::read(&input).unwrap();
     let same = wnoffset_cli()
         .args([
@@ -467,7 +473,7 @@ fn cli_prepare_writes_output_and_never_the_input() {
 
 #[test]
 fn cli_bench_prepare_times_the_same_preparation_as_prepare() {
-    let input = data_dir().join("raw/hinge_block_occ_raw.obj");
+    let input = data_dir_file("raw/hinge_block_occ_raw.obj");
     let stdout = run_ok(wnoffset_cli().args([
         "bench",
         "prepare",
@@ -636,7 +642,7 @@ fn a_sub_sigma_chamfer_is_merged_instead_of_tiled_with_slivers() {
 /// vertices sit down to 0.21 from the axis. No face folds over a hole.
 #[test]
 fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
-    let path = data_dir().join("gallery/NH-Rep__00007974_5.obj");
+    let path = data_dir_file("gallery/NH-Rep__00007974_5.obj");
     let mesh = wnoffset::mesh::load_mesh(&path, &LoadOptions::default())
         .unwrap()
         .mesh;
@@ -731,7 +737,7 @@ fn a_coarsely_tessellated_hole_is_remeshed_onto_its_cylinder() {
 fn cli_info_marks_the_patches_prepare_snaps() {
     let run = wnoffset_cli()
         .arg("info")
-        .arg(data_dir().join("gallery/NH-Rep__00007974_5.obj"))
+        .arg(data_dir_file("gallery/NH-Rep__00007974_5.obj"))
         .output()
         .unwrap();
     assert!(run.status.success());

@@ -8,6 +8,7 @@
 //! - `panels`: the `*_ui` functions, which emit actions;
 //! - `editor`: the `eframe::App` tying them together.
 
+mod bundled;
 pub mod camera;
 mod editor;
 mod frame_history;
@@ -17,6 +18,7 @@ pub mod state;
 pub mod viewport;
 pub mod worker;
 
-pub use editor::{EditorApp, StartOptions, default_model_path, save_png};
+pub use bundled::{BUNDLED_MODEL_NAME, default_model_path};
+pub use editor::{EditorApp, StartOptions, save_png};
 pub use frame_history::{FrameHistory, FrameTime};
 pub use palette::patch_color;

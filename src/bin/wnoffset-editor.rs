@@ -163,8 +163,8 @@ fn main() -> Result<()> {
             }
             Some("-h" | "--help") => {
                 println!(
-                    "{HELP}\n\nBundled model: {}",
-                    default_model_path().display()
+                    "{HELP}\n\nWithout --open and without a last file, the editor opens its bundled\nmodel, the ABC hex nut NH-Rep 00000006, from a copy in {}.",
+                    std::env::temp_dir().display()
                 );
                 return Ok(());
             }

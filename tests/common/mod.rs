@@ -5,15 +5,50 @@ use std::path::{Path, PathBuf};
 use wnoffset::mesh::{LoadOptions, Normalization, TriMesh, load_mesh};
 use wnoffset::offset::{CancelToken, NoProgress, OffsetParams, offset};
 
-/// The shared test data folder; a missing folder is a setup error, not a skip.
-pub fn data_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    assert!(
-        dir.join("MANIFEST.md").is_file(),
-        "test data not found at {} (expected the shared data checkout next to the repository)",
-        dir.display()
+/// The folder of the large CAD meshes: `WNOFFSET_SHARED_DATA` if set, else
+/// `../shared/data` next to the repository; `None` when it is absent (a
+/// fresh clone), and the tests that need it skip.
+pub fn shared_data() -> Option<PathBuf> {
+    let dir = std::env::var_os("WNOFFSET_SHARED_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    dir.join("MANIFEST.md").is_file().then_some(dir)
+}
+
+/// A test mesh by its path in the shared data folder (`gallery/...`,
+/// `dirty/...`): the copy in the repository's `tests/data` or `assets` when
+/// there is one (same file name, sidecars beside it), else the shared file;
+/// `None` when neither exists.
+pub fn data_file(rel: &str) -> Option<PathBuf> {
+    let name = Path::new(rel).file_name()?;
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    ["tests/data", "assets"]
+        .iter()
+        .map(|dir| repo.join(dir).join(name))
+        .find(|p| p.is_file())
+        .or_else(|| shared_data().map(|d| d.join(rel)).filter(|p| p.is_file()))
+}
+
+/// Says on stderr that a test (or one case of it) is skipped because `rel`
+/// is not available.
+pub fn skip(rel: &str) {
+    eprintln!(
+        "skipped: {rel} is not in tests/data or assets, and ../shared/data (or WNOFFSET_SHARED_DATA) is absent"
     );
-    dir
+}
+
+/// [`data_file`], or a skip message and return from the calling test.
+#[macro_export]
+macro_rules! require_data {
+    ($rel:expr) => {
+        match common::data_file($rel) {
+            Some(path) => path,
+            None => {
+                common::skip($rel);
+                return;
+            }
+        }
+    };
 }
 
 /// The gallery models every field and offset test runs on.
@@ -26,14 +61,18 @@ pub const GALLERY: [&str; 6] = [
     "gallery/OCCT__sh2.stl",
 ];
 
-/// Loads a data file (relative to the data folder) and scales it so its major axis is 1.
-pub fn load_unit(rel: &str) -> TriMesh {
-    let path = data_dir().join(rel);
+/// Loads a data file ([`data_file`]) and scales it so its major axis is 1;
+/// `None` (with a skip message) when the file is not available.
+pub fn load_unit(rel: &str) -> Option<TriMesh> {
+    let Some(path) = data_file(rel) else {
+        skip(rel);
+        return None;
+    };
     let loaded = load_mesh(&path, &LoadOptions::default())
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut mesh = loaded.mesh;
     Normalization::from_mesh(&mesh).apply(&mut mesh);
-    mesh
+    Some(mesh)
 }
 
 /// Offsets `mesh` to the end, checks that connectivity is kept and no coordinate

@@ -7,6 +7,7 @@ use scene::SceneCache;
 pub use script::save_png;
 use script::{Script, take_screenshot};
 
+use super::bundled::default_model_path;
 use super::camera::OrbitCamera;
 use super::frame_history::FrameHistory;
 use super::palette::{HIGHLIGHT, INPUT_RED, OFFSET_BLUE, patch_color};
@@ -26,11 +27,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-/// The model opened when no file is given.
-pub fn default_model_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/NH-Rep__00000006.obj")
-}
 
 /// What the editor does at start (command line or tests).
 #[derive(Clone, Debug, Default)]
