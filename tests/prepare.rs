@@ -398,18 +398,33 @@ fn unwelded_stl_is_welded_and_reported() {
     .unwrap();
     assert!(q.report.remaining_cracks > 0);
     // A closed assembly of touching parts is not welded by default: that
-    // would fuse the parts into non-manifold edges.
-    let asm = read_raw("assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj");
-    let a = prepare(
-        &asm,
-        &PrepareOptions {
-            remesh: false,
-            ..PrepareOptions::default()
-        },
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(a.report.welded_vertices, 0);
-    assert_eq!(a.mesh.num_faces(), asm.num_faces());
+    // would fuse the parts into non-manifold edges. Two blocks sharing a
+    // face, each with its own vertices there, and the as1 assembly.
+    let mut blocks = wnoffset::mesh::box_mesh(DVec3::ZERO, DVec3::ONE, 3);
+    let second = wnoffset::mesh::box_mesh(DVec3::new(1.0, 0.0, 0.0), DVec3::new(2.0, 1.0, 1.0), 3);
+    let base = blocks.num_vertices() as u32;
+    blocks.positions.extend(&second.positions);
+    blocks
+        .faces
+        .extend(second.faces.iter().map(|f| f.map(|v| v + base)));
+    let mut assemblies = vec![blocks];
+    let as1 = "assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj";
+    match common::data_file(as1) {
+        Some(path) => assemblies.push(read_mesh(&path, &LoadOptions::default()).unwrap().0),
+        None => common::skip(as1),
+    }
+    for asm in assemblies {
+        let a = prepare(
+            &asm,
+            &PrepareOptions {
+                remesh: false,
+                ..PrepareOptions::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(a.report.welded_vertices, 0);
+        assert_eq!(a.mesh.num_faces(), asm.num_faces());
+    }
 }
 
 #[test]
