@@ -32,8 +32,10 @@ pub fn data_file(rel: &str) -> Option<PathBuf> {
 /// Says on stderr that a test (or one case of it) is skipped because `rel`
 /// is not available.
 pub fn skip(rel: &str) {
+    // The test harness names each test's thread after the test.
+    let test = std::thread::current().name().unwrap_or("?").to_owned();
     eprintln!(
-        "skipped: {rel} is not in tests/data or assets, and ../shared/data (or WNOFFSET_SHARED_DATA) is absent"
+        "skipped in {test}: {rel} is not in tests/data or assets, and ../shared/data (or WNOFFSET_SHARED_DATA) is absent"
     );
 }
 
