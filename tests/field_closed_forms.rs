@@ -12,7 +12,7 @@ fn erf(x: f64) -> f64 {
     libm::erf(x)
 }
 
-/// DESIGN.md 2: smoothed winding number of a ball of radius `r` at distance `rho` from its centre.
+/// docs/DESIGN.md section 3.3: smoothed winding number of a ball of radius `r` at distance `rho` from its centre.
 fn ball(r: f64, rho: f64, s: f64) -> f64 {
     let k = 2f64.sqrt() * s;
     if rho < 1e-9 {

@@ -559,7 +559,7 @@ fn identical_meshes_have_zero_deviation_and_distance() {
     let r = compute_report(&mesh, &mesh, &options).unwrap();
     assert_eq!(r.self_intersections.num_pairs, 0);
     assert_eq!(r.flipped_faces.count, 0);
-    // The manifest: 710 edges > 30 degrees.
+    // The source's own count: 710 edges > 30 degrees.
     assert_eq!(r.dihedral.edges, 710);
     assert_eq!(r.dihedral.max_deg, 0.0);
     // Against the exact offset too: a mesh is its own offset by zero.
@@ -785,7 +785,7 @@ fn target_distance_parses_percent_and_absolute() {
 
 /// The assemblies of the data folder: parts that touch and parts that cross.
 ///
-/// MANIFEST says 9 part pairs of as1 (18 parts by `.partid`) and 4 component
+/// The data's description says 9 part pairs of as1 (18 parts by `.partid`) and 4 component
 /// pairs of v8_engine (13 components) interpenetrate. The exact test finds
 /// more, and the difference is what is counted:
 /// - as1: 32 part pairs are in contact (the exact test counts touching, and
@@ -801,7 +801,7 @@ fn target_distance_parses_percent_and_absolute() {
 ///   deepest are components 10-12) and 6 pairs of small parts that cross
 ///   each other in 24 face pairs without a vertex inside.
 ///
-/// The MANIFEST figures presumably count only some of these by eye or by
+/// Those figures presumably count only some of these by eye or by
 /// depth; the numbers below are what the exact test measures.
 #[test]
 fn assembly_part_pairs_intersect() {

@@ -1,5 +1,5 @@
 //! Patch segmentation and classification on CAD parts whose B-rep face types
-//! are known (data/MANIFEST.md): the fits must name the same kinds.
+//! are known (from the CAD models' own B-rep data): the fits must name the same kinds.
 
 mod common;
 

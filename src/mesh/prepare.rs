@@ -22,13 +22,13 @@ use super::{MeshError, Topology, TriMesh, Warning, inverted_faces};
 use crate::spatial::Bvh;
 
 /// Default smoothing width as a fraction of the bounding box's major axis
-/// (the offset's default, see DESIGN.md section 2).
+/// (the offset's default, docs/DESIGN.md section 3).
 pub const DEFAULT_SIGMA: f64 = 0.005;
 
 /// Default target edge length in sigmas: splits happen above 4/3 of it
 /// (4 sigma), comfortably below the 6-sigma limit of [`suitability`], and
 /// face barycentres end up about 1.7 sigma apart, which samples the
-/// Gaussian finely; 4 sigma (DESIGN.md's prototype) would leave edges up to
+/// Gaussian finely; 4 sigma would leave edges up to
 /// 5.3 sigma, and 2 sigma would cost 2.25 times the faces for little gain.
 pub const DEFAULT_EDGE_SIGMAS: f64 = 3.0;
 

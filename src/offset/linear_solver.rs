@@ -16,7 +16,7 @@ pub enum LinearSolver {
 }
 
 impl Default for LinearSolver {
-    /// Cholesky. Measured with `wnoffset bench solve` (issue 3): block-Jacobi PCG
+    /// Cholesky. Measured with `wnoffset bench solve`: block-Jacobi PCG
     /// at tolerance 1e-2 solves the joint's step system (62,706 unknowns) in
     /// 0.3 s against 2.6 s, but where LM makes progress (fandisk without
     /// preparation) its inexact steps cost more LM iterations (21 + 30 against

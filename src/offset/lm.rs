@@ -1,7 +1,7 @@
 //! Levenberg–Marquardt over a sparse Jacobian with a fixed pattern (paper A.2).
 //!
 //! Damping is `lambda * d * I`, with `d` the mean squared column norm of the
-//! field rows only (DESIGN.md 3): Marquardt's `diag(J^T J)` would let the stiff
+//! field rows only (docs/DESIGN.md section 4): Marquardt's `diag(J^T J)` would let the stiff
 //! sharp-feature rows damp every step to nothing.
 
 use super::linear_solver::{DampedSolver, LinearSolver};

@@ -395,7 +395,7 @@ fn miter(p: DVec3, levels: &[Level], delta: f64) -> DVec3 {
 /// their order, skipping a plane within [`MIN_PLANE_ANGLE_DEGREES`] of the
 /// ones taken before it (or of their line) and any beyond three.
 ///
-/// Why (ours, session 26): the facets' miter is a least squares over all
+/// Why (ours): the facets' miter is a least squares over all
 /// of a crease vertex's facets, held towards the mean normal, so it lands
 /// a little off each plane, and the relaxation's slide along a crease's
 /// chord adds to that. Step after step the error grows, because the next

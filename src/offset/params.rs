@@ -1,4 +1,4 @@
-//! Parameters of an offset run, with the defaults of DESIGN.md.
+//! Parameters of an offset run, with their defaults (docs/DESIGN.md).
 
 use super::linear_solver::LinearSolver;
 use super::pcg::PcgOptions;
@@ -100,7 +100,7 @@ pub struct OffsetParams {
     pub sharp: bool,
     /// Multiplier of the sharp weight `1e5 * mean face area` (paper). Default 1.
     pub sharp_weight: f64,
-    /// Residual form of E_sharp. Default [`SharpResidual::Angle`] (DESIGN.md 3).
+    /// Residual form of E_sharp. Default [`SharpResidual::Angle`] (docs/DESIGN.md section 4).
     pub sharp_residual: SharpResidual,
     /// Dihedral angle (degrees) above which an edge is a feature edge, used when
     /// the mesh has no patch ids. Default 30.
@@ -197,7 +197,7 @@ impl OffsetParams {
     /// The linear solver LM uses: `linear_solver` when given; otherwise
     /// block-Jacobi PCG from a mitered start and Cholesky without one.
     ///
-    /// Why (measured in session 7, `wnoffset offset MODEL --distance=D
+    /// Why (measured with `wnoffset offset MODEL --distance=D
     /// --linear-solver pcg|cholesky`, one thread per offset, two at a time):
     /// from the mitered start LM only corrects, its steps are limited by the
     /// half-sigma cap rather than by their accuracy, and PCG was 1.2-2.9 times
@@ -207,7 +207,7 @@ impl OffsetParams {
     /// (34 against 16, a row that fails with either). Without the miter LM has
     /// to make the whole move, and there PCG's inexact steps stall: the
     /// touching boxes of `tests/offset_engine.rs` stay 0.013 apart instead of
-    /// separating, as session 3 saw on fandisk.
+    /// separating, and fandisk stalls the same way.
     pub fn solver(&self) -> LinearSolver {
         match self.linear_solver {
             Some(solver) => solver,

@@ -357,8 +357,8 @@ const INWARD_VOLUME_SHARE: f64 = 1e-2;
 
 /// Says so on stderr when `mesh` encloses a clearly negative volume: its
 /// normals point inward, and a positive distance, which moves along them,
-/// then moves it inward (OCCT's sewn wing in ../shared/data/open is such a
-/// surface).
+/// then moves it inward (OCCT's sewn wing, a test mesh of the gallery, is
+/// such a surface).
 fn warn_if_facing_inward(mesh: &TriMesh) {
     let Some((lo, hi)) = mesh.bounding_box() else {
         return;

@@ -5,7 +5,7 @@
 //! Rows, per patch P: `sqrt(w_qpos) (v^T A v + 2 v^T B + C)` for every vertex
 //! of P (E_qpos, eq. 15), then one `sqrt(w_qreg,P) (sqrt(|A|_F^2 + 2|B|^2) - 1)`
 //! (E_qreg, eq. 16) that keeps the parameters away from the trivial zero
-//! quadric. Weights (DESIGN.md 3): `w_qpos = 1e10 |f| / |V|`,
+//! quadric. Weights (paper VI-D1): `w_qpos = 1e10 |f| / |V|`,
 //! `w_qreg = 1e9 |f| |P| / |V|`, `|f|` the mean face area of the step.
 
 use crate::mesh::TriMesh;

@@ -51,7 +51,7 @@ const MAX_COMPENSATIONS: usize = 2;
 /// The run stops when this many steps in a row were given back whole by the
 /// untangle guard: the surface cannot move on without new self-intersections
 /// or flipped faces, and each further try costs a full step. Measured on the
-/// gallery (reports of engine 314a5f9): the longest such run that a moving
+/// gallery's reports: the longest such run that a moving
 /// step still followed was 4 (sh2 at -2%); the runs that went on, 43 steps on
 /// sh2 -2% and 110 on the wing at +2%, never moved the surface again.
 pub const MAX_STALLED_STEPS: usize = 8;

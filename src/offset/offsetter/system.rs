@@ -165,7 +165,7 @@ impl Offsetter {
 /// `--segment` makes. Without the mitered start (the paper's scheme, for
 /// comparison) a mesh without patch ids keeps none.
 ///
-/// Why a mesh without patch ids gets them here (ours, session 26): without
+/// Why a mesh without patch ids gets them here (ours): without
 /// primitives every vertex of an STL or OFF export takes the facets' miter,
 /// whose least squares over the facets drifts step after step, so its
 /// planes stop being planes. On the prepared featuretype export at +2% the
