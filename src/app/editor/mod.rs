@@ -792,8 +792,13 @@ impl EditorApp {
             };
             panels::status_ui(ui, &mut self.doc, &status);
         });
+        // The panels are capped to shares of the window, so content that
+        // fills its width (the slice image, tables) cannot widen them frame
+        // after frame and squeeze the viewport, which keeps half the window.
+        let window = ui.available_width();
         egui::Panel::left("controls")
             .default_size(300.0)
+            .size_range(240.0..=(0.24 * window).max(240.0))
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| {
                     ui.heading("Offset");
@@ -824,36 +829,42 @@ impl EditorApp {
             });
         egui::Panel::right("side")
             .default_size(340.0)
+            .size_range(260.0..=(0.31 * window).max(260.0))
             .show(ui, |ui| {
                 panels::side_tabs_ui(ui, &mut self.settings.tab);
-                match self.settings.tab {
-                    SideTab::Slice => {
-                        if panels::slice_controls_ui(ui, &mut self.settings.slice, &mut actions) {
-                            actions.push(Action::RefreshSlice);
+                // Scrolled both ways, so a long row scrolls instead of
+                // laying the panel out wider than the window gives it.
+                egui::ScrollArea::both()
+                    .auto_shrink([false, false])
+                    .show(ui, |ui| match self.settings.tab {
+                        SideTab::Slice => {
+                            if panels::slice_controls_ui(ui, &mut self.settings.slice, &mut actions)
+                            {
+                                actions.push(Action::RefreshSlice);
+                            }
+                            let bar = self.colorbar(&ctx);
+                            panels::slice_view_ui(ui, &self.doc, &bar);
                         }
-                        let bar = self.colorbar(&ctx);
-                        panels::slice_view_ui(ui, &self.doc, &bar);
-                    }
-                    SideTab::Metrics => panels::metrics_ui(ui, &self.doc, &mut actions),
-                    SideTab::Patches => {
-                        let key = (
-                            self.doc.patches_version,
-                            self.metrics_version + (self.fits_version << 32),
-                            self.doc.shown_step,
-                        );
-                        if self.patch_rows.as_ref().is_none_or(|(k, _)| *k != key) {
-                            self.patch_rows = Some((key, self.doc.patch_rows()));
+                        SideTab::Metrics => panels::metrics_ui(ui, &self.doc, &mut actions),
+                        SideTab::Patches => {
+                            let key = (
+                                self.doc.patches_version,
+                                self.metrics_version + (self.fits_version << 32),
+                                self.doc.shown_step,
+                            );
+                            if self.patch_rows.as_ref().is_none_or(|(k, _)| *k != key) {
+                                self.patch_rows = Some((key, self.doc.patch_rows()));
+                            }
+                            let rows = self.patch_rows.as_ref().map_or(&[][..], |(_, r)| r);
+                            panels::patches_ui(
+                                ui,
+                                &mut self.doc,
+                                rows,
+                                &mut self.settings,
+                                &mut actions,
+                            )
                         }
-                        let rows = self.patch_rows.as_ref().map_or(&[][..], |(_, r)| r);
-                        panels::patches_ui(
-                            ui,
-                            &mut self.doc,
-                            rows,
-                            &mut self.settings,
-                            &mut actions,
-                        )
-                    }
-                }
+                    });
             });
         egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui, &mut actions));
         for a in actions {
