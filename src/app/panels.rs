@@ -740,8 +740,10 @@ pub fn patches_ui(
             .striped(true)
             .num_columns(7)
             .show(ui, |ui| {
+                // The quadric mark comes second, so it stays in view when
+                // the panel is narrower than the table.
                 for h in [
-                    "patch", "faces", "area", "type", "residual", "distance", "quadric",
+                    "patch", "quadric", "faces", "area", "type", "residual", "distance",
                 ] {
                     ui.strong(h);
                 }
@@ -759,11 +761,6 @@ pub fn patches_ui(
                     if ui.selectable_label(selected, label).clicked() {
                         doc.selected_patch = if selected { None } else { Some(id) };
                     }
-                    ui.label(row.faces.to_string());
-                    ui.label(format!("{:.4}", row.area));
-                    ui.label(row.kind.unwrap_or("–"));
-                    ui.label(row.residual.map_or("–".into(), |r| format!("{r:.1e}")));
-                    ui.label(row.distance.map_or("–".into(), |d| format!("{d:.5}")));
                     let mut marked = doc.quadric_patches.contains(&id);
                     if ui
                         .add(egui::Checkbox::without_text(&mut marked))
@@ -772,6 +769,11 @@ pub fn patches_ui(
                     {
                         set_quadric(doc, id, marked);
                     }
+                    ui.label(row.faces.to_string());
+                    ui.label(format!("{:.4}", row.area));
+                    ui.label(row.kind.unwrap_or("–"));
+                    ui.label(row.residual.map_or("–".into(), |r| format!("{r:.1e}")));
+                    ui.label(row.distance.map_or("–".into(), |d| format!("{d:.5}")));
                     ui.end_row();
                 }
             });
