@@ -6,7 +6,12 @@
 //! - `viewport`: the wgpu renderer (WGSL) behind an egui paint callback;
 //! - `camera`: orbit/pan/zoom transforms;
 //! - `panels`: the `*_ui` functions, which emit actions;
-//! - `editor`: the `eframe::App` tying them together.
+//! - `editor`: the `eframe::App` tying them together (with `editor/scene`,
+//!   the vertex data drawn each frame, and `editor/script`, the scripted
+//!   runs behind `--run-steps` and `--screenshot`);
+//! - `bundled`: the embedded default model;
+//! - `palette`: the colours of meshes and patches;
+//! - `frame_history`: recent frame times.
 
 mod bundled;
 pub mod camera;
