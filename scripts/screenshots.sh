@@ -25,4 +25,4 @@ shot() {
 shot overview.png --open "$work/nut.obj" --run-steps $all --distance 2%
 shot slice.png --open "$work/l-block.obj" --run-steps $all --distance 3% --slice z=0.5
 shot histogram.png --open "$work/nut.obj" --run-steps $all --distance 2% --tab metrics
-shot patches.png --open "$work/nut.obj" --run-steps $all --distance 2% --paint 0.5,0.3
+shot patches.png --open "$work/nut.obj" --run-steps $all --distance 2% --tab patches
