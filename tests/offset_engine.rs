@@ -229,10 +229,9 @@ fn touching_boxes_separate_with_the_backward_scheme_but_not_with_the_forward_one
     );
 }
 
-/// With `normal_steps` LM still brings a sphere to R + d when it has to make
-/// the whole move (no miter, no relaxation).
+/// The solve alone brings a sphere to R + d: no start guess, no relaxation.
 #[test]
-fn normal_steps_bring_a_sphere_to_its_offset() {
+fn the_solve_alone_brings_a_sphere_to_its_offset() {
     let radius = 0.5;
     let mesh = icosphere(3, radius);
     let d = 0.04;
@@ -241,12 +240,11 @@ fn normal_steps_bring_a_sphere_to_its_offset() {
         sigma: 0.01,
         mitered_start: false,
         relax: false,
-        normal_steps: true,
         ..OffsetParams::default()
     };
     let out = run(&mesh, &params);
     let (mean, spread) = radius_mean_and_spread(&out);
-    eprintln!("normal steps: mean radius {mean:.6}, spread {spread:.2e}");
+    eprintln!("solve alone: mean radius {mean:.6}, spread {spread:.2e}");
     assert!(spread <= 0.01 * d, "spread {spread}");
     assert!(
         (mean - (radius + d)).abs() <= 0.01 * d,
@@ -254,52 +252,42 @@ fn normal_steps_bring_a_sphere_to_its_offset() {
     );
 }
 
-/// `normal_steps` on a cube from its old positions, without relaxation (the
-/// displacement is LM's alone): a vertex inside a face moves along the
-/// face's normal and an edge vertex across its edge, up to the tilt the
-/// faces get from step to step (each step takes the normals of its start);
-/// the faces reach d and the cube stays mitered. Free steps (the paper's)
-/// slide the vertices sideways by far more.
+/// The solve alone on a cube (no start guess, no relaxation): a vertex
+/// inside a face moves along the face's normal and an edge vertex across its
+/// edge, up to the tilt the faces get from step to step (each step takes the
+/// normals of its start); the faces reach d and the cube stays mitered.
 #[test]
-fn normal_steps_move_cube_vertices_only_across_their_face_or_edge() {
+fn the_solve_moves_cube_vertices_only_across_their_face_or_edge() {
     let mesh = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 10);
     let d = 0.05;
-    let mut sideways = Vec::new();
-    for normal_steps in [true, false] {
-        let params = OffsetParams {
-            distance: Distance::Absolute(d),
-            sigma: 0.025,
-            mitered_start: false,
-            relax: false,
-            normal_steps,
-            ..OffsetParams::default()
-        };
-        let out = run(&mesh, &params);
-        let (mut slide, mut plane): (f64, f64) = (0.0, 0.0);
-        for (p, q) in mesh.positions.iter().zip(&out.positions) {
-            let on: Vec<usize> = (0..3).filter(|&k| p[k].abs() == 0.5).collect();
-            // Face vertex: the two in-face coordinates; edge vertex: the one along the edge.
-            if on.len() < 3 {
-                for k in (0..3).filter(|k| !on.contains(k)) {
-                    slide = slide.max((q[k] - p[k]).abs());
-                }
-            }
-            if let [k] = on.as_slice() {
-                plane = plane.max((q[*k].abs() - (0.5 + d)).abs());
+    let params = OffsetParams {
+        distance: Distance::Absolute(d),
+        sigma: 0.025,
+        mitered_start: false,
+        relax: false,
+        ..OffsetParams::default()
+    };
+    let out = run(&mesh, &params);
+    let (mut slide, mut plane): (f64, f64) = (0.0, 0.0);
+    for (p, q) in mesh.positions.iter().zip(&out.positions) {
+        let on: Vec<usize> = (0..3).filter(|&k| p[k].abs() == 0.5).collect();
+        // Face vertex: the two in-face coordinates; edge vertex: the one along the edge.
+        if on.len() < 3 {
+            for k in (0..3).filter(|k| !on.contains(k)) {
+                slide = slide.max((q[k] - p[k]).abs());
             }
         }
-        let dev = feature_dihedral_deviation(&mesh, &out);
-        eprintln!(
-            "normal steps {normal_steps}: sideways {slide:.2e}, face-plane error {plane:.2e}, dihedral deviation {dev:.4} deg"
-        );
-        if normal_steps {
-            assert!(slide <= 1e-4 * d, "sideways {slide}");
-            assert!(plane <= 0.01 * d, "face-plane error {plane}");
-            assert!(dev < 1.0, "dihedral deviation {dev}");
+        if let [k] = on.as_slice() {
+            plane = plane.max((q[*k].abs() - (0.5 + d)).abs());
         }
-        sideways.push(slide);
     }
-    assert!(sideways[1] > 100.0 * sideways[0], "{sideways:?}");
+    let dev = feature_dihedral_deviation(&mesh, &out);
+    eprintln!(
+        "solve alone: sideways {slide:.2e}, face-plane error {plane:.2e}, dihedral deviation {dev:.4} deg"
+    );
+    assert!(slide <= 1e-4 * d, "sideways {slide}");
+    assert!(plane <= 0.01 * d, "face-plane error {plane}");
+    assert!(dev < 1.0, "dihedral deviation {dev}");
 }
 
 /// A closed cylinder of radius 1 and height 2 about the z axis: `n` chords
@@ -385,45 +373,6 @@ fn a_capped_cylinder_stays_on_its_offset_cylinder() {
     }
 }
 
-/// Offset inward, a capped cylinder's rims slide along the tube by d each, so
-/// the tube's 24 rows must close up evenly (height 2 -> 2 - 2d). The mitered
-/// start moves the tube's inner rows along their normals only; with the
-/// tangential start (`offset/tangential_start.rs`) they follow the rims.
-#[test]
-fn with_the_tangential_start_a_shrinking_tube_keeps_its_rows_even() {
-    let (n, m) = (24, 24);
-    let mesh = capped_cylinder(n, m);
-    let d = 0.3;
-    let mut spread = Vec::new();
-    for tangential_start in [false, true] {
-        let params = OffsetParams {
-            distance: Distance::Absolute(-d),
-            sigma: 0.05,
-            tangential_start,
-            ..OffsetParams::default()
-        };
-        let out = run(&mesh, &params);
-        // Each inner row's mean height against the even spacing of 2 - 2d.
-        let rows = (1..m).map(|j| {
-            let z = (j * n..(j + 1) * n)
-                .map(|v| out.positions[v as usize].z)
-                .sum::<f64>()
-                / n as f64;
-            let even = -(1.0 - d) + (2.0 - 2.0 * d) * j as f64 / m as f64;
-            (z - even).abs()
-        });
-        let worst = rows.fold(0.0, f64::max);
-        eprintln!("tangential start {tangential_start}: rows off the even spacing by {worst:.4}");
-        spread.push(worst);
-    }
-    let row = (2.0 - 2.0 * d) / m as f64;
-    // Measured: 0.125 (two rows' spacing: the rows pile up at the rims, which
-    // the relaxation's three passes a step cannot spread over 24 rows)
-    // against 0.0035.
-    assert!(spread[1] < 0.2 * row, "{spread:?}, row spacing {row}");
-    assert!(spread[0] > 5.0 * spread[1], "{spread:?}");
-}
-
 /// An inward offset deeper than half the part's thinnest side leaves
 /// nothing of a closed mesh: it is refused with the figures, before any
 /// step, while an open sheet or a mesh whose normals face in may go there.
@@ -506,7 +455,8 @@ fn a_mesh_without_patches_starts_its_steps_on_the_planes_of_its_faces() {
     };
     let start = |mesh: &TriMesh| -> Vec<f64> {
         let run = Offsetter::new(mesh, &params).unwrap();
-        run.next_system().unwrap().unwrap().start
+        let start = run.next_system().unwrap().unwrap().start;
+        start.iter().flat_map(|p| p.to_array()).collect()
     };
     let (from_bare, from_sided) = (start(&bare), start(&sided));
     assert_eq!(from_bare, from_sided);

@@ -108,7 +108,8 @@ pub fn solve_held_shape(
     let mut x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
     let lm = LmOptions {
         max_iterations: options.iterations,
-        max_step: 0.5 * length,
+        radius: 0.5 * length,
+        max_radius: 0.5 * length,
         ..LmOptions::default()
     };
     let report = levenberg_marquardt(&mut problem, &mut x, &lm, &mut |_| true)?;
@@ -341,6 +342,10 @@ impl HeldShape {
 }
 
 impl LeastSquares for HeldShape {
+    fn groups(&self) -> Vec<std::ops::Range<usize>> {
+        (0..self.vertices.len()).map(|k| 3 * k..3 * k + 3).collect()
+    }
+
     fn pattern(&self) -> JacobianPattern {
         let mut p = JacobianPattern::new(3 * self.vertices.len());
         for h in &self.hinges {

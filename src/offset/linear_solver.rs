@@ -62,12 +62,14 @@ impl DampedSolver {
     }
 
     /// `dx` of `(J^T J + diag(damping)) dx = -J^T r` (into `out`), and CG's report
-    /// (`None` for Cholesky).
+    /// (`None` for Cholesky). `tolerance` is CG's relative residual for this
+    /// solve (the caller's, no tighter than [`PcgOptions::tolerance`]).
     pub(crate) fn solve(
         &mut self,
         jac: &[f64],
         residuals: &[f64],
         damping: &[f64],
+        tolerance: f64,
         out: &mut Vec<f64>,
     ) -> Result<Option<PcgReport>, SolveError> {
         match self {
@@ -76,7 +78,11 @@ impl DampedSolver {
                 Ok(None)
             }
             DampedSolver::Pcg(p, o) => {
-                let (dx, report) = p.solve(jac, residuals, damping, o)?;
+                let options = PcgOptions {
+                    tolerance: tolerance.max(o.tolerance),
+                    ..*o
+                };
+                let (dx, report) = p.solve(jac, residuals, damping, &options)?;
                 out.clear();
                 out.extend_from_slice(dx);
                 Ok(Some(report))

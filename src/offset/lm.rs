@@ -6,6 +6,7 @@
 
 use super::linear_solver::{DampedSolver, LinearSolver};
 use super::sparse_solve::{JacobianPattern, SolveError};
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// A nonlinear least-squares problem `min |r(x)|^2`.
@@ -24,10 +25,11 @@ pub trait LeastSquares {
     fn field_error_rms(&self, _residuals: &[f64]) -> Option<f64> {
         None
     }
-    /// Turns a solved increment `dx` of the damped normal equations into the
-    /// step in the unknowns, in place: the identity unless the Jacobian was
-    /// given in other coordinates (see `offset::step_subspace`).
-    fn map_step(&self, _dx: &mut [f64]) {}
+    /// Groups of unknowns that share a trust radius (a vertex's coordinates);
+    /// unknowns in no group have none. Default: no groups.
+    fn groups(&self) -> Vec<std::ops::Range<usize>> {
+        Vec::new()
+    }
 }
 
 /// `inner` with some unknowns held where they are: their Jacobian columns are
@@ -78,32 +80,36 @@ impl LeastSquares for FixedUnknowns<'_> {
     fn field_error_rms(&self, residuals: &[f64]) -> Option<f64> {
         self.inner.field_error_rms(residuals)
     }
-    fn map_step(&self, dx: &mut [f64]) {
-        self.inner.map_step(dx);
+    fn groups(&self) -> Vec<std::ops::Range<usize>> {
+        self.inner.groups()
     }
 }
 
-/// Options of the solver, with the paper's update rule as defaults.
+/// Options of the solver.
 #[derive(Clone, Copy, Debug)]
 pub struct LmOptions {
     /// Iteration cap. Default 30.
     pub max_iterations: usize,
-    /// Initial damping factor. Default 1e-2.
+    /// Initial damping factor (relative to the damping scale). Default 1e-2.
     pub lambda: f64,
-    /// A trial point is accepted while `E_new <= accept * E_old` (paper: 1.05).
-    pub accept: f64,
+    /// A trial is accepted when its gain ratio (actual over predicted
+    /// decrease of the energy) is above this. Default 1e-4: any decrease the
+    /// model foresaw counts, so a good direction is never thrown away.
+    pub min_gain: f64,
     /// Stop when two accepted iterations together lower the energy by less than
     /// this fraction (the energy has reached its floor). Default 0.02.
     pub min_decrease: f64,
-    /// Stop after this many rejected trial points in a row. Default 4.
+    /// Stop after this many rejected trials in a row. Default 6.
     pub max_rejections: usize,
     /// Solver of the damped normal equations. Default [`LinearSolver::default`].
     pub linear_solver: LinearSolver,
-    /// Largest change of any unknown in one trial step; a longer step is scaled
-    /// down along its direction, and a scaled trial that is rejected is retried
-    /// along the same direction at half its length (no new solve). Default
-    /// infinity (no cap); the offsetter passes half a sigma.
-    pub max_step: f64,
+    /// Initial trust radius of each group of unknowns ([`LeastSquares::groups`]:
+    /// a vertex's coordinates), in the unknowns' units. A step longer than
+    /// its group's radius is shortened to it, that group alone. Default
+    /// infinity (no radius); the offsetter passes one sigma.
+    pub radius: f64,
+    /// Largest radius a group's may grow to. Default infinity.
+    pub max_radius: f64,
 }
 
 impl Default for LmOptions {
@@ -111,11 +117,12 @@ impl Default for LmOptions {
         Self {
             max_iterations: 30,
             lambda: 1e-2,
-            accept: 1.05,
+            min_gain: 1e-4,
             min_decrease: 0.02,
-            max_rejections: 4,
+            max_rejections: 6,
             linear_solver: LinearSolver::default(),
-            max_step: f64::INFINITY,
+            radius: f64::INFINITY,
+            max_radius: f64::INFINITY,
         }
     }
 }
@@ -144,6 +151,13 @@ pub struct LmReport {
     pub energies: Vec<f64>,
     /// Iterations run.
     pub iterations: usize,
+    /// Trials accepted.
+    pub accepted: usize,
+    /// For each accepted trial, its length over the length of the damped
+    /// Gauss–Newton step it came from (below 1 where trust radii shortened it).
+    pub step_ratios: Vec<f64>,
+    /// For each trial, its gain ratio (actual over predicted decrease).
+    pub gains: Vec<f64>,
     /// Whether the problem's convergence test passed.
     pub converged: bool,
     /// Final damping factor (to warm-start the next step).
@@ -158,7 +172,7 @@ pub struct LmReport {
     pub time_solve: f64,
     /// CG iterations over all linear solves (0 with Cholesky).
     pub linear_iterations: usize,
-    /// Damped systems solved (a capped trial retried at half length needs none).
+    /// Damped systems solved.
     pub solves: usize,
 }
 
@@ -167,8 +181,34 @@ fn energy(r: &[f64]) -> f64 {
     if e.is_finite() { e } else { f64::INFINITY }
 }
 
-/// Minimises `problem` from `x` (updated in place). `on_iteration` may return
+/// `|r + J dx|^2`, the linear model's energy after the step `dx`.
+fn model_energy(p: &JacobianPattern, jac: &[f64], r: &[f64], dx: &[f64]) -> f64 {
+    (0..p.num_rows())
+        .into_par_iter()
+        .map(|row| {
+            let jd: f64 = (p.row_ptr[row]..p.row_ptr[row + 1])
+                .map(|k| jac[k] * dx[p.cols[k] as usize])
+                .sum();
+            let m = r[row] + jd;
+            m * m
+        })
+        .sum()
+}
+
+/// Minimises `problem` from `x` (updated in place) by Levenberg–Marquardt
+/// with a trust region per group of unknowns. `on_iteration` may return
 /// `false` to stop early (cancellation).
+///
+/// Each iteration solves `(J^T J + lambda d I) dx = -J^T r` (`d` the damping
+/// scale of [`damping_scale`]), shortens each group's part of `dx` to the
+/// group's radius, and compares the energy's actual decrease with the one
+/// the linear model predicts. Their ratio, the gain, decides: a trial is
+/// taken when the gain is above `min_gain`; lambda then falls the more the
+/// better the model held (Nielsen's rule) and the radii of the groups that
+/// were shortened grow, and on a rejection lambda rises and every group's
+/// radius shrinks to half its last move. An inexact (PCG) solve is asked for
+/// no more accuracy than the model last showed: its tolerance is half the
+/// last gain's miss, `|1 - gain|`, within `[1e-3, 0.1]`.
 pub fn levenberg_marquardt(
     problem: &mut dyn LeastSquares,
     x: &mut Vec<f64>,
@@ -180,6 +220,8 @@ pub fn levenberg_marquardt(
     let pattern = problem.pattern();
     let damping_rows = problem.damping_rows().min(pattern.num_rows());
     let n = pattern.num_cols;
+    let groups = problem.groups();
+    let mut radius = vec![options.radius; groups.len()];
     let mut normal = DampedSolver::new(pattern, &options.linear_solver)?;
     report.time_solve += t.elapsed().as_secs_f64();
 
@@ -191,6 +233,7 @@ pub fn levenberg_marquardt(
     report.initial_energy = e;
     report.final_energy = e;
     let mut lambda = options.lambda;
+    let mut nu = 2.0;
     if problem.converged(&r) {
         report.converged = true;
         report.lambda = lambda;
@@ -205,11 +248,7 @@ pub fn levenberg_marquardt(
     let mut r_trial = Vec::new();
     let mut accepted_energies = vec![e];
     let mut rejections = 0;
-    // Longest change of an unknown a trial may make; halved when a capped
-    // trial is rejected, doubled back (up to `max_step`) when one is accepted.
-    let mut radius = options.max_step;
-    // Whether `dx` solves the damped system at the current `x` and `lambda`.
-    let mut solved = false;
+    let mut tolerance = 0.1;
     for it in 1..=options.max_iterations {
         if fresh {
             let t = Instant::now();
@@ -221,68 +260,78 @@ pub fn levenberg_marquardt(
             report.time_solve += t.elapsed().as_secs_f64();
             fresh = false;
         }
-        if !solved {
-            let t = Instant::now();
-            let damping = vec![lambda * scale; n];
-            match normal.solve(&jac, &r, &damping, &mut dx) {
-                Ok(cg) => report.linear_iterations += cg.map_or(0, |c| c.iterations),
-                Err(SolveError::NotPositiveDefinite) => {
-                    lambda *= 3.0;
-                    report.time_solve += t.elapsed().as_secs_f64();
-                    continue;
-                }
-                Err(err) => return Err(err),
+        let t = Instant::now();
+        let damping = vec![lambda * scale; n];
+        match normal.solve(&jac, &r, &damping, tolerance, &mut dx) {
+            Ok(cg) => report.linear_iterations += cg.map_or(0, |c| c.iterations),
+            Err(SolveError::NotPositiveDefinite) => {
+                lambda *= nu;
+                nu *= 2.0;
+                report.time_solve += t.elapsed().as_secs_f64();
+                continue;
             }
-            problem.map_step(&mut dx);
-            report.time_solve += t.elapsed().as_secs_f64();
-            report.solves += 1;
-            solved = true;
+            Err(err) => return Err(err),
         }
-        // A step capped in length (ours): the undamped Gauss-Newton step of an
-        // offset moved vertices by up to 8 sigma where the linear model holds for
-        // a fraction of that, and four rejections at x3 did not damp it enough.
-        let longest = dx.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-        let shrink = if longest > radius {
-            radius / longest
-        } else {
-            1.0
-        };
+        report.solves += 1;
+        // Each group's part of the step within its radius, that group alone.
+        let full = dx.iter().map(|d| d * d).sum::<f64>().sqrt();
+        let mut shortened = vec![false; groups.len()];
+        for ((g, rad), short) in groups.iter().zip(&radius).zip(&mut shortened) {
+            let len = dx[g.clone()].iter().map(|d| d * d).sum::<f64>().sqrt();
+            if len > *rad {
+                let s = rad / len;
+                dx[g.clone()].iter_mut().for_each(|d| *d *= s);
+                *short = true;
+            }
+        }
+        let taken = dx.iter().map(|d| d * d).sum::<f64>().sqrt();
+        let predicted = e - model_energy(normal.pattern(), &jac, &r, &dx);
+        report.time_solve += t.elapsed().as_secs_f64();
         for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
-            *t = xi + shrink * d;
+            *t = xi + d;
         }
         let t = Instant::now();
         problem.residuals(&trial, &mut r_trial);
         report.time_residuals += t.elapsed().as_secs_f64();
         let e_trial = energy(&r_trial);
-        let accepted = e_trial.is_finite() && e_trial <= options.accept * e;
-        if !accepted && shrink < 1.0 {
-            // The cap bound and the trial failed: the linear model held for
-            // less than the cap (on joint, capped steps that the model said
-            // would lower the energy by 6-24% raised it 2,000-fold, folding
-            // small faces over). More damping barely shortens a capped step,
-            // so retry the same direction at half the length, which costs a
-            // residual evaluation instead of a factorization.
-            radius = 0.5 * shrink * longest;
+        let gain = if predicted > 0.0 && e_trial.is_finite() {
+            (e - e_trial) / predicted
         } else {
-            if e_trial < e {
-                lambda *= 0.5;
-            } else {
-                lambda *= 3.0;
-            }
-            solved = false;
-        }
+            f64::NEG_INFINITY
+        };
+        report.gains.push(gain);
+        let accepted = gain > options.min_gain;
         if accepted {
+            lambda *= (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0);
+            nu = 2.0;
+            if gain > 0.75 {
+                for (rad, _) in radius.iter_mut().zip(&shortened).filter(|(_, s)| **s) {
+                    *rad = (2.0 * *rad).min(options.max_radius);
+                }
+            }
+            report.accepted += 1;
+            report
+                .step_ratios
+                .push(if full > 0.0 { taken / full } else { 1.0 });
             rejections = 0;
             accepted_energies.push(e_trial);
-            radius = (2.0 * radius).min(options.max_step);
-        } else {
-            rejections += 1;
-        }
-        if accepted {
             std::mem::swap(x, &mut trial);
             std::mem::swap(&mut r, &mut r_trial);
             e = e_trial;
             fresh = true;
+        } else {
+            lambda *= nu;
+            nu *= 2.0;
+            for (g, rad) in groups.iter().zip(&mut radius) {
+                let len = dx[g.clone()].iter().map(|d| d * d).sum::<f64>().sqrt();
+                if len > 0.0 {
+                    *rad = rad.min(0.5 * len);
+                }
+            }
+            rejections += 1;
+        }
+        if gain.is_finite() {
+            tolerance = (0.5 * (1.0 - gain).abs()).clamp(1e-3, 0.1);
         }
         report.iterations = it;
         report.energies.push(e);
@@ -402,21 +451,58 @@ mod tests {
         assert!(x[6..].iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
     }
 
+    /// Rosenbrock whose pairs are groups with a trust radius each.
+    struct GroupedRosenbrock(Rosenbrock);
+
+    impl LeastSquares for GroupedRosenbrock {
+        fn pattern(&self) -> JacobianPattern {
+            self.0.pattern()
+        }
+        fn residuals(&mut self, x: &[f64], out: &mut Vec<f64>) {
+            self.0.residuals(x, out);
+        }
+        fn jacobian(&mut self, x: &[f64], out: &mut Vec<f64>) {
+            self.0.jacobian(x, out);
+        }
+        fn damping_rows(&self) -> usize {
+            self.0.damping_rows()
+        }
+        fn converged(&self, r: &[f64]) -> bool {
+            self.0.converged(r)
+        }
+        fn groups(&self) -> Vec<std::ops::Range<usize>> {
+            (0..self.0.0).map(|i| 2 * i..2 * i + 2).collect()
+        }
+    }
+
     #[test]
-    fn a_rejected_capped_trial_is_retried_shorter_without_a_new_solve() {
+    fn trust_radii_shorten_long_steps_and_every_accepted_step_lowers_the_energy() {
         let mut x = rosenbrock_start();
         let options = LmOptions {
             max_iterations: 200,
             min_decrease: 0.0,
-            max_step: 1.0,
+            lambda: 1e-6,
+            radius: 0.05,
+            max_radius: 0.2,
             ..Default::default()
         };
-        let report =
-            levenberg_marquardt(&mut Rosenbrock(5), &mut x, &options, &mut |_| true).unwrap();
+        let report = levenberg_marquardt(
+            &mut GroupedRosenbrock(Rosenbrock(5)),
+            &mut x,
+            &options,
+            &mut |_| true,
+        )
+        .unwrap();
         assert!(report.converged, "{report:?}");
         assert!(x.iter().all(|v| (v - 1.0).abs() < 1e-9), "{x:?}");
-        // Some iterations reused the previous direction at half its length.
-        assert!(report.solves < report.iterations, "{report:?}");
+        // Nearly undamped from (-1.2, 1), the first steps are far longer
+        // than the radius and were shortened to it.
+        assert!(report.step_ratios[0] < 0.5, "{:?}", report.step_ratios);
+        assert!(report.step_ratios.iter().all(|r| *r <= 1.0 + 1e-12));
+        // Only decreases are taken (gain above min_gain > 0).
+        assert_eq!(report.accepted, report.step_ratios.len());
+        assert!(report.energies.windows(2).all(|w| w[1] <= w[0]));
+        assert_eq!(report.gains.len(), report.iterations);
     }
 
     #[test]
@@ -452,12 +538,7 @@ mod tests {
                 x.iter().all(|v| (v - 1.0).abs() < 1e-9),
                 "{solver:?}: {x:?}"
             );
-            assert!(
-                report
-                    .energies
-                    .windows(2)
-                    .all(|w| w[1] <= 1.05 * w[0] + 1e-300)
-            );
+            assert!(report.energies.windows(2).all(|w| w[1] <= w[0]));
             assert_eq!(
                 report.linear_iterations == 0,
                 solver == LinearSolver::Cholesky

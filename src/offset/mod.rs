@@ -18,12 +18,11 @@ mod report;
 mod schedule;
 mod sliver_repair;
 mod sparse_solve;
-mod step_subspace;
-mod tangential_start;
 mod untangle;
 
 pub use angle_smoothing::raise_smallest_angles;
 pub use controls::{Controls, parse_distance_map};
+pub use energy::unknowns::{RoleUnknowns, VertexFrame, vertex_frames};
 pub use error::OffsetError;
 pub use held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 pub use linear_solver::LinearSolver;
@@ -42,10 +41,8 @@ pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
 pub use relax::{
     LineSpacing, VertexRole, relax, relax_and_project, relax_region_and_project, vertex_roles,
 };
-pub use report::{OffsetReport, StepReport, StepTimes};
+pub use report::{Motion, OffsetReport, StepReport, StepTimes};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
-pub use step_subspace::{SubspaceSteps, VertexFrame, vertex_frames};
-pub use tangential_start::{TangentialStart, carry_tangential};
 pub use untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};

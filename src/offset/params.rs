@@ -150,12 +150,6 @@ pub struct OffsetParams {
     /// (ours) instead of the previous positions; LM then only corrects, which
     /// saves most iterations. Default true.
     pub mitered_start: bool,
-    /// With the mitered start, also move the vertices off the feature lines
-    /// sideways with their patch's borders: the tangential part of the
-    /// harmonic extension of the feature and boundary vertices' moves
-    /// (`offset/tangential_start.rs`). Default false: it is measured on a
-    /// few models only (README).
-    pub tangential_start: bool,
     /// Miter feature lines and corners where the patches' fitted surfaces meet
     /// (their plane, sphere, cylinder or cone) instead of where the facets'
     /// planes meet (`offset/mitered_start.rs`). Default false.
@@ -171,16 +165,11 @@ pub struct OffsetParams {
     /// After each step, shorten the step around any new self-intersection until
     /// none is left (ours, `untangle.rs`). Default true.
     pub untangle: bool,
-    /// Confine each LM step to the directions that change the surface
-    /// (`offset/step_subspace.rs`): a smooth vertex along its normal, a
-    /// feature-line vertex across its line, a corner freely. Default false
-    /// (the paper's free steps). Free steps slide vertices tangentially by up
-    /// to many times the model's size, and the step-length cap then scales the
-    /// whole step down until LM barely moves; confined, LM descends and
-    /// features come out sharper, but on the gallery the smooth-region
-    /// distance spreads wider and the minimum angle drops (README, the offset
-    /// engine: "what the cap does to LM").
-    pub normal_steps: bool,
+    /// Within a few sigma of a feature edge, take the field rows' targets
+    /// from the field of the step's sharp offset where it is a valid
+    /// embedding (`BackwardField::set_band_targets`) instead of eq. 12's
+    /// `W_k + o` (ours). Default true.
+    pub crease_targets: bool,
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.
     pub forward_stability: f64,
@@ -250,10 +239,9 @@ impl Default for OffsetParams {
             jacobian_vertices: 8,
             compensate: true,
             mitered_start: true,
-            tangential_start: false,
             surface_miter: false,
             untangle: true,
-            normal_steps: false,
+            crease_targets: true,
             forward_stability: 0.05,
             linear_solver: None,
             quadric: QuadricPatches::None,

@@ -20,8 +20,20 @@ pub struct StepReport {
     pub compensating: bool,
     /// LM iterations.
     pub iterations: usize,
+    /// LM trials accepted.
+    pub accepted: usize,
+    /// Median over the accepted trials of each one's length over its damped
+    /// Gauss–Newton step's (1: no trust radius shortened it; `None` without
+    /// an accepted trial).
+    pub median_step_ratio: Option<f64>,
     /// Energy before and after each iteration.
     pub energies: Vec<f64>,
+    /// Field rows whose target came from the step's sharp offset (the rows
+    /// within a few sigma of a crease).
+    pub band_targets: usize,
+    /// How far the vertices moved: from the step-start mesh to the start of
+    /// the solve, and from there to the solve's result.
+    pub motion: Motion,
     /// Whether the field residual reached its target.
     pub converged: bool,
     /// CG iterations over the step's linear solves (0 with Cholesky).
@@ -48,6 +60,36 @@ pub struct StepReport {
     /// The untangling gave this step back whole, and the plan now has two half
     /// steps in its place.
     pub replanned: bool,
+}
+
+/// Root mean square vertex motion in one step (normalised units).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Motion {
+    /// From the step-start mesh to where the solve starts (0 without a start
+    /// guess: `--start none`).
+    pub start_rms: f64,
+    /// What the solve moved the vertices from its start.
+    pub solve_rms: f64,
+}
+
+impl Motion {
+    /// The motion of `start` from `mesh_k` and of `solved` from `start`
+    /// (positions of the same vertices).
+    pub fn of(mesh_k: &[glam::DVec3], start: &[glam::DVec3], solved: &[glam::DVec3]) -> Motion {
+        let rms = |a: &[glam::DVec3], b: &[glam::DVec3]| {
+            let n = a.len().max(1) as f64;
+            (a.iter()
+                .zip(b)
+                .map(|(p, q)| p.distance_squared(*q))
+                .sum::<f64>()
+                / n)
+                .sqrt()
+        };
+        Motion {
+            start_rms: rms(mesh_k, start),
+            solve_rms: rms(start, solved),
+        }
+    }
 }
 
 /// Where a step's time went.

@@ -10,8 +10,8 @@ use wnoffset::field::{FieldOptions, ReferenceOptions, reference_value};
 use wnoffset::mesh::io::read_mesh;
 use wnoffset::mesh::{LoadOptions, prepare};
 use wnoffset::offset::{
-    CancelToken, Distance, JacobianPattern, LinearSolver, NoProgress, NormalEquations,
-    OffsetParams, Offsetter, Pcg, PcgOptions, Preconditioner, damping_scale,
+    CancelToken, Distance, JacobianPattern, LeastSquares, LinearSolver, NoProgress,
+    NormalEquations, OffsetParams, Offsetter, Pcg, PcgOptions, Preconditioner, damping_scale,
 };
 
 /// Runs `wnoffset bench field`.
@@ -221,22 +221,25 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
         anyhow::bail!("the offset plan has no step (distance 0?)");
     };
     let build = t.elapsed().as_secs_f64();
-    let pattern = system.problem.pattern();
+    let lm_lambda = system.lm_options.lambda;
+    // The step's problem over each vertex's free axes, as the solve sees it.
+    let (mut problem, start) = system.reduced();
+    let pattern = problem.pattern();
     let n = pattern.num_cols;
     let mut r = Vec::new();
     let mut jac = Vec::new();
     let t = Instant::now();
-    system.problem.residuals(&system.start, &mut r);
+    problem.residuals(&start, &mut r);
     let t_res = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    system.problem.jacobian(&system.start, &mut jac);
+    problem.jacobian(&start, &mut jac);
     let t_jac = t.elapsed().as_secs_f64();
     let e0: f64 = r.iter().map(|v| v * v).sum();
-    let scale = damping_scale(&pattern, &jac, system.problem.damping_rows());
+    let scale = damping_scale(&pattern, &jac, problem.damping_rows());
     println!(
         "system          {} rows ({} field), {} unknowns, {} Jacobian nonzeros; built in {:.2} s, residuals {:.2} s, Jacobian {:.2} s",
         pattern.num_rows(),
-        system.problem.damping_rows(),
+        problem.damping_rows(),
         n,
         pattern.nnz(),
         build,
@@ -245,15 +248,9 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
     );
     println!(
         "start           energy {e0:.6e}, field RMS {:.4e}, damping scale {scale:.4e}",
-        system.problem.field_error_rms(&r).unwrap_or(f64::NAN)
+        problem.field_error_rms(&r).unwrap_or(f64::NAN)
     );
-    println!(
-        "sprs-ldl        not built (LGPL, no fill-reducing ordering); ECOSYSTEM.md: 11-14 s per factorization at 30k unknowns vs faer 0.35-0.7 s"
-    );
-    let lambdas = [
-        system.lm_options.lambda,
-        system.lm_options.lambda / a.lambda_divisor,
-    ];
+    let lambdas = [lm_lambda, lm_lambda / a.lambda_divisor];
     let repeat = a.repeat.max(1);
     let mut trial = vec![0.0; n];
     let mut r_trial = Vec::new();
@@ -312,10 +309,10 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
             if a.probe && solver == LinearSolver::Cholesky {
                 // Is the linear model right near x? Actual energy along t dx vs the model.
                 for t in [1e-3, 1e-2, 1e-1] {
-                    for ((tr, x), d) in trial.iter_mut().zip(&system.start).zip(&dx) {
+                    for ((tr, x), d) in trial.iter_mut().zip(&start).zip(&dx) {
                         *tr = x + t * d;
                     }
-                    system.problem.residuals(&trial, &mut r_trial);
+                    problem.residuals(&trial, &mut r_trial);
                     let e_t: f64 = r_trial.iter().map(|v| v * v).sum();
                     let scaled: Vec<f64> = dx.iter().map(|d| t * d).collect();
                     let zero = vec![0.0; n];
@@ -329,10 +326,10 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
             let resid = relative_residual(&pattern, &jac, &r, &damping, &dx);
             let pred = model_decrease(&pattern, &jac, &r, &damping, &dx);
             // Actual over predicted decrease: the gain ratio of the step.
-            for ((t, x), d) in trial.iter_mut().zip(&system.start).zip(&dx) {
+            for ((t, x), d) in trial.iter_mut().zip(&start).zip(&dx) {
                 *t = x + d;
             }
-            system.problem.residuals(&trial, &mut r_trial);
+            problem.residuals(&trial, &mut r_trial);
             let e1: f64 = r_trial.iter().map(|v| v * v).sum();
             println!(
                 "  {:<24} {:>10.3} {:>10.3} {:>11.4} {:>7} {:>11.3e} {:>12.4e} {:>9.3}",
@@ -347,7 +344,7 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
             );
         }
     }
-    drop(system);
+    drop(problem);
     if a.no_step {
         return Ok(());
     }

@@ -65,10 +65,6 @@ pub(crate) struct OffsetArgs {
     /// Start each step from the previous mesh instead of its mitered displacement.
     #[arg(long)]
     no_mitered_start: bool,
-    /// Also move the vertices off the feature lines sideways with their
-    /// patch's borders (the harmonic extension of the creases' moves).
-    #[arg(long)]
-    tangential_start: bool,
     /// Miter creases where the patches' fitted surfaces meet (exact for CAD
     /// planes, cylinders, cones, spheres), not where the facets' planes do;
     /// the facets at such creases then turn with the surfaces.
@@ -80,9 +76,9 @@ pub(crate) struct OffsetArgs {
     /// Keep self-intersections a step creates instead of shortening the step around them
     #[arg(long)]
     no_untangle: bool,
-    /// Confine LM's steps to the directions that change the surface: a smooth vertex along its normal, a feature-line vertex across its line (sharper features, wider distance spread; see README)
+    /// Targets next to creases from eq. 12 alone, not from the step's sharp offset
     #[arg(long)]
-    normal_steps: bool,
+    no_crease_targets: bool,
     /// Never remesh automatically, even when the input is unsuitable for the field.
     #[arg(long)]
     no_prepare: bool,
@@ -227,11 +223,10 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         },
         compensate: !a.no_compensate,
         mitered_start: !a.no_mitered_start,
-        tangential_start: a.tangential_start,
         surface_miter: a.surface_miter,
         linear_solver: a.linear_solver.map(LinearSolverArg::solver),
         untangle: !a.no_untangle,
-        normal_steps: a.normal_steps,
+        crease_targets: !a.no_crease_targets,
         quadric,
         quadric_weight: a.quadric_weight,
         ..OffsetParams::default()

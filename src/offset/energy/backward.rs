@@ -12,12 +12,24 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 /// The fixed data of one step's field residuals.
+///
+/// Each row is in length units (ours): `sqrt(|s_i| / mean |s|) (W(s_i) -
+/// target_i) / |grad W_k(s_i)|`, the field's error turned into the distance
+/// it stands for at the sample (by A5's spatial gradient of the step-start
+/// field), weighted by the sample's share of the area. So a row's size means
+/// the same on every model and at every sigma, and the hinge rows (lengths
+/// too) can be weighed against it.
 #[derive(Clone, Debug)]
 pub struct BackwardField {
     /// Sample points: barycentres of the step-start mesh.
     pub samples: Vec<DVec3>,
-    /// `sqrt(|s_i|)`: the face areas weight the squared residuals.
+    /// `sqrt(|s_i| / mean |s|) / |grad W_k(s_i)|`: the row weight that turns
+    /// the field error into an area-weighted length.
     pub weights: Vec<f64>,
+    /// `W_k(s_i)`, the step-start field at each sample.
+    pub start_values: Vec<f64>,
+    /// The range each sample's target may take ([`SideValues::range`]).
+    pub ranges: Vec<(f64, f64)>,
     /// Target values `W_k(s_i) + o_i`.
     pub targets: Vec<f64>,
     /// For each sample, the vertices its Jacobian row may depend on (sorted).
@@ -26,21 +38,77 @@ pub struct BackwardField {
 }
 
 /// The target field value `W_k(s_i) + o_i` at a sample whose step-start field is
-/// `w`, for expected offset `o_hat` (signed).
+/// `w`, for expected offset `o_hat` (signed), within the sample's own range
+/// `range` (see [`SideValues::range`]): `w + o_hat` clamped to it.
 ///
 /// The paper (A.14) clamps `w + o_hat` to `[0.05, 0.95]`, where the field of an
-/// embedded surface lives. A face buried in another part of an interpenetrating
-/// assembly sees `w` near 1.5, not 0.5: that clamp would ask for a change of
-/// -0.55 there and drag the part inward. So the clamp is taken within the
-/// sample's own layer `[n + 0.05, n + 0.95]`, `n = floor(w)`; for a single
-/// embedded surface (`0 <= w < 1`) this is exactly the paper's rule.
-pub fn offset_target(w: f64, o_hat: f64) -> f64 {
-    if !w.is_finite() {
-        // `clamp` panics on NaN bounds; a non-finite field is reported upstream.
+/// embedded closed surface lives: a target outside it would ask for an
+/// embedding with issues. The range generalises that bound (ours): it is
+/// `[m - 0.95, m - 0.05]` with `m` the larger of the plain winding numbers on
+/// the two sides of the sample (the side inside its part). That is the
+/// paper's rule on a closed surface (`m = 1`) and on a face two touching
+/// parts share (1 on both sides), which may then move apart but not grow
+/// into each other (paper VI-C, Fig. 12); `[1.05, 1.95]` for a face buried
+/// in another part of an interpenetrating assembly, whose field near 1.5
+/// the paper's clamp would drag inward; and `w0 -+ 0.45` for an open sheet
+/// whose winding number on the sheet is `w0` (a shell seen mostly from
+/// outside has `w0` near 0.13, where the paper's clamp would stop an inward
+/// offset at 0.05).
+pub fn offset_target(w: f64, o_hat: f64, range: (f64, f64)) -> f64 {
+    let (lo, hi) = range;
+    if !w.is_finite() || lo.is_nan() || hi.is_nan() || lo > hi {
+        // `clamp` panics on NaN or crossed bounds; a non-finite field is
+        // reported upstream.
         return w;
     }
-    let layer = w.floor();
-    (w + o_hat).clamp(layer + 0.05, layer + 0.95)
+    (w + o_hat).clamp(lo, hi)
+}
+
+/// The plain winding number just outside (the side the face normal points
+/// to) and just inside a sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SideValues {
+    /// On the normal's side.
+    pub outside: f64,
+    /// Against the normal.
+    pub inside: f64,
+}
+
+impl SideValues {
+    /// A closed surface's sample: 0 outside, 1 inside.
+    pub const CLOSED: SideValues = SideValues {
+        outside: 0.0,
+        inside: 1.0,
+    };
+
+    /// The range a target at this sample may take (see [`offset_target`]).
+    pub fn range(&self) -> (f64, f64) {
+        let m = self.outside.max(self.inside);
+        (m - 0.95, m - 0.05)
+    }
+}
+
+/// The plain winding number (`plain`: the field of `mesh` at a vanishing
+/// sigma) a little off each face's barycentre on either side; one per face.
+pub fn side_values(mesh: &TriMesh, plain: &SmoothedWindingNumber) -> Vec<SideValues> {
+    let mut points = Vec::with_capacity(2 * mesh.num_faces());
+    for f in 0..mesh.num_faces() {
+        let c = mesh.face_centroid(f);
+        let cross = mesh.face_cross(f);
+        // A ten-thousandth of the face's size: the face's own solid angle is
+        // then within about 1e-4 of a half sphere, and no other face is nearer.
+        let off = cross.normalize_or_zero() * 1e-4 * (0.5 * cross.length()).sqrt();
+        points.push(c + off);
+        points.push(c - off);
+    }
+    plain
+        .values(&points)
+        .chunks_exact(2)
+        .map(|w| SideValues {
+            outside: w[0],
+            inside: w[1],
+        })
+        .collect()
 }
 
 impl BackwardField {
@@ -54,14 +122,17 @@ impl BackwardField {
         max_vertices: usize,
         radius: f64,
     ) -> Self {
-        Self::with_offsets(mesh, field, &|_| o_hat, max_vertices, radius)
+        let sides = vec![SideValues::CLOSED; mesh.num_faces()];
+        Self::with_offsets(mesh, field, &sides, &|_| o_hat, max_vertices, radius)
     }
 
     /// As [`BackwardField::new`], with the expected offset of the sample of face
-    /// `f` given by `o_hat(f)` (per-part or per-patch distances, 0 for fixed parts).
+    /// `f` given by `o_hat(f)` (per-part or per-patch distances, 0 for fixed parts)
+    /// and each sample's sides ([`side_values`], one per face).
     pub fn with_offsets(
         mesh: &TriMesh,
         field: &SmoothedWindingNumber,
+        sides: &[SideValues],
         o_hat: &(dyn Fn(usize) -> f64 + Sync),
         max_vertices: usize,
         radius: f64,
@@ -69,14 +140,23 @@ impl BackwardField {
         let samples: Vec<DVec3> = (0..mesh.num_faces())
             .map(|f| mesh.face_centroid(f))
             .collect();
-        let weights = (0..mesh.num_faces())
-            .map(|f| mesh.face_area(f).sqrt())
-            .collect();
-        let targets = field
-            .values(&samples)
-            .into_iter()
+        let mean_area = mesh.total_area() / mesh.num_faces().max(1) as f64;
+        // A gradient below a tenth of a plane's (the field between two close
+        // sheets, or far from the surface) would blow the row up: floored.
+        let floor = 0.1 / ((2.0 * std::f64::consts::PI).sqrt() * field.sigma());
+        let start = field.samples(&samples);
+        let weights = start
+            .iter()
             .enumerate()
-            .map(|(f, w)| offset_target(w, o_hat(f)))
+            .map(|(f, w)| (mesh.face_area(f) / mean_area).sqrt() / w.gradient.length().max(floor))
+            .collect();
+        let start_values: Vec<f64> = start.iter().map(|w| w.value).collect();
+        let ranges: Vec<(f64, f64)> = sides.iter().map(SideValues::range).collect();
+        let targets = start_values
+            .iter()
+            .zip(&ranges)
+            .enumerate()
+            .map(|(f, (&w, &range))| offset_target(w, o_hat(f), range))
             .collect();
         let boxes: Vec<(DVec3, DVec3)> = mesh.positions.iter().map(|p| (*p, *p)).collect();
         let bvh = Bvh::build(&boxes, 8);
@@ -117,10 +197,40 @@ impl BackwardField {
         Self {
             samples,
             weights,
+            start_values,
+            ranges,
             targets,
             vertex_ptr,
             vertices,
         }
+    }
+
+    /// Replaces the targets of the samples in `band` by `ideal` (the field
+    /// the step's sharp offset has at each sample), where that value lies in
+    /// the sample's own range (see [`offset_target`]): beyond it the sharp
+    /// offset overlaps itself or another part there, and the paper's target
+    /// stays.
+    ///
+    /// Why (ours): a sharp offset's smoothed field is not the plane's next
+    /// to a crease. At a convex 90 degree crease the mitered wedge has
+    /// about `Phi(0.524)^2 = 0.49` at the old crease where eq. 12 asks for
+    /// `0.25 + 0.2 = 0.45`, so the energy's minimiser would round the
+    /// crease off; within a few sigma of every crease the targets come from
+    /// the sharp offset itself. Returns how many targets changed.
+    pub fn set_band_targets(&mut self, band: &[bool], ideal: &[f64]) -> usize {
+        let mut changed = 0;
+        for ((t, (&inside, &w)), &(lo, hi)) in self
+            .targets
+            .iter_mut()
+            .zip(band.iter().zip(ideal))
+            .zip(&self.ranges)
+        {
+            if inside && (lo..=hi).contains(&w) {
+                *t = w;
+                changed += 1;
+            }
+        }
+        changed
     }
 
     /// Number of residual rows (one per sample).
@@ -233,18 +343,39 @@ impl BackwardField {
 
 #[cfg(test)]
 mod tests {
-    use super::offset_target;
+    use super::{SideValues, offset_target};
 
     #[test]
-    fn targets_stay_in_the_samples_own_layer() {
-        // A single embedded surface: the paper's rule.
-        assert!((offset_target(0.5, 0.2) - 0.7).abs() < 1e-15);
-        assert!((offset_target(0.9, 0.2) - 0.95).abs() < 1e-15);
-        assert!((offset_target(0.1, -0.2) - 0.05).abs() < 1e-15);
-        // Buried in a second part: the same step, one layer up, not a pull to 0.95.
-        assert!((offset_target(1.5, 0.2) - 1.7).abs() < 1e-15);
-        assert!((offset_target(1.5, -0.2) - 1.3).abs() < 1e-15);
-        assert!((offset_target(1.9, 0.2) - 1.95).abs() < 1e-15);
-        assert!(offset_target(f64::NAN, 0.2).is_nan());
+    fn targets_stay_in_the_samples_own_range() {
+        let closed = SideValues::CLOSED.range();
+        // A closed surface: the paper's rule.
+        assert!((offset_target(0.5, 0.2, closed) - 0.7).abs() < 1e-15);
+        assert!((offset_target(0.9, 0.2, closed) - 0.95).abs() < 1e-15);
+        assert!((offset_target(0.1, -0.2, closed) - 0.05).abs() < 1e-15);
+        // Buried in a second part: the same step, one layer up.
+        let buried = SideValues {
+            outside: 1.0,
+            inside: 2.0,
+        }
+        .range();
+        assert!((offset_target(1.5, 0.2, buried) - 1.7).abs() < 1e-15);
+        assert!((offset_target(1.5, -0.2, buried) - 1.3).abs() < 1e-15);
+        assert!((offset_target(1.9, 0.2, buried) - 1.95).abs() < 1e-15);
+        // An open shell seen mostly from outside: inward is not clamped at 0.05.
+        let shell = SideValues {
+            outside: -0.37,
+            inside: 0.63,
+        }
+        .range();
+        assert!((offset_target(0.13, -0.2, shell) + 0.07).abs() < 1e-15);
+        // A face two touching parts share: it may move apart, not into the other.
+        let contact = SideValues {
+            outside: 1.0,
+            inside: 1.0,
+        }
+        .range();
+        assert!((offset_target(0.98, 0.2, contact) - 0.95).abs() < 1e-15);
+        assert!((offset_target(0.98, -0.2, contact) - 0.78).abs() < 1e-15);
+        assert!(offset_target(f64::NAN, 0.2, closed).is_nan());
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::field::SmoothedWindingNumber;
 use crate::mesh::TriMesh;
-use crate::offset::energy::backward::offset_target;
+use crate::offset::energy::backward::{SideValues, offset_target};
 use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
 
@@ -33,7 +33,7 @@ impl ForwardField {
         let targets = field
             .values(&samples)
             .into_iter()
-            .map(|w| offset_target(w, -o_hat))
+            .map(|w| offset_target(w, -o_hat, SideValues::CLOSED.range()))
             .collect();
         // Field rows have Jacobian entries ~ sqrt(area) g(0) / 3 with g(0) = 1 / (sqrt(2 pi) sigma).
         let mean_w = weights.iter().sum::<f64>() / weights.len().max(1) as f64;

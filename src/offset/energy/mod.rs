@@ -8,3 +8,4 @@ pub mod sharp;
 /// Gauss–Legendre order of the angular quadrature in the field rows' Jacobians.
 pub(crate) const JACOBIAN_ORDER: usize = 4;
 pub(crate) mod step_problem;
+pub mod unknowns;

@@ -30,32 +30,36 @@ pub(crate) fn push_sharp_pattern(p: &mut JacobianPattern, hinges: &[Hinge]) {
     }
 }
 
+/// The hinge rows `w_e * residual_e` (`w` one weight per hinge).
 pub(crate) fn sharp_residuals(
     hinges: &[Hinge],
     x: &[DVec3],
-    w: f64,
+    w: &[f64],
     kind: SharpResidual,
     out: &mut [f64],
 ) {
     out.par_iter_mut()
-        .zip(hinges)
-        .for_each(|(o, h)| *o = w * sharp::residual(h, x, kind));
+        .zip(hinges.par_iter().zip(w))
+        .for_each(|(o, (h, w))| *o = w * sharp::residual(h, x, kind));
 }
 
+/// The hinge rows' Jacobian, 12 values a row (`w` one weight per hinge).
 pub(crate) fn sharp_jacobian(
     hinges: &[Hinge],
     x: &[DVec3],
-    w: f64,
+    w: &[f64],
     kind: SharpResidual,
     out: &mut [f64],
 ) {
-    out.par_chunks_mut(12).zip(hinges).for_each(|(o, h)| {
-        for (k, g) in sharp::gradient(h, x, kind).iter().enumerate() {
-            o[3 * k] = w * g.x;
-            o[3 * k + 1] = w * g.y;
-            o[3 * k + 2] = w * g.z;
-        }
-    });
+    out.par_chunks_mut(12)
+        .zip(hinges.par_iter().zip(w))
+        .for_each(|(o, (h, w))| {
+            for (k, g) in sharp::gradient(h, x, kind).iter().enumerate() {
+                o[3 * k] = w * g.x;
+                o[3 * k + 1] = w * g.y;
+                o[3 * k + 2] = w * g.z;
+            }
+        });
 }
 
 /// The backward step: field rows, then sharp rows.
@@ -64,7 +68,8 @@ pub(crate) struct BackwardProblem<'a> {
     pub(crate) mesh: TriMesh,
     pub(crate) topo: &'a Topology,
     pub(crate) hinges: &'a [Hinge],
-    pub(crate) sharp_weight: f64,
+    /// One weight per hinge.
+    pub(crate) hinge_weights: Vec<f64>,
     pub(crate) kind: SharpResidual,
     pub(crate) sigma: f64,
     pub(crate) tolerance: f64,
@@ -75,6 +80,9 @@ pub(crate) struct BackwardProblem<'a> {
     pub(crate) quadric_rms: f64,
     /// The solve has converged only once `quadric_rms` is at most this.
     pub(crate) quadric_tolerance: f64,
+    /// The step-start mesh's face normals (area-weighted): a trial that
+    /// turns a face against its own is no point of the solve.
+    pub(crate) start_normals: Vec<DVec3>,
 }
 
 impl BackwardProblem<'_> {
@@ -110,13 +118,26 @@ impl LeastSquares for BackwardProblem<'_> {
         let sharp_end = rows + self.hinges.len();
         out.clear();
         out.resize(sharp_end + self.quadric_rows(), f64::NAN);
+        self.mesh.positions = positions(self.split(x).0);
+        // A face turned over within one step is a fold, not an offset (ours):
+        // the trial is rejected (NaN), and LM's radii shrink around it.
+        // Taken, a fold set a hinge's angle near pi off its rest, where the
+        // wrapped residual jumps and no later trial could undo it.
+        let folded = self
+            .start_normals
+            .par_iter()
+            .enumerate()
+            .any(|(f, n0)| self.mesh.face_cross(f).dot(*n0) <= 0.0);
+        if folded {
+            return;
+        }
         if let Some(f) = self.field_of(x) {
             self.field.residuals(&f, &mut out[..rows]);
         }
         sharp_residuals(
             self.hinges,
             &self.mesh.positions,
-            self.sharp_weight,
+            &self.hinge_weights,
             self.kind,
             &mut out[rows..sharp_end],
         );
@@ -145,7 +166,7 @@ impl LeastSquares for BackwardProblem<'_> {
         sharp_jacobian(
             self.hinges,
             &self.mesh.positions,
-            self.sharp_weight,
+            &self.hinge_weights,
             self.kind,
             &mut out[nnz..sharp_end],
         );
@@ -159,10 +180,14 @@ impl LeastSquares for BackwardProblem<'_> {
     }
 
     fn converged(&self, r: &[f64]) -> bool {
-        // Without the quadric test a good mitered start would end the solve
-        // before the quadric rows had any say.
-        self.field_error_rms(r)
-            .is_some_and(|rms| rms < self.tolerance)
+        // Every sample, not the RMS: the rows a step cannot satisfy at once
+        // are few (an open border, a crease), and an RMS test stopped there
+        // with their error left, which the next step then built on. Without
+        // the quadric test a good start would end the solve before the
+        // quadric rows had any say.
+        let rows = self.field.num_rows();
+        r.get(..rows)
+            .is_some_and(|r| self.field.field_errors(r).all(|e| e.abs() < self.tolerance))
             && (self.quadric.is_none() || self.quadric_rms <= self.quadric_tolerance)
     }
 
@@ -178,7 +203,8 @@ pub(crate) struct ForwardProblem<'a> {
     pub(crate) field: ForwardField,
     pub(crate) old: SmoothedWindingNumber,
     pub(crate) hinges: &'a [Hinge],
-    pub(crate) sharp_weight: f64,
+    /// One weight per hinge.
+    pub(crate) hinge_weights: Vec<f64>,
     pub(crate) kind: SharpResidual,
     pub(crate) num_vertices: usize,
 }
@@ -200,7 +226,7 @@ impl LeastSquares for ForwardProblem<'_> {
         sharp_residuals(
             self.hinges,
             &x,
-            self.sharp_weight,
+            &self.hinge_weights,
             self.kind,
             &mut out[rows..],
         );
@@ -215,7 +241,7 @@ impl LeastSquares for ForwardProblem<'_> {
         sharp_jacobian(
             self.hinges,
             &x,
-            self.sharp_weight,
+            &self.hinge_weights,
             self.kind,
             &mut out[nnz..],
         );

@@ -5,15 +5,16 @@ mod guarded;
 mod measure;
 mod system;
 
-use measure::GroupControl;
+use measure::{GroupControl, median};
 use system::{miter_patches, primitive_shapes};
 
 use super::controls::Controls;
-use super::energy::backward::BackwardField;
+use super::energy::backward::{BackwardField, side_values};
 use super::energy::forward::ForwardField;
 use super::energy::quadric::{QuadricPatch, QuadricTerm, select_patches};
 use super::energy::sharp::{self, Hinge};
-use super::energy::step_problem::{BackwardProblem, ForwardProblem, positions};
+use super::energy::step_problem::{BackwardProblem, ForwardProblem};
+use super::energy::unknowns::{RoleUnknowns, VertexFrame, vertex_frames};
 use super::error::OffsetError;
 use super::held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
@@ -23,11 +24,9 @@ use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{
     LineSpacing, VertexRole, relax_and_project, relax_region_and_project, vertex_roles,
 };
-use super::report::{OffsetReport, StepReport, StepTimes};
+use super::report::{Motion, OffsetReport, StepReport, StepTimes};
 use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
-use super::step_subspace::{SubspaceSteps, vertex_frames};
-use super::tangential_start::carry_tangential;
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
@@ -35,7 +34,8 @@ use crate::mesh::quadric_fit::{Shape, SurfaceKind};
 use crate::mesh::{
     EdgeKind, Normalization, Topology, TriMesh, classify_edges, segment_by_features,
 };
-use crate::spatial::SurfaceLocator;
+use crate::metrics::{PLAIN_GWN_SIGMA, SIGN_FIELD_BETA};
+use crate::spatial::{SegmentProjector, SurfaceLocator};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -63,13 +63,36 @@ const COMPENSATE_ABOVE: f64 = 0.003;
 
 /// One step's nonlinear least-squares system, as [`Offsetter::step`] solves it.
 pub struct StepSystem<'a> {
-    /// Residuals and Jacobian: field rows first, then sharp-feature rows.
+    /// Residuals and Jacobian over vertex coordinates (`3 v + axis`, then
+    /// any quadric parameters): field rows first, then hinge rows, then
+    /// quadric rows.
     pub problem: Box<dyn LeastSquares + 'a>,
-    /// Start point: `3 * num_vertices` coordinates (normalised units), then
-    /// the quadric parameters when patches are held on quadrics.
-    pub start: Vec<f64>,
+    /// Each vertex's free axes (its role at the step start).
+    pub frames: Vec<VertexFrame>,
+    /// The positions the solve starts from (normalised units): the step's
+    /// sharp offset, or the step-start mesh with `mitered_start` off.
+    pub start: Vec<DVec3>,
+    /// The quadric parameters' start values (empty without quadric patches).
+    pub extra: Vec<f64>,
     /// The Levenberg–Marquardt options the step uses.
     pub lm_options: LmOptions,
+    /// Field rows whose target comes from the sharp offset (the crease band).
+    pub band_targets: usize,
+}
+
+impl StepSystem<'_> {
+    /// The problem over each vertex's free axes from the start, and its
+    /// unknowns at the start (zero, then the quadric parameters).
+    pub fn reduced(&mut self) -> (RoleUnknowns<'_>, Vec<f64>) {
+        let reduced = RoleUnknowns::new(
+            self.problem.as_mut(),
+            self.start.clone(),
+            self.frames.clone(),
+            self.extra.len(),
+        );
+        let t = reduced.zero_with(&self.extra);
+        (reduced, t)
+    }
 }
 
 /// An offset run that can be advanced step by step (the editor) or run to the end (the CLI).
@@ -82,6 +105,10 @@ pub struct Offsetter {
     hinges: Vec<Hinge>,
     /// Per hinge: on an input feature edge (its rest angle stays the input's).
     feature_hinge: Vec<bool>,
+    /// The feature edges' end vertices (the crease bands of the targets).
+    feature_segments: Vec<[u32; 2]>,
+    /// Per vertex: all its feature edges are open border edges (and it has some).
+    border_only: Vec<bool>,
     roles: Vec<VertexRole>,
     /// Each vertex's smooth sheets, for the mitered start of every step.
     miter: MiterSheets,
@@ -196,6 +223,25 @@ impl Offsetter {
             .iter()
             .map(|h| topo.find_edge(h.a, h.b).is_some_and(|e| is_feature[e]))
             .collect();
+        let feature_segments = (0..topo.num_edges())
+            .filter(|&e| is_feature[e])
+            .map(|e| topo.edge(e))
+            .collect();
+        let mut border_only = vec![false; unit.num_vertices()];
+        let mut on_crease = vec![false; unit.num_vertices()];
+        for e in (0..topo.num_edges()).filter(|&e| is_feature[e]) {
+            let flags = if topo.is_boundary_edge(e) {
+                &mut border_only
+            } else {
+                &mut on_crease
+            };
+            for v in topo.edge(e) {
+                flags[v as usize] = true;
+            }
+        }
+        for (b, c) in border_only.iter_mut().zip(&on_crease) {
+            *b &= !c;
+        }
         let quadric_patches =
             select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
         let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
@@ -246,6 +292,8 @@ impl Offsetter {
             topo,
             hinges,
             feature_hinge,
+            feature_segments,
+            border_only,
             roles,
             miter,
             allowed,
@@ -375,25 +423,26 @@ impl Offsetter {
         if self.params.relax && step > 1 {
             self.follow_smooth_hinges(&mesh_k);
         }
-        let num_vertices = mesh_k.num_vertices();
-        let StepSystem {
-            mut problem,
-            start: mut x,
-            lm_options: options,
-        } = self.build_system(step, &mesh_k, o_hat)?;
+        let mut system = self.build_system(step, &mesh_k, o_hat)?;
+        let band_targets = system.band_targets;
+        let lm_options = system.lm_options;
+        let start = system.start.clone();
         let mut cancelled = false;
-        let fixed_columns: Vec<bool> = self.groups.as_ref().map_or_else(Vec::new, |g| {
-            g.fixed_vertex.iter().flat_map(|&f| [f; 3]).collect()
-        });
-        let mut subspace;
-        let free: &mut dyn LeastSquares = if self.params.normal_steps {
-            subspace = SubspaceSteps::new(problem.as_mut(), vertex_frames(&mesh_k, &self.roles));
-            &mut subspace
-        } else {
-            problem.as_mut()
+        let (mut reduced, mut t) = system.reduced();
+        let fixed_columns: Vec<bool> = match &self.groups {
+            Some(g) => {
+                let mut fixed = vec![false; t.len()];
+                for (v, cols) in reduced.vertex_columns().into_iter().enumerate() {
+                    if g.fixed_vertex[v] {
+                        fixed[cols].iter_mut().for_each(|f| *f = true);
+                    }
+                }
+                fixed
+            }
+            None => Vec::new(),
         };
-        let mut pinned = FixedUnknowns::new(free, &fixed_columns);
-        let lm = levenberg_marquardt(&mut pinned, &mut x, &options, &mut |it| {
+        let mut pinned = FixedUnknowns::new(&mut reduced, &fixed_columns);
+        let lm = levenberg_marquardt(&mut pinned, &mut t, &lm_options, &mut |it| {
             progress.event(&ProgressEvent::Iteration {
                 step,
                 iteration: it.iteration,
@@ -404,13 +453,35 @@ impl Offsetter {
             cancelled = cancel.is_cancelled();
             !cancelled
         })?;
-        let field_rms = problem.field_error_rms(&lm.residuals).unwrap_or(f64::NAN);
+        let field_rms = reduced.field_error_rms(&lm.residuals).unwrap_or(f64::NAN);
+        if std::env::var_os("WNOFFSET_DEBUG").is_some() {
+            let nf = reduced.damping_rows();
+            let ef: f64 = lm.residuals[..nf].iter().map(|r| r * r).sum();
+            let eh: f64 = lm.residuals[nf..].iter().map(|r| r * r).sum();
+            let mut worst: Vec<(f64, usize)> = lm
+                .residuals
+                .iter()
+                .enumerate()
+                .map(|(i, r)| (r * r, i))
+                .collect();
+            worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+            eprintln!(
+                "debug step {step}: gains {:?} ratios {:?} lambda {:.3e} field {ef:.3e} rest {eh:.3e} worst {:?} (field rows {nf})",
+                lm.gains,
+                lm.step_ratios,
+                lm.lambda,
+                &worst[..5]
+            );
+        }
+        let solved = reduced.positions(&t);
         // The problem borrows `self`: done with it before `self` changes.
-        drop(problem);
+        drop(reduced);
+        drop(system);
         // Warm start, but never from a value so small the next step starts undamped.
         self.lambda = lm.lambda.clamp(1e-6, 1e2);
         let mut mesh = mesh_k;
-        mesh.positions = positions(&x[..3 * num_vertices]);
+        let motion = Motion::of(&mesh.positions, &start, &solved);
+        mesh.positions = solved;
         if mesh.positions.iter().any(|p| !p.is_finite()) {
             return Err(OffsetError::NonFinite { step });
         }
@@ -500,9 +571,13 @@ impl Offsetter {
             o_hat,
             compensating,
             iterations: lm.iterations,
+            accepted: lm.accepted,
+            median_step_ratio: median(&mut lm.step_ratios.clone()),
             energies: std::iter::once(lm.initial_energy)
                 .chain(lm.energies.iter().copied())
                 .collect(),
+            band_targets,
+            motion,
             converged: lm.converged,
             linear_iterations: lm.linear_iterations,
             solves: lm.solves,
@@ -594,10 +669,17 @@ pub fn offset(
     Ok((run.mesh(), run.report().clone()))
 }
 
-/// Longest move of a coordinate in one LM trial step, in sigmas (ours): the
-/// field's linear model holds over a fraction of sigma; measured on joint, the
-/// uncapped Gauss-Newton steps (up to 8 sigma) were all rejected.
-const MAX_STEP_SIGMAS: f64 = 0.5;
+/// Each vertex's trust radius at the start of a step's solve, in sigmas:
+/// the field's linear model holds over about a sigma (ours).
+const TRUST_RADIUS_SIGMAS: f64 = 1.0;
+/// The largest trust radius a vertex's may grow to, in sigmas: a crease's
+/// miter can ask for three step distances, 1.6 sigma.
+const MAX_TRUST_RADIUS_SIGMAS: f64 = 4.0;
+/// Samples within this many sigmas of a feature edge take their target
+/// from the step's sharp offset (`BackwardField::set_band_targets`): the
+/// smoothed field of a wedge differs from a plane's within about two sigma
+/// of its edge.
+const CREASE_BAND_SIGMAS: f64 = 1e9;
 
 #[cfg(test)]
 mod tests {
@@ -617,30 +699,46 @@ mod tests {
         (params, run)
     }
 
+    /// Feature hinges keep the input's rest angle (a cube's edges), smooth
+    /// ones take the step start's (a sphere, whose relaxation slides
+    /// vertices along it and so changes its dihedral angles).
     #[test]
     fn feature_hinges_keep_the_input_angle_and_smooth_ones_follow_the_step() {
-        let (params, mut run) = cube_run(6, 0.06);
-        let input_rests: Vec<f64> = run.hinges.iter().map(|h| h.rest).collect();
-        let features = run.feature_hinge.iter().filter(|&&f| f).count();
-        // 12 cube edges of 6 segments each.
-        assert_eq!(features, 12 * 6);
-        for _ in 0..2 {
-            run.step(&mut NoProgress, &CancelToken::new()).unwrap();
-        }
-        let kind = params.sharp_residual;
-        // Step 2 took its smooth rests from the mesh after step 1.
-        let after_one = run.history[1].clone();
-        let mut moved = 0;
-        for ((h, &feature), rest) in run.hinges.iter().zip(&run.feature_hinge).zip(&input_rests) {
-            if feature {
-                assert_eq!(h.rest.to_bits(), rest.to_bits(), "a feature hinge moved");
-            } else {
-                let want = sharp::value(h, &after_one, kind);
-                assert!((h.rest - want).abs() < 1e-12, "{} vs {want}", h.rest);
-                moved += usize::from(h.rest != *rest);
+        let sphere = crate::mesh::icosphere(3, 0.5);
+        let params = OffsetParams {
+            distance: Distance::Absolute(0.06),
+            sigma: 0.03,
+            ..OffsetParams::default()
+        };
+        for (mesh, features) in [
+            (box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 6), 12 * 6),
+            (sphere, 0),
+        ] {
+            let mut run = Offsetter::new(&mesh, &params).unwrap();
+            let input_rests: Vec<f64> = run.hinges.iter().map(|h| h.rest).collect();
+            // 12 cube edges of 6 segments each; a sphere has none.
+            assert_eq!(run.feature_hinge.iter().filter(|&&f| f).count(), features);
+            for _ in 0..2 {
+                run.step(&mut NoProgress, &CancelToken::new()).unwrap();
+            }
+            let kind = params.sharp_residual;
+            // Step 2 took its smooth rests from the mesh after step 1.
+            let after_one = run.history[1].clone();
+            let mut moved = 0;
+            for ((h, &feature), rest) in run.hinges.iter().zip(&run.feature_hinge).zip(&input_rests)
+            {
+                if feature {
+                    assert_eq!(h.rest.to_bits(), rest.to_bits(), "a feature hinge moved");
+                } else {
+                    let want = sharp::value(h, &after_one, kind);
+                    assert!((h.rest - want).abs() < 1e-12, "{} vs {want}", h.rest);
+                    moved += usize::from(h.rest != *rest);
+                }
+            }
+            if features == 0 {
+                assert!(moved > 0, "relaxation changed no smooth dihedral");
             }
         }
-        assert!(moved > 0, "relaxation changed no smooth dihedral");
     }
 
     #[test]

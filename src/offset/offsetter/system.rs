@@ -30,17 +30,19 @@ impl Offsetter {
     ) -> Result<StepSystem<'_>, OffsetError> {
         let sigma = self.params.sigma;
         let field_k = SmoothedWindingNumber::new(mesh_k, sigma, FieldOptions::offsetting())?;
-        let mean_area = mesh_k.total_area() / mesh_k.num_faces() as f64;
-        let sharp_weight = if self.params.sharp {
-            (1e5 * mean_area * self.params.sharp_weight).sqrt()
-        } else {
-            0.0
-        };
         let hinges = if self.params.sharp {
             self.hinges.as_slice()
         } else {
             &[]
         };
+        // Hinge rows in length units: the angle's change times the edge's
+        // length is how far the far side of the edge swings.
+        let root = self.params.sharp_weight.sqrt();
+        let hinge_weights: Vec<f64> = hinges
+            .iter()
+            .map(|h| root * mesh_k.positions[h.a as usize].distance(mesh_k.positions[h.b as usize]))
+            .collect();
+        let mean_area = mesh_k.total_area() / mesh_k.num_faces() as f64;
         let quadric = (!self.quadric_patches.is_empty()).then(|| {
             QuadricTerm::new(
                 self.quadric_patches.clone(),
@@ -49,72 +51,123 @@ impl Offsetter {
                 self.params.quadric_weight,
             )
         });
-        let problem: Box<dyn LeastSquares + '_> = match self.params.scheme {
-            Scheme::Backward => Box::new(BackwardProblem {
-                field: BackwardField::with_offsets(
+        let miter = self.mitered_positions(step, mesh_k, o_hat);
+        let (problem, band_targets): (Box<dyn LeastSquares + '_>, usize) = match self.params.scheme
+        {
+            Scheme::Backward => {
+                let plain = SmoothedWindingNumber::new(
+                    mesh_k,
+                    PLAIN_GWN_SIGMA,
+                    FieldOptions {
+                        beta: SIGN_FIELD_BETA,
+                        ..FieldOptions::default()
+                    },
+                )?;
+                let mut field = BackwardField::with_offsets(
                     mesh_k,
                     &field_k,
+                    &side_values(mesh_k, &plain),
                     &|f| self.face_o_hat(step - 1, f, o_hat),
                     self.params.jacobian_vertices,
                     10.0 * sigma,
-                ),
-                mesh: mesh_k.clone(),
-                topo: &self.topo,
-                hinges,
-                sharp_weight,
-                kind: self.params.sharp_residual,
-                sigma,
-                tolerance: 0.02 * o_hat.abs() + 1e-4,
-                quadric: quadric.clone(),
-                quadric_rms: 0.0,
-                quadric_tolerance: QUADRIC_TOLERANCE_SIGMAS * sigma,
-            }),
-            Scheme::Forward => Box::new(ForwardProblem {
-                field: ForwardField::new(mesh_k, &field_k, o_hat, self.params.forward_stability),
-                old: field_k,
-                hinges,
-                sharp_weight,
-                kind: self.params.sharp_residual,
-                num_vertices: mesh_k.num_vertices(),
-            }),
+                );
+                if std::env::var_os("WNOFFSET_DEBUG").is_some() {
+                    let n = field.targets.len() as f64;
+                    let mt = field.targets.iter().sum::<f64>() / n;
+                    let mw = field.start_values.iter().sum::<f64>() / n;
+                    let mwt = field.weights.iter().sum::<f64>() / n;
+                    eprintln!(
+                        "debug step {step}: mean W_k {mw:.4} mean target {mt:.4} mean weight {mwt:.4e} o_hat {o_hat}"
+                    );
+                }
+                let changed = if self.params.crease_targets {
+                    let band = self.crease_band(mesh_k, &field.samples);
+                    let sharp = TriMesh {
+                        positions: miter.clone(),
+                        faces: mesh_k.faces.clone(),
+                        patches: None,
+                    };
+                    let ideal =
+                        SmoothedWindingNumber::new(&sharp, sigma, FieldOptions::offsetting())?
+                            .values(&field.samples);
+                    field.set_band_targets(&band, &ideal)
+                } else {
+                    0
+                };
+                let problem = BackwardProblem {
+                    field,
+                    mesh: mesh_k.clone(),
+                    topo: &self.topo,
+                    hinges,
+                    hinge_weights,
+                    kind: self.params.sharp_residual,
+                    sigma,
+                    tolerance: 0.02 * o_hat.abs() + 1e-4,
+                    quadric: quadric.clone(),
+                    quadric_rms: 0.0,
+                    quadric_tolerance: QUADRIC_TOLERANCE_SIGMAS * sigma,
+                    start_normals: (0..mesh_k.num_faces())
+                        .map(|f| mesh_k.face_cross(f))
+                        .collect(),
+                };
+                (Box::new(problem), changed)
+            }
+            Scheme::Forward => (
+                Box::new(ForwardProblem {
+                    field: ForwardField::new(
+                        mesh_k,
+                        &field_k,
+                        o_hat,
+                        self.params.forward_stability,
+                    ),
+                    old: field_k,
+                    hinges,
+                    hinge_weights,
+                    kind: self.params.sharp_residual,
+                    num_vertices: mesh_k.num_vertices(),
+                }),
+                0,
+            ),
         };
-        // Start from the mitered displacement of every vertex (ours): LM then only corrects.
-        let mut start = if self.params.mitered_start {
-            self.miter.start(
-                mesh_k,
-                &self.topo,
-                plane_step(sigma, o_hat),
-                self.params.surface_miter,
-            )
+        let start = if self.params.mitered_start {
+            miter
         } else {
             mesh_k.positions.clone()
         };
-        if self.params.mitered_start && self.params.tangential_start {
-            let delta = plane_step(sigma, o_hat);
-            let crosses: Vec<DVec3> = (0..mesh_k.num_faces())
-                .map(|f| mesh_k.face_cross(f))
-                .collect();
-            let moved = start.clone();
-            let topo = &self.topo;
-            let excess = |v: usize, b: usize| {
-                let mv = moved[b] - mesh_k.positions[b];
-                let face = topo
-                    .find_edge(v as u32, b as u32)
-                    .and_then(|e| topo.edge_faces(e).first().copied());
-                face.and_then(|f| self.miter.sheet_normal(mesh_k, b, f, &crosses))
-                    .map_or(DVec3::ZERO, |n| mv - n * delta)
-            };
-            carry_tangential(
-                &self.topo,
-                &self.roles,
-                &mesh_k.positions,
-                &mesh_k.vertex_normals(),
-                &excess,
-                &mut start,
-            );
-        }
+        // Quadric parameters follow the positions, fitted to the start positions.
+        let extra = quadric
+            .as_ref()
+            .map_or_else(Vec::new, |q| q.initial_params(&start));
+        let options = LmOptions {
+            max_iterations: self.params.max_lm_iterations,
+            lambda: self.lambda,
+            radius: TRUST_RADIUS_SIGMAS * sigma,
+            max_radius: MAX_TRUST_RADIUS_SIGMAS * sigma,
+            linear_solver: self.params.solver(),
+            ..LmOptions::default()
+        };
+        Ok(StepSystem {
+            problem,
+            frames: vertex_frames(mesh_k, &self.roles, &self.border_only),
+            start,
+            extra,
+            lm_options: options,
+            band_targets,
+        })
+    }
+
+    /// The step's sharp offset: every vertex where its smooth sheets, each
+    /// moved by the step's distance, meet (`mitered_start.rs`), with each
+    /// group's share of the step when groups have their own distances.
+    fn mitered_positions(&self, step: usize, mesh_k: &TriMesh, o_hat: f64) -> Vec<DVec3> {
+        let sigma = self.params.sigma;
+        let mut start = self.miter.start(
+            mesh_k,
+            &self.topo,
+            plane_step(sigma, o_hat),
+            self.params.surface_miter,
+        );
         if let Some(g) = &self.groups {
-            // Groups offset by a share of the step start from their share of the miter.
             let shares = self.plan_shares[step - 1].as_ref();
             for (v, (p, old)) in start.iter_mut().zip(&mesh_k.positions).enumerate() {
                 let share = if g.fixed_vertex[v] {
@@ -125,23 +178,23 @@ impl Offsetter {
                 *p = *old + (*p - *old) * share;
             }
         }
-        let mut x: Vec<f64> = start.iter().flat_map(|p| p.to_array()).collect();
-        // Quadric parameters follow the positions, fitted to the start positions.
-        if let Some(q) = &quadric {
-            x.extend(q.initial_params(&start));
-        }
-        let options = LmOptions {
-            max_iterations: self.params.max_lm_iterations,
-            lambda: self.lambda,
-            max_step: MAX_STEP_SIGMAS * sigma,
-            linear_solver: self.params.solver(),
-            ..LmOptions::default()
-        };
-        Ok(StepSystem {
-            problem,
-            start: x,
-            lm_options: options,
-        })
+        start
+    }
+
+    /// Which samples lie within [`CREASE_BAND_SIGMAS`] of a feature edge of
+    /// `mesh_k`: the band where a sharp offset's field differs from a plane's.
+    fn crease_band(&self, mesh_k: &TriMesh, samples: &[DVec3]) -> Vec<bool> {
+        let segments: Vec<[DVec3; 2]> = self
+            .feature_segments
+            .iter()
+            .map(|&[a, b]| [mesh_k.positions[a as usize], mesh_k.positions[b as usize]])
+            .collect();
+        let reach = CREASE_BAND_SIGMAS * self.params.sigma;
+        let projector = SegmentProjector::new(segments);
+        samples
+            .par_iter()
+            .map_init(Vec::new, |stack, &q| projector.distance(q, stack) <= reach)
+            .collect()
     }
 
     /// Expected offset of face `f`'s sample in planned step `k` of reference `o_hat`.
