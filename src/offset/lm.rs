@@ -30,7 +30,18 @@ pub trait LeastSquares {
     fn groups(&self) -> Vec<std::ops::Range<usize>> {
         Vec::new()
     }
+    /// After residuals that could not be evaluated (a non-finite value: the
+    /// trial is no point of the problem, e.g. it folds a face), the groups
+    /// (indices into [`LeastSquares::groups`]) whose moves made it so.
+    /// Default: none, and the whole trial is rejected.
+    fn offenders(&self) -> Vec<usize> {
+        Vec::new()
+    }
 }
+
+/// How often one solved step is retried with the offending groups'
+/// radii shrunk before it counts as rejected.
+const MAX_LOCAL_RETRIES: usize = 8;
 
 /// `inner` with some unknowns held where they are: their Jacobian columns are
 /// zeroed, so the damped normal equations decouple them and give them an
@@ -82,6 +93,9 @@ impl LeastSquares for FixedUnknowns<'_> {
     }
     fn groups(&self) -> Vec<std::ops::Range<usize>> {
         self.inner.groups()
+    }
+    fn offenders(&self) -> Vec<usize> {
+        self.inner.offenders()
     }
 }
 
@@ -273,27 +287,51 @@ pub fn levenberg_marquardt(
             Err(err) => return Err(err),
         }
         report.solves += 1;
-        // Each group's part of the step within its radius, that group alone.
+        report.time_solve += t.elapsed().as_secs_f64();
         let full = dx.iter().map(|d| d * d).sum::<f64>().sqrt();
+        let solved_dx = dx.clone();
+        // Each group's part of the step within its radius, that group alone;
+        // a trial the problem cannot take (a fold) shrinks the radii of the
+        // groups it names and is tried again along the same solution.
         let mut shortened = vec![false; groups.len()];
-        for ((g, rad), short) in groups.iter().zip(&radius).zip(&mut shortened) {
-            let len = dx[g.clone()].iter().map(|d| d * d).sum::<f64>().sqrt();
-            if len > *rad {
-                let s = rad / len;
-                dx[g.clone()].iter_mut().for_each(|d| *d *= s);
-                *short = true;
+        let mut e_trial;
+        let mut predicted;
+        let mut retries = 0;
+        loop {
+            dx.copy_from_slice(&solved_dx);
+            for ((g, rad), short) in groups.iter().zip(&radius).zip(&mut shortened) {
+                let len = dx[g.clone()].iter().map(|d| d * d).sum::<f64>().sqrt();
+                *short = len > *rad;
+                if *short {
+                    let s = rad / len;
+                    dx[g.clone()].iter_mut().for_each(|d| *d *= s);
+                }
+            }
+            predicted = e - model_energy(normal.pattern(), &jac, &r, &dx);
+            for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
+                *t = xi + d;
+            }
+            let t = Instant::now();
+            problem.residuals(&trial, &mut r_trial);
+            report.time_residuals += t.elapsed().as_secs_f64();
+            e_trial = energy(&r_trial);
+            let offenders = if e_trial.is_finite() {
+                Vec::new()
+            } else {
+                problem.offenders()
+            };
+            if offenders.is_empty() || retries == MAX_LOCAL_RETRIES {
+                break;
+            }
+            retries += 1;
+            for g in offenders {
+                if let (Some(range), Some(rad)) = (groups.get(g), radius.get_mut(g)) {
+                    let len = dx[range.clone()].iter().map(|d| d * d).sum::<f64>().sqrt();
+                    *rad = 0.25 * len.min(*rad);
+                }
             }
         }
         let taken = dx.iter().map(|d| d * d).sum::<f64>().sqrt();
-        let predicted = e - model_energy(normal.pattern(), &jac, &r, &dx);
-        report.time_solve += t.elapsed().as_secs_f64();
-        for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
-            *t = xi + d;
-        }
-        let t = Instant::now();
-        problem.residuals(&trial, &mut r_trial);
-        report.time_residuals += t.elapsed().as_secs_f64();
-        let e_trial = energy(&r_trial);
         let gain = if predicted > 0.0 && e_trial.is_finite() {
             (e - e_trial) / predicted
         } else {

@@ -142,6 +142,34 @@ impl MiterSheets {
         out
     }
 
+    /// The unit mean normals (area-weighted) of each sheet at each vertex of
+    /// `mesh` (the mesh these sheets were built on): one list per vertex.
+    pub fn sheet_normals(&self, mesh: &TriMesh) -> Vec<Vec<DVec3>> {
+        let crosses: Vec<DVec3> = (0..mesh.num_faces())
+            .into_par_iter()
+            .map(|f| mesh.face_cross(f))
+            .collect();
+        (0..mesh.num_vertices())
+            .into_par_iter()
+            .map(|v| {
+                let (Some(&a), Some(&b)) = (self.vertex_first.get(v), self.vertex_first.get(v + 1))
+                else {
+                    return Vec::new();
+                };
+                self.sheets[a as usize..b as usize]
+                    .iter()
+                    .filter_map(|s| {
+                        self.faces[s.first as usize..(s.first + s.len) as usize]
+                            .iter()
+                            .map(|&f| crosses[f as usize])
+                            .sum::<DVec3>()
+                            .try_normalize()
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Number of sheets at vertex `v` (0 for an unreferenced vertex).
     pub fn num_sheets(&self, v: usize) -> usize {
         match (self.vertex_first.get(v), self.vertex_first.get(v + 1)) {

@@ -22,7 +22,7 @@ mod untangle;
 
 pub use angle_smoothing::raise_smallest_angles;
 pub use controls::{Controls, parse_distance_map};
-pub use energy::unknowns::{RoleUnknowns, VertexFrame, vertex_frames};
+pub use energy::unknowns::{DISTINCT_SHEET_DEGREES, RoleUnknowns, VertexFrame, sheet_frame};
 pub use error::OffsetError;
 pub use held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 pub use linear_solver::LinearSolver;

@@ -83,6 +83,8 @@ pub(crate) struct BackwardProblem<'a> {
     /// The step-start mesh's face normals (area-weighted): a trial that
     /// turns a face against its own is no point of the solve.
     pub(crate) start_normals: Vec<DVec3>,
+    /// The corners of the faces the last trial turned over.
+    pub(crate) folded: Vec<usize>,
 }
 
 impl BackwardProblem<'_> {
@@ -123,12 +125,15 @@ impl LeastSquares for BackwardProblem<'_> {
         // the trial is rejected (NaN), and LM's radii shrink around it.
         // Taken, a fold set a hinge's angle near pi off its rest, where the
         // wrapped residual jumps and no later trial could undo it.
-        let folded = self
+        let folded: Vec<usize> = self
             .start_normals
             .par_iter()
             .enumerate()
-            .any(|(f, n0)| self.mesh.face_cross(f).dot(*n0) <= 0.0);
-        if folded {
+            .filter(|(f, n0)| self.mesh.face_cross(*f).dot(**n0) <= 0.0)
+            .flat_map_iter(|(f, _)| self.mesh.faces[f].map(|v| v as usize))
+            .collect();
+        self.folded = folded;
+        if !self.folded.is_empty() {
             return;
         }
         if let Some(f) = self.field_of(x) {
@@ -189,6 +194,10 @@ impl LeastSquares for BackwardProblem<'_> {
         r.get(..rows)
             .is_some_and(|r| self.field.field_errors(r).all(|e| e.abs() < self.tolerance))
             && (self.quadric.is_none() || self.quadric_rms <= self.quadric_tolerance)
+    }
+
+    fn offenders(&self) -> Vec<usize> {
+        self.folded.clone()
     }
 
     fn field_error_rms(&self, r: &[f64]) -> Option<f64> {

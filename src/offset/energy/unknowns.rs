@@ -15,9 +15,7 @@
 //! free axes of each vertex: the inner Jacobian's three entries of a vertex
 //! in a row are contracted with its axes, and a locked axis has no column.
 
-use crate::mesh::TriMesh;
 use crate::offset::lm::LeastSquares;
-use crate::offset::relax::VertexRole;
 use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
 
@@ -56,38 +54,56 @@ impl VertexFrame {
     }
 }
 
-/// The frame of every vertex of `mesh` (the step-start mesh) from its role:
-/// a free vertex moves along its area-weighted normal, a line vertex across
-/// the chord between its two line neighbours, a fixed one (a corner, a line's
-/// end) freely. A vertex on an open border and on no crease moves along its
-/// normal too, as an open sheet's border does when the sheet is offset
-/// (paper Fig. 13): the field barely sees where along the sheet a border
-/// ends, and free to slide outward or back it ended short of the offset.
-/// A vertex without a usable normal or tangent (no faces, a degenerate
-/// neighbourhood) stays free.
-///
-/// - `mesh`: `|V|` positions and the faces that give the normals.
-/// - `roles`: one [`VertexRole`] per vertex, as the relaxation uses them.
-/// - `border_only`: per vertex, whether all its feature edges are open
-///   border edges (and it has some).
-pub fn vertex_frames(
-    mesh: &TriMesh,
-    roles: &[VertexRole],
-    border_only: &[bool],
-) -> Vec<VertexFrame> {
-    mesh.vertex_normals()
-        .into_iter()
-        .zip(roles)
-        .zip(border_only.iter().copied().chain(std::iter::repeat(false)))
-        .map(|((n, role), border)| match *role {
-            _ if border => n.map_or(VertexFrame::FREE, VertexFrame::normal),
-            VertexRole::Free => n.map_or(VertexFrame::FREE, VertexFrame::normal),
-            VertexRole::Line(p, q, _) => (mesh.positions[q as usize] - mesh.positions[p as usize])
-                .try_normalize()
-                .map_or(VertexFrame::FREE, VertexFrame::across),
-            VertexRole::Fixed => VertexFrame::FREE,
-        })
-        .collect()
+/// Sheets whose normals differ by less than this many degrees move as one:
+/// a crease that shallow moves its vertex along the mean normal to within
+/// `1 / cos(5 degrees) - 1 = 0.4%` of the step, and the field cannot tell
+/// where along the seam such a vertex sits.
+pub const DISTINCT_SHEET_DEGREES: f64 = 10.0;
+
+/// The frame of a vertex from the unit normals of its smooth sheets (the
+/// fans of its faces between feature edges, see `MiterSheets`): along the
+/// normal where they agree (a smooth vertex, a vertex on an open border,
+/// and a corner where only tangent seams meet), in the plane across the
+/// crease where they span one direction of turn (a crease line), freely
+/// where they span more (a corner of three or more faces). That is where
+/// the sharp offset moves a vertex: where its moved sheets meet. A vertex
+/// without sheets stays free.
+pub fn sheet_frame(normals: &[DVec3]) -> VertexFrame {
+    let Some(&first) = normals.first() else {
+        return VertexFrame::FREE;
+    };
+    let cos_same = DISTINCT_SHEET_DEGREES.to_radians().cos();
+    let mean = normals.iter().sum::<DVec3>();
+    if normals.iter().all(|n| n.dot(first) >= cos_same) {
+        return mean
+            .try_normalize()
+            .map_or(VertexFrame::FREE, VertexFrame::normal);
+    }
+    // The directions the normals span: the crease's tangent is the one
+    // they all (nearly) lie across.
+    let m = normals.iter().fold(glam::DMat3::ZERO, |m, n| {
+        m + glam::DMat3::from_cols(*n * n.x, *n * n.y, *n * n.z)
+    });
+    let (values, vectors) = symmetric_eigen(m);
+    let sin_same = DISTINCT_SHEET_DEGREES.to_radians().sin();
+    if values[0] <= sin_same * sin_same * normals.len() as f64 {
+        VertexFrame::across(vectors[0])
+    } else {
+        VertexFrame::FREE
+    }
+}
+
+/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3 matrix.
+fn symmetric_eigen(m: glam::DMat3) -> ([f64; 3], [DVec3; 3]) {
+    let a = nalgebra::Matrix3::from_fn(|i, j| m.col(j)[i]);
+    let e = nalgebra::SymmetricEigen::new(a);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&i, &j| e.eigenvalues[i].total_cmp(&e.eigenvalues[j]));
+    let vector = |k: usize| {
+        let c = e.eigenvectors.column(k);
+        DVec3::new(c[0], c[1], c[2]).normalize_or_zero()
+    };
+    (order.map(|k| e.eigenvalues[k]), order.map(vector))
 }
 
 /// One entry of the reduced Jacobian: the inner entries of a vertex's x, y
@@ -276,6 +292,16 @@ impl LeastSquares for RoleUnknowns<'_> {
     fn field_error_rms(&self, residuals: &[f64]) -> Option<f64> {
         self.inner.field_error_rms(residuals)
     }
+
+    fn groups(&self) -> Vec<std::ops::Range<usize>> {
+        self.vertex_columns()
+    }
+
+    /// The inner problem's offenders are vertices, and the groups are the
+    /// vertices' columns in vertex order.
+    fn offenders(&self) -> Vec<usize> {
+        self.inner.offenders()
+    }
 }
 
 #[cfg(test)]
@@ -359,25 +385,22 @@ mod tests {
     }
 
     #[test]
-    fn frames_follow_the_roles() {
-        // A unit square in z = 0 as two faces: every vertex's normal is +z.
-        let mesh = TriMesh::new(
-            vec![DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y],
-            vec![[0, 1, 2], [0, 2, 3]],
-        );
-        let roles = [
-            VertexRole::Free,
-            VertexRole::Line(0, 2, None),
-            VertexRole::Fixed,
-            VertexRole::Free,
-        ];
-        let frames = vertex_frames(&mesh, &roles, &[]);
-        assert_eq!(frames[0].free, 1);
-        assert!(frames[0].axes[0].distance(DVec3::Z) < 1e-12);
-        assert_eq!(frames[1].free, 2);
-        let t = DVec3::new(1.0, 1.0, 0.0).normalize();
-        assert!(frames[1].axes[2].distance(t) < 1e-12);
-        assert!(frames[1].axes[0].dot(t).abs() < 1e-12 && frames[1].axes[1].dot(t).abs() < 1e-12);
-        assert_eq!(frames[2], VertexFrame::FREE);
+    fn frames_follow_the_sheets() {
+        // One sheet, or sheets that barely turn: along their mean normal.
+        let f = sheet_frame(&[DVec3::Z]);
+        assert_eq!(f.free, 1);
+        assert!(f.axes[0].distance(DVec3::Z) < 1e-12);
+        let seam = [DVec3::Z, DVec3::new(0.1, 0.0, 1.0).normalize()];
+        assert_eq!(sheet_frame(&seam).free, 1);
+        // A 90 degree crease along y: free across it, locked along it.
+        let crease = sheet_frame(&[DVec3::Z, DVec3::X]);
+        assert_eq!(crease.free, 2);
+        assert!(crease.axes[2].cross(DVec3::Y).length() < 1e-9);
+        // Three crease sheets around one line (a fan folding about y twice).
+        let fold = sheet_frame(&[DVec3::Z, DVec3::X, DVec3::new(1.0, 0.0, 1.0).normalize()]);
+        assert_eq!(fold.free, 2);
+        // A cube's corner: free.
+        assert_eq!(sheet_frame(&[DVec3::X, DVec3::Y, DVec3::Z]).free, 3);
+        assert_eq!(sheet_frame(&[]), VertexFrame::FREE);
     }
 }

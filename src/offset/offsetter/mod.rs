@@ -14,7 +14,7 @@ use super::energy::forward::ForwardField;
 use super::energy::quadric::{QuadricPatch, QuadricTerm, select_patches};
 use super::energy::sharp::{self, Hinge};
 use super::energy::step_problem::{BackwardProblem, ForwardProblem};
-use super::energy::unknowns::{RoleUnknowns, VertexFrame, vertex_frames};
+use super::energy::unknowns::{RoleUnknowns, VertexFrame, sheet_frame};
 use super::error::OffsetError;
 use super::held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
@@ -107,8 +107,6 @@ pub struct Offsetter {
     feature_hinge: Vec<bool>,
     /// The feature edges' end vertices (the crease bands of the targets).
     feature_segments: Vec<[u32; 2]>,
-    /// Per vertex: all its feature edges are open border edges (and it has some).
-    border_only: Vec<bool>,
     roles: Vec<VertexRole>,
     /// Each vertex's smooth sheets, for the mitered start of every step.
     miter: MiterSheets,
@@ -227,21 +225,6 @@ impl Offsetter {
             .filter(|&e| is_feature[e])
             .map(|e| topo.edge(e))
             .collect();
-        let mut border_only = vec![false; unit.num_vertices()];
-        let mut on_crease = vec![false; unit.num_vertices()];
-        for e in (0..topo.num_edges()).filter(|&e| is_feature[e]) {
-            let flags = if topo.is_boundary_edge(e) {
-                &mut border_only
-            } else {
-                &mut on_crease
-            };
-            for v in topo.edge(e) {
-                flags[v as usize] = true;
-            }
-        }
-        for (b, c) in border_only.iter_mut().zip(&on_crease) {
-            *b &= !c;
-        }
         let quadric_patches =
             select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
         let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
@@ -293,7 +276,6 @@ impl Offsetter {
             hinges,
             feature_hinge,
             feature_segments,
-            border_only,
             roles,
             miter,
             allowed,

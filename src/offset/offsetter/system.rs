@@ -109,6 +109,7 @@ impl Offsetter {
                     start_normals: (0..mesh_k.num_faces())
                         .map(|f| mesh_k.face_cross(f))
                         .collect(),
+                    folded: Vec::new(),
                 };
                 (Box::new(problem), changed)
             }
@@ -148,7 +149,12 @@ impl Offsetter {
         };
         Ok(StepSystem {
             problem,
-            frames: vertex_frames(mesh_k, &self.roles, &self.border_only),
+            frames: self
+                .miter
+                .sheet_normals(mesh_k)
+                .iter()
+                .map(|n| sheet_frame(n))
+                .collect(),
             start,
             extra,
             lm_options: options,
