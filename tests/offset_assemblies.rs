@@ -30,7 +30,7 @@ fn assemble(parts: &[TriMesh]) -> (TriMesh, Vec<u32>) {
 fn offset_keeps_parts_apart(parts: &[TriMesh], sigma: f64) {
     let (mesh, part_of) = assemble(parts);
     let d = 0.02 * mesh.major_axis();
-    for mitered_start in [true, false] {
+    for mitered_start in [false, true] {
         let params = OffsetParams {
             distance: Distance::Relative(0.02),
             sigma,

@@ -115,6 +115,15 @@ pub struct LmOptions {
     pub min_decrease: f64,
     /// Stop after this many rejected trials in a row. Default 6.
     pub max_rejections: usize,
+    /// Stop once an accepted trial lowers the energy by less than this
+    /// fraction of the energy the solve started from: what is left to gain
+    /// is negligible for the step. Default 1e-3.
+    pub min_relative_gain: f64,
+    /// After an accepted trial whose gain ratio is at least this, the next
+    /// iteration keeps the Jacobian (a chord step): the linear model held,
+    /// and a Jacobian costs as much as several residual evaluations.
+    /// Default 0.9; above 1 the Jacobian is always recomputed.
+    pub keep_jacobian_gain: f64,
     /// Solver of the damped normal equations. Default [`LinearSolver::default`].
     pub linear_solver: LinearSolver,
     /// Initial trust radius of each group of unknowns ([`LeastSquares::groups`]:
@@ -134,6 +143,8 @@ impl Default for LmOptions {
             min_gain: 1e-4,
             min_decrease: 0.02,
             max_rejections: 6,
+            min_relative_gain: 1e-3,
+            keep_jacobian_gain: 0.9,
             linear_solver: LinearSolver::default(),
             radius: f64::INFINITY,
             max_radius: f64::INFINITY,
@@ -263,6 +274,7 @@ pub fn levenberg_marquardt(
     let mut accepted_energies = vec![e];
     let mut rejections = 0;
     let mut tolerance = 0.1;
+    let mut negligible = false;
     for it in 1..=options.max_iterations {
         if fresh {
             let t = Instant::now();
@@ -355,8 +367,10 @@ pub fn levenberg_marquardt(
             accepted_energies.push(e_trial);
             std::mem::swap(x, &mut trial);
             std::mem::swap(&mut r, &mut r_trial);
+            let decrease = e - e_trial;
             e = e_trial;
-            fresh = true;
+            fresh = gain < options.keep_jacobian_gain;
+            negligible = decrease < options.min_relative_gain * report.initial_energy;
         } else {
             lambda *= nu;
             nu *= 2.0;
@@ -383,7 +397,7 @@ pub fn levenberg_marquardt(
             report.converged = true;
             break;
         }
-        if !go_on || rejections >= options.max_rejections {
+        if !go_on || rejections >= options.max_rejections || (accepted && negligible) {
             break;
         }
         if let [.., before, _, now] = accepted_energies.as_slice()

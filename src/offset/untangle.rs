@@ -32,7 +32,7 @@ use crate::mesh::{Topology, TriMesh};
 use crate::metrics::{MetricsError, flipped_faces, self_intersections};
 use glam::DVec3;
 use serde::Serialize;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
 /// Tuning of [`untangle`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,17 +101,24 @@ pub struct AllowedPairs {
     reference: Option<TriMesh>,
     /// Faces flipped against `reference` at the step start.
     flipped: HashSet<u32>,
-    /// Face pairs (sorted, smaller id first) that intersected at the step start.
-    faces: HashSet<[u32; 2]>,
-    /// Component pairs (sorted) that intersected in the input: an assembly's
-    /// interpenetrating parts may keep touching wherever their faces move.
-    components: HashSet<[u32; 2]>,
+    /// Face pairs (sorted, smaller id first) that intersected at the step
+    /// start, and whether they crossed there.
+    faces: HashMap<[u32; 2], bool>,
+    /// Component pairs (sorted) that crossed in the input: an assembly's
+    /// interpenetrating parts may keep crossing wherever their faces move.
+    crossing_components: HashSet<[u32; 2]>,
+    /// Component pairs that only touched in the input (parts resting on
+    /// each other): they may touch anywhere, but not cross (paper VI-C,
+    /// Fig. 12: touching parts offset as a whole stay separate).
+    touching_components: HashSet<[u32; 2]>,
 }
 
 impl AllowedPairs {
-    /// The pairs of `mesh` that intersect now: they are allowed from here on, and
-    /// so is any future pair between two components that intersect now. The
-    /// normals of `mesh` become the reference a face must not turn against.
+    /// The pairs of `mesh` that intersect now: they are allowed from here on
+    /// (a touching pair only to touch), and so is any future pair between
+    /// two components that cross now, and any touching one between two that
+    /// touch now. The normals of `mesh` become the reference a face must not
+    /// turn against.
     pub fn of(mesh: &TriMesh, topo: &Topology) -> Result<Self, MetricsError> {
         let found = self_intersections(mesh, topo, None)?;
         let comp = topo.face_components();
@@ -119,11 +126,15 @@ impl AllowedPairs {
             reference: Some(mesh.clone()),
             ..Self::default()
         };
-        for &[a, b] in &found.pairs {
-            allowed.faces.insert(sorted(a, b));
+        for (&[a, b], &crosses) in found.pairs.iter().zip(&found.crossing) {
+            allowed.faces.insert(sorted(a, b), crosses);
             let (ca, cb) = (comp[a as usize], comp[b as usize]);
             if ca != cb {
-                allowed.components.insert(sorted(ca, cb));
+                if crosses {
+                    allowed.crossing_components.insert(sorted(ca, cb));
+                } else {
+                    allowed.touching_components.insert(sorted(ca, cb));
+                }
             }
         }
         Ok(allowed)
@@ -133,8 +144,12 @@ impl AllowedPairs {
     /// start, and the flipped faces by those of `mesh` (that start), keeping the
     /// input's component pairs and normals. Errors only when `mesh` does not
     /// share the input's connectivity.
-    pub fn advance(&mut self, pairs: &[[u32; 2]], mesh: &TriMesh) -> Result<(), MetricsError> {
-        self.faces = pairs.iter().map(|&[a, b]| sorted(a, b)).collect();
+    pub fn advance(
+        &mut self,
+        pairs: &[([u32; 2], bool)],
+        mesh: &TriMesh,
+    ) -> Result<(), MetricsError> {
+        self.faces = pairs.iter().map(|&([a, b], c)| (sorted(a, b), c)).collect();
         self.flipped = self.flipped_faces(mesh)?.into_iter().collect();
         Ok(())
     }
@@ -158,10 +173,17 @@ impl AllowedPairs {
         self.faces.len()
     }
 
-    fn allows(&self, a: u32, b: u32, comp: &[u32]) -> bool {
-        let (ca, cb) = (comp[a as usize], comp[b as usize]);
-        self.faces.contains(&sorted(a, b))
-            || (ca != cb && self.components.contains(&sorted(ca, cb)))
+    /// Whether faces `a` and `b` may intersect (cross, if `crosses`).
+    fn allows(&self, a: u32, b: u32, crosses: bool, comp: &[u32]) -> bool {
+        let parts = sorted(comp[a as usize], comp[b as usize]);
+        let between = parts[0] != parts[1];
+        match self.faces.get(&sorted(a, b)) {
+            Some(&crossed) if crossed || !crosses => return true,
+            _ => {}
+        }
+        between
+            && (self.crossing_components.contains(&parts)
+                || (!crosses && self.touching_components.contains(&parts)))
     }
 }
 
@@ -175,7 +197,8 @@ fn sorted(a: u32, b: u32) -> [u32; 2] {
 /// `start`: positions at the step start, one per vertex of `mesh`; `mesh`: the
 /// stepped mesh, repaired in place (connectivity untouched); `allowed`: pairs
 /// that do not count. Returns what was done and every intersecting pair of the
-/// repaired mesh (allowed ones included, for [`AllowedPairs::advance`]).
+/// repaired mesh with whether it crosses (allowed ones included, for
+/// [`AllowedPairs::advance`]).
 /// Errors only for malformed meshes (bad indices, NaN).
 pub fn untangle(
     start: &[DVec3],
@@ -183,15 +206,16 @@ pub fn untangle(
     topo: &Topology,
     allowed: &AllowedPairs,
     options: &UntangleOptions,
-) -> Result<(UntangleReport, Vec<[u32; 2]>), MetricsError> {
+) -> Result<(UntangleReport, Vec<([u32; 2], bool)>), MetricsError> {
     let comp = topo.face_components();
     let mut all = Vec::new();
     // The faces to hold back: those of new pairs and the newly flipped ones.
     let mut offending = |m: &TriMesh| -> Result<Offending, MetricsError> {
-        all = self_intersections(m, topo, None)?.pairs;
+        let si = self_intersections(m, topo, None)?;
+        all = si.pairs.into_iter().zip(si.crossing).collect();
         let mut found = Offending::default();
-        for &[a, b] in &all {
-            if !allowed.allows(a, b, comp) {
+        for &([a, b], crosses) in &all {
+            if !allowed.allows(a, b, crosses, comp) {
                 found.pairs += 1;
                 found.faces.extend([a, b]);
             }

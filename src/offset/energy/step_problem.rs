@@ -62,6 +62,10 @@ pub(crate) fn sharp_jacobian(
         });
 }
 
+/// The solve of a step has converged once the hinges' RMS angle error is
+/// below this (degrees), besides every field row meeting its tolerance.
+const HINGE_TOLERANCE_DEGREES: f64 = 0.05;
+
 /// The backward step: field rows, then sharp rows.
 pub(crate) struct BackwardProblem<'a> {
     pub(crate) field: BackwardField,
@@ -187,12 +191,28 @@ impl LeastSquares for BackwardProblem<'_> {
     fn converged(&self, r: &[f64]) -> bool {
         // Every sample, not the RMS: the rows a step cannot satisfy at once
         // are few (an open border, a crease), and an RMS test stopped there
-        // with their error left, which the next step then built on. Without
-        // the quadric test a good start would end the solve before the
-        // quadric rows had any say.
+        // with their error left, which the next step then built on. The
+        // hinges too: a start that meets the field's targets (the sharp
+        // offset) still leaves the angles to settle. Without the quadric
+        // test a good start would end the solve before the quadric rows had
+        // any say.
         let rows = self.field.num_rows();
-        r.get(..rows)
-            .is_some_and(|r| self.field.field_errors(r).all(|e| e.abs() < self.tolerance))
+        let Some((field, hinges)) = r.get(..rows + self.hinges.len()).map(|r| r.split_at(rows))
+        else {
+            return false;
+        };
+        let field_met = self
+            .field
+            .field_errors(field)
+            .all(|e| e.abs() < self.tolerance);
+        let angles: f64 = hinges
+            .iter()
+            .zip(&self.hinge_weights)
+            .map(|(r, w)| if *w > 0.0 { (r / w).powi(2) } else { 0.0 })
+            .sum();
+        let angle_rms = (angles / hinges.len().max(1) as f64).sqrt();
+        field_met
+            && angle_rms < HINGE_TOLERANCE_DEGREES.to_radians()
             && (self.quadric.is_none() || self.quadric_rms <= self.quadric_tolerance)
     }
 
