@@ -110,6 +110,7 @@ pub fn solve_held_shape(
         max_iterations: options.iterations,
         radius: 0.5 * length,
         max_radius: 0.5 * length,
+        keep_jacobian_gain: f64::INFINITY,
         ..LmOptions::default()
     };
     let report = levenberg_marquardt(&mut problem, &mut x, &lm, &mut |_| true)?;

@@ -117,7 +117,8 @@ pub struct LmOptions {
     pub max_rejections: usize,
     /// Stop once an accepted trial lowers the energy by less than this
     /// fraction of the energy the solve started from: what is left to gain
-    /// is negligible for the step. Default 1e-3.
+    /// is negligible for the caller. Default 0 (off); the offsetter's steps
+    /// pass 1e-4.
     pub min_relative_gain: f64,
     /// After an accepted trial whose gain ratio is at least this, the next
     /// iteration keeps the Jacobian (a chord step): the linear model held,
@@ -143,7 +144,7 @@ impl Default for LmOptions {
             min_gain: 1e-4,
             min_decrease: 0.02,
             max_rejections: 6,
-            min_relative_gain: 1e-3,
+            min_relative_gain: 0.0,
             keep_jacobian_gain: 0.9,
             linear_solver: LinearSolver::default(),
             radius: f64::INFINITY,
@@ -247,6 +248,10 @@ pub fn levenberg_marquardt(
     let n = pattern.num_cols;
     let groups = problem.groups();
     let mut radius = vec![options.radius; groups.len()];
+    let mut ungrouped = vec![true; n];
+    for g in &groups {
+        ungrouped[g.clone()].iter_mut().for_each(|u| *u = false);
+    }
     let mut normal = DampedSolver::new(pattern, &options.linear_solver)?;
     report.time_solve += t.elapsed().as_secs_f64();
 
@@ -268,6 +273,7 @@ pub fn levenberg_marquardt(
     let mut jac = Vec::new();
     let mut scale = 0.0;
     let mut fresh = true;
+    let mut jacobian_at_x = false;
     let mut trial = vec![0.0; x.len()];
     let mut dx = Vec::new();
     let mut r_trial = Vec::new();
@@ -285,6 +291,7 @@ pub fn levenberg_marquardt(
             scale = damping_scale(normal.pattern(), &jac, damping_rows);
             report.time_solve += t.elapsed().as_secs_f64();
             fresh = false;
+            jacobian_at_x = true;
         }
         let t = Instant::now();
         let damping = vec![lambda * scale; n];
@@ -311,15 +318,35 @@ pub fn levenberg_marquardt(
         let mut retries = 0;
         loop {
             dx.copy_from_slice(&solved_dx);
+            let mut least = 1.0f64;
             for ((g, rad), short) in groups.iter().zip(&radius).zip(&mut shortened) {
                 let len = dx[g.clone()].iter().map(|d| d * d).sum::<f64>().sqrt();
                 *short = len > *rad;
                 if *short {
                     let s = rad / len;
+                    least = least.min(s);
                     dx[g.clone()].iter_mut().for_each(|d| *d *= s);
                 }
             }
+            // Unknowns in no group (a quadric's parameters) follow the most
+            // shortened group: at full length they would overrun what the
+            // shortened vertices can follow.
+            for (d, &free) in dx.iter_mut().zip(&ungrouped) {
+                if free {
+                    *d *= least;
+                }
+            }
             predicted = e - model_energy(normal.pattern(), &jac, &r, &dx);
+            if predicted <= 0.0 && least < 1.0 {
+                // Shortened group by group the step may leave the model's
+                // descent; shortened as a whole it cannot (the damped step
+                // minimises the model plus a penalty, so the model falls all
+                // along the way to it).
+                for (d, s) in dx.iter_mut().zip(&solved_dx) {
+                    *d = least * s;
+                }
+                predicted = e - model_energy(normal.pattern(), &jac, &r, &dx);
+            }
             for ((t, xi), d) in trial.iter_mut().zip(x.iter()).zip(&dx) {
                 *t = xi + d;
             }
@@ -370,6 +397,7 @@ pub fn levenberg_marquardt(
             let decrease = e - e_trial;
             e = e_trial;
             fresh = gain < options.keep_jacobian_gain;
+            jacobian_at_x = false;
             negligible = decrease < options.min_relative_gain * report.initial_energy;
         } else {
             lambda *= nu;
@@ -381,6 +409,9 @@ pub fn levenberg_marquardt(
                 }
             }
             rejections += 1;
+            // A rejected chord step says the kept Jacobian no longer
+            // describes `x`: the next trial gets a fresh one.
+            fresh = !jacobian_at_x;
         }
         if gain.is_finite() {
             tolerance = (0.5 * (1.0 - gain).abs()).clamp(1e-3, 0.1);

@@ -34,7 +34,7 @@ pub use mitered_start::MiterSheets;
 pub use offsetter::{MAX_STALLED_STEPS, Offsetter, StepSystem, check_offset_request, offset};
 pub use params::{
     AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS,
-    HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual,
+    HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual, Start,
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};

@@ -14,6 +14,19 @@ pub enum Scheme {
     Forward,
 }
 
+/// Where each step's solve starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub enum Start {
+    /// From the previous step's mesh, as the paper's Algorithm 1 does: the
+    /// solve makes the whole move.
+    #[default]
+    None,
+    /// From the step's sharp offset (the mitered displacement, ours) where
+    /// it turns no face over and makes no new intersection; the solve then
+    /// corrects it.
+    Miter,
+}
+
 /// How the sharp-feature energy measures the change of a dihedral angle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum SharpResidual {
@@ -146,10 +159,9 @@ pub struct OffsetParams {
     pub jacobian_vertices: usize,
     /// Measure the achieved distance and add a compensating step (ours). Default true.
     pub compensate: bool,
-    /// Start each step's solve from the mitered displacement of the vertices
-    /// (ours) instead of the previous positions; LM then only corrects, which
-    /// saves most iterations. Default true.
-    pub mitered_start: bool,
+    /// Where each step's solve starts. Default [`Start::None`]: the solve,
+    /// not the start, makes the offset (docs/DESIGN.md).
+    pub start: Start,
     /// Miter feature lines and corners where the patches' fitted surfaces meet
     /// (their plane, sphere, cylinder or cone) instead of where the facets'
     /// planes meet (`offset/mitered_start.rs`). Default false.
@@ -200,7 +212,7 @@ impl OffsetParams {
     pub fn solver(&self) -> LinearSolver {
         match self.linear_solver {
             Some(solver) => solver,
-            None if self.mitered_start => LinearSolver::Pcg(PcgOptions::default()),
+            None if self.start == Start::Miter => LinearSolver::Pcg(PcgOptions::default()),
             None => LinearSolver::Cholesky,
         }
     }
@@ -238,7 +250,7 @@ impl Default for OffsetParams {
             max_lm_iterations: 30,
             jacobian_vertices: 8,
             compensate: true,
-            mitered_start: true,
+            start: Start::None,
             surface_miter: false,
             untangle: true,
             crease_targets: true,
@@ -340,13 +352,12 @@ mod tests {
 
     #[test]
     fn the_solver_is_pcg_from_a_miter_cholesky_without_and_a_given_one_wins() {
-        let auto = OffsetParams::default();
-        assert!(matches!(auto.solver(), LinearSolver::Pcg(_)));
-        let no_miter = OffsetParams {
-            mitered_start: false,
+        let miter = OffsetParams {
+            start: Start::Miter,
             ..OffsetParams::default()
         };
-        assert_eq!(no_miter.solver(), LinearSolver::Cholesky);
+        assert!(matches!(miter.solver(), LinearSolver::Pcg(_)));
+        assert_eq!(OffsetParams::default().solver(), LinearSolver::Cholesky);
         let given = OffsetParams {
             linear_solver: Some(LinearSolver::Cholesky),
             ..OffsetParams::default()

@@ -173,6 +173,24 @@ impl AllowedPairs {
         self.faces.len()
     }
 
+    /// The faces of `mesh` (with connectivity `topo`) in intersecting pairs
+    /// that are not allowed: a step's new intersections.
+    pub fn offending_faces(
+        &self,
+        mesh: &TriMesh,
+        topo: &Topology,
+    ) -> Result<Vec<u32>, MetricsError> {
+        let comp = topo.face_components();
+        let si = self_intersections(mesh, topo, None)?;
+        Ok(si
+            .pairs
+            .iter()
+            .zip(&si.crossing)
+            .filter(|&(&[a, b], &crosses)| !self.allows(a, b, crosses, comp))
+            .flat_map(|(&[a, b], _)| [a, b])
+            .collect())
+    }
+
     /// Whether faces `a` and `b` may intersect (cross, if `crosses`).
     fn allows(&self, a: u32, b: u32, crosses: bool, comp: &[u32]) -> bool {
         let parts = sorted(comp[a as usize], comp[b as usize]);

@@ -11,7 +11,7 @@ use wnoffset::mesh::{
 use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{
     CancelToken, Controls, Distance, LinearSolver, OffsetParams, Offsetter, PcgOptions,
-    Preconditioner, ProgressEvent, QuadricPatches, Scheme, check_offset_request,
+    Preconditioner, ProgressEvent, QuadricPatches, Scheme, Start, check_offset_request,
     parse_distance_map,
 };
 
@@ -62,15 +62,17 @@ pub(crate) struct OffsetArgs {
     /// Do not measure and compensate the achieved distance.
     #[arg(long)]
     no_compensate: bool,
-    /// Start each step from the previous mesh instead of its mitered displacement.
-    #[arg(long)]
-    no_mitered_start: bool,
+    /// Where each step's solve starts: `none` from the previous step's mesh
+    /// (the paper's Algorithm 1), `miter` from the step's sharp offset where
+    /// it is embedded.
+    #[arg(long, value_enum, default_value_t = StartArg::None)]
+    start: StartArg,
     /// Miter creases where the patches' fitted surfaces meet (exact for CAD
     /// planes, cylinders, cones, spheres), not where the facets' planes do;
     /// the facets at such creases then turn with the surfaces.
     #[arg(long)]
     surface_miter: bool,
-    /// Linear solver of each LM iteration (default: PCG from the mitered start, Cholesky with --no-mitered-start).
+    /// Linear solver of each LM iteration (default: Cholesky; PCG with --start miter).
     #[arg(long, value_enum)]
     linear_solver: Option<LinearSolverArg>,
     /// Keep self-intersections a step creates instead of shortening the step around them
@@ -123,6 +125,15 @@ pub(crate) enum GroupsArg {
     Part,
     /// Patch ids (groups, colours, `.faceid`, --patches, --segment).
     Patch,
+}
+
+/// `--start` values.
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum StartArg {
+    /// From the previous step's mesh (the paper's; the default).
+    None,
+    /// From the step's sharp offset where it is embedded.
+    Miter,
 }
 
 /// `--scheme` values.
@@ -222,7 +233,10 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             SchemeArg::Forward => Scheme::Forward,
         },
         compensate: !a.no_compensate,
-        mitered_start: !a.no_mitered_start,
+        start: match a.start {
+            StartArg::None => Start::None,
+            StartArg::Miter => Start::Miter,
+        },
         surface_miter: a.surface_miter,
         linear_solver: a.linear_solver.map(LinearSolverArg::solver),
         untangle: !a.no_untangle,

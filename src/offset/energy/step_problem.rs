@@ -11,6 +11,7 @@ use crate::mesh::{Topology, TriMesh};
 use crate::offset::lm::LeastSquares;
 use crate::offset::params::SharpResidual;
 use crate::offset::sparse_solve::JacobianPattern;
+use crate::offset::untangle::AllowedPairs;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -87,8 +88,13 @@ pub(crate) struct BackwardProblem<'a> {
     /// The step-start mesh's face normals (area-weighted): a trial that
     /// turns a face against its own is no point of the solve.
     pub(crate) start_normals: Vec<DVec3>,
-    /// The corners of the faces the last trial turned over.
+    /// The corners of the faces the last trial turned over or made
+    /// intersect.
     pub(crate) folded: Vec<usize>,
+    /// The intersections the step may keep (the step start's, an
+    /// assembly's): a trial with others is no point of the solve either.
+    /// `None`: intersections are not checked.
+    pub(crate) allowed: Option<&'a AllowedPairs>,
 }
 
 impl BackwardProblem<'_> {
@@ -139,6 +145,22 @@ impl LeastSquares for BackwardProblem<'_> {
         self.folded = folded;
         if !self.folded.is_empty() {
             return;
+        }
+        // New intersections, likewise (ours): the solve keeps the mesh
+        // embedded, so what it leaves is the best shape the field and the
+        // hinges allow there, and the guard after it is a last resort.
+        if let Some(allowed) = self.allowed {
+            match allowed.offending_faces(&self.mesh, self.topo) {
+                Ok(faces) if faces.is_empty() => {}
+                Ok(faces) => {
+                    self.folded = faces
+                        .iter()
+                        .flat_map(|&f| self.mesh.faces[f as usize].map(|v| v as usize))
+                        .collect();
+                    return;
+                }
+                Err(_) => return,
+            }
         }
         if let Some(f) = self.field_of(x) {
             self.field.residuals(&f, &mut out[..rows]);

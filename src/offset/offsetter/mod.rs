@@ -19,7 +19,7 @@ use super::error::OffsetError;
 use super::held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use super::mitered_start::MiterSheets;
-use super::params::{HELD_RELAX_RINGS, HELD_SHAPE_RINGS, OffsetParams, Scheme};
+use super::params::{HELD_RELAX_RINGS, HELD_SHAPE_RINGS, OffsetParams, Scheme, Start};
 use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{
     LineSpacing, VertexRole, relax_and_project, relax_region_and_project, vertex_roles,
@@ -70,7 +70,7 @@ pub struct StepSystem<'a> {
     /// Each vertex's free axes (its role at the step start).
     pub frames: Vec<VertexFrame>,
     /// The positions the solve starts from (normalised units): the step's
-    /// sharp offset, or the step-start mesh with `mitered_start` off.
+    /// sharp offset, or the step-start mesh (`OffsetParams::start`).
     pub start: Vec<DVec3>,
     /// The quadric parameters' start values (empty without quadric patches).
     pub extra: Vec<f64>,
@@ -657,6 +657,11 @@ const TRUST_RADIUS_SIGMAS: f64 = 1.0;
 /// The largest trust radius a vertex's may grow to, in sigmas: a crease's
 /// miter can ask for three step distances, 1.6 sigma.
 const MAX_TRUST_RADIUS_SIGMAS: f64 = 4.0;
+/// A step's solve stops once an accepted trial lowers its energy by less
+/// than this fraction of the step's start energy (ours): measured on shell1
+/// +2%, 1e-3 left p05 at 0.979 of the target and 1e-4 at 0.993, for 30%
+/// more iterations.
+const MIN_RELATIVE_GAIN: f64 = 1e-4;
 /// Samples within this many sigmas of a feature edge take their target
 /// from the step's sharp offset (`BackwardField::set_band_targets`): the
 /// smoothed field of a wedge differs from a plane's within about two sigma

@@ -110,6 +110,7 @@ impl Offsetter {
                         .map(|f| mesh_k.face_cross(f))
                         .collect(),
                     folded: Vec::new(),
+                    allowed: self.params.untangle.then_some(&self.allowed),
                 };
                 (Box::new(problem), changed)
             }
@@ -130,7 +131,9 @@ impl Offsetter {
                 0,
             ),
         };
-        let start = if self.params.mitered_start {
+        // The sharp offset is the start where it is embedded: a start the
+        // solve cannot take (a fold, a new intersection) would end it at once.
+        let start = if self.params.start == Start::Miter && self.embedded(mesh_k, &miter)? {
             miter
         } else {
             mesh_k.positions.clone()
@@ -145,6 +148,7 @@ impl Offsetter {
             radius: TRUST_RADIUS_SIGMAS * sigma,
             max_radius: MAX_TRUST_RADIUS_SIGMAS * sigma,
             linear_solver: self.params.solver(),
+            min_relative_gain: MIN_RELATIVE_GAIN,
             ..LmOptions::default()
         };
         Ok(StepSystem {
@@ -185,6 +189,20 @@ impl Offsetter {
             }
         }
         start
+    }
+
+    /// Whether `positions` (of `mesh_k`'s vertices) turn no face over and
+    /// make no intersection the step may not keep.
+    fn embedded(&self, mesh_k: &TriMesh, positions: &[DVec3]) -> Result<bool, OffsetError> {
+        let moved = TriMesh {
+            positions: positions.to_vec(),
+            faces: mesh_k.faces.clone(),
+            patches: None,
+        };
+        if (0..mesh_k.num_faces()).any(|f| moved.face_cross(f).dot(mesh_k.face_cross(f)) <= 0.0) {
+            return Ok(false);
+        }
+        Ok(!self.params.untangle || self.allowed.offending_faces(&moved, &self.topo)?.is_empty())
     }
 
     /// Which samples lie within [`CREASE_BAND_SIGMAS`] of a feature edge of
@@ -239,7 +257,9 @@ pub(super) fn miter_patches(
 ) -> Option<Vec<u32>> {
     match unit.patches.as_deref() {
         Some(ids) if ids.len() == unit.num_faces() => Some(ids.to_vec()),
-        _ if params.mitered_start => Some(segment_by_features(unit, topo, params.feature_angle)),
+        _ if params.start == Start::Miter => {
+            Some(segment_by_features(unit, topo, params.feature_angle))
+        }
         _ => None,
     }
 }
