@@ -32,69 +32,64 @@ pub(crate) struct OffsetArgs {
     /// Expected offset per step (field units, 0 < o_hat <= 0.45).
     #[arg(long, default_value_t = 0.2)]
     o_hat: f64,
-    /// Do not preserve dihedral angles (no E_sharp).
-    #[arg(long)]
-    no_sharp: bool,
-    /// Multiplier of the sharp-feature weight (1 = the paper's 1e5 x mean face area).
-    #[arg(long, default_value_t = 1.0)]
-    sharp_weight: f64,
-    /// Dihedral angle (degrees) above which an edge is a feature edge (when the mesh has no patches).
-    #[arg(long, default_value_t = 30.0)]
-    feature_angle: f64,
-    /// No tangential relaxation after each step.
-    #[arg(long)]
-    no_relax: bool,
-    /// Passes of tangential relaxation after each step.
-    #[arg(long, default_value_t = OffsetParams::default().relax_passes)]
-    relax_passes: usize,
-    /// More passes of it each step around the vertices an earlier step's untangle guard held.
-    #[arg(long, default_value_t = OffsetParams::default().held_relax_passes)]
-    held_relax_passes: usize,
-    /// Levenberg-Marquardt iterations each step placing the vertices the untangle guard has held (and one ring) by the hinge energy and the input's face shapes; 0 turns it off.
-    #[arg(long, default_value_t = OffsetParams::default().held_shape_iterations)]
-    held_shape_iterations: usize,
-    /// After each step, relax again around faces with an angle below this (degrees; 0: off).
-    #[arg(long, default_value_t = OffsetParams::default().sliver_angle)]
-    sliver_angle: f64,
-    /// Discretisation of the flow.
-    #[arg(long, value_enum, default_value_t = SchemeArg::Backward)]
-    scheme: SchemeArg,
-    /// Do not measure and compensate the achieved distance.
-    #[arg(long)]
-    no_compensate: bool,
     /// Where each step's solve starts: `none` from the previous step's mesh
     /// (the paper's Algorithm 1), `miter` from the step's sharp offset where
     /// it is embedded.
     #[arg(long, value_enum, default_value_t = StartArg::None)]
     start: StartArg,
-    /// Miter creases where the patches' fitted surfaces meet (exact for CAD
+    /// field: discretisation of the flow.
+    #[arg(help_heading = EXPERT, long, value_enum, default_value_t = SchemeArg::Backward)]
+    scheme: SchemeArg,
+    /// start: miter creases where the patches' fitted surfaces meet (exact for CAD
     /// planes, cylinders, cones, spheres), not where the facets' planes do;
     /// the facets at such creases then turn with the surfaces.
-    #[arg(long)]
+    #[arg(help_heading = EXPERT, long)]
     surface_miter: bool,
-    /// Linear solver of each LM iteration (default: Cholesky; PCG with --start miter).
-    #[arg(long, value_enum)]
+    /// solve: do not preserve dihedral angles (no E_sharp).
+    #[arg(help_heading = EXPERT, long)]
+    no_sharp: bool,
+    /// solve: multiplier of the sharp-feature weight (1 = the paper's 1e5 x mean face area).
+    #[arg(help_heading = EXPERT, long, default_value_t = 1.0)]
+    sharp_weight: f64,
+    /// solve: dihedral angle (degrees) above which an edge is a feature edge (when the mesh has no patches).
+    #[arg(help_heading = EXPERT, long, default_value_t = 30.0)]
+    feature_angle: f64,
+    /// solve: linear solver of each LM iteration (default: Cholesky; PCG with --start miter).
+    #[arg(help_heading = EXPERT, long, value_enum)]
     linear_solver: Option<LinearSolverArg>,
-    /// Keep self-intersections a step creates instead of shortening the step around them
-    #[arg(long)]
-    no_untangle: bool,
-    /// Targets next to creases from eq. 12 alone, not from the step's sharp offset
-    #[arg(long)]
+    /// solve: targets next to creases from eq. 12 alone, not from the step's sharp offset
+    #[arg(help_heading = EXPERT, long)]
     no_crease_targets: bool,
-    /// Never remesh automatically, even when the input is unsuitable for the field.
-    #[arg(long)]
-    no_prepare: bool,
+    /// solve: multiplier of the quadric weights (1 = the paper's w_qpos and w_qreg).
+    #[arg(help_heading = EXPERT, long, default_value_t = 1.0)]
+    quadric_weight: f64,
+    /// relax: no tangential relaxation after each step.
+    #[arg(help_heading = EXPERT, long)]
+    no_relax: bool,
+    /// relax: passes of tangential relaxation after each step.
+    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().relax_passes)]
+    relax_passes: usize,
+    /// guard: keep self-intersections a step creates instead of shortening the step around them
+    #[arg(help_heading = EXPERT, long)]
+    no_untangle: bool,
+    /// repair: more passes of the relaxation each step around the vertices an earlier step's untangle guard held.
+    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().held_relax_passes)]
+    held_relax_passes: usize,
+    /// repair: Levenberg-Marquardt iterations each step placing the vertices the untangle guard has held (and one ring) by the hinge energy and the input's face shapes; 0 turns it off.
+    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().held_shape_iterations)]
+    held_shape_iterations: usize,
+    /// repair: after each step, relax again around faces with an angle below this (degrees; 0: off).
+    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().sliver_angle)]
+    sliver_angle: f64,
+    /// measure: do not measure and compensate the achieved distance.
+    #[arg(help_heading = EXPERT, long)]
+    no_compensate: bool,
     /// Hold patches on a quadric (paper VI-D1): comma-separated patch ids, or
     /// `auto` for every curved patch whose sphere/cylinder/cone/quadric fit has
     /// an RMS residual of at most 1e-4 of the major axis (and 20+ vertices).
     /// A mesh without patch ids is segmented by --feature-angle first.
     #[arg(long, value_name = "IDS|auto")]
     quadric: Option<String>,
-    /// Multiplier of the quadric weights (1 = the paper's w_qpos and w_qreg).
-    #[arg(long, default_value_t = 1.0)]
-    quadric_weight: f64,
-    #[command(flatten)]
-    patches: crate::PatchArgs,
     /// Per-group distances: lines `id distance` (model units or `2%`); groups
     /// not listed offset by --distance. Ids are part ids (.partid) or patch
     /// ids, see --groups.
@@ -114,9 +109,20 @@ pub(crate) struct OffsetArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
-    #[command(flatten)]
+    /// Never remesh automatically, even when the input is unsuitable for the field.
+    #[arg(help_heading = INPUT, long)]
+    no_prepare: bool,
+    #[command(flatten, next_help_heading = INPUT)]
+    patches: crate::PatchArgs,
+    #[command(flatten, next_help_heading = INPUT)]
     load: LoadArgs,
 }
+
+/// `offset --help` heading of the input's preparation.
+const INPUT: &str = "Input";
+/// `offset --help` heading of the knobs of each stage (the module docs of
+/// `wnoffset::offset` list the stages).
+const EXPERT: &str = "Expert, by stage";
 
 /// `--groups` values.
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
