@@ -215,6 +215,18 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
             ui.selectable_value(&mut p.forward, true, "forward");
         });
         ui.end_row();
+        label(ui, "start");
+        ui.horizontal(|ui| {
+            ui.selectable_value(&mut p.miter_start, false, "previous mesh")
+                .on_hover_text(
+                    "Each step's solve starts from the previous step's mesh (the paper's)",
+                );
+            ui.selectable_value(&mut p.miter_start, true, "miter")
+                .on_hover_text(
+                    "Each step's solve starts from its sharp offset where that is embedded",
+                );
+        });
+        ui.end_row();
         label(ui, "creases");
         ui.horizontal(|ui| {
             ui.selectable_value(&mut p.surface_miter, false, "facets")

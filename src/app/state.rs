@@ -5,7 +5,7 @@ use super::worker::{MetricsResult, SlicePlane, SliceResult, SliceSource};
 use crate::field::Axis;
 use crate::mesh::TriMesh;
 use crate::mesh::patches::PatchInfo;
-use crate::offset::{Distance, OffsetParams, OffsetReport, ProgressEvent, Scheme};
+use crate::offset::{Distance, OffsetParams, OffsetReport, ProgressEvent, Scheme, Start};
 use crate::spatial::RayCaster;
 use eframe::egui;
 use glam::DVec3;
@@ -38,6 +38,9 @@ pub struct ParamsUi {
     pub relax: bool,
     /// Forward instead of backward scheme.
     pub forward: bool,
+    /// Each step's solve starts from the step's sharp offset, not the
+    /// previous mesh (`OffsetParams::start`).
+    pub miter_start: bool,
     /// Creases mitered where the patches' fitted surfaces meet, not the
     /// facets' planes (`OffsetParams::surface_miter`).
     pub surface_miter: bool,
@@ -57,6 +60,7 @@ impl Default for ParamsUi {
             feature_angle: d.feature_angle,
             relax: d.relax,
             forward: d.scheme == Scheme::Forward,
+            miter_start: d.start == Start::Miter,
             surface_miter: d.surface_miter,
         }
     }
@@ -83,6 +87,11 @@ impl ParamsUi {
                 Scheme::Forward
             } else {
                 Scheme::Backward
+            },
+            start: if self.miter_start {
+                Start::Miter
+            } else {
+                Start::None
             },
             surface_miter: self.surface_miter,
             ..OffsetParams::default()

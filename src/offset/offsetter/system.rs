@@ -71,15 +71,6 @@ impl Offsetter {
                     self.params.jacobian_vertices,
                     10.0 * sigma,
                 );
-                if std::env::var_os("WNOFFSET_DEBUG").is_some() {
-                    let n = field.targets.len() as f64;
-                    let mt = field.targets.iter().sum::<f64>() / n;
-                    let mw = field.start_values.iter().sum::<f64>() / n;
-                    let mwt = field.weights.iter().sum::<f64>() / n;
-                    eprintln!(
-                        "debug step {step}: mean W_k {mw:.4} mean target {mt:.4} mean weight {mwt:.4e} o_hat {o_hat}"
-                    );
-                }
                 let changed = if self.params.crease_targets {
                     let band = self.crease_band(mesh_k, &field.samples);
                     let sharp = TriMesh {
