@@ -177,10 +177,10 @@ pub struct OffsetParams {
     /// After each step, shorten the step around any new self-intersection until
     /// none is left (ours, `untangle.rs`). Default true.
     pub untangle: bool,
-    /// Within a few sigma of a feature edge, take the field rows' targets
-    /// from the field of the step's sharp offset where it is a valid
-    /// embedding (`BackwardField::set_band_targets`) instead of eq. 12's
-    /// `W_k + o` (ours). Default true.
+    /// Take the field rows' targets from the field of the step's sharp
+    /// offset where it lies in each sample's range
+    /// (`BackwardField::set_sharp_targets`) instead of eq. 12's `W_k + o`
+    /// (ours). Default true.
     pub crease_targets: bool,
     /// Weight of the forward scheme's stability term `|V - V_k|^2`, relative to the
     /// field rows' scale. Default 0.05.

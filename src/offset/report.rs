@@ -28,9 +28,9 @@ pub struct StepReport {
     pub median_step_ratio: Option<f64>,
     /// Energy before and after each iteration.
     pub energies: Vec<f64>,
-    /// Field rows whose target came from the step's sharp offset (the rows
-    /// within a few sigma of a crease).
-    pub band_targets: usize,
+    /// Field rows whose target came from the step's sharp offset (those
+    /// where its field lies in the sample's range).
+    pub sharp_targets: usize,
     /// How far the vertices moved: from the step-start mesh to the start of
     /// the solve, and from there to the solve's result.
     pub motion: Motion,

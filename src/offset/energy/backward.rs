@@ -205,27 +205,27 @@ impl BackwardField {
         }
     }
 
-    /// Replaces the targets of the samples in `band` by `ideal` (the field
-    /// the step's sharp offset has at each sample), where that value lies in
-    /// the sample's own range (see [`offset_target`]): beyond it the sharp
+    /// Replaces each sample's target by `ideal` (the field the step's
+    /// sharp offset has at the sample), where that value lies in the
+    /// sample's own range (see [`offset_target`]): beyond it the sharp
     /// offset overlaps itself or another part there, and the paper's target
-    /// stays.
+    /// stays. Returns how many targets changed.
     ///
     /// Why (ours): a sharp offset's smoothed field is not the plane's next
     /// to a crease. At a convex 90 degree crease the mitered wedge has
     /// about `Phi(0.524)^2 = 0.49` at the old crease where eq. 12 asks for
     /// `0.25 + 0.2 = 0.45`, so the energy's minimiser would round the
-    /// crease off; within a few sigma of every crease the targets come from
-    /// the sharp offset itself. Returns how many targets changed.
-    pub fn set_band_targets(&mut self, band: &[bool], ideal: &[f64]) -> usize {
+    /// crease off. Away from creases the sharp offset moves each smooth
+    /// sheet by the step's plane distance, so its field also makes the step
+    /// exact on curved faces, where eq. 12's target is a plane's: taken only
+    /// within 3 sigma of a feature edge, shell1 (an open curved shell) at
+    /// +2% ended at p95 1.044 and dihedral mean 0.087 degrees, against
+    /// 1.001 and 0.048 with the targets everywhere (fandisk and groups at
+    /// +2% the same to 0.004).
+    pub fn set_sharp_targets(&mut self, ideal: &[f64]) -> usize {
         let mut changed = 0;
-        for ((t, (&inside, &w)), &(lo, hi)) in self
-            .targets
-            .iter_mut()
-            .zip(band.iter().zip(ideal))
-            .zip(&self.ranges)
-        {
-            if inside && (lo..=hi).contains(&w) {
+        for ((t, &w), &(lo, hi)) in self.targets.iter_mut().zip(ideal).zip(&self.ranges) {
+            if (lo..=hi).contains(&w) {
                 *t = w;
                 changed += 1;
             }

@@ -36,7 +36,7 @@ use crate::mesh::{
     EdgeKind, Normalization, Topology, TriMesh, classify_edges, segment_by_features,
 };
 use crate::metrics::{PLAIN_GWN_SIGMA, SIGN_FIELD_BETA};
-use crate::spatial::{SegmentProjector, SurfaceLocator};
+use crate::spatial::SurfaceLocator;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -77,8 +77,8 @@ pub struct StepSystem<'a> {
     pub extra: Vec<f64>,
     /// The Levenberg–Marquardt options the step uses.
     pub lm_options: LmOptions,
-    /// Field rows whose target comes from the sharp offset (the crease band).
-    pub band_targets: usize,
+    /// Field rows whose target comes from the sharp offset.
+    pub sharp_targets: usize,
 }
 
 impl StepSystem<'_> {
@@ -106,8 +106,6 @@ pub struct Offsetter {
     hinges: Vec<Hinge>,
     /// Per hinge: on an input feature edge (its rest angle stays the input's).
     feature_hinge: Vec<bool>,
-    /// The feature edges' end vertices (the crease bands of the targets).
-    feature_segments: Vec<[u32; 2]>,
     roles: Vec<VertexRole>,
     /// Each vertex's smooth sheets, for the mitered start of every step.
     miter: MiterSheets,
@@ -222,10 +220,6 @@ impl Offsetter {
             .iter()
             .map(|h| topo.find_edge(h.a, h.b).is_some_and(|e| is_feature[e]))
             .collect();
-        let feature_segments = (0..topo.num_edges())
-            .filter(|&e| is_feature[e])
-            .map(|e| topo.edge(e))
-            .collect();
         let quadric_patches =
             select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
         let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
@@ -276,7 +270,6 @@ impl Offsetter {
             topo,
             hinges,
             feature_hinge,
-            feature_segments,
             roles,
             miter,
             allowed,
@@ -413,11 +406,6 @@ const MAX_TRUST_RADIUS_SIGMAS: f64 = 4.0;
 /// +2%, 1e-3 left p05 at 0.979 of the target and 1e-4 at 0.993, for 30%
 /// more iterations.
 const MIN_RELATIVE_GAIN: f64 = 1e-4;
-/// Samples within this many sigmas of a feature edge take their target
-/// from the step's sharp offset (`BackwardField::set_band_targets`): the
-/// smoothed field of a wedge differs from a plane's within about two sigma
-/// of its edge.
-const CREASE_BAND_SIGMAS: f64 = 1e9;
 
 #[cfg(test)]
 mod tests {

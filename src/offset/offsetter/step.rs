@@ -9,7 +9,7 @@ use crate::offset::lm::LmReport;
 struct Solved {
     positions: Vec<DVec3>,
     lm: LmReport,
-    band_targets: usize,
+    sharp_targets: usize,
     motion: Motion,
     field_rms: f64,
     cancelled: bool,
@@ -69,7 +69,7 @@ impl Offsetter {
             energies: std::iter::once(lm.initial_energy)
                 .chain(lm.energies.iter().copied())
                 .collect(),
-            band_targets: solved.band_targets,
+            sharp_targets: solved.sharp_targets,
             motion: solved.motion,
             converged: lm.converged,
             linear_iterations: lm.linear_iterations,
@@ -152,7 +152,7 @@ impl Offsetter {
         cancel: &CancelToken,
     ) -> Result<Solved, OffsetError> {
         let mut system = self.build_system(step, mesh_k, o_hat)?;
-        let band_targets = system.band_targets;
+        let sharp_targets = system.sharp_targets;
         let lm_options = system.lm_options;
         let start = system.start.clone();
         let mut cancelled = false;
@@ -195,7 +195,7 @@ impl Offsetter {
             motion: Motion::of(&mesh_k.positions, &start, &positions),
             positions,
             lm,
-            band_targets,
+            sharp_targets,
             field_rms,
             cancelled,
         })

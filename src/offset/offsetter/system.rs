@@ -52,7 +52,7 @@ impl Offsetter {
             )
         });
         let miter = self.mitered_positions(step, mesh_k, o_hat);
-        let (problem, band_targets): (Box<dyn LeastSquares + '_>, usize) = match self.params.scheme
+        let (problem, sharp_targets): (Box<dyn LeastSquares + '_>, usize) = match self.params.scheme
         {
             Scheme::Backward => {
                 let plain = SmoothedWindingNumber::new(
@@ -72,7 +72,6 @@ impl Offsetter {
                     10.0 * sigma,
                 );
                 let changed = if self.params.crease_targets {
-                    let band = self.crease_band(mesh_k, &field.samples);
                     let sharp = TriMesh {
                         positions: miter.clone(),
                         faces: mesh_k.faces.clone(),
@@ -81,7 +80,7 @@ impl Offsetter {
                     let ideal =
                         SmoothedWindingNumber::new(&sharp, sigma, FieldOptions::offsetting())?
                             .values(&field.samples);
-                    field.set_band_targets(&band, &ideal)
+                    field.set_sharp_targets(&ideal)
                 } else {
                     0
                 };
@@ -153,7 +152,7 @@ impl Offsetter {
             start,
             extra,
             lm_options: options,
-            band_targets,
+            sharp_targets,
         })
     }
 
@@ -194,22 +193,6 @@ impl Offsetter {
             return Ok(false);
         }
         Ok(!self.params.untangle || self.allowed.offending_faces(&moved, &self.topo)?.is_empty())
-    }
-
-    /// Which samples lie within [`CREASE_BAND_SIGMAS`] of a feature edge of
-    /// `mesh_k`: the band where a sharp offset's field differs from a plane's.
-    fn crease_band(&self, mesh_k: &TriMesh, samples: &[DVec3]) -> Vec<bool> {
-        let segments: Vec<[DVec3; 2]> = self
-            .feature_segments
-            .iter()
-            .map(|&[a, b]| [mesh_k.positions[a as usize], mesh_k.positions[b as usize]])
-            .collect();
-        let reach = CREASE_BAND_SIGMAS * self.params.sigma;
-        let projector = SegmentProjector::new(segments);
-        samples
-            .par_iter()
-            .map_init(Vec::new, |stack, &q| projector.distance(q, stack) <= reach)
-            .collect()
     }
 
     /// Expected offset of face `f`'s sample in planned step `k` of reference `o_hat`.
