@@ -196,19 +196,15 @@ pub struct OffsetParams {
 
 impl OffsetParams {
     /// The linear solver LM uses: `linear_solver` when given; otherwise
-    /// block-Jacobi PCG from a mitered start and Cholesky without one.
+    /// Cholesky, and block-Jacobi PCG from the miter start.
     ///
-    /// Why (measured with `wnoffset offset MODEL --distance=D
-    /// --linear-solver pcg|cholesky`, one thread per offset, two at a time):
-    /// from the mitered start LM only corrects, its steps are limited by the
-    /// half-sigma cap rather than by their accuracy, and PCG was 1.2-2.9 times
-    /// faster on every gallery row tried (fandisk +2% 46 s against 97 s, nut
-    /// -2% 38 s against 110 s; joint's four steps 23.1 s against 43.2 s on 2
-    /// threads), with the same or fewer flipped faces except on fandisk -2%
-    /// (34 against 16, a row that fails with either). Without the miter LM has
-    /// to make the whole move, and there PCG's inexact steps stall: the
-    /// touching boxes of `tests/offset_engine.rs` stay 0.013 apart instead of
-    /// separating, and fandisk stalls the same way.
+    /// Why: from the previous mesh LM makes the whole move, and PCG's
+    /// inexact steps stall there (the touching boxes of
+    /// `tests/offset_engine.rs` stayed 0.013 apart instead of separating).
+    /// From the miter start LM only corrects, and PCG was 1.2-2.9 times
+    /// faster on the gallery rows tried (`wnoffset offset MODEL
+    /// --distance=D --start miter --linear-solver pcg|cholesky`: fandisk
+    /// +2% 46 s against 97 s, the nut -2% 38 s against 110 s).
     pub fn solver(&self) -> LinearSolver {
         match self.linear_solver {
             Some(solver) => solver,

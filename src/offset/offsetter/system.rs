@@ -231,10 +231,7 @@ pub(super) fn miter_patches(
 ) -> Option<Vec<u32>> {
     match unit.patches.as_deref() {
         Some(ids) if ids.len() == unit.num_faces() => Some(ids.to_vec()),
-        _ if params.start == Start::Miter => {
-            Some(segment_by_features(unit, topo, params.feature_angle))
-        }
-        _ => None,
+        _ => Some(segment_by_features(unit, topo, params.feature_angle)),
     }
 }
 
