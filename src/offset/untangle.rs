@@ -144,11 +144,7 @@ impl AllowedPairs {
     /// start, and the flipped faces by those of `mesh` (that start), keeping the
     /// input's component pairs and normals. Errors only when `mesh` does not
     /// share the input's connectivity.
-    pub fn advance(
-        &mut self,
-        pairs: &[([u32; 2], bool)],
-        mesh: &TriMesh,
-    ) -> Result<(), MetricsError> {
+    pub fn advance(&mut self, pairs: &[FacePair], mesh: &TriMesh) -> Result<(), MetricsError> {
         self.faces = pairs.iter().map(|&([a, b], c)| (sorted(a, b), c)).collect();
         self.flipped = self.flipped_faces(mesh)?.into_iter().collect();
         Ok(())
@@ -209,6 +205,9 @@ fn sorted(a: u32, b: u32) -> [u32; 2] {
     if a <= b { [a, b] } else { [b, a] }
 }
 
+/// An intersecting face pair, and whether the two faces cross (not only touch).
+pub type FacePair = ([u32; 2], bool);
+
 /// Shortens the step `start -> mesh.positions` around every new intersecting
 /// face pair until none is left (see the module documentation).
 ///
@@ -224,7 +223,7 @@ pub fn untangle(
     topo: &Topology,
     allowed: &AllowedPairs,
     options: &UntangleOptions,
-) -> Result<(UntangleReport, Vec<([u32; 2], bool)>), MetricsError> {
+) -> Result<(UntangleReport, Vec<FacePair>), MetricsError> {
     let comp = topo.face_components();
     let mut all = Vec::new();
     // The faces to hold back: those of new pairs and the newly flipped ones.
