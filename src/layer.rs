@@ -12,7 +12,8 @@ use glam::DVec3;
 use crate::mesh::io::write_atomic;
 use crate::mesh::{MeshError, TriMesh};
 use crate::offset::{
-    CancelToken, Distance, NoProgress, OffsetError, OffsetParams, OffsetReport, offset,
+    CancelToken, Distance, NoProgress, OffsetError, OffsetParams, OffsetReport, RelaxOptions,
+    offset,
 };
 
 /// One cell of the layer, as point indices in VTK order.
@@ -165,7 +166,10 @@ pub fn offset_surfaces(
     }
     let step = OffsetParams {
         distance: Distance::Absolute(distance / layers as f64),
-        relax: false,
+        relax: RelaxOptions {
+            enabled: false,
+            ..params.relax
+        },
         ..params.clone()
     };
     let mut surfaces = vec![mesh.positions.clone()];

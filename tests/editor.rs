@@ -685,7 +685,7 @@ fn settings_persist_through_eframe_storage() {
     let mut app = start(false, &storage);
     assert_eq!(app.settings(), &saved);
     // The panel's crease choice reaches the engine.
-    assert!(app.settings().params.to_params().surface_miter);
+    assert!(app.settings().params.to_params().start.surface_miter);
     assert_eq!(start(true, &storage).settings(), &Settings::default());
     // What the user changes is written back on save.
     app.settings_mut().patch.brush_radius = 12.5;

@@ -8,7 +8,7 @@ mod common;
 use glam::DVec3;
 use wnoffset::mesh::{Topology, TriMesh, box_mesh};
 use wnoffset::metrics::self_intersections;
-use wnoffset::offset::{Distance, OffsetParams, Start};
+use wnoffset::offset::{Distance, OffsetParams, Start, StartOptions};
 use wnoffset::spatial::SurfaceLocator;
 
 /// The parts as one mesh, each with its own vertices, and each face's part.
@@ -34,7 +34,10 @@ fn offset_keeps_parts_apart(parts: &[TriMesh], sigma: f64) {
         let params = OffsetParams {
             distance: Distance::Relative(0.02),
             sigma,
-            start,
+            start: StartOptions {
+                kind: start,
+                ..StartOptions::default()
+            },
             ..OffsetParams::default()
         };
         let out = common::run_offset(&mesh, &params);

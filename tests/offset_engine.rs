@@ -6,7 +6,10 @@ mod common;
 use common::run_offset as run;
 use glam::DVec3;
 use wnoffset::mesh::{Topology, TriMesh, box_mesh, dihedral_angle, icosphere};
-use wnoffset::offset::{Distance, LinearSolver, OffsetParams, PcgOptions, Scheme, Start};
+use wnoffset::offset::{
+    Distance, LinearSolver, OffsetParams, PcgOptions, RelaxOptions, Scheme, SolveOptions, Start,
+    StartOptions,
+};
 
 /// Mean distance of the vertices to the origin, and max minus min of it.
 fn radius_mean_and_spread(mesh: &TriMesh) -> (f64, f64) {
@@ -60,7 +63,10 @@ fn icosphere_offset_is_the_same_with_the_pcg_solver() {
         let params = OffsetParams {
             distance: Distance::Absolute(d),
             sigma: 0.01,
-            linear_solver: Some(linear_solver),
+            solve: SolveOptions {
+                linear_solver: Some(linear_solver),
+                ..SolveOptions::default()
+            },
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);
@@ -211,8 +217,11 @@ fn touching_boxes_separate_inward() {
         let params = OffsetParams {
             distance: Distance::Absolute(-0.03),
             sigma: 0.02,
-            scheme,
             compensate: false,
+            solve: SolveOptions {
+                scheme,
+                ..SolveOptions::default()
+            },
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);
@@ -234,7 +243,10 @@ fn the_solve_alone_brings_a_sphere_to_its_offset() {
     let params = OffsetParams {
         distance: Distance::Absolute(d),
         sigma: 0.01,
-        relax: false,
+        relax: RelaxOptions {
+            enabled: false,
+            ..RelaxOptions::default()
+        },
         ..OffsetParams::default()
     };
     let out = run(&mesh, &params);
@@ -258,7 +270,10 @@ fn the_solve_moves_cube_vertices_only_across_their_face_or_edge() {
     let params = OffsetParams {
         distance: Distance::Absolute(d),
         sigma: 0.025,
-        relax: false,
+        relax: RelaxOptions {
+            enabled: false,
+            ..RelaxOptions::default()
+        },
         ..OffsetParams::default()
     };
     let out = run(&mesh, &params);
@@ -340,9 +355,11 @@ fn a_capped_cylinder_stays_on_its_offset_cylinder() {
         let params = OffsetParams {
             distance: Distance::Absolute(d),
             sigma: 0.02,
-            // The rims' placement is the miter's; the solve keeps it.
-            start: Start::Miter,
-            surface_miter,
+            start: StartOptions {
+                // The rims' placement is the miter's; the solve keeps it.
+                kind: Start::Miter,
+                surface_miter,
+            },
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);
@@ -448,7 +465,10 @@ fn a_mesh_without_patches_starts_its_steps_on_the_planes_of_its_faces() {
     let params = OffsetParams {
         distance: Distance::Absolute(0.05),
         sigma: 0.05,
-        start: Start::Miter,
+        start: StartOptions {
+            kind: Start::Miter,
+            ..StartOptions::default()
+        },
         ..OffsetParams::default()
     };
     let start = |mesh: &TriMesh| -> Vec<f64> {

@@ -13,7 +13,9 @@ use wnoffset::mesh::quadric_fit::{Shape, SurfaceKind, fit_cylinder, fit_sphere};
 use wnoffset::mesh::{
     LoadOptions, PrepareOptions, TriMesh, icosphere, load_mesh, prepare, suitability,
 };
-use wnoffset::offset::{Distance, OffsetParams, QuadricPatches};
+use wnoffset::offset::{
+    Distance, OffsetParams, QuadricPatches, RelaxOptions, SolveOptions, StartOptions,
+};
 
 /// Radius and RMS residual of the best sphere through the vertices.
 fn sphere_of(mesh: &TriMesh) -> (f64, f64) {
@@ -39,8 +41,14 @@ fn a_sphere_patch_stays_a_sphere_of_the_offset_radius() {
         let params = OffsetParams {
             distance: Distance::Absolute(d),
             sigma: 0.03,
-            relax: false,
-            quadric: quadric.clone(),
+            solve: SolveOptions {
+                quadric: quadric.clone(),
+                ..SolveOptions::default()
+            },
+            relax: RelaxOptions {
+                enabled: false,
+                ..RelaxOptions::default()
+            },
             ..OffsetParams::default()
         };
         let out = run(&mesh, &params);
@@ -63,7 +71,10 @@ fn a_sphere_patch_stays_a_sphere_of_the_offset_radius() {
 fn bad_quadric_selections_are_refused() {
     let mesh = icosphere(2, 0.5);
     let params = OffsetParams {
-        quadric: QuadricPatches::Auto,
+        solve: SolveOptions {
+            quadric: QuadricPatches::Auto,
+            ..SolveOptions::default()
+        },
         ..OffsetParams::default()
     };
     let err = wnoffset::offset::Offsetter::new(&mesh, &params)
@@ -73,7 +84,10 @@ fn bad_quadric_selections_are_refused() {
     let mut mesh = mesh;
     mesh.patches = Some(vec![3; mesh.num_faces()]);
     let params = OffsetParams {
-        quadric: QuadricPatches::Ids(vec![4]),
+        solve: SolveOptions {
+            quadric: QuadricPatches::Ids(vec![4]),
+            ..SolveOptions::default()
+        },
         ..OffsetParams::default()
     };
     let err = wnoffset::offset::Offsetter::new(&mesh, &params)
@@ -167,8 +181,14 @@ fn gallery_cylinders_stay_cylinders() {
             let params = OffsetParams {
                 distance: Distance::Relative(distance),
                 sigma,
-                quadric: quadric.clone(),
-                surface_miter,
+                start: StartOptions {
+                    surface_miter,
+                    ..StartOptions::default()
+                },
+                solve: SolveOptions {
+                    quadric: quadric.clone(),
+                    ..SolveOptions::default()
+                },
                 ..OffsetParams::default()
             };
             let out = run(&input, &params);

@@ -5,7 +5,10 @@ use super::worker::{MetricsResult, SlicePlane, SliceResult, SliceSource};
 use crate::field::Axis;
 use crate::mesh::TriMesh;
 use crate::mesh::patches::PatchInfo;
-use crate::offset::{Distance, OffsetParams, OffsetReport, ProgressEvent, Scheme, Start};
+use crate::offset::{
+    Distance, OffsetParams, OffsetReport, ProgressEvent, RelaxOptions, Scheme, SolveOptions, Start,
+    StartOptions,
+};
 use crate::spatial::RayCaster;
 use eframe::egui;
 use glam::DVec3;
@@ -39,10 +42,10 @@ pub struct ParamsUi {
     /// Forward instead of backward scheme.
     pub forward: bool,
     /// Each step's solve starts from the step's sharp offset, not the
-    /// previous mesh (`OffsetParams::start`).
+    /// previous mesh (`StartOptions::kind`).
     pub miter_start: bool,
     /// Creases mitered where the patches' fitted surfaces meet, not the
-    /// facets' planes (`OffsetParams::surface_miter`).
+    /// facets' planes (`StartOptions::surface_miter`).
     pub surface_miter: bool,
 }
 
@@ -55,13 +58,13 @@ impl Default for ParamsUi {
             outward: true,
             sigma: d.sigma,
             o_hat: d.o_hat,
-            sharp: d.sharp,
-            sharp_weight: d.sharp_weight,
+            sharp: d.solve.sharp,
+            sharp_weight: d.solve.sharp_weight,
             feature_angle: d.feature_angle,
-            relax: d.relax,
-            forward: d.scheme == Scheme::Forward,
-            miter_start: d.start == Start::Miter,
-            surface_miter: d.surface_miter,
+            relax: d.relax.enabled,
+            forward: d.solve.scheme == Scheme::Forward,
+            miter_start: d.start.kind == Start::Miter,
+            surface_miter: d.start.surface_miter,
         }
     }
 }
@@ -75,26 +78,35 @@ impl ParamsUi {
         } else {
             Distance::Absolute(sign * self.distance)
         };
+        let d = OffsetParams::default();
         OffsetParams {
             distance,
             sigma: self.sigma,
             o_hat: self.o_hat,
-            sharp: self.sharp,
-            sharp_weight: self.sharp_weight,
             feature_angle: self.feature_angle,
-            relax: self.relax,
-            scheme: if self.forward {
-                Scheme::Forward
-            } else {
-                Scheme::Backward
+            start: StartOptions {
+                kind: if self.miter_start {
+                    Start::Miter
+                } else {
+                    Start::None
+                },
+                surface_miter: self.surface_miter,
             },
-            start: if self.miter_start {
-                Start::Miter
-            } else {
-                Start::None
+            solve: SolveOptions {
+                sharp: self.sharp,
+                sharp_weight: self.sharp_weight,
+                scheme: if self.forward {
+                    Scheme::Forward
+                } else {
+                    Scheme::Backward
+                },
+                ..d.solve
             },
-            surface_miter: self.surface_miter,
-            ..OffsetParams::default()
+            relax: RelaxOptions {
+                enabled: self.relax,
+                ..d.relax
+            },
+            ..d
         }
     }
 }

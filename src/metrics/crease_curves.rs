@@ -39,7 +39,7 @@ pub struct CurveDeviation {
     pub max_deg: f64,
     /// The edge (index in the input's topology) with that deviation.
     pub max_edge: u32,
-    /// The curve's part of [`DihedralDeviation::mean_deg`], degrees: the sum
+    /// The curve's part of [`DihedralDeviation::mean_deg`](crate::metrics::DihedralDeviation::mean_deg), degrees: the sum
     /// of its deviations over the number of measured edges.
     pub share_deg: f64,
     /// Mean signed dihedral angle of its edges in the input, degrees (> 0

@@ -22,7 +22,41 @@ use crate::mesh::quadric_fit::Shape;
 use crate::mesh::{Topology, TriMesh, find_root};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
+use serde::Serialize;
 use std::collections::BTreeMap;
+
+/// Where each step's solve starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub enum Start {
+    /// From the previous step's mesh, as the paper's Algorithm 1 does: the
+    /// solve makes the whole move.
+    #[default]
+    None,
+    /// From the step's sharp offset (the mitered displacement, ours) where
+    /// it turns no face over and makes no new intersection; the solve then
+    /// corrects it.
+    Miter,
+}
+
+/// Where each step's solve starts (the start stage).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct StartOptions {
+    /// Default [`Start::None`]: the solve, not the start, makes the offset
+    /// (docs/DESIGN.md).
+    pub kind: Start,
+    /// Miter feature lines and corners where the patches' fitted surfaces meet
+    /// (their plane, sphere, cylinder or cone) instead of where the facets'
+    /// planes meet (`offset/mitered_start.rs`). Default false.
+    /// The surfaces' miter is the exact offset of a CAD part: 00007974_5's
+    /// hole rims (sigma 0.002, d = 0.2% of the major axis) land within 1e-5
+    /// of the offset cylinders instead of 0.04, a fifth of d, outside. But
+    /// the offset surfaces meet at other angles than the input's, so the
+    /// facets at such creases turn: the same rims' dihedral deviation is
+    /// about 7 degrees instead of 2 (the README's mitered-start bullet).
+    /// With it, each step's sliver repair also runs before the step's
+    /// untangle guard instead of after it (see `Offsetter::step`).
+    pub surface_miter: bool,
+}
 
 /// Weight of the pull towards `d` times the mean sheet normal, relative to the
 /// sheets' own: it fixes the miter's component along a feature line (and

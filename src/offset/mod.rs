@@ -30,19 +30,20 @@ pub use lm::{
     FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, damping_scale,
     levenberg_marquardt,
 };
-pub use mitered_start::MiterSheets;
+pub use mitered_start::{MiterSheets, Start, StartOptions};
 pub use offsetter::{MAX_STALLED_STEPS, Offsetter, StepSystem, check_offset_request, offset};
 pub use params::{
     AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS,
-    HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual, Start,
+    HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual, SolveOptions,
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
 pub use relax::{
-    LineSpacing, VertexRole, relax, relax_and_project, relax_region_and_project, vertex_roles,
+    LineSpacing, RelaxOptions, VertexRole, relax, relax_and_project, relax_region_and_project,
+    vertex_roles,
 };
 pub use report::{Motion, OffsetReport, StepReport, StepTimes};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
-pub use sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
+pub use sliver_repair::{RepairOptions, SliverRepairOptions, SliverReport, repair_slivers};
 pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
-pub use untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
+pub use untangle::{AllowedPairs, GuardOptions, UntangleOptions, UntangleReport, untangle};

@@ -1,7 +1,11 @@
 //! Parameters of an offset run, with their defaults (docs/DESIGN.md).
 
 use super::linear_solver::LinearSolver;
+use super::mitered_start::{Start, StartOptions};
 use super::pcg::PcgOptions;
+use super::relax::RelaxOptions;
+use super::sliver_repair::RepairOptions;
+use super::untangle::GuardOptions;
 use serde::Serialize;
 
 /// Which discretisation of the offset flow is solved each step (paper III).
@@ -12,19 +16,6 @@ pub enum Scheme {
     /// The new mesh must lie on the offset contour of the old field (eq. 2), with a
     /// stability term; offered for comparison (paper Fig. 6).
     Forward,
-}
-
-/// Where each step's solve starts.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
-pub enum Start {
-    /// From the previous step's mesh, as the paper's Algorithm 1 does: the
-    /// solve makes the whole move.
-    #[default]
-    None,
-    /// From the step's sharp offset (the mitered displacement, ours) where
-    /// it turns no face over and makes no new intersection; the solve then
-    /// corrects it.
-    Miter,
 }
 
 /// How the sharp-feature energy measures the change of a dihedral angle.
@@ -98,8 +89,9 @@ impl Distance {
     }
 }
 
-/// Everything an offset run needs besides the mesh. Lengths are relative to the
-/// bounding box's major axis unless stated otherwise (the mesh is normalised).
+/// Everything an offset run needs besides the mesh, by stage. Lengths are
+/// relative to the bounding box's major axis unless stated otherwise (the
+/// mesh is normalised).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct OffsetParams {
     /// Signed target distance (> 0 outward). Default 2% of the major axis.
@@ -109,74 +101,40 @@ pub struct OffsetParams {
     /// Expected offset per step in field units (paper A.4), in (0, 0.45]. Default 0.2,
     /// which moves a plane by `sqrt(2) sigma erfinv(0.4) = 0.524 sigma` per step.
     pub o_hat: f64,
-    /// Preserve dihedral angles of the input (E_sharp). Default true.
-    pub sharp: bool,
-    /// Multiplier of the sharp weight `1e5 * mean face area` (paper). Default 1.
-    pub sharp_weight: f64,
-    /// Residual form of E_sharp. Default [`SharpResidual::Angle`] (docs/DESIGN.md section 4).
-    pub sharp_residual: SharpResidual,
     /// Dihedral angle (degrees) above which an edge is a feature edge, used when
     /// the mesh has no patch ids. Default 30.
     pub feature_angle: f64,
-    /// Tangential relaxation after each step (A.5). Default true.
-    pub relax: bool,
-    /// Jacobi passes of that relaxation per step (the paper does not say how
-    /// many). Default 3: one pass let the vertices next to a feature line be
-    /// overrun where an inward offset trims faces (fandisk at -2%: dihedral
-    /// deviation 3.40 degrees mean, against 1.46 with three passes).
-    pub relax_passes: usize,
-    /// Further Jacobi passes of that relaxation, after each step's own,
-    /// for the vertices the untangle guard has held in an earlier step and
-    /// their surroundings ([`HELD_RELAX_RINGS`] rings): where a step was
-    /// shortened (a swallowed notch, a crease overrunning the faces ahead
-    /// of it) the mesh is squeezed and folded, and the step's own passes
-    /// do not spread it again; more passes everywhere turn the chords of
-    /// curved rims and cost their dihedral angles (the prepared
-    /// featuretype export at +2% with ten passes everywhere: counterbore
-    /// rims 0.15 -> 0.41 degrees of the mean). 0 turns it off. Default 7
-    /// (ten passes there; see docs/RESULTS.md for what it changed).
-    pub held_relax_passes: usize,
-    /// Levenberg–Marquardt iterations per step of the shape solve over the
-    /// vertices the untangle guard has held and their
-    /// [`HELD_SHAPE_RINGS`] ring (`offset/held_shape.rs`): there the hinge
-    /// energy places them, with rows that keep each face a scaled copy of
-    /// its input face, guarded like the step (not with `sharp` off, and
-    /// the user's fixed parts stay). 0 turns it off.
-    /// Default 20 (featuretype at +2%: dihedral mean 1.256 -> 0.913
-    /// degrees, the nut at -2% 4.135 -> 0.790; see docs/RESULTS.md for
-    /// the gallery).
-    pub held_shape_iterations: usize,
-    /// After each step (with `relax` on), faces whose smallest angle is below
-    /// this many degrees get their neighbourhood relaxed again, guarded like
-    /// the step (`offset/sliver_repair.rs`); 0 turns it off. Default 10.
-    pub sliver_angle: f64,
+    /// Measure the achieved distance and add a compensating step (ours). Default true.
+    pub compensate: bool,
+    /// Where each step's solve starts ([`StartOptions`]).
+    pub start: StartOptions,
+    /// The step's least-squares problem and its solver ([`SolveOptions`]).
+    pub solve: SolveOptions,
+    /// Tangential relaxation after each solve ([`RelaxOptions`]).
+    pub relax: RelaxOptions,
+    /// The untangle guard after it ([`GuardOptions`]).
+    pub guard: GuardOptions,
+    /// The repairs after the guard ([`RepairOptions`]).
+    pub repair: RepairOptions,
+}
+
+/// The step's least-squares problem (`energy/`) and how LM solves it (`lm.rs`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SolveOptions {
     /// Discretisation. Default [`Scheme::Backward`].
     pub scheme: Scheme,
+    /// Preserve dihedral angles of the input (E_sharp). Default true.
+    pub sharp: bool,
+    /// Multiplier of the hinge rows' weight (1 = the paper's `1e5 x mean
+    /// face area`, in length units). Default 1.
+    pub sharp_weight: f64,
+    /// Residual form of E_sharp. Default [`SharpResidual::Angle`] (docs/DESIGN.md section 4).
+    pub sharp_residual: SharpResidual,
     /// Levenberg–Marquardt iteration cap per step. Default 30.
     pub max_lm_iterations: usize,
     /// Jacobian entries per field residual: this many nearest vertices within
     /// `10 sigma` of the sample (paper A.2). Default 8.
     pub jacobian_vertices: usize,
-    /// Measure the achieved distance and add a compensating step (ours). Default true.
-    pub compensate: bool,
-    /// Where each step's solve starts. Default [`Start::None`]: the solve,
-    /// not the start, makes the offset (docs/DESIGN.md).
-    pub start: Start,
-    /// Miter feature lines and corners where the patches' fitted surfaces meet
-    /// (their plane, sphere, cylinder or cone) instead of where the facets'
-    /// planes meet (`offset/mitered_start.rs`). Default false.
-    /// The surfaces' miter is the exact offset of a CAD part: 00007974_5's
-    /// hole rims (sigma 0.002, d = 0.2% of the major axis) land within 1e-5
-    /// of the offset cylinders instead of 0.04, a fifth of d, outside. But
-    /// the offset surfaces meet at other angles than the input's, so the
-    /// facets at such creases turn: the same rims' dihedral deviation is
-    /// about 7 degrees instead of 2 (the README's mitered-start bullet).
-    /// With it, each step's sliver repair also runs before the step's
-    /// untangle guard instead of after it (see `Offsetter::step`).
-    pub surface_miter: bool,
-    /// After each step, shorten the step around any new self-intersection until
-    /// none is left (ours, `untangle.rs`). Default true.
-    pub untangle: bool,
     /// Take the field rows' targets from the field of the step's sharp
     /// offset where it lies in each sample's range
     /// (`BackwardField::set_sharp_targets`) instead of eq. 12's `W_k + o`
@@ -194,6 +152,24 @@ pub struct OffsetParams {
     pub quadric_weight: f64,
 }
 
+impl Default for SolveOptions {
+    fn default() -> Self {
+        Self {
+            scheme: Scheme::Backward,
+            sharp: true,
+            sharp_weight: 1.0,
+            sharp_residual: SharpResidual::Angle,
+            max_lm_iterations: 30,
+            jacobian_vertices: 8,
+            crease_targets: true,
+            forward_stability: 0.05,
+            linear_solver: None,
+            quadric: QuadricPatches::None,
+            quadric_weight: 1.0,
+        }
+    }
+}
+
 impl OffsetParams {
     /// The linear solver LM uses: `linear_solver` when given; otherwise
     /// Cholesky, and block-Jacobi PCG from the miter start.
@@ -206,23 +182,23 @@ impl OffsetParams {
     /// --distance=D --start miter --linear-solver pcg|cholesky`: fandisk
     /// +2% 46 s against 97 s, the nut -2% 38 s against 110 s).
     pub fn solver(&self) -> LinearSolver {
-        match self.linear_solver {
+        match self.solve.linear_solver {
             Some(solver) => solver,
-            None if self.start == Start::Miter => LinearSolver::Pcg(PcgOptions::default()),
+            None if self.start.kind == Start::Miter => LinearSolver::Pcg(PcgOptions::default()),
             None => LinearSolver::Cholesky,
         }
     }
 }
 
 /// Rings around the vertices the untangle guard has held over which
-/// [`OffsetParams::held_relax_passes`] relax (ours; measured on the prepared
+/// [`RepairOptions::held_relax_passes`] relax (ours; measured on the prepared
 /// featuretype export at +2%, seven passes: dihedral mean 1.68 with 2
 /// rings, 1.36 with 4, 1.37 with 8, 1.60 with 32, where the rims of its
 /// holes are relaxed too).
 pub const HELD_RELAX_RINGS: usize = 8;
 
 /// Rings around the vertices the untangle guard has held that the shape
-/// solve ([`OffsetParams::held_shape_iterations`]) moves too (ours; one
+/// solve ([`RepairOptions::held_shape_iterations`]) moves too (ours; one
 /// thread, dihedral mean with none / one: featuretype at +2% 0.920 /
 /// 0.913, the nut at -2% 1.214 / 0.790).
 pub const HELD_SHAPE_RINGS: usize = 1;
@@ -233,27 +209,13 @@ impl Default for OffsetParams {
             distance: Distance::Relative(0.02),
             sigma: 0.005,
             o_hat: 0.2,
-            sharp: true,
-            sharp_weight: 1.0,
-            sharp_residual: SharpResidual::Angle,
             feature_angle: 30.0,
-            relax: true,
-            relax_passes: 3,
-            held_relax_passes: 7,
-            held_shape_iterations: 20,
-            sliver_angle: 10.0,
-            scheme: Scheme::Backward,
-            max_lm_iterations: 30,
-            jacobian_vertices: 8,
             compensate: true,
-            start: Start::None,
-            surface_miter: false,
-            untangle: true,
-            crease_targets: true,
-            forward_stability: 0.05,
-            linear_solver: None,
-            quadric: QuadricPatches::None,
-            quadric_weight: 1.0,
+            start: StartOptions::default(),
+            solve: SolveOptions::default(),
+            relax: RelaxOptions::default(),
+            guard: GuardOptions::default(),
+            repair: RepairOptions::default(),
         }
     }
 }
@@ -272,8 +234,11 @@ impl OffsetParams {
         if !(self.o_hat.is_finite() && self.o_hat > 0.0 && self.o_hat <= 0.45) {
             return Err(format!("o_hat = {} must be in (0, 0.45]", self.o_hat));
         }
-        if !(self.sharp_weight.is_finite() && self.sharp_weight >= 0.0) {
-            return Err(format!("sharp weight = {} must be >= 0", self.sharp_weight));
+        if !(self.solve.sharp_weight.is_finite() && self.solve.sharp_weight >= 0.0) {
+            return Err(format!(
+                "sharp weight = {} must be >= 0",
+                self.solve.sharp_weight
+            ));
         }
         if !(self.feature_angle.is_finite() && (0.0..=180.0).contains(&self.feature_angle)) {
             return Err(format!(
@@ -283,28 +248,30 @@ impl OffsetParams {
         }
         // A triangle's smallest angle is at most 60 degrees: a threshold of
         // 60 or more would relax every face again after every step.
-        if !(self.sliver_angle.is_finite() && (0.0..60.0).contains(&self.sliver_angle)) {
+        if !(self.repair.sliver_angle.is_finite()
+            && (0.0..60.0).contains(&self.repair.sliver_angle))
+        {
             return Err(format!(
                 "sliver angle = {} must be in [0, 60) degrees (0 turns the sliver pass off)",
-                self.sliver_angle
+                self.repair.sliver_angle
             ));
         }
-        if !(self.forward_stability.is_finite() && self.forward_stability >= 0.0) {
+        if !(self.solve.forward_stability.is_finite() && self.solve.forward_stability >= 0.0) {
             return Err(format!(
                 "forward stability = {} must be >= 0",
-                self.forward_stability
+                self.solve.forward_stability
             ));
         }
-        if !(self.quadric_weight.is_finite() && self.quadric_weight > 0.0) {
+        if !(self.solve.quadric_weight.is_finite() && self.solve.quadric_weight > 0.0) {
             return Err(format!(
                 "quadric weight = {} must be > 0",
-                self.quadric_weight
+                self.solve.quadric_weight
             ));
         }
-        if self.quadric != QuadricPatches::None && self.scheme != Scheme::Backward {
+        if self.solve.quadric != QuadricPatches::None && self.solve.scheme != Scheme::Backward {
             return Err("quadric regularization needs the backward scheme".into());
         }
-        if self.max_lm_iterations == 0 {
+        if self.solve.max_lm_iterations == 0 {
             return Err("at least one Levenberg–Marquardt iteration is needed".into());
         }
         if let LinearSolver::Pcg(o) = self.solver() {
@@ -315,7 +282,7 @@ impl OffsetParams {
                 return Err("CG needs at least one iteration per solve".into());
             }
         }
-        if self.jacobian_vertices == 0 {
+        if self.solve.jacobian_vertices == 0 {
             return Err("jacobian_vertices must be at least 1".into());
         }
         match self.distance {
@@ -334,7 +301,10 @@ mod tests {
     #[test]
     fn a_sliver_angle_no_triangle_can_pass_is_refused() {
         let with = |sliver_angle: f64| OffsetParams {
-            sliver_angle,
+            repair: RepairOptions {
+                sliver_angle,
+                ..RepairOptions::default()
+            },
             ..OffsetParams::default()
         };
         for ok in [0.0, 10.0, 59.9] {
@@ -349,13 +319,19 @@ mod tests {
     #[test]
     fn the_solver_is_pcg_from_a_miter_cholesky_without_and_a_given_one_wins() {
         let miter = OffsetParams {
-            start: Start::Miter,
+            start: StartOptions {
+                kind: Start::Miter,
+                ..StartOptions::default()
+            },
             ..OffsetParams::default()
         };
         assert!(matches!(miter.solver(), LinearSolver::Pcg(_)));
         assert_eq!(OffsetParams::default().solver(), LinearSolver::Cholesky);
         let given = OffsetParams {
-            linear_solver: Some(LinearSolver::Cholesky),
+            solve: SolveOptions {
+                linear_solver: Some(LinearSolver::Cholesky),
+                ..SolveOptions::default()
+            },
             ..OffsetParams::default()
         };
         assert_eq!(given.solver(), LinearSolver::Cholesky);

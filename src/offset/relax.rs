@@ -6,6 +6,28 @@ use crate::mesh::{Topology, TriMesh};
 use crate::spatial::TriangleProjector;
 use glam::DVec3;
 use rayon::prelude::*;
+use serde::Serialize;
+
+/// The tangential relaxation after each step's solve (the relax stage, A.5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct RelaxOptions {
+    /// Relax at all. Default true.
+    pub enabled: bool,
+    /// Jacobi passes of that relaxation per step (the paper does not say how
+    /// many). Default 3: one pass let the vertices next to a feature line be
+    /// overrun where an inward offset trims faces (fandisk at -2%: dihedral
+    /// deviation 3.40 degrees mean, against 1.46 with three passes).
+    pub passes: usize,
+}
+
+impl Default for RelaxOptions {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            passes: 3,
+        }
+    }
+}
 
 /// How a vertex may move during relaxation.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -143,7 +143,7 @@ pub struct OffsetReport {
     /// Whether the run was cancelled before finishing.
     pub cancelled: bool,
     /// Whether the run stopped before its plan was done because its last
-    /// [`MAX_STALLED_STEPS`] steps were all given back whole (see
+    /// [`MAX_STALLED_STEPS`](crate::offset::MAX_STALLED_STEPS) steps were all given back whole (see
     /// [`StepReport::untangle`]); the mesh is the last one that moved.
     pub stalled: bool,
 }

@@ -23,6 +23,47 @@ use crate::metrics::triangle_angles;
 use glam::DVec3;
 use serde::Serialize;
 
+/// The repairs after each step's guard (the repair stage): more relaxation
+/// and a shape solve where the guard held vertices, the sliver repair.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct RepairOptions {
+    /// Further Jacobi passes of that relaxation, after each step's own,
+    /// for the vertices the untangle guard has held in an earlier step and
+    /// their surroundings ([`crate::offset::HELD_RELAX_RINGS`] rings): where a step was
+    /// shortened (a swallowed notch, a crease overrunning the faces ahead
+    /// of it) the mesh is squeezed and folded, and the step's own passes
+    /// do not spread it again; more passes everywhere turn the chords of
+    /// curved rims and cost their dihedral angles (the prepared
+    /// featuretype export at +2% with ten passes everywhere: counterbore
+    /// rims 0.15 -> 0.41 degrees of the mean). 0 turns it off. Default 7
+    /// (ten passes there; see docs/RESULTS.md for what it changed).
+    pub held_relax_passes: usize,
+    /// Levenberg–Marquardt iterations per step of the shape solve over the
+    /// vertices the untangle guard has held and their
+    /// [`crate::offset::HELD_SHAPE_RINGS`] ring (`offset/held_shape.rs`): there the hinge
+    /// energy places them, with rows that keep each face a scaled copy of
+    /// its input face, guarded like the step (not with `sharp` off, and
+    /// the user's fixed parts stay). 0 turns it off.
+    /// Default 20 (featuretype at +2%: dihedral mean 1.256 -> 0.913
+    /// degrees, the nut at -2% 4.135 -> 0.790; see docs/RESULTS.md for
+    /// the gallery).
+    pub held_shape_iterations: usize,
+    /// After each step (with `relax` on), faces whose smallest angle is below
+    /// this many degrees get their neighbourhood relaxed again, guarded like
+    /// the step (`offset/sliver_repair.rs`); 0 turns it off. Default 10.
+    pub sliver_angle: f64,
+}
+
+impl Default for RepairOptions {
+    fn default() -> Self {
+        Self {
+            held_relax_passes: 7,
+            held_shape_iterations: 20,
+            sliver_angle: 10.0,
+        }
+    }
+}
+
 /// What [`repair_slivers`] looks for and how far it reaches.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SliverRepairOptions {

@@ -34,6 +34,21 @@ use glam::DVec3;
 use serde::Serialize;
 use std::collections::{HashMap, HashSet};
 
+/// The untangle guard after each step (the guard stage).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct GuardOptions {
+    /// After each step, shorten the step around any new self-intersection until
+    /// none is left (ours, `untangle.rs`). Default true. With it off the solve does not check
+    /// intersections either.
+    pub untangle: bool,
+}
+
+impl Default for GuardOptions {
+    fn default() -> Self {
+        Self { untangle: true }
+    }
+}
+
 /// Tuning of [`untangle`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UntangleOptions {

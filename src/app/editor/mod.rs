@@ -430,7 +430,8 @@ impl EditorApp {
     fn engine_params(&self) -> OffsetParams {
         let mut p = self.settings.params.to_params();
         if !self.doc.quadric_patches.is_empty() {
-            p.quadric = QuadricPatches::Ids(self.doc.quadric_patches.iter().copied().collect());
+            p.solve.quadric =
+                QuadricPatches::Ids(self.doc.quadric_patches.iter().copied().collect());
         }
         p
     }

@@ -11,7 +11,8 @@ use wnoffset::mesh::io::read_mesh;
 use wnoffset::mesh::{LoadOptions, prepare};
 use wnoffset::offset::{
     CancelToken, Distance, JacobianPattern, LeastSquares, LinearSolver, NoProgress,
-    NormalEquations, OffsetParams, Offsetter, Pcg, PcgOptions, Preconditioner, damping_scale,
+    NormalEquations, OffsetParams, Offsetter, Pcg, PcgOptions, Preconditioner, SolveOptions,
+    damping_scale,
 };
 
 /// Runs `wnoffset bench field`.
@@ -367,7 +368,10 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
     );
     for (name, solver) in solver_configs(a) {
         let params = OffsetParams {
-            linear_solver: Some(solver),
+            solve: SolveOptions {
+                linear_solver: Some(solver),
+                ..params.solve.clone()
+            },
             ..params.clone()
         };
         let mut run = Offsetter::new(mesh, &params)?;

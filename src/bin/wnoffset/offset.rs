@@ -10,9 +10,9 @@ use wnoffset::mesh::{
 };
 use wnoffset::metrics::{MetricsOptions, compute_report};
 use wnoffset::offset::{
-    CancelToken, Controls, Distance, LinearSolver, OffsetParams, Offsetter, PcgOptions,
-    Preconditioner, ProgressEvent, QuadricPatches, Scheme, Start, check_offset_request,
-    parse_distance_map,
+    CancelToken, Controls, Distance, GuardOptions, LinearSolver, OffsetParams, Offsetter,
+    PcgOptions, Preconditioner, ProgressEvent, QuadricPatches, RelaxOptions, RepairOptions, Scheme,
+    SolveOptions, Start, StartOptions, check_offset_request, parse_distance_map,
 };
 
 /// Arguments of `wnoffset offset`.
@@ -67,19 +67,19 @@ pub(crate) struct OffsetArgs {
     #[arg(help_heading = EXPERT, long)]
     no_relax: bool,
     /// relax: passes of tangential relaxation after each step.
-    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().relax_passes)]
+    #[arg(help_heading = EXPERT, long, default_value_t = RelaxOptions::default().passes)]
     relax_passes: usize,
     /// guard: keep self-intersections a step creates instead of shortening the step around them
     #[arg(help_heading = EXPERT, long)]
     no_untangle: bool,
     /// repair: more passes of the relaxation each step around the vertices an earlier step's untangle guard held.
-    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().held_relax_passes)]
+    #[arg(help_heading = EXPERT, long, default_value_t = RepairOptions::default().held_relax_passes)]
     held_relax_passes: usize,
     /// repair: Levenberg-Marquardt iterations each step placing the vertices the untangle guard has held (and one ring) by the hinge energy and the input's face shapes; 0 turns it off.
-    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().held_shape_iterations)]
+    #[arg(help_heading = EXPERT, long, default_value_t = RepairOptions::default().held_shape_iterations)]
     held_shape_iterations: usize,
     /// repair: after each step, relax again around faces with an angle below this (degrees; 0: off).
-    #[arg(help_heading = EXPERT, long, default_value_t = OffsetParams::default().sliver_angle)]
+    #[arg(help_heading = EXPERT, long, default_value_t = RepairOptions::default().sliver_angle)]
     sliver_angle: f64,
     /// measure: do not measure and compensate the achieved distance.
     #[arg(help_heading = EXPERT, long)]
@@ -226,30 +226,40 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         distance,
         sigma: a.sigma,
         o_hat: a.o_hat,
-        sharp: !a.no_sharp,
-        sharp_weight: a.sharp_weight,
         feature_angle: a.feature_angle,
-        relax: !a.no_relax,
-        relax_passes: a.relax_passes,
-        held_relax_passes: a.held_relax_passes,
-        held_shape_iterations: a.held_shape_iterations,
-        sliver_angle: a.sliver_angle,
-        scheme: match a.scheme {
-            SchemeArg::Backward => Scheme::Backward,
-            SchemeArg::Forward => Scheme::Forward,
-        },
         compensate: !a.no_compensate,
-        start: match a.start {
-            StartArg::None => Start::None,
-            StartArg::Miter => Start::Miter,
+        solve: SolveOptions {
+            sharp: !a.no_sharp,
+            sharp_weight: a.sharp_weight,
+            scheme: match a.scheme {
+                SchemeArg::Backward => Scheme::Backward,
+                SchemeArg::Forward => Scheme::Forward,
+            },
+            linear_solver: a.linear_solver.map(LinearSolverArg::solver),
+            crease_targets: !a.no_crease_targets,
+            quadric,
+            quadric_weight: a.quadric_weight,
+            ..SolveOptions::default()
         },
-        surface_miter: a.surface_miter,
-        linear_solver: a.linear_solver.map(LinearSolverArg::solver),
-        untangle: !a.no_untangle,
-        crease_targets: !a.no_crease_targets,
-        quadric,
-        quadric_weight: a.quadric_weight,
-        ..OffsetParams::default()
+        guard: GuardOptions {
+            untangle: !a.no_untangle,
+        },
+        repair: RepairOptions {
+            held_relax_passes: a.held_relax_passes,
+            held_shape_iterations: a.held_shape_iterations,
+            sliver_angle: a.sliver_angle,
+        },
+        start: StartOptions {
+            kind: match a.start {
+                StartArg::None => Start::None,
+                StartArg::Miter => Start::Miter,
+            },
+            surface_miter: a.surface_miter,
+        },
+        relax: RelaxOptions {
+            enabled: !a.no_relax,
+            passes: a.relax_passes,
+        },
     };
     // Before a preparation that can take longer than the refusal; per-group
     // distances are checked by the engine.
@@ -262,7 +272,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         offset_input(&loaded, &a.input, a.sigma, a.feature_angle, a.no_prepare)?;
     let controls = controls(a, &loaded, &input, prepared_summary.is_some())?;
     let mut run = Offsetter::with_controls(&input, &params, &controls)?;
-    if params.quadric != QuadricPatches::None {
+    if params.solve.quadric != QuadricPatches::None {
         let ids: Vec<String> = run.quadric_patch_ids().iter().map(u32::to_string).collect();
         eprintln!("quadric regularization on patches: {}", ids.join(", "));
     }

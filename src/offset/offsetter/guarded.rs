@@ -6,7 +6,7 @@ use super::*;
 
 impl Offsetter {
     /// Relaxes again around the faces of `mesh` (the step's result) below
-    /// `params.sliver_angle`, then, with `guard`, guards that change as the
+    /// `params.repair.sliver_angle`, then, with `guard`, guards that change as the
     /// step was guarded (without, the step's guard comes after and the
     /// report's guard part is empty). Skipped when relaxation is off, the
     /// step was given back whole (the mesh is the step start, repaired
@@ -17,11 +17,11 @@ impl Offsetter {
         given_back: bool,
         guard: bool,
     ) -> Result<Option<(SliverReport, UntangleReport)>, OffsetError> {
-        if !self.params.relax || self.params.sliver_angle <= 0.0 || given_back {
+        if !self.params.relax.enabled || self.params.repair.sliver_angle <= 0.0 || given_back {
             return Ok(None);
         }
         let options = SliverRepairOptions {
-            min_angle_deg: self.params.sliver_angle,
+            min_angle_deg: self.params.repair.sliver_angle,
             ..SliverRepairOptions::default()
         };
         let before = mesh.positions.clone();
@@ -42,10 +42,10 @@ impl Offsetter {
         // cylinder). With the facets' miter the repair stands: going back
         // undid part of it next to the nut's creases at -2% (kept-crease
         // mean 1.47 degrees instead of 1.11).
-        if self.params.surface_miter {
+        if self.params.start.surface_miter {
             self.miter.onto_primitives(&before, &mut mesh.positions);
         }
-        let guard = if self.params.untangle && guard {
+        let guard = if self.params.guard.untangle && guard {
             self.guard_move(&before, mesh)?
         } else {
             UntangleReport::default()
@@ -81,11 +81,11 @@ impl Offsetter {
         mesh: &mut TriMesh,
         given_back: bool,
     ) -> Result<Option<(HeldShapeReport, UntangleReport)>, OffsetError> {
-        let iterations = self.params.held_shape_iterations;
+        let iterations = self.params.repair.held_shape_iterations;
         if iterations == 0
-            || !self.params.relax
-            || !self.params.untangle
-            || !self.params.sharp
+            || !self.params.relax.enabled
+            || !self.params.guard.untangle
+            || !self.params.solve.sharp
             || given_back
             || !self.ever_held.iter().any(|&h| h)
         {
@@ -109,7 +109,7 @@ impl Offsetter {
             &self.topo,
             &self.history[0],
             &self.hinges,
-            self.params.sharp_residual,
+            self.params.solve.sharp_residual,
             &region,
             &options,
         )?;
@@ -117,11 +117,11 @@ impl Offsetter {
         Ok(Some((report, guard)))
     }
 
-    /// [`OffsetParams::held_relax_passes`] more passes of the relaxation over
+    /// [`RepairOptions::held_relax_passes`](crate::offset::RepairOptions::held_relax_passes) more passes of the relaxation over
     /// the vertices the untangle guard has ever held and their
     /// [`HELD_RELAX_RINGS`] rings, projected like the step's own.
     pub(super) fn relax_around_held(&self, mesh: &mut TriMesh) {
-        let passes = self.params.held_relax_passes;
+        let passes = self.params.repair.held_relax_passes;
         if passes == 0 || !self.ever_held.iter().any(|&h| h) {
             return;
         }

@@ -19,8 +19,8 @@ use super::energy::unknowns::{RoleUnknowns, VertexFrame, sheet_frame};
 use super::error::OffsetError;
 use super::held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
-use super::mitered_start::MiterSheets;
-use super::params::{HELD_RELAX_RINGS, HELD_SHAPE_RINGS, OffsetParams, Scheme, Start};
+use super::mitered_start::{MiterSheets, Start};
+use super::params::{HELD_RELAX_RINGS, HELD_SHAPE_RINGS, OffsetParams, Scheme, SolveOptions};
 use super::progress::{CancelToken, Progress, ProgressEvent};
 use super::relax::{
     LineSpacing, VertexRole, relax_and_project, relax_region_and_project, vertex_roles,
@@ -71,7 +71,7 @@ pub struct StepSystem<'a> {
     /// Each vertex's free axes (its role at the step start).
     pub frames: Vec<VertexFrame>,
     /// The positions the solve starts from (normalised units): the step's
-    /// sharp offset, or the step-start mesh (`OffsetParams::start`).
+    /// sharp offset, or the step-start mesh (`StartOptions::kind`).
     pub start: Vec<DVec3>,
     /// The quadric parameters' start values (empty without quadric patches).
     pub extra: Vec<f64>,
@@ -186,7 +186,7 @@ impl Offsetter {
         controls
             .validate(mesh.num_faces())
             .map_err(OffsetError::InvalidParams)?;
-        if controls.is_active() && params.scheme != Scheme::Backward {
+        if controls.is_active() && params.solve.scheme != Scheme::Backward {
             return Err(OffsetError::InvalidParams(
                 "per-part distances and fixed parts need the backward scheme".into(),
             ));
@@ -210,18 +210,18 @@ impl Offsetter {
                 .as_deref()
                 .map_or_else(BTreeMap::new, |p| primitive_shapes(&unit, p)),
         );
-        let allowed = if params.untangle {
+        let allowed = if params.guard.untangle {
             AllowedPairs::of(&unit, &topo)?
         } else {
             AllowedPairs::default()
         };
-        let hinges = sharp::hinges(&unit, &topo, params.sharp_residual);
+        let hinges = sharp::hinges(&unit, &topo, params.solve.sharp_residual);
         let feature_hinge = hinges
             .iter()
             .map(|h| topo.find_edge(h.a, h.b).is_some_and(|e| is_feature[e]))
             .collect();
         let quadric_patches =
-            select_patches(&unit, &params.quadric).map_err(OffsetError::InvalidParams)?;
+            select_patches(&unit, &params.solve.quadric).map_err(OffsetError::InvalidParams)?;
         let mut target_unit = params.distance.absolute(mesh.major_axis()) / norm.scale;
         if !controls.is_active() {
             refuse_nothing_left(mesh, &topo, params)?;
@@ -242,7 +242,10 @@ impl Offsetter {
         let report = OffsetReport {
             // The solver actually used, not `None` for the automatic choice.
             params: OffsetParams {
-                linear_solver: Some(params.solver()),
+                solve: SolveOptions {
+                    linear_solver: Some(params.solver()),
+                    ..params.solve.clone()
+                },
                 ..params.clone()
             },
             target: target_unit * norm.scale,
@@ -447,7 +450,7 @@ mod tests {
             for _ in 0..2 {
                 run.step(&mut NoProgress, &CancelToken::new()).unwrap();
             }
-            let kind = params.sharp_residual;
+            let kind = params.solve.sharp_residual;
             // Step 2 took its smooth rests from the mesh after step 1.
             let after_one = run.history[1].clone();
             let mut moved = 0;
@@ -493,7 +496,7 @@ mod tests {
 
     #[test]
     fn the_held_relaxation_moves_only_the_held_vertices_surroundings() {
-        let (params, mut run) = cube_run(24, 0.03);
+        let (_, mut run) = cube_run(24, 0.03);
         let mut mesh = run.current_unit();
         // A smooth vertex at the middle of the face z = 0.5, pushed off the
         // centre of its neighbours along the face.
@@ -539,10 +542,7 @@ mod tests {
             assert!((mesh.positions[u].z - before.positions[u].z).abs() < 1e-12);
         }
         // Turned off, the held vertex keeps its place.
-        run.params = OffsetParams {
-            held_relax_passes: 0,
-            ..params
-        };
+        run.params.repair.held_relax_passes = 0;
         let mut off = before.clone();
         run.relax_around_held(&mut off);
         assert_eq!(off.positions, before.positions);
@@ -569,7 +569,7 @@ mod tests {
         let error = |m: &TriMesh| {
             hinges
                 .iter()
-                .map(|h| sharp::residual(h, &m.positions, params.sharp_residual).abs())
+                .map(|h| sharp::residual(h, &m.positions, params.solve.sharp_residual).abs())
                 .fold(0.0, f64::max)
         };
         let before = mesh.clone();
@@ -599,16 +599,11 @@ mod tests {
         // Given back whole, or turned off: nothing moves.
         let mut off = before.clone();
         assert!(run.solve_held_shape(&mut off, true).unwrap().is_none());
-        run.params = OffsetParams {
-            held_shape_iterations: 0,
-            ..params.clone()
-        };
+        run.params.repair.held_shape_iterations = 0;
         assert!(run.solve_held_shape(&mut off, false).unwrap().is_none());
         // Without the sharp term there are no input angles to go back to.
-        run.params = OffsetParams {
-            sharp: false,
-            ..params
-        };
+        run.params.repair.held_shape_iterations = params.repair.held_shape_iterations;
+        run.params.solve.sharp = false;
         assert!(run.solve_held_shape(&mut off, false).unwrap().is_none());
         assert_eq!(off.positions, before.positions);
     }

@@ -42,7 +42,7 @@ impl Offsetter {
         });
         let t_step = Instant::now();
         let mesh_k = self.current_unit();
-        if self.params.relax && step > 1 {
+        if self.params.relax.enabled && step > 1 {
             self.follow_smooth_hinges(&mesh_k);
         }
         let solved = self.solve(step, &mesh_k, o_hat, progress, cancel)?;
@@ -204,9 +204,9 @@ impl Offsetter {
     /// Relax: tangential relaxation (A.5), more of it around the vertices
     /// the guard has held, then back onto the fitted primitives.
     fn relax(&self, mesh: &mut TriMesh) {
-        if self.params.relax {
+        if self.params.relax.enabled {
             let before = mesh.positions.clone();
-            relax_and_project(mesh, &self.topo, &self.roles, self.params.relax_passes);
+            relax_and_project(mesh, &self.topo, &self.roles, self.params.relax.passes);
             self.relax_around_held(mesh);
             self.miter.onto_primitives(&before, &mut mesh.positions);
         }
@@ -231,7 +231,7 @@ impl Offsetter {
         // by 8.4% of d instead of 0.1%. With the facets' miter the order
         // stays: repairing first made fandisk -2% (min angle 4.9 -> 0.3) and
         // the nut -2% (kept creases 1.11 -> 1.58 degrees) worse.
-        let repair_first = self.params.surface_miter;
+        let repair_first = self.params.start.surface_miter;
         let t_slivers = Instant::now();
         let mut slivers = if repair_first {
             self.repair_slivers(mesh, false, false)?
@@ -268,7 +268,7 @@ impl Offsetter {
         mesh: &mut TriMesh,
         splittable: bool,
     ) -> Result<UntangleReport, OffsetError> {
-        if !self.params.untangle {
+        if !self.params.guard.untangle {
             return Ok(UntangleReport::default());
         }
         // A step the guard would give back whole is split in two while it

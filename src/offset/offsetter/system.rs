@@ -12,7 +12,7 @@ impl Offsetter {
     /// energy hundreds of times the field's and spend its LM iterations
     /// undoing the relaxation. Feature edges keep the input's angles.
     pub(super) fn follow_smooth_hinges(&mut self, mesh_k: &TriMesh) {
-        let kind = self.params.sharp_residual;
+        let kind = self.params.solve.sharp_residual;
         for (h, &feature) in self.hinges.iter_mut().zip(&self.feature_hinge) {
             if !feature {
                 h.rest = sharp::value(h, &mesh_k.positions, kind);
@@ -30,14 +30,14 @@ impl Offsetter {
     ) -> Result<StepSystem<'_>, OffsetError> {
         let sigma = self.params.sigma;
         let field_k = SmoothedWindingNumber::new(mesh_k, sigma, FieldOptions::offsetting())?;
-        let hinges = if self.params.sharp {
+        let hinges = if self.params.solve.sharp {
             self.hinges.as_slice()
         } else {
             &[]
         };
         // Hinge rows in length units: the angle's change times the edge's
         // length is how far the far side of the edge swings.
-        let root = self.params.sharp_weight.sqrt();
+        let root = self.params.solve.sharp_weight.sqrt();
         let hinge_weights: Vec<f64> = hinges
             .iter()
             .map(|h| root * mesh_k.positions[h.a as usize].distance(mesh_k.positions[h.b as usize]))
@@ -48,82 +48,82 @@ impl Offsetter {
                 self.quadric_patches.clone(),
                 mesh_k.num_vertices(),
                 mean_area,
-                self.params.quadric_weight,
+                self.params.solve.quadric_weight,
             )
         });
         let miter = self.mitered_positions(step, mesh_k, o_hat);
-        let (problem, sharp_targets): (Box<dyn LeastSquares + '_>, usize) = match self.params.scheme
-        {
-            Scheme::Backward => {
-                let plain = SmoothedWindingNumber::new(
-                    mesh_k,
-                    PLAIN_GWN_SIGMA,
-                    FieldOptions {
-                        beta: SIGN_FIELD_BETA,
-                        ..FieldOptions::default()
-                    },
-                )?;
-                let mut field = BackwardField::with_offsets(
-                    mesh_k,
-                    &field_k,
-                    &side_values(mesh_k, &plain),
-                    &|f| self.face_o_hat(step - 1, f, o_hat),
-                    self.params.jacobian_vertices,
-                    10.0 * sigma,
-                );
-                let changed = if self.params.crease_targets {
-                    let sharp = TriMesh {
-                        positions: miter.clone(),
-                        faces: mesh_k.faces.clone(),
-                        patches: None,
-                    };
-                    let ideal =
-                        SmoothedWindingNumber::new(&sharp, sigma, FieldOptions::offsetting())?
-                            .values(&field.samples);
-                    field.set_sharp_targets(&ideal)
-                } else {
-                    0
-                };
-                let problem = BackwardProblem {
-                    field,
-                    mesh: mesh_k.clone(),
-                    topo: &self.topo,
-                    hinges,
-                    hinge_weights,
-                    kind: self.params.sharp_residual,
-                    sigma,
-                    tolerance: 0.02 * o_hat.abs() + 1e-4,
-                    quadric: quadric.clone(),
-                    quadric_rms: 0.0,
-                    quadric_tolerance: QUADRIC_TOLERANCE_SIGMAS * sigma,
-                    start_normals: (0..mesh_k.num_faces())
-                        .map(|f| mesh_k.face_cross(f))
-                        .collect(),
-                    folded: Vec::new(),
-                    allowed: self.params.untangle.then_some(&self.allowed),
-                };
-                (Box::new(problem), changed)
-            }
-            Scheme::Forward => (
-                Box::new(ForwardProblem {
-                    field: ForwardField::new(
+        let (problem, sharp_targets): (Box<dyn LeastSquares + '_>, usize) =
+            match self.params.solve.scheme {
+                Scheme::Backward => {
+                    let plain = SmoothedWindingNumber::new(
+                        mesh_k,
+                        PLAIN_GWN_SIGMA,
+                        FieldOptions {
+                            beta: SIGN_FIELD_BETA,
+                            ..FieldOptions::default()
+                        },
+                    )?;
+                    let mut field = BackwardField::with_offsets(
                         mesh_k,
                         &field_k,
-                        o_hat,
-                        self.params.forward_stability,
-                    ),
-                    old: field_k,
-                    hinges,
-                    hinge_weights,
-                    kind: self.params.sharp_residual,
-                    num_vertices: mesh_k.num_vertices(),
-                }),
-                0,
-            ),
-        };
+                        &side_values(mesh_k, &plain),
+                        &|f| self.face_o_hat(step - 1, f, o_hat),
+                        self.params.solve.jacobian_vertices,
+                        10.0 * sigma,
+                    );
+                    let changed = if self.params.solve.crease_targets {
+                        let sharp = TriMesh {
+                            positions: miter.clone(),
+                            faces: mesh_k.faces.clone(),
+                            patches: None,
+                        };
+                        let ideal =
+                            SmoothedWindingNumber::new(&sharp, sigma, FieldOptions::offsetting())?
+                                .values(&field.samples);
+                        field.set_sharp_targets(&ideal)
+                    } else {
+                        0
+                    };
+                    let problem = BackwardProblem {
+                        field,
+                        mesh: mesh_k.clone(),
+                        topo: &self.topo,
+                        hinges,
+                        hinge_weights,
+                        kind: self.params.solve.sharp_residual,
+                        sigma,
+                        tolerance: 0.02 * o_hat.abs() + 1e-4,
+                        quadric: quadric.clone(),
+                        quadric_rms: 0.0,
+                        quadric_tolerance: QUADRIC_TOLERANCE_SIGMAS * sigma,
+                        start_normals: (0..mesh_k.num_faces())
+                            .map(|f| mesh_k.face_cross(f))
+                            .collect(),
+                        folded: Vec::new(),
+                        allowed: self.params.guard.untangle.then_some(&self.allowed),
+                    };
+                    (Box::new(problem), changed)
+                }
+                Scheme::Forward => (
+                    Box::new(ForwardProblem {
+                        field: ForwardField::new(
+                            mesh_k,
+                            &field_k,
+                            o_hat,
+                            self.params.solve.forward_stability,
+                        ),
+                        old: field_k,
+                        hinges,
+                        hinge_weights,
+                        kind: self.params.solve.sharp_residual,
+                        num_vertices: mesh_k.num_vertices(),
+                    }),
+                    0,
+                ),
+            };
         // The sharp offset is the start where it is embedded: a start the
         // solve cannot take (a fold, a new intersection) would end it at once.
-        let start = if self.params.start == Start::Miter && self.embedded(mesh_k, &miter)? {
+        let start = if self.params.start.kind == Start::Miter && self.embedded(mesh_k, &miter)? {
             miter
         } else {
             mesh_k.positions.clone()
@@ -133,7 +133,7 @@ impl Offsetter {
             .as_ref()
             .map_or_else(Vec::new, |q| q.initial_params(&start));
         let options = LmOptions {
-            max_iterations: self.params.max_lm_iterations,
+            max_iterations: self.params.solve.max_lm_iterations,
             lambda: self.lambda,
             radius: TRUST_RADIUS_SIGMAS * sigma,
             max_radius: MAX_TRUST_RADIUS_SIGMAS * sigma,
@@ -165,7 +165,7 @@ impl Offsetter {
             mesh_k,
             &self.topo,
             plane_step(sigma, o_hat),
-            self.params.surface_miter,
+            self.params.start.surface_miter,
         );
         if let Some(g) = &self.groups {
             let shares = self.plan_shares[step - 1].as_ref();
@@ -192,7 +192,8 @@ impl Offsetter {
         if (0..mesh_k.num_faces()).any(|f| moved.face_cross(f).dot(mesh_k.face_cross(f)) <= 0.0) {
             return Ok(false);
         }
-        Ok(!self.params.untangle || self.allowed.offending_faces(&moved, &self.topo)?.is_empty())
+        Ok(!self.params.guard.untangle
+            || self.allowed.offending_faces(&moved, &self.topo)?.is_empty())
     }
 
     /// Expected offset of face `f`'s sample in planned step `k` of reference `o_hat`.
