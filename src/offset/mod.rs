@@ -1,5 +1,21 @@
-//! The offset engine (paper III, IV-B, supp. A.2, A.4, A.5): one Levenberg–Marquardt
-//! solve per step over the vertex positions, tangential relaxation, distance control.
+//! The offset engine (paper III, IV-B, supp. A.2, A.4, A.5). Each step of
+//! [`Offsetter::step`] runs these stages in order (`offsetter/step.rs`),
+//! and [`OffsetParams`] holds one options struct per stage:
+//!
+//! 1. plan: the next step's expected offset, or a compensating step once the
+//!    plan is done (`schedule.rs`, `offsetter/measure.rs`);
+//! 2. solve: the step's least-squares problem (field rows toward targets
+//!    from the step's sharp offset, hinge rows, quadric rows; `energy/`)
+//!    over each vertex's free axes, by trust-region LM from the start
+//!    ([`StartOptions`], [`SolveOptions`]; `lm.rs`, `mitered_start.rs`);
+//! 3. relax: tangential relaxation, A.5 ([`RelaxOptions`]; `relax.rs`);
+//! 4. guard: the untangle guard, the last resort against intersections and
+//!    folds ([`GuardOptions`]; `untangle.rs`);
+//! 5. repair: relaxation and a shape solve where the guard held vertices,
+//!    the sliver repair ([`RepairOptions`]; `held_shape.rs`,
+//!    `sliver_repair.rs`);
+//! 6. replan: a step given back whole becomes two half steps;
+//! 7. record: the history, the measurement, the report ([`StepReport`]).
 
 mod angle_smoothing;
 mod controls;
