@@ -30,7 +30,7 @@ fn assemble(parts: &[TriMesh]) -> (TriMesh, Vec<u32>) {
 fn offset_keeps_parts_apart(parts: &[TriMesh], sigma: f64) {
     let (mesh, part_of) = assemble(parts);
     let d = 0.02 * mesh.major_axis();
-    for (start, tolerance) in [(Start::None, 0.02), (Start::Miter, MITER_TOLERANCE)] {
+    for start in [Start::None, Start::Miter] {
         let params = OffsetParams {
             distance: Distance::Relative(0.02),
             sigma,
@@ -79,18 +79,12 @@ fn offset_keeps_parts_apart(parts: &[TriMesh], sigma: f64) {
                 median / d
             );
             assert!(
-                (median - d).abs() <= tolerance * d,
+                (median - d).abs() <= 0.02 * d,
                 "start {start:?}, part {k}: median {median} against {d}"
             );
         }
     }
 }
-
-/// With the miter start a step's solve stops earlier on the block and
-/// plate: the rows at the contact cannot be met and hold the energy up, so
-/// the energy-floor stop ends the step while the plate's free top is 0.979
-/// of the way (1.006 from the previous mesh).
-const MITER_TOLERANCE: f64 = 0.03;
 
 #[test]
 fn two_blocks_sharing_a_face_grow_without_growing_into_each_other() {
