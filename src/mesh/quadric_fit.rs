@@ -439,7 +439,7 @@ fn centroid(points: &[DVec3]) -> DVec3 {
 }
 
 /// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3 matrix.
-fn eigen3(m: DMat3) -> ([f64; 3], [DVec3; 3]) {
+pub(crate) fn eigen3(m: DMat3) -> ([f64; 3], [DVec3; 3]) {
     let mat = nalgebra::Matrix3::from_fn(|r, c| m.col(c)[r]);
     let e = SymmetricEigen::new(mat);
     let mut idx = [0usize, 1, 2];
@@ -451,7 +451,8 @@ fn eigen3(m: DMat3) -> ([f64; 3], [DVec3; 3]) {
     (idx.map(|i| e.eigenvalues[i]), idx.map(vec))
 }
 
-fn outer(a: DVec3, b: DVec3) -> DMat3 {
+/// The outer product `a b^T`.
+pub(crate) fn outer(a: DVec3, b: DVec3) -> DMat3 {
     DMat3::from_cols(a * b.x, a * b.y, a * b.z)
 }
 

@@ -1,6 +1,7 @@
 //! The triangle mesh type shared by every algorithm.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// A triangle mesh: vertex positions, triangles as vertex-index triples, and
 /// optional per-face patch ids (B-rep faces, OBJ groups, painted patches).
@@ -54,6 +55,14 @@ impl TriMesh {
     pub fn face_cross(&self, f: usize) -> DVec3 {
         let [a, b, c] = self.triangle(f);
         (b - a).cross(c - a)
+    }
+
+    /// Every face's [`TriMesh::face_cross`], in face order.
+    pub fn face_crosses(&self) -> Vec<DVec3> {
+        (0..self.num_faces())
+            .into_par_iter()
+            .map(|f| self.face_cross(f))
+            .collect()
     }
 
     /// Area of face `f`.

@@ -176,24 +176,31 @@ impl MiterSheets {
         out
     }
 
+    /// Vertex `v`'s sheets (`None` past the last vertex).
+    fn vertex_sheets(&self, v: usize) -> Option<&[Sheet]> {
+        let (&a, &b) = (self.vertex_first.get(v)?, self.vertex_first.get(v + 1)?);
+        Some(&self.sheets[a as usize..b as usize])
+    }
+
+    /// The faces of `sheet`.
+    fn sheet_faces(&self, sheet: &Sheet) -> &[u32] {
+        &self.faces[sheet.first as usize..(sheet.first + sheet.len) as usize]
+    }
+
     /// The unit mean normals (area-weighted) of each sheet at each vertex of
     /// `mesh` (the mesh these sheets were built on): one list per vertex.
     pub fn sheet_normals(&self, mesh: &TriMesh) -> Vec<Vec<DVec3>> {
-        let crosses: Vec<DVec3> = (0..mesh.num_faces())
-            .into_par_iter()
-            .map(|f| mesh.face_cross(f))
-            .collect();
+        let crosses = mesh.face_crosses();
         (0..mesh.num_vertices())
             .into_par_iter()
             .map(|v| {
-                let (Some(&a), Some(&b)) = (self.vertex_first.get(v), self.vertex_first.get(v + 1))
-                else {
+                let Some(sheets) = self.vertex_sheets(v) else {
                     return Vec::new();
                 };
-                self.sheets[a as usize..b as usize]
+                sheets
                     .iter()
                     .filter_map(|s| {
-                        self.faces[s.first as usize..(s.first + s.len) as usize]
+                        self.sheet_faces(s)
                             .iter()
                             .map(|&f| crosses[f as usize])
                             .sum::<DVec3>()
@@ -206,10 +213,7 @@ impl MiterSheets {
 
     /// Number of sheets at vertex `v` (0 for an unreferenced vertex).
     pub fn num_sheets(&self, v: usize) -> usize {
-        match (self.vertex_first.get(v), self.vertex_first.get(v + 1)) {
-            (Some(&a), Some(&b)) => (b - a) as usize,
-            _ => 0,
-        }
+        self.vertex_sheets(v).map_or(0, <[Sheet]>::len)
     }
 
     /// The positions of `mesh` (whose connectivity `topo` is, the one these
@@ -226,19 +230,14 @@ impl MiterSheets {
     /// feature angle too (fandisk at -2% along mean normals: dihedral mean
     /// 1.00 degrees instead of 0.96, min angle 0.1 instead of 4.9).
     pub fn start(&self, mesh: &TriMesh, topo: &Topology, delta: f64, surfaces: bool) -> Vec<DVec3> {
-        let crosses: Vec<DVec3> = (0..mesh.num_faces())
-            .into_par_iter()
-            .map(|f| mesh.face_cross(f))
-            .collect();
+        let crosses = mesh.face_crosses();
         (0..mesh.num_vertices())
             .into_par_iter()
             .map(|v| {
                 let p = mesh.positions[v];
-                let (Some(&a), Some(&b)) = (self.vertex_first.get(v), self.vertex_first.get(v + 1))
-                else {
+                let Some(sheets) = self.vertex_sheets(v) else {
                     return p;
                 };
-                let sheets = &self.sheets[a as usize..b as usize];
                 let levels: Vec<Level> = sheets
                     .iter()
                     .filter_map(|sheet| self.level(sheet, p, &crosses))
@@ -280,14 +279,9 @@ impl MiterSheets {
     /// on that (see `onto_planes`).
     pub fn onto_primitives(&self, before: &[DVec3], after: &mut [DVec3]) {
         after.par_iter_mut().enumerate().for_each(|(v, x)| {
-            let (Some(&a), Some(&b), Some(&p)) = (
-                self.vertex_first.get(v),
-                self.vertex_first.get(v + 1),
-                before.get(v),
-            ) else {
+            let (Some(sheets), Some(&p)) = (self.vertex_sheets(v), before.get(v)) else {
                 return;
             };
-            let sheets = &self.sheets[a as usize..b as usize];
             if sheets.len() > 1 {
                 let planes: Vec<Level> = sheets
                     .iter()
@@ -332,17 +326,17 @@ impl MiterSheets {
         face: u32,
         crosses: &[DVec3],
     ) -> Option<DVec3> {
-        let (&a, &b) = (self.vertex_first.get(v)?, self.vertex_first.get(v + 1)?);
         let p = *mesh.positions.get(v)?;
-        let sheet = self.sheets[a as usize..b as usize]
+        let sheet = self
+            .vertex_sheets(v)?
             .iter()
-            .find(|s| self.faces[s.first as usize..(s.first + s.len) as usize].contains(&face))?;
+            .find(|s| self.sheet_faces(s).contains(&face))?;
         self.level(sheet, p, crosses)?.eval(p).map(|(_, n)| n)
     }
 
     /// Sheet `sheet`'s level function at `p`.
     fn level(&self, sheet: &Sheet, p: DVec3, crosses: &[DVec3]) -> Option<Level> {
-        let faces = &self.faces[sheet.first as usize..(sheet.first + sheet.len) as usize];
+        let faces = self.sheet_faces(sheet);
         let mean = faces
             .iter()
             .map(|&f| crosses[f as usize])

@@ -8,6 +8,7 @@ use super::quadric::QuadricTerm;
 use super::sharp::{self, Hinge};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
 use crate::mesh::{Topology, TriMesh};
+use crate::metrics::MetricsError;
 use crate::offset::lm::LeastSquares;
 use crate::offset::params::SharpResidual;
 use crate::offset::sparse_solve::JacobianPattern;
@@ -97,6 +98,40 @@ pub(crate) struct BackwardProblem<'a> {
     pub(crate) allowed: Option<&'a AllowedPairs>,
 }
 
+/// The corners of the faces `mesh` turns against `start_normals` (its
+/// step-start face normals, area-weighted) or, with `allowed`, puts in an
+/// intersection the step may not keep; empty when `mesh` is a valid trial
+/// or a valid start (ours). A face turned over within one step is a fold,
+/// not an offset: taken, it set a hinge's angle near pi off its rest, where
+/// the wrapped residual jumps and no later trial could undo it. Rejecting
+/// new intersections keeps the mesh embedded, so what the solve leaves is
+/// the best shape the field and the hinges allow there, and the guard after
+/// it is a last resort. Intersections are only looked for without folds.
+pub(crate) fn invalid_vertices(
+    mesh: &TriMesh,
+    topo: &Topology,
+    start_normals: &[DVec3],
+    allowed: Option<&AllowedPairs>,
+) -> Result<Vec<usize>, MetricsError> {
+    let folded: Vec<usize> = start_normals
+        .par_iter()
+        .enumerate()
+        .filter(|(f, n0)| mesh.face_cross(*f).dot(**n0) <= 0.0)
+        .flat_map_iter(|(f, _)| mesh.faces[f].map(|v| v as usize))
+        .collect();
+    if !folded.is_empty() {
+        return Ok(folded);
+    }
+    let Some(allowed) = allowed else {
+        return Ok(Vec::new());
+    };
+    let faces = allowed.offending_faces(mesh, topo)?;
+    Ok(faces
+        .iter()
+        .flat_map(|&f| mesh.faces[f as usize].map(|v| v as usize))
+        .collect())
+}
+
 impl BackwardProblem<'_> {
     /// `x` split into vertex coordinates and quadric parameters.
     fn split<'x>(&self, x: &'x [f64]) -> (&'x [f64], &'x [f64]) {
@@ -131,35 +166,17 @@ impl LeastSquares for BackwardProblem<'_> {
         out.clear();
         out.resize(sharp_end + self.quadric_rows(), f64::NAN);
         self.mesh.positions = positions(self.split(x).0);
-        // A face turned over within one step is a fold, not an offset (ours):
-        // the trial is rejected (NaN), and LM's radii shrink around it.
-        // Taken, a fold set a hinge's angle near pi off its rest, where the
-        // wrapped residual jumps and no later trial could undo it.
-        let folded: Vec<usize> = self
-            .start_normals
-            .par_iter()
-            .enumerate()
-            .filter(|(f, n0)| self.mesh.face_cross(*f).dot(**n0) <= 0.0)
-            .flat_map_iter(|(f, _)| self.mesh.faces[f].map(|v| v as usize))
-            .collect();
-        self.folded = folded;
-        if !self.folded.is_empty() {
-            return;
-        }
-        // New intersections, likewise (ours): the solve keeps the mesh
-        // embedded, so what it leaves is the best shape the field and the
-        // hinges allow there, and the guard after it is a last resort.
-        if let Some(allowed) = self.allowed {
-            match allowed.offending_faces(&self.mesh, self.topo) {
-                Ok(faces) if faces.is_empty() => {}
-                Ok(faces) => {
-                    self.folded = faces
-                        .iter()
-                        .flat_map(|&f| self.mesh.faces[f as usize].map(|v| v as usize))
-                        .collect();
-                    return;
-                }
-                Err(_) => return,
+        // A trial that folds or makes a new intersection is no point of the
+        // solve: its residuals stay NaN (so is one that cannot be checked).
+        match invalid_vertices(&self.mesh, self.topo, &self.start_normals, self.allowed) {
+            Ok(offenders) if offenders.is_empty() => self.folded.clear(),
+            Ok(offenders) => {
+                self.folded = offenders;
+                return;
+            }
+            Err(_) => {
+                self.folded.clear();
+                return;
             }
         }
         if let Some(f) = self.field_of(x) {

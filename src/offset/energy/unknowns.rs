@@ -15,6 +15,7 @@
 //! free axes of each vertex: the inner Jacobian's three entries of a vertex
 //! in a row are contracted with its axes, and a locked axis has no column.
 
+use crate::mesh::quadric_fit::{eigen3, outer};
 use crate::offset::lm::LeastSquares;
 use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
@@ -81,29 +82,16 @@ pub fn sheet_frame(normals: &[DVec3]) -> VertexFrame {
     }
     // The directions the normals span: the crease's tangent is the one
     // they all (nearly) lie across.
-    let m = normals.iter().fold(glam::DMat3::ZERO, |m, n| {
-        m + glam::DMat3::from_cols(*n * n.x, *n * n.y, *n * n.z)
-    });
-    let (values, vectors) = symmetric_eigen(m);
+    let m = normals
+        .iter()
+        .fold(glam::DMat3::ZERO, |m, n| m + outer(*n, *n));
+    let (values, vectors) = eigen3(m);
     let sin_same = DISTINCT_SHEET_DEGREES.to_radians().sin();
     if values[0] <= sin_same * sin_same * normals.len() as f64 {
         VertexFrame::across(vectors[0])
     } else {
         VertexFrame::FREE
     }
-}
-
-/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3 matrix.
-fn symmetric_eigen(m: glam::DMat3) -> ([f64; 3], [DVec3; 3]) {
-    let a = nalgebra::Matrix3::from_fn(|i, j| m.col(j)[i]);
-    let e = nalgebra::SymmetricEigen::new(a);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&i, &j| e.eigenvalues[i].total_cmp(&e.eigenvalues[j]));
-    let vector = |k: usize| {
-        let c = e.eigenvectors.column(k);
-        DVec3::new(c[0], c[1], c[2]).normalize_or_zero()
-    };
-    (order.map(|k| e.eigenvalues[k]), order.map(vector))
 }
 
 /// One entry of the reduced Jacobian: the inner entries of a vertex's x, y

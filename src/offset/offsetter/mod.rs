@@ -14,7 +14,7 @@ use super::energy::backward::{BackwardField, side_values};
 use super::energy::forward::ForwardField;
 use super::energy::quadric::{QuadricPatch, QuadricTerm, select_patches};
 use super::energy::sharp::{self, Hinge};
-use super::energy::step_problem::{BackwardProblem, ForwardProblem};
+use super::energy::step_problem::{BackwardProblem, ForwardProblem, invalid_vertices};
 use super::energy::unknowns::{RoleUnknowns, VertexFrame, sheet_frame};
 use super::error::OffsetError;
 use super::held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};

@@ -96,9 +96,7 @@ impl Offsetter {
                         quadric: quadric.clone(),
                         quadric_rms: 0.0,
                         quadric_tolerance: QUADRIC_TOLERANCE_SIGMAS * sigma,
-                        start_normals: (0..mesh_k.num_faces())
-                            .map(|f| mesh_k.face_cross(f))
-                            .collect(),
+                        start_normals: mesh_k.face_crosses(),
                         folded: Vec::new(),
                         allowed: self.params.guard.untangle.then_some(&self.allowed),
                     };
@@ -189,11 +187,8 @@ impl Offsetter {
             faces: mesh_k.faces.clone(),
             patches: None,
         };
-        if (0..mesh_k.num_faces()).any(|f| moved.face_cross(f).dot(mesh_k.face_cross(f)) <= 0.0) {
-            return Ok(false);
-        }
-        Ok(!self.params.guard.untangle
-            || self.allowed.offending_faces(&moved, &self.topo)?.is_empty())
+        let allowed = self.params.guard.untangle.then_some(&self.allowed);
+        Ok(invalid_vertices(&moved, &self.topo, &mesh_k.face_crosses(), allowed)?.is_empty())
     }
 
     /// Expected offset of face `f`'s sample in planned step `k` of reference `o_hat`.
