@@ -12,7 +12,7 @@ use glam::DVec3;
 use crate::mesh::io::write_atomic;
 use crate::mesh::{MeshError, TriMesh};
 use crate::offset::{
-    CancelToken, Distance, NoProgress, OffsetError, OffsetParams, OffsetReport, RelaxOptions,
+    CancelToken, Distance, OffsetError, OffsetParams, OffsetReport, ProgressEvent, RelaxOptions,
     offset,
 };
 
@@ -161,6 +161,27 @@ pub fn offset_surfaces(
     layers: usize,
     params: &OffsetParams,
 ) -> Result<(Vec<Vec<DVec3>>, Vec<OffsetReport>), LayerError> {
+    offset_surfaces_with(
+        mesh,
+        distance,
+        layers,
+        params,
+        &mut |_, _| {},
+        &CancelToken::new(),
+    )
+}
+
+/// [`offset_surfaces`], telling `progress` each offset event with the
+/// number of the layer (from 1) it belongs to; once `cancel` fires, the
+/// surfaces finished so far are returned.
+pub fn offset_surfaces_with(
+    mesh: &TriMesh,
+    distance: f64,
+    layers: usize,
+    params: &OffsetParams,
+    progress: &mut dyn FnMut(usize, &ProgressEvent),
+    cancel: &CancelToken,
+) -> Result<(Vec<Vec<DVec3>>, Vec<OffsetReport>), LayerError> {
     if layers == 0 {
         return Err(LayerError::NoLayers);
     }
@@ -176,8 +197,15 @@ pub fn offset_surfaces(
     let mut reports = Vec::new();
     let mut current = mesh.clone();
     for k in 1..=layers {
-        let (next, report) = offset(&current, &step, &mut NoProgress, &CancelToken::new())
+        if cancel.is_cancelled() {
+            break;
+        }
+        let mut on_event = |e: &ProgressEvent| progress(k, e);
+        let (next, report) = offset(&current, &step, &mut on_event, cancel)
             .map_err(|source| LayerError::Offset { step: k, source })?;
+        if report.cancelled {
+            break;
+        }
         surfaces.push(next.positions.clone());
         reports.push(report);
         current = next;

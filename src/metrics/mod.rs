@@ -13,6 +13,7 @@ mod kept_surface;
 mod offset_crease_angles;
 mod quality;
 mod report;
+mod requirements;
 mod self_intersections;
 mod signed_angle;
 mod stats;
@@ -42,6 +43,7 @@ pub use report::{
     MeshCheckReport, MeshSummary, MetricsOptions, MetricsReport, Timings, check_mesh_report,
     compute_report, report_to_json,
 };
+pub use requirements::{Comparison, Figure, Requirement, RequirementError, TARGETS, Verdict};
 pub use self_intersections::{
     GroupCount, GroupPairCount, Grouping, SelfIntersections, self_intersections,
 };

@@ -202,7 +202,15 @@ fn model_decrease(p: &JacobianPattern, jac: &[f64], r: &[f64], d: &[f64], dx: &[
 pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
     let loaded = load(&a.mesh, &a.load.options())?;
     // The mesh `wnoffset offset` would offset (prepared when unsuitable).
-    let (input, _) = offset_input(&loaded, &a.mesh, a.sigma, 30.0, a.no_prepare)?;
+    let (input, _) = offset_input(
+        &loaded,
+        &a.mesh,
+        a.sigma,
+        30.0,
+        a.no_prepare,
+        &|m: &str| eprintln!("{m}"),
+        false,
+    )?;
     let mesh = &input;
     let params = OffsetParams {
         distance: Distance::parse(&a.distance).map_err(anyhow::Error::msg)?,

@@ -2,11 +2,14 @@
 //! table, and optionally the full report as JSON.
 
 use crate::CheckArgs;
+use crate::batch::{Done, Figures};
+use crate::exit::Stop;
 use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::Path;
 use wnoffset::mesh::io::{read_mesh, write_atomic};
 use wnoffset::mesh::{LoadOptions, Topology, TriMesh, prepare, suitability};
+use wnoffset::metrics::Requirement;
 use wnoffset::metrics::{
     CurveDeviation, DihedralDeviation, HausdorffOptions, MetricsOptions, SelfIntersections,
     Summary, VertexDistances, check_mesh_report, check_same_connectivity, compute_report,
@@ -14,57 +17,158 @@ use wnoffset::metrics::{
 };
 use wnoffset::offset::OffsetParams;
 
-/// Runs `wnoffset check`.
+/// Runs `wnoffset check`: one mesh, an input and its offset, or a batch.
 pub fn check(a: &CheckArgs) -> Result<()> {
-    match &a.output {
-        Some(output) => check_pair(a, output),
-        None => check_one(a),
+    let requirements = crate::offset::parse_requirements(&a.require)?;
+    let batch = a.offsets.is_some() || a.meshes.len() > 2 || a.meshes.iter().any(|m| m.is_dir());
+    if !batch {
+        let print = Printer(!a.quiet);
+        let done = match a.meshes.as_slice() {
+            [input] => check_one(a, input, &requirements, print)?,
+            [input, output] => check_pair(a, input, output, &requirements, print)?,
+            _ => anyhow::bail!("name a mesh, or an input and its offset"),
+        };
+        let missed: Vec<String> = done
+            .verdicts
+            .iter()
+            .filter(|v| !v.met)
+            .map(ToString::to_string)
+            .collect();
+        return if missed.is_empty() {
+            Ok(())
+        } else {
+            Err(Stop::Missed(format!("requirements missed: {}", missed.join("; "))).into())
+        };
+    }
+    if a.json.is_some() || a.dihedral_csv.is_some() || a.distance_csv.is_some() {
+        anyhow::bail!(
+            "--json, --dihedral-csv and --distance-csv name one file; a batch writes its figures to --summary"
+        );
+    }
+    let files = crate::batch::expand_inputs(&a.meshes, a.batch.shard)?;
+    let cancel = crate::interrupt::token();
+    let rows = crate::batch::run_jobs(&files, a.batch.jobs, a.quiet, &cancel, |input| {
+        let print = Printer(false);
+        match &a.offsets {
+            Some(dir) => {
+                let output = offset_of(input, dir)?;
+                check_pair(a, input, &output, &requirements, print)
+            }
+            None => check_one(a, input, &requirements, print),
+        }
+    });
+    let summary = match (&a.batch.summary, &a.offsets) {
+        (Some(path), _) => path.clone(),
+        (None, Some(dir)) => dir.join(
+            crate::batch::summary_path(Path::new(""), a.batch.shard)
+                .to_string_lossy()
+                .replace("summary", "check"),
+        ),
+        (None, None) => {
+            crate::batch::summary_path(Path::new("."), a.batch.shard).with_file_name("check.csv")
+        }
+    };
+    crate::batch::write_summary(&summary, &rows)?;
+    if !a.quiet {
+        eprintln!("summary: {}", summary.display());
+    }
+    crate::batch::batch_exit(&rows)
+}
+
+/// The offset of `input` in `dir`: `<stem>.<ext>` with the input's
+/// extension first, then any mesh format.
+fn offset_of(input: &Path, dir: &Path) -> Result<std::path::PathBuf> {
+    let stem = crate::batch::stem(input);
+    let own = input
+        .extension()
+        .map(|e| e.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
+    [own.as_str(), "obj", "ply", "off", "stl"]
+        .iter()
+        .map(|ext| dir.join(format!("{stem}.{ext}")))
+        .find(|p| p.is_file())
+        .with_context(|| {
+            format!(
+                "no offset of {} in {} (looked for {stem}.obj, .ply, .off, .stl)",
+                input.display(),
+                dir.display()
+            )
+        })
+}
+
+/// Prints the table's rows, or nothing (a batch's files).
+#[derive(Clone, Copy)]
+struct Printer(bool);
+
+impl Printer {
+    fn row(self, label: &str, value: &str) {
+        if self.0 {
+            row(label, value);
+        }
     }
 }
 
 /// One mesh: self-intersections and triangle angles only.
-fn check_one(a: &CheckArgs) -> Result<()> {
+fn check_one(a: &CheckArgs, path: &Path, requirements: &[Requirement], p: Printer) -> Result<Done> {
     // Report on what is there instead of refusing dirty meshes, as `info` does.
     let mut options = a.load.options();
     options.validate.allow_non_manifold = true;
     options.validate.allow_cracks = true;
-    let loaded = crate::load(&a.input, &options)?;
-    let report = check_mesh_report(&loaded.mesh, loaded.parts.as_deref())
-        .with_context(|| format!("checking {}", a.input.display()))?;
-    row("mesh", &describe(&a.input, &loaded.mesh));
-    row(
+    let loaded = crate::load(path, &options)?;
+    let spinner = crate::progress::spinner(!p.0, "measuring");
+    let report = check_mesh_report(&loaded.mesh, loaded.parts.as_deref());
+    spinner.finish_and_clear();
+    let report = report.with_context(|| format!("checking {}", path.display()))?;
+    p.row("mesh", &describe(path, &loaded.mesh));
+    p.row(
         "self-intersections",
         &intersections(&report.self_intersections),
     );
-    row(
+    p.row(
         "min angle",
         &format!(
             "{:.3} deg (p05 of face minima {:.3} deg)",
             report.quality.min_angle_deg, report.quality.p05_min_angle_deg
         ),
     );
-    row(
+    p.row(
         "time",
         &format!(
             "{:.0} ms",
             report.timings.self_intersections_ms + report.timings.other_ms
         ),
     );
-    write_json(a, &report_to_json(&report)?)
+    let verdicts = crate::batch::verdicts(requirements, |f| f.of_mesh(&report));
+    for v in &verdicts {
+        p.row("requirement", &v.to_string());
+    }
+    write_json(a, &[path], &report_to_json(&report)?, p)?;
+    Ok(Done {
+        faces: Some(loaded.mesh.num_faces()),
+        figures: Figures::from_lookup(|f| f.of_mesh(&report)),
+        verdicts,
+        ..Done::default()
+    })
 }
 
 /// An offset and its input: every metric.
-fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
+fn check_pair(
+    a: &CheckArgs,
+    input_path: &Path,
+    output_path: &Path,
+    requirements: &[Requirement],
+    p: Printer,
+) -> Result<Done> {
     // The input is read as an offset command reads it (validated, with the
     // same repair flags); the output exactly as written, since any repair
     // would change the connectivity the comparison relies on.
-    let mut input = crate::load(&a.input, &a.load.options())?;
+    let mut input = crate::load(input_path, &a.load.options())?;
     let (output, warnings) = read_mesh(output_path, &LoadOptions::default())?;
     for w in &warnings {
         eprintln!("warning: {}: {w}", output_path.display());
     }
     let prepared = check_same_connectivity(&input.mesh, &output).is_err()
-        && as_offset_prepared_it(&mut input.mesh, &a.input, a.feature_angle, &output)?;
+        && as_offset_prepared_it(&mut input.mesh, input_path, a.feature_angle, &output)?;
     let major = input.mesh.major_axis();
     let target = a.target.map(|t| t.resolve(major));
     let options = MetricsOptions {
@@ -76,29 +180,32 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
             ..HausdorffOptions::default()
         },
     };
-    let r = compute_report(&input.mesh, &output, &options).with_context(|| {
+    let spinner = crate::progress::spinner(!p.0, "measuring");
+    let r = compute_report(&input.mesh, &output, &options);
+    spinner.finish_and_clear();
+    let r = r.with_context(|| {
         format!(
             "comparing {} with {} (the output must be an offset of the input as loaded, after any repairs listed above; \
              for an output of `wnoffset offset --sigma S` on a prepared input, check against `wnoffset prepare INPUT --sigma S`)",
             output_path.display(),
-            a.input.display()
+            input_path.display()
         )
     })?;
 
-    row("input", &describe(&a.input, &input.mesh));
+    p.row("input", &describe(input_path, &input.mesh));
     if prepared {
-        row(
+        p.row(
             "",
             "prepared as `wnoffset offset` prepares it (default sigma): the output has that connectivity",
         );
     }
-    row("output", &describe(output_path, &output));
+    p.row("output", &describe(output_path, &output));
     if let (Some(t), Some(spec)) = (target, a.target) {
-        row("target", &format!("{t:.6} ({spec})"));
+        p.row("target", &format!("{t:.6} ({spec})"));
     }
-    row("self-intersections", &intersections(&r.self_intersections));
-    row("flipped faces", &r.flipped_faces.count.to_string());
-    row(
+    p.row("self-intersections", &intersections(&r.self_intersections));
+    p.row("flipped faces", &r.flipped_faces.count.to_string());
+    p.row(
         "dihedral deviation",
         &format!(
             "mean {:.3}  p95 {:.3}  max {:.3} deg over {} feature edges",
@@ -106,7 +213,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         ),
     );
     if let Some(k) = &r.dihedral.kept {
-        row(
+        p.row(
             "  kept creases",
             &format!(
                 "mean {:.3}  p95 {:.3}  max {:.3} deg over the {} the exact offset keeps ({} it swallows)",
@@ -115,7 +222,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         );
     }
     let v = &r.dihedral.vs_offset;
-    row(
+    p.row(
         "  vs exact offset",
         &format!(
             "mean {:.3}  p95 {:.3}  max {:.3} deg against the angle the exact offset has at each crease ({} edges without one)",
@@ -123,7 +230,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         ),
     );
     if let Some(k) = &r.dihedral.vs_offset_kept {
-        row(
+        p.row(
             "    kept creases",
             &format!(
                 "mean {:.3}  p95 {:.3}  max {:.3} deg",
@@ -132,17 +239,17 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         );
     }
     for c in r.dihedral.curves.iter().take(SHOWN_CURVES) {
-        row(
+        p.row(
             if c.rank == 0 { "  worst curves" } else { "" },
             &curve_line(c),
         );
     }
-    row("smooth distance", &five(r.distance.smooth.summary.as_ref()));
+    p.row("smooth distance", &five(r.distance.smooth.summary.as_ref()));
     if let Some(rel) = &r.distance.smooth.relative {
-        row("  / target", &five(Some(rel)));
+        p.row("  / target", &five(Some(rel)));
     }
     if let Some(k) = &r.distance.smooth_kept {
-        row(
+        p.row(
             "  kept surface",
             &format!(
                 "{} / target, without the {} smooth vertices the exact offset has no surface for",
@@ -153,7 +260,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     }
     let zone = &r.distance.miter_zone;
     if let Some(s) = &zone.summary {
-        row(
+        p.row(
             "miter zone",
             &format!(
                 "{} smooth vertices past a crease; their distance to the mitered offset{}: {}",
@@ -176,8 +283,8 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
     if let Some(rel) = &feature.relative {
         fd.push_str(&format!("  (/ target {:.4})", rel.median));
     }
-    row("feature distance", &fd);
-    row(
+    p.row("feature distance", &fd);
+    p.row(
         "min angle",
         &format!(
             "output {:.3} deg, input {:.3} deg",
@@ -185,7 +292,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         ),
     );
     if let Some(u) = &r.unsqueezed_quality {
-        row(
+        p.row(
             "  unsqueezed",
             &format!(
                 "output {:.3} deg without the {} faces within {} ring of a swallowed crease",
@@ -194,7 +301,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         );
     }
     let h = &r.hausdorff;
-    row(
+    p.row(
         "hausdorff",
         &format!(
             "{:.6} (output->input {:.6}, input->output {:.6}; {} + {} samples)",
@@ -206,7 +313,7 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         ),
     );
     let t = &r.timings;
-    row(
+    p.row(
         "time",
         &format!(
             "{:.0} ms (intersections {:.0}, distances {:.0}, hausdorff {:.0})",
@@ -217,18 +324,29 @@ fn check_pair(a: &CheckArgs, output_path: &Path) -> Result<()> {
         ),
     );
     if let Some(path) = &a.dihedral_csv {
-        refuse_checked_mesh(a, path, "--dihedral-csv")?;
+        refuse_checked_mesh(&[input_path, output_path], path, "--dihedral-csv")?;
         let csv = dihedral_csv(&input.mesh, &output, &r.dihedral);
         write_atomic(path, |w| w.write_all(csv.as_bytes()))?;
-        row("dihedral csv", &path.display().to_string());
+        p.row("dihedral csv", &path.display().to_string());
     }
     if let Some(path) = &a.distance_csv {
-        refuse_checked_mesh(a, path, "--distance-csv")?;
+        refuse_checked_mesh(&[input_path, output_path], path, "--distance-csv")?;
         let csv = distance_csv(&input.mesh, &output, &r.distance);
         write_atomic(path, |w| w.write_all(csv.as_bytes()))?;
-        row("distance csv", &path.display().to_string());
+        p.row("distance csv", &path.display().to_string());
     }
-    write_json(a, &report_to_json(&r)?)
+    let verdicts = crate::batch::verdicts(requirements, |f| f.of_offset(&r));
+    for v in &verdicts {
+        p.row("requirement", &v.to_string());
+    }
+    write_json(a, &[input_path, output_path], &report_to_json(&r)?, p)?;
+    Ok(Done {
+        output: Some(output_path.to_path_buf()),
+        faces: Some(output.num_faces()),
+        figures: Figures::of(&r),
+        verdicts,
+        ..Done::default()
+    })
 }
 
 /// Replaces `mesh` by its preparation when `wnoffset offset` at the default
@@ -406,13 +524,13 @@ fn five(s: Option<&Summary>) -> String {
 }
 
 /// Never write over a mesh being checked.
-fn refuse_checked_mesh(a: &CheckArgs, path: &Path, flag: &str) -> Result<()> {
+fn refuse_checked_mesh(checked: &[&Path], path: &Path, flag: &str) -> Result<()> {
     let same = |p: &Path| {
         std::fs::canonicalize(p)
             .ok()
             .is_some_and(|c| std::fs::canonicalize(path).ok() == Some(c))
     };
-    if same(&a.input) || a.output.as_deref().is_some_and(same) {
+    if checked.iter().any(|c| same(c)) {
         anyhow::bail!(
             "{flag} {} names a mesh being checked; choose another file",
             path.display()
@@ -422,11 +540,11 @@ fn refuse_checked_mesh(a: &CheckArgs, path: &Path, flag: &str) -> Result<()> {
 }
 
 /// Writes the JSON through a temporary file and a rename, when asked.
-fn write_json(a: &CheckArgs, json: &str) -> Result<()> {
+fn write_json(a: &CheckArgs, checked: &[&Path], json: &str, p: Printer) -> Result<()> {
     if let Some(path) = &a.json {
-        refuse_checked_mesh(a, path, "--json")?;
+        refuse_checked_mesh(checked, path, "--json")?;
         write_atomic(path, |w| w.write_all(json.as_bytes()))?;
-        row("json", &path.display().to_string());
+        p.row("json", &path.display().to_string());
     }
     Ok(())
 }

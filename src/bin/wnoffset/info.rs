@@ -3,6 +3,7 @@
 use crate::InfoArgs;
 use anyhow::{Result, bail};
 use glam::DVec3;
+use serde_json::json;
 use wnoffset::mesh::DEFAULT_PRIMITIVE_TOLERANCE;
 use wnoffset::mesh::patches::{classify_patches, patch_members};
 use wnoffset::mesh::primitive_snap::exact_primitive;
@@ -26,23 +27,57 @@ pub fn info(a: &InfoArgs) -> Result<()> {
     let kinds = classify_edges(mesh, &topo, a.feature_angle);
     let count = |k: EdgeKind| kinds.iter().filter(|&&x| x == k).count();
     let (lo, hi) = mesh.bounding_box().unwrap_or((DVec3::ZERO, DVec3::ZERO));
-    println!("file            {}", a.mesh.display());
-    println!("vertices        {}", mesh.num_vertices());
-    println!("faces           {}", mesh.num_faces());
-    println!("edges           {}", topo.num_edges());
-    println!("bbox min        {:.6} {:.6} {:.6}", lo.x, lo.y, lo.z);
-    println!("bbox max        {:.6} {:.6} {:.6}", hi.x, hi.y, hi.z);
-    println!("major axis      {:.6}", mesh.major_axis());
-    println!(
-        "mean edge       {:.6} ({:.2} sigma at the default sigma 0.005 x major axis)",
-        mesh.mean_edge_length(),
-        mesh.mean_edge_length() / (0.005 * mesh.major_axis()).max(f64::MIN_POSITIVE)
+    let mut out = Facts::new(!a.quiet);
+    out.line("file", &a.mesh.display().to_string(), json!(a.mesh));
+    out.line(
+        "vertices",
+        &mesh.num_vertices().to_string(),
+        json!(mesh.num_vertices()),
     );
-    println!("components      {}", topo.num_components());
-    println!("boundary loops  {}", topo.boundary_loops().len());
+    out.line(
+        "faces",
+        &mesh.num_faces().to_string(),
+        json!(mesh.num_faces()),
+    );
+    out.line(
+        "edges",
+        &topo.num_edges().to_string(),
+        json!(topo.num_edges()),
+    );
+    out.line(
+        "bbox min",
+        &format!("{:.6} {:.6} {:.6}", lo.x, lo.y, lo.z),
+        json!([lo.x, lo.y, lo.z]),
+    );
+    out.line(
+        "bbox max",
+        &format!("{:.6} {:.6} {:.6}", hi.x, hi.y, hi.z),
+        json!([hi.x, hi.y, hi.z]),
+    );
+    out.line(
+        "major axis",
+        &format!("{:.6}", mesh.major_axis()),
+        json!(mesh.major_axis()),
+    );
+    let edge_sigmas = mesh.mean_edge_length() / (0.005 * mesh.major_axis()).max(f64::MIN_POSITIVE);
+    out.line(
+        "mean edge",
+        &format!(
+            "{:.6} ({edge_sigmas:.2} sigma at the default sigma 0.005 x major axis)",
+            mesh.mean_edge_length()
+        ),
+        json!(mesh.mean_edge_length()),
+    );
+    out.line(
+        "components",
+        &topo.num_components().to_string(),
+        json!(topo.num_components()),
+    );
+    let loops = topo.boundary_loops().len();
+    out.line("boundary loops", &loops.to_string(), json!(loops));
     match topo.genus() {
-        Some(g) => println!("genus           {g}"),
-        None => println!("genus           - (not a closed manifold)"),
+        Some(g) => out.line("genus", &g.to_string(), json!(g)),
+        None => out.line("genus", "- (not a closed manifold)", json!(null)),
     }
     let patches = mesh.patches.as_ref().map(|p| {
         let mut ids = p.clone();
@@ -50,19 +85,20 @@ pub fn info(a: &InfoArgs) -> Result<()> {
         ids.dedup();
         ids.len()
     });
-    println!(
-        "patches         {}",
-        patches.map_or("none".to_string(), |n| n.to_string())
+    out.line(
+        "patches",
+        &patches.map_or("none".to_string(), |n| n.to_string()),
+        json!(patches),
     );
     if let Some(parts) = &loaded.parts {
         let mut ids = parts.clone();
         ids.sort_unstable();
         ids.dedup();
-        println!("parts           {}", ids.len());
+        out.line("parts", &ids.len().to_string(), json!(ids.len()));
     }
-    println!(
-        "feature edges   {} ({} from {})",
-        count(EdgeKind::Feature),
+    let features = count(EdgeKind::Feature);
+    let text = format!(
+        "{features} ({} from {})",
         if mesh.patches.is_some() {
             "patch boundaries"
         } else {
@@ -74,14 +110,22 @@ pub fn info(a: &InfoArgs) -> Result<()> {
             format!("{} deg", a.feature_angle)
         }
     );
-    println!("signed volume   {:.6e}", mesh.signed_volume());
+    out.line("feature edges", &text, json!(features));
+    out.line(
+        "signed volume",
+        &format!("{:.6e}", mesh.signed_volume()),
+        json!(mesh.signed_volume()),
+    );
     // Segment for the table when the file has no patches, without changing the
     // feature-edge count above (which then follows the dihedral angle).
     let ids = match &mesh.patches {
         Some(p) => p.clone(),
         None => segment_by_features(mesh, &topo, a.feature_angle),
     };
-    print_patch_table(mesh, &ids, a.classify_tolerance, mesh.patches.is_none());
+    let table = patch_table(mesh, &ids, a.classify_tolerance, mesh.patches.is_none());
+    for line in &table {
+        out.raw(line);
+    }
     let mut problems = Vec::new();
     if !topo.non_manifold_edges().is_empty() {
         problems.push(format!(
@@ -106,21 +150,58 @@ pub fn info(a: &InfoArgs) -> Result<()> {
         problems.push(w.to_string());
     }
     if problems.is_empty() {
-        println!("problems        none");
+        out.raw("problems        none");
     } else {
-        println!("problems");
-        for p in problems {
-            println!("  - {p}");
+        out.raw("problems");
+        for p in &problems {
+            out.raw(&format!("  - {p}"));
         }
+    }
+    out.facts.insert("problems".into(), json!(problems));
+    out.facts.insert("patch_table".into(), json!(table));
+    if let Some(path) = &a.json {
+        let text = serde_json::to_string_pretty(&out.facts)?;
+        wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, text.as_bytes()))?;
     }
     Ok(())
 }
 
+/// The printed lines of `info` and the same facts as JSON (keys in snake case).
+struct Facts {
+    print: bool,
+    facts: serde_json::Map<String, serde_json::Value>,
+}
+
+impl Facts {
+    fn new(print: bool) -> Self {
+        Self {
+            print,
+            facts: serde_json::Map::new(),
+        }
+    }
+
+    /// A `label  text` line, and `value` under the label's key.
+    fn line(&mut self, label: &str, text: &str, value: serde_json::Value) {
+        if self.print {
+            println!("{label:<16}{text}");
+        }
+        self.facts.insert(label.replace(' ', "_"), value);
+    }
+
+    /// A printed line only.
+    fn raw(&self, text: &str) {
+        if self.print {
+            println!("{text}");
+        }
+    }
+}
+
 /// One line per patch: id, size, fitted kind, RMS residual relative to the
 /// major axis, and whether preparation snaps it onto an exact primitive.
-fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: bool) {
+fn patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: bool) -> Vec<String> {
     let infos = classify_patches(mesh, ids, tolerance);
-    println!(
+    let mut lines = Vec::new();
+    lines.push(format!(
         "patch fits      {} patches{} (RMS distance / major axis; kinds up to {tolerance:.0e} taken as exact)",
         infos.len(),
         if segmented {
@@ -128,7 +209,7 @@ fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: boo
         } else {
             ""
         }
-    );
+    ));
     // Which curved patches `wnoffset prepare` would remesh onto their exact
     // primitive (vertices on it and determining it), so a user can see why a
     // hole keeps or loses its radius.
@@ -152,13 +233,14 @@ fn print_patch_table(mesh: &TriMesh, ids: &[u32], tolerance: f64, segmented: boo
             _ => ("-", "too small to fit".to_string(), String::new()),
         };
         *counts.entry(kind).or_insert(0usize) += 1;
-        println!(
+        lines.push(format!(
             "  patch {:>5}  faces {:>6}  vertices {:>6}  {:<8}  rms {rms}{shape}{exact}",
             p.id, p.faces, p.vertices, kind
-        );
+        ));
     }
     let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
-    println!("patch kinds     {}", summary.join(", "));
+    lines.push(format!("patch kinds     {}", summary.join(", ")));
+    lines
 }
 
 /// The size parameters of a fitted shape, model units.

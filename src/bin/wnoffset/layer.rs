@@ -4,10 +4,10 @@ use crate::{LoadArgs, load};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::path::PathBuf;
-use wnoffset::layer::{build_layer, offset_surfaces};
+use wnoffset::layer::{build_layer, offset_surfaces_with};
 use wnoffset::mesh::io::parse_obj_with_polygons;
 use wnoffset::mesh::{MeshFormat, suitability};
-use wnoffset::offset::{Distance, OffsetParams};
+use wnoffset::offset::{Distance, OffsetParams, ProgressEvent};
 
 /// Arguments of `wnoffset layer`.
 #[derive(Args)]
@@ -26,6 +26,12 @@ pub(crate) struct LayerArgs {
     /// Gaussian width of the field, relative to the major axis.
     #[arg(long, default_value_t = 0.005)]
     sigma: f64,
+    /// Also write the layer's figures (cells, quality, per-layer offset reports) as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// No progress bar or summary line.
+    #[arg(long)]
+    quiet: bool,
     #[command(flatten)]
     load: LoadArgs,
 }
@@ -68,11 +74,54 @@ pub(crate) fn layer(a: &LayerArgs) -> Result<()> {
         sigma: a.sigma,
         ..OffsetParams::default()
     };
-    let (surfaces, _) = offset_surfaces(&mesh, d, a.layers, &params)?;
+    let bar = crate::progress::bar(a.quiet, a.layers as u64, "layer {pos}/{len} {msg}");
+    let cancel = crate::interrupt::token();
+    let (surfaces, reports) = offset_surfaces_with(
+        &mesh,
+        d,
+        a.layers,
+        &params,
+        &mut |k, e| match *e {
+            ProgressEvent::StepStarted { step, planned, .. } => {
+                bar.set_position(k as u64 - 1);
+                bar.set_message(format!("offset step {step}/{planned}"));
+            }
+            ProgressEvent::Iteration { iteration, .. } => {
+                bar.set_message(format!("offset LM {iteration}"));
+            }
+            ProgressEvent::StepFinished { .. } => {}
+        },
+        &cancel,
+    )?;
+    bar.finish_and_clear();
+    if cancel.is_cancelled() {
+        return Err(crate::exit::Stop::Interrupted(format!(
+            "interrupted after {} of {} layers; nothing written",
+            surfaces.len() - 1,
+            a.layers
+        ))
+        .into());
+    }
     let layer = build_layer(&surfaces, &polygons, d >= 0.0)?;
     layer.write_vtk(&a.output)?;
     let q = layer.quality();
     let quads = polygons.iter().filter(|p| p.len() == 4).count();
+    if let Some(path) = &a.json {
+        let json = serde_json::to_string_pretty(&serde_json::json!({
+            "polygons": polygons.len(),
+            "quads": quads,
+            "layers": a.layers,
+            "cells": layer.cells.len(),
+            "scaled_jacobian_min": q.min,
+            "scaled_jacobian_mean": q.mean,
+            "inverted_cells": q.inverted,
+            "offsets": reports,
+        }))?;
+        wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    }
+    if a.quiet {
+        return Ok(());
+    }
     eprintln!(
         "layer {} -> {}: {} polygons ({quads} quads) x {} layers = {} cells; corner scaled Jacobian min {:.4}, mean {:.4}, {} cells with a corner <= 0",
         a.input.display(),

@@ -1,13 +1,17 @@
 //! `wnoffset`: the command-line face of the library. Each subcommand lives in
 //! its own file; this one holds the argument definitions and the dispatch.
 
+mod batch;
 mod bench;
 mod check;
+mod exit;
 mod field;
 mod info;
+mod interrupt;
 mod layer;
 mod offset;
 mod prepare;
+mod progress;
 mod slice;
 
 use anyhow::{Context, Result};
@@ -126,6 +130,12 @@ struct InfoArgs {
     /// exactly its simplest fitted kind (plane, sphere, cylinder, cone, quadric).
     #[arg(long, default_value_t = wnoffset::mesh::patches::DEFAULT_CLASSIFY_TOLERANCE)]
     classify_tolerance: f64,
+    /// Also write the facts as JSON to this file (atomically).
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Print nothing (with --json: only the file).
+    #[arg(long)]
+    quiet: bool,
     #[command(flatten)]
     load: LoadArgs,
 }
@@ -217,10 +227,27 @@ struct SliceArgs {
 
 #[derive(Args)]
 struct CheckArgs {
-    /// Input mesh (OBJ, PLY, STL, OFF); with no OUTPUT, the one mesh to check.
-    input: PathBuf,
-    /// Output mesh: an offset of INPUT with its connectivity (read without repairs).
-    output: Option<PathBuf>,
+    /// `INPUT`: the one mesh to check; `INPUT OUTPUT`: an input and its
+    /// offset (the output read without repairs); more meshes or folders: a
+    /// batch, each checked alone, or against its offset in --offsets.
+    #[arg(required = true, value_name = "MESH")]
+    meshes: Vec<PathBuf>,
+    /// A batch's offsets: each input's is `DIR/<name>.<ext>` (as `wnoffset
+    /// offset --out-dir DIR` writes them).
+    #[arg(long, value_name = "DIR")]
+    offsets: Option<PathBuf>,
+    /// Bounds the figures must meet, else the exit status is 1 (the missed
+    /// ones are named): comma-separated `FIGURE OP BOUND` with OP one of
+    /// < <= > >= ==, and FIGURE one of self_intersections, flipped,
+    /// dihedral_mean, dihedral_p95 (degrees), p05, median, p95 (smooth
+    /// distance / target, need --target), min_angle (degrees); `targets`
+    /// stands for the five of docs/RESULTS.md:
+    /// self_intersections==0,flipped==0,dihedral_mean<1,p05>=0.98,p95<=1.02,min_angle>=10.
+    #[arg(long, value_name = "LIST")]
+    require: Vec<String>,
+    /// No table (errors and missed requirements still print).
+    #[arg(long)]
+    quiet: bool,
     /// Target offset distance: `2%` of the input's bounding-box major axis, or
     /// model units; negative for an inward offset. Distances are also given / target.
     #[arg(long, allow_hyphen_values = true, value_name = "D")]
@@ -251,6 +278,8 @@ struct CheckArgs {
     samples: usize,
     #[command(flatten)]
     load: LoadArgs,
+    #[command(flatten, next_help_heading = "Batch")]
+    batch: batch::BatchArgs,
 }
 
 #[derive(Args)]
@@ -343,8 +372,26 @@ struct BenchPrepareArgs {
     tuning: prepare::PrepareTuning,
 }
 
-fn main() -> Result<()> {
+fn main() -> std::process::ExitCode {
+    quit_quietly_on_a_closed_pipe();
+    // clap itself exits with 2 on a usage error.
     let cli = Cli::parse();
+    exit::exit_code(run(cli))
+}
+
+/// `wnoffset info mesh.obj | head` ends quietly when `head` stops reading,
+/// as Unix tools do, instead of panicking on the failed write (Rust ignores
+/// SIGPIPE by default).
+fn quit_quietly_on_a_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: restoring a signal's default disposition at the start of
+    // `main`, before any thread exists, has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info(a) => info::info(&a),
         Command::Offset(a) => offset::offset(&a),
@@ -359,10 +406,18 @@ fn main() -> Result<()> {
     }
 }
 
+/// Where a command's messages go: stderr for one file, a log for each file of a batch.
+pub(crate) type Say<'a> = &'a (dyn Fn(&str) + Sync);
+
 fn load(path: &Path, options: &LoadOptions) -> Result<LoadedMesh> {
+    load_with(path, options, &|m: &str| eprintln!("{m}"))
+}
+
+/// [`load`], its warnings through `say`.
+pub(crate) fn load_with(path: &Path, options: &LoadOptions, say: Say) -> Result<LoadedMesh> {
     let loaded = load_mesh(path, options)?;
     for w in &loaded.warnings {
-        eprintln!("warning: {}: {w}", path.display());
+        say(&format!("warning: {}: {w}", path.display()));
     }
     Ok(loaded)
 }

@@ -1,14 +1,17 @@
 //! `wnoffset offset`: offset a mesh by a signed distance.
 
-use crate::{LoadArgs, load};
+use crate::batch::{self, BatchArgs, Done, Figures};
+use crate::exit::Stop;
+use crate::{LoadArgs, Say};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use wnoffset::mesh::{
     LoadedMesh, MeshError, PrepareOptions, TriMesh, prepare, save_mesh, suitability,
 };
-use wnoffset::metrics::{MetricsOptions, compute_report};
+use wnoffset::metrics::{MetricsOptions, Requirement, compute_report};
 use wnoffset::offset::{
     CancelToken, Controls, Distance, GuardOptions, LinearSolver, OffsetParams, Offsetter,
     PcgOptions, Preconditioner, ProgressEvent, QuadricPatches, RelaxOptions, RepairOptions, Scheme,
@@ -18,11 +21,19 @@ use wnoffset::offset::{
 /// Arguments of `wnoffset offset`.
 #[derive(Args)]
 pub(crate) struct OffsetArgs {
-    /// Input mesh (OBJ, PLY, STL, OFF).
-    input: PathBuf,
-    /// Output mesh (OBJ or PLY; keeps the input's connectivity and patch groups).
-    #[arg(short, long)]
-    output: PathBuf,
+    /// Input meshes (OBJ, PLY, STL, OFF), or folders of them; more than one
+    /// needs --out-dir.
+    #[arg(required = true, value_name = "INPUT")]
+    inputs: Vec<PathBuf>,
+    /// Output mesh (OBJ, PLY, OFF or STL by extension; keeps the input's
+    /// connectivity and patch groups).
+    #[arg(
+        short,
+        long,
+        conflicts_with = "out_dir",
+        required_unless_present = "out_dir"
+    )]
+    output: Option<PathBuf>,
     /// Signed distance, > 0 outward: model units, or `2%` of the bounding box's major axis.
     #[arg(long, allow_hyphen_values = true)]
     distance: String,
@@ -103,12 +114,30 @@ pub(crate) struct OffsetArgs {
     /// .partid file exists, else patches).
     #[arg(long, value_enum)]
     groups: Option<GroupsArg>,
-    /// Write parameters, per-step energies, iterations and timings as JSON.
-    #[arg(long)]
-    report: Option<PathBuf>,
-    /// No progress bar.
+    /// Write parameters, per-step energies, iterations, timings and the
+    /// metrics of `wnoffset check` as JSON (atomically).
+    #[arg(long, visible_alias = "report", value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Bounds the result must meet, else the exit status is 1: e.g.
+    /// `dihedral_mean<1,p05>=0.98`, or `targets` for the five of docs/RESULTS.md
+    /// (see `wnoffset check --help`).
+    #[arg(long, value_name = "LIST")]
+    require: Vec<String>,
+    /// No progress bar or messages (errors still print).
     #[arg(long)]
     quiet: bool,
+    /// Write each input's offset, JSON report and log into DIR (as
+    /// `<name>.<ext>`, `<name>.json`, `<name>.log`) and a summary table.
+    #[arg(help_heading = BATCH, long, value_name = "DIR")]
+    out_dir: Option<PathBuf>,
+    /// Output format of --out-dir (default: the input's).
+    #[arg(help_heading = BATCH, long, value_enum)]
+    format: Option<FormatArg>,
+    /// Offset again inputs whose output in --out-dir already exists.
+    #[arg(help_heading = BATCH, long)]
+    force: bool,
+    #[command(flatten, next_help_heading = BATCH)]
+    batch: BatchArgs,
     /// Never remesh automatically, even when the input is unsuitable for the field.
     #[arg(help_heading = INPUT, long)]
     no_prepare: bool,
@@ -118,6 +147,8 @@ pub(crate) struct OffsetArgs {
     load: LoadArgs,
 }
 
+/// `offset --help` heading of many inputs.
+const BATCH: &str = "Batch";
 /// `offset --help` heading of the input's preparation.
 const INPUT: &str = "Input";
 /// `offset --help` heading of the knobs of each stage (the module docs of
@@ -140,6 +171,19 @@ pub(crate) enum StartArg {
     None,
     /// From the step's sharp offset where it is embedded.
     Miter,
+}
+
+/// `--format` values.
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum FormatArg {
+    /// Wavefront OBJ (with patch groups).
+    Obj,
+    /// Binary PLY.
+    Ply,
+    /// OFF.
+    Off,
+    /// Binary STL.
+    Stl,
 }
 
 /// `--scheme` values.
@@ -178,12 +222,171 @@ impl LinearSolverArg {
     }
 }
 
-/// Runs `wnoffset offset`.
+/// Runs `wnoffset offset`: one input to `--output`, or a batch into `--out-dir`.
 pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
-    if same_file(&a.input, &a.output) {
+    let requirements = parse_requirements(&a.require)?;
+    let cancel = crate::interrupt::token();
+    let Some(dir) = &a.out_dir else {
+        let ([input], Some(output)) = (a.inputs.as_slice(), &a.output) else {
+            bail!("several inputs need --out-dir DIR instead of --output");
+        };
+        if input.is_dir() {
+            bail!(
+                "{} is a folder: offset its meshes with --out-dir DIR",
+                input.display()
+            );
+        }
+        let say = |m: &str| {
+            if !a.quiet {
+                eprintln!("{m}");
+            }
+        };
+        let done = offset_one(
+            a,
+            input,
+            output,
+            a.json.as_deref(),
+            &requirements,
+            &say,
+            &cancel,
+        )?;
+        return single_file_exit(done);
+    };
+    let files = batch::expand_inputs(&a.inputs, a.batch.shard)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let rows = batch::run_jobs(&files, a.batch.jobs, a.quiet, &cancel, |input| {
+        let ext = match a.format {
+            Some(FormatArg::Obj) => "obj".to_string(),
+            Some(FormatArg::Ply) => "ply".into(),
+            Some(FormatArg::Off) => "off".into(),
+            Some(FormatArg::Stl) => "stl".into(),
+            None => input
+                .extension()
+                .map_or("obj".into(), |e| e.to_string_lossy().to_lowercase()),
+        };
+        let name = batch::stem(input);
+        let output = dir.join(format!("{name}.{ext}"));
+        let json = dir.join(format!("{name}.json"));
+        if output.exists() && !a.force {
+            return Ok(skipped(output, &json, &requirements));
+        }
+        let log = Mutex::new(String::new());
+        let say = |m: &str| {
+            if let Ok(mut log) = log.lock() {
+                log.push_str(m);
+                log.push('\n');
+            }
+        };
+        let done = offset_one(a, input, &output, Some(&json), &requirements, &say, &cancel);
+        if let Err(e) = &done {
+            say(&format!("error: {e:#}"));
+        }
+        let text = log.into_inner().unwrap_or_default();
+        wnoffset::mesh::io::write_atomic(&dir.join(format!("{name}.log")), |w| {
+            std::io::Write::write_all(w, text.as_bytes())
+        })?;
+        done
+    });
+    let summary = a
+        .batch
+        .summary
+        .clone()
+        .unwrap_or_else(|| batch::summary_path(dir, a.batch.shard));
+    batch::write_summary(&summary, &rows)?;
+    if !a.quiet {
+        eprintln!("summary: {}", summary.display());
+    }
+    batch::batch_exit(&rows)
+}
+
+/// A single file's exit: a missed requirement or an interrupt is an error
+/// of its own kind (exit status 1 or 130).
+fn single_file_exit(done: Done) -> Result<()> {
+    if done.interrupted {
+        return Err(Stop::Interrupted(
+            "interrupted: the last finished step is saved, marked partial in the report".into(),
+        )
+        .into());
+    }
+    let missed: Vec<String> = done
+        .verdicts
+        .iter()
+        .filter(|v| !v.met)
+        .map(ToString::to_string)
+        .collect();
+    if missed.is_empty() {
+        Ok(())
+    } else {
+        Err(Stop::Missed(format!("requirements missed: {}", missed.join("; "))).into())
+    }
+}
+
+/// `--require` lists as requirements.
+pub(crate) fn parse_requirements(lists: &[String]) -> Result<Vec<Requirement>> {
+    let mut out = Vec::new();
+    for list in lists {
+        out.extend(Requirement::parse_list(list)?);
+    }
+    Ok(out)
+}
+
+/// The row of an input whose output is already there, with the figures of
+/// its JSON report when that is there too.
+fn skipped(output: PathBuf, json: &Path, requirements: &[Requirement]) -> Done {
+    let report = std::fs::read_to_string(json)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let get = |f: wnoffset::metrics::Figure| report.as_ref().and_then(|r| figure_in_json(r, f));
+    Done {
+        output: Some(output),
+        steps: report
+            .as_ref()
+            .and_then(|r| r.pointer("/offset/steps"))
+            .and_then(|s| s.as_array().map(Vec::len)),
+        faces: report
+            .as_ref()
+            .and_then(|r| r.pointer("/metrics/output/faces"))
+            .and_then(serde_json::Value::as_u64)
+            .map(|f| f as usize),
+        figures: Figures::from_lookup(get),
+        verdicts: batch::verdicts(requirements, get),
+        interrupted: false,
+        skipped: true,
+    }
+}
+
+/// A figure read back from a report `wnoffset offset --json` wrote.
+fn figure_in_json(r: &serde_json::Value, f: wnoffset::metrics::Figure) -> Option<f64> {
+    use wnoffset::metrics::Figure;
+    let at = match f {
+        Figure::SelfIntersections => "/metrics/self_intersections/num_faces",
+        Figure::Flipped => "/metrics/flipped_faces/count",
+        Figure::DihedralMean => "/metrics/dihedral/mean_deg",
+        Figure::DihedralP95 => "/metrics/dihedral/p95_deg",
+        Figure::P05 => "/metrics/distance/smooth/relative/p05",
+        Figure::Median => "/metrics/distance/smooth/relative/median",
+        Figure::P95 => "/metrics/distance/smooth/relative/p95",
+        Figure::MinAngle => "/metrics/output_quality/min_angle_deg",
+    };
+    r.pointer(at).and_then(serde_json::Value::as_f64)
+}
+
+/// Offsets `input` into `output` (and its report into `json`), telling the
+/// user through `say`; the figures are measured when a report or a
+/// requirement asks for them. On Ctrl-C the last finished step is saved.
+fn offset_one(
+    a: &OffsetArgs,
+    input_path: &Path,
+    output: &Path,
+    json: Option<&Path>,
+    requirements: &[Requirement],
+    say: Say,
+    cancel: &CancelToken,
+) -> Result<Done> {
+    if same_file(input_path, output) {
         bail!(
-            "refusing to overwrite the input {}: choose another --output",
-            a.input.display()
+            "refusing to overwrite the input {}: choose another output",
+            input_path.display()
         );
     }
     let distance = Distance::parse(&a.distance).map_err(anyhow::Error::msg)?;
@@ -191,7 +394,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         None => QuadricPatches::None,
         Some(text) => parse_quadric(text)?,
     };
-    let mut loaded = match load(&a.input, &a.load.options()) {
+    let mut loaded = match crate::load_with(input_path, &a.load.options(), say) {
         // Preparation welds cracks anyway (as `wnoffset prepare` does); with it
         // on, a cracked export is welded by just enough to close them.
         Err(e) if !a.no_prepare => {
@@ -203,26 +406,239 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             else {
                 return Err(e);
             };
-            eprintln!(
+            say(&format!(
                 "{count} boundary vertices have a near twin: welding them at {suggested_eps:e} \
                  before preparing (--no-prepare reports the cracks instead)"
-            );
+            ));
             let mut options = a.load.options();
             options.validate.weld = Some(*suggested_eps);
-            load(&a.input, &options)?
+            crate::load_with(input_path, &options, say)?
         }
         loaded => loaded?,
     };
     let segment_if_none = quadric != QuadricPatches::None;
     if segment_if_none && loaded.mesh.patches.is_none() && a.patches.patches.is_none() {
-        eprintln!(
+        say(&format!(
             "the input has no patch ids: segmenting it by the {} degree feature angle for --quadric",
             a.feature_angle
-        );
+        ));
     }
     a.patches
         .apply(&mut loaded, a.feature_angle, segment_if_none)?;
-    let params = OffsetParams {
+    let params = params(a, distance, quadric);
+    // Before a preparation that can take longer than the refusal; per-group
+    // distances are checked by the engine.
+    if a.distance_map.is_none() && a.fix.is_none() {
+        check_offset_request(&loaded.mesh, &params)?;
+    } else {
+        params.validate().map_err(anyhow::Error::msg)?;
+    }
+    let (input, prepared_summary) = offset_input(
+        &loaded,
+        input_path,
+        a.sigma,
+        a.feature_angle,
+        a.no_prepare,
+        say,
+        !a.quiet && a.out_dir.is_none(),
+    )?;
+    let controls = controls(a, &loaded, &input, prepared_summary.is_some())?;
+    let mut run = Offsetter::with_controls(&input, &params, &controls)?;
+    if params.solve.quadric != QuadricPatches::None {
+        let ids: Vec<String> = run.quadric_patch_ids().iter().map(u32::to_string).collect();
+        say(&format!(
+            "quadric regularization on patches: {}",
+            ids.join(", ")
+        ));
+    }
+    // A bar only for a single file; a batch shows one for its files.
+    let bar = if a.quiet || a.out_dir.is_some() {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(run.planned_steps() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] step {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    // The last step that finished before Ctrl-C: the one saved if it comes.
+    let mut finished = 0;
+    let mut on_event = |e: &ProgressEvent| match *e {
+        ProgressEvent::StepStarted { step, planned, .. } => {
+            bar.set_length(planned as u64);
+            bar.set_position(step as u64 - 1);
+        }
+        ProgressEvent::Iteration {
+            iteration, energy, ..
+        } => {
+            bar.set_message(format!("LM {iteration}, energy {energy:.3e}"));
+        }
+        ProgressEvent::StepFinished { step, .. } => {
+            if !cancel.is_cancelled() {
+                finished = step;
+            }
+            bar.set_position(step as u64);
+        }
+    };
+    run.run(&mut on_event, cancel)?;
+    bar.finish_and_clear();
+    if cancel.is_cancelled() {
+        return save_partial(&run, finished, output, json, say);
+    }
+    let mesh = run.mesh();
+    save_mesh(output, &mesh).with_context(|| format!("saving {}", output.display()))?;
+    let report = run.report();
+    tell_outcome(input_path, output, &run, &input, &mesh, &controls, say);
+    let mut done = Done {
+        output: Some(output.to_path_buf()),
+        steps: Some(report.steps.len()),
+        faces: Some(mesh.num_faces()),
+        ..Done::default()
+    };
+    if json.is_some() || !requirements.is_empty() {
+        // The metrics of `wnoffset check`, so one file says what was asked and what came out.
+        let options = MetricsOptions {
+            feature_angle_deg: a.feature_angle,
+            target: Some(report.target),
+            // Part ids follow the input's faces; after preparation they no longer apply.
+            parts: if prepared_summary.is_none() {
+                loaded.parts.clone()
+            } else {
+                None
+            },
+            ..MetricsOptions::default()
+        };
+        let spinner = crate::progress::spinner(
+            a.quiet || a.out_dir.is_some(),
+            "measuring (the metrics of `wnoffset check`)",
+        );
+        let metrics = compute_report(&input, &mesh, &options);
+        spinner.finish_and_clear();
+        let metrics = metrics?;
+        done.figures = Figures::of(&metrics);
+        done.verdicts = batch::verdicts(requirements, |f| f.of_offset(&metrics));
+        for v in &done.verdicts {
+            say(&format!("  requirement {v}"));
+        }
+        if let Some(path) = json {
+            let json = serde_json::to_string_pretty(&serde_json::json!({
+                "offset": report,
+                "prepared": prepared_summary,
+                "metrics": metrics,
+                "requirements": done.verdicts,
+            }))?;
+            wnoffset::mesh::io::write_atomic(path, |w| {
+                std::io::Write::write_all(w, json.as_bytes())
+            })?;
+        }
+    }
+    Ok(done)
+}
+
+/// After Ctrl-C: saves the mesh of step `finished` (the input when none
+/// finished) and a report marked partial, both atomically.
+fn save_partial(
+    run: &Offsetter,
+    finished: usize,
+    output: &Path,
+    json: Option<&Path>,
+    say: Say,
+) -> Result<Done> {
+    let mesh = run.mesh_at(finished).unwrap_or_else(|| run.mesh());
+    save_mesh(output, &mesh).with_context(|| format!("saving {}", output.display()))?;
+    say(&format!(
+        "interrupted: saved step {finished} of {} to {} (partial)",
+        run.planned_steps(),
+        output.display()
+    ));
+    if let Some(path) = json {
+        let json = serde_json::to_string_pretty(&serde_json::json!({
+            "partial": true,
+            "finished_steps": finished,
+            "offset": run.report(),
+        }))?;
+        wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    }
+    Ok(Done {
+        output: Some(output.to_path_buf()),
+        steps: Some(finished),
+        faces: Some(mesh.num_faces()),
+        interrupted: true,
+        ..Done::default()
+    })
+}
+
+/// The run's closing lines: replanned and given-back steps, per-group
+/// distances, fixed groups' displacement, an early stop, the summary line.
+#[allow(clippy::too_many_arguments)]
+fn tell_outcome(
+    input_path: &Path,
+    output: &Path,
+    run: &Offsetter,
+    input: &TriMesh,
+    mesh: &TriMesh,
+    controls: &Controls,
+    say: Say,
+) {
+    let report = run.report();
+    let total: f64 = report.steps.iter().map(|s| s.seconds.total).sum();
+    for s in report.steps.iter().filter(|s| s.replanned) {
+        say(&format!(
+            "  step {}: given back whole to avoid self-intersections, replanned as two half steps",
+            s.step
+        ));
+    }
+    for s in report.steps.iter().filter(|s| s.given_back) {
+        say(&format!(
+            "  step {}: a compensating step that moved the distance away from the target, given back",
+            s.step
+        ));
+    }
+    if let Some(last) = report.measured_groups.last() {
+        for (g, t) in &report.group_targets {
+            let m = last.get(g).copied().unwrap_or(f64::NAN);
+            say(&format!(
+                "  group {g}: target {t:.6}, median {m:.6} ({:+.2}%)",
+                100.0 * (m - t) / t.abs().max(f64::MIN_POSITIVE)
+            ));
+        }
+    }
+    if !controls.fixed.is_empty() {
+        let moved = input
+            .positions
+            .iter()
+            .zip(&mesh.positions)
+            .zip(fixed_vertices(input, controls))
+            .filter(|(_, f)| *f)
+            .map(|((p, q), _)| p.distance(*q))
+            .fold(0.0, f64::max);
+        say(&format!(
+            "  fixed groups: max vertex displacement {moved:e}"
+        ));
+    }
+    if report.stalled {
+        say(&format!(
+            "warning: stopped early: the last {} steps could not move the surface without new self-intersections or flipped faces, so each was given back whole; the output is the last mesh that moved",
+            wnoffset::offset::MAX_STALLED_STEPS
+        ));
+    }
+    say(&format!(
+        "offset {} -> {}: {} steps in {:.1} s, target {:.6}, smooth-region median {}",
+        input_path.display(),
+        output.display(),
+        report.steps.len(),
+        total,
+        report.target,
+        report
+            .measured
+            .last()
+            .map_or("not measured".to_string(), |m| format!("{m:.6}"))
+    ));
+}
+
+/// The engine's parameters from the flags.
+fn params(a: &OffsetArgs, distance: Distance, quadric: QuadricPatches) -> OffsetParams {
+    OffsetParams {
         distance,
         sigma: a.sigma,
         o_hat: a.o_hat,
@@ -260,120 +676,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             enabled: !a.no_relax,
             passes: a.relax_passes,
         },
-    };
-    // Before a preparation that can take longer than the refusal; per-group
-    // distances are checked by the engine.
-    if a.distance_map.is_none() && a.fix.is_none() {
-        check_offset_request(&loaded.mesh, &params)?;
-    } else {
-        params.validate().map_err(anyhow::Error::msg)?;
     }
-    let (input, prepared_summary) =
-        offset_input(&loaded, &a.input, a.sigma, a.feature_angle, a.no_prepare)?;
-    let controls = controls(a, &loaded, &input, prepared_summary.is_some())?;
-    let mut run = Offsetter::with_controls(&input, &params, &controls)?;
-    if params.solve.quadric != QuadricPatches::None {
-        let ids: Vec<String> = run.quadric_patch_ids().iter().map(u32::to_string).collect();
-        eprintln!("quadric regularization on patches: {}", ids.join(", "));
-    }
-    let bar = if a.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(run.planned_steps() as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] step {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let cancel = CancelToken::new();
-    let mut on_event = |e: &ProgressEvent| match *e {
-        ProgressEvent::StepStarted { step, planned, .. } => {
-            bar.set_length(planned as u64);
-            bar.set_position(step as u64 - 1);
-        }
-        ProgressEvent::Iteration {
-            iteration, energy, ..
-        } => {
-            bar.set_message(format!("LM {iteration}, energy {energy:.3e}"));
-        }
-        ProgressEvent::StepFinished { step, .. } => bar.set_position(step as u64),
-    };
-    run.run(&mut on_event, &cancel)?;
-    bar.finish_and_clear();
-    let mesh = run.mesh();
-    save_mesh(&a.output, &mesh).with_context(|| format!("saving {}", a.output.display()))?;
-    let report = run.report();
-    let total: f64 = report.steps.iter().map(|s| s.seconds.total).sum();
-    for s in report.steps.iter().filter(|s| s.replanned) {
-        eprintln!(
-            "  step {}: given back whole to avoid self-intersections, replanned as two half steps",
-            s.step
-        );
-    }
-    for s in report.steps.iter().filter(|s| s.given_back) {
-        eprintln!(
-            "  step {}: a compensating step that moved the distance away from the target, given back",
-            s.step
-        );
-    }
-    if let Some(last) = report.measured_groups.last() {
-        for (g, t) in &report.group_targets {
-            let m = last.get(g).copied().unwrap_or(f64::NAN);
-            eprintln!(
-                "  group {g}: target {t:.6}, median {m:.6} ({:+.2}%)",
-                100.0 * (m - t) / t.abs().max(f64::MIN_POSITIVE)
-            );
-        }
-    }
-    if !controls.fixed.is_empty() {
-        let moved = input
-            .positions
-            .iter()
-            .zip(&mesh.positions)
-            .zip(fixed_vertices(&input, &controls))
-            .filter(|(_, f)| *f)
-            .map(|((p, q), _)| p.distance(*q))
-            .fold(0.0, f64::max);
-        eprintln!("  fixed groups: max vertex displacement {moved:e}");
-    }
-    if report.stalled {
-        eprintln!(
-            "warning: stopped early: the last {} steps could not move the surface without new self-intersections or flipped faces, so each was given back whole; the output is the last mesh that moved",
-            wnoffset::offset::MAX_STALLED_STEPS
-        );
-    }
-    eprintln!(
-        "offset {} -> {}: {} steps in {:.1} s, target {:.6}, smooth-region median {}",
-        a.input.display(),
-        a.output.display(),
-        report.steps.len(),
-        total,
-        report.target,
-        report
-            .measured
-            .last()
-            .map_or("not measured".to_string(), |m| format!("{m:.6}"))
-    );
-    if let Some(path) = &a.report {
-        // The metrics of `wnoffset check`, so one file says what was asked and what came out.
-        let options = MetricsOptions {
-            feature_angle_deg: a.feature_angle,
-            target: Some(report.target),
-            // Part ids follow the input's faces; after preparation they no longer apply.
-            parts: if prepared_summary.is_none() {
-                loaded.parts.clone()
-            } else {
-                None
-            },
-            ..MetricsOptions::default()
-        };
-        let metrics = compute_report(&input, &mesh, &options)?;
-        let json = serde_json::to_string_pretty(
-            &serde_json::json!({ "offset": report, "prepared": prepared_summary, "metrics": metrics }),
-        )?;
-        wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
-    }
-    Ok(())
 }
 
 /// Share of the bounding box's volume below which a negative signed volume
@@ -384,16 +687,16 @@ const INWARD_VOLUME_SHARE: f64 = 1e-2;
 /// normals point inward, and a positive distance, which moves along them,
 /// then moves it inward (OCCT's sewn wing, a test mesh of the gallery, is
 /// such a surface).
-fn warn_if_facing_inward(mesh: &TriMesh) {
+fn warn_if_facing_inward(mesh: &TriMesh, say: Say) {
     let Some((lo, hi)) = mesh.bounding_box() else {
         return;
     };
     let extent = hi - lo;
     let volume = mesh.signed_volume();
     if volume < -INWARD_VOLUME_SHARE * extent.x * extent.y * extent.z {
-        eprintln!(
+        say(&format!(
             "warning: the faces point inward (signed volume {volume:.4e}); a positive distance moves along their normals, into the part. Reverse the faces (e.g. --fix-orientation on a closed mesh) for an outward offset"
-        );
+        ));
     }
 }
 
@@ -422,29 +725,34 @@ pub(crate) fn offset_input(
     sigma: f64,
     feature_angle: f64,
     no_prepare: bool,
+    say: Say,
+    spin: bool,
 ) -> Result<(TriMesh, Option<String>)> {
-    warn_if_facing_inward(&loaded.mesh);
+    warn_if_facing_inward(&loaded.mesh, say);
     // Raw CAD tessellations (needles, part-long edges) do not resolve the Gaussian:
     // prepare them first, and say so; the output then has the prepared connectivity.
     let fit = suitability(&loaded.mesh, sigma * loaded.mesh.major_axis());
     if fit.suitable || no_prepare {
         if !fit.suitable {
-            eprintln!(
+            say(&format!(
                 "warning: the input is unsuitable for the field ({}); offsetting it as is (--no-prepare)",
                 fit.reasons.join("; ")
-            );
+            ));
         }
         return Ok((loaded.mesh.clone(), None));
     }
-    eprintln!(
+    say(&format!(
         "preparing the input first (disable with --no-prepare): {}",
         fit.reasons.join("; ")
-    );
+    ));
+    let spinner = crate::progress::spinner(!spin, "preparing: repairs, then remeshing");
     let prepared = prepare(
         &loaded.mesh,
         &offset_prepare_options(path, sigma, feature_angle),
-    )?;
-    eprintln!("{}", prepared.report);
+    );
+    spinner.finish_and_clear();
+    let prepared = prepared?;
+    say(&prepared.report.to_string());
     Ok((prepared.mesh, Some(prepared.report.to_string())))
 }
 

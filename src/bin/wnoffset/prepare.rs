@@ -19,6 +19,13 @@ pub(crate) struct PrepareArgs {
     /// Output mesh (OBJ keeps patch ids as `g patch_<id>` groups); never the input.
     #[arg(short, long)]
     output: PathBuf,
+    /// Also write what was done (the preparation's report and the
+    /// suitability before and after) as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long)]
+    quiet: bool,
     #[command(flatten)]
     tuning: PrepareTuning,
 }
@@ -123,15 +130,41 @@ pub(crate) fn prepare_cmd(a: &PrepareArgs) -> Result<()> {
     for w in &warnings {
         eprintln!("warning: {}: {w}", a.input.display());
     }
+    let say = |line: String| {
+        if !a.quiet {
+            println!("{line}");
+        }
+    };
     let options = a.tuning.options(&a.input);
     let before = suitability(&mesh, options.sigma_for(&mesh));
-    println!("file            {}", a.input.display());
-    println!("before          {before}");
-    let prepared = prepare(&mesh, &options)?;
-    println!("{}", prepared.report);
+    say(format!("file            {}", a.input.display()));
+    say(format!("before          {before}"));
+    let spinner = crate::progress::spinner(
+        a.quiet,
+        &format!(
+            "preparing {} faces: repairs, then remeshing",
+            mesh.num_faces()
+        ),
+    );
+    let prepared = prepare(&mesh, &options);
+    spinner.finish_and_clear();
+    let prepared = prepared?;
+    say(prepared.report.to_string());
     let after = suitability(&prepared.mesh, prepared.report.sigma);
-    println!("after           {after}");
+    say(format!("after           {after}"));
     save_mesh(&a.output, &prepared.mesh)?;
-    println!("written         {}", a.output.display());
+    say(format!("written         {}", a.output.display()));
+    if let Some(path) = &a.json {
+        let json = serde_json::to_string_pretty(&serde_json::json!({
+            "input": a.input,
+            "output": a.output,
+            "before": before.to_string(),
+            "after": after.to_string(),
+            "report": prepared.report.to_string(),
+            "faces": prepared.mesh.num_faces(),
+            "vertices": prepared.mesh.num_vertices(),
+        }))?;
+        wnoffset::mesh::io::write_atomic(path, |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    }
     Ok(())
 }
