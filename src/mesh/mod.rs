@@ -14,6 +14,7 @@ mod segment;
 mod shapes;
 mod sliver_patches;
 mod topology;
+mod torn_faces;
 mod trimesh;
 pub mod validation;
 
@@ -36,5 +37,6 @@ pub use shapes::{box_mesh, box_quads, icosphere};
 pub use sliver_patches::{MergedSliver, merge_sliver_patches};
 pub use topology::Topology;
 pub(crate) use topology::find_root;
+pub use torn_faces::{TornEdges, torn_edges};
 pub use trimesh::TriMesh;
 pub use validation::{ValidateOptions, validate};

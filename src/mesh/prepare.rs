@@ -17,6 +17,7 @@ use glam::DVec3;
 
 use super::remesh::{DEFAULT_CURVATURE_ANGLE, RemeshError, RemeshOptions, remesh};
 use super::sliver_patches::MergedSliver;
+use super::torn_faces::torn_edges;
 use super::validation::{ValidateOptions, find_cracks, validate_tracked};
 use super::{MeshError, Topology, TriMesh, Warning, inverted_faces};
 use crate::spatial::Bvh;
@@ -135,6 +136,12 @@ pub struct PrepareOptions {
     /// need more faces than this (default 5 million): a mistyped edge length
     /// should be an error, not an exhausted machine.
     pub max_faces: usize,
+    /// Prepare a mesh even when faces are torn across it ([`torn_edges`]:
+    /// long edges folding back beside faces that cross the surface, the mark
+    /// of shifted vertex indices). Default false: such a mesh is refused at
+    /// once, before a remeshing that would take minutes and give nothing
+    /// that can be offset.
+    pub allow_torn: bool,
     /// Name used for the mesh in error messages (default `mesh`).
     pub source: PathBuf,
 }
@@ -155,6 +162,7 @@ impl Default for PrepareOptions {
             sliver_width: DEFAULT_SLIVER_SIGMAS,
             primitive_tolerance: DEFAULT_PRIMITIVE_TOLERANCE,
             max_faces: 5_000_000,
+            allow_torn: false,
             source: PathBuf::from("mesh"),
         }
     }
@@ -365,6 +373,23 @@ pub enum PrepareError {
     /// An option is out of range.
     #[error("{0}")]
     BadOption(String),
+    /// Faces are torn across the mesh (see [`torn_edges`]).
+    #[error(
+        "{}: {count} edges of up to {longest_sigmas:.0} sigma (the median edge is {median_sigmas:.1} sigma) fold their faces back onto each other beside faces that pass through the surface, e.g. faces {first_faces:?}: the faces are torn across the part, as when vertex indices are shifted by a `v` line added or lost. Export the file again; --allow-torn prepares it anyway",
+        path.display()
+    )]
+    Torn {
+        /// The mesh's name.
+        path: PathBuf,
+        /// Torn edges.
+        count: usize,
+        /// The longest, in sigmas.
+        longest_sigmas: f64,
+        /// The median edge, in sigmas.
+        median_sigmas: f64,
+        /// Up to five of the faces beside them.
+        first_faces: Vec<u32>,
+    },
 }
 
 /// Smallest triangle angle of `mesh` in degrees (0 for a degenerate face, 180 when empty).
@@ -504,11 +529,24 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
     }
     report.warnings = validated.warnings;
     let topo = Topology::new(&m);
+    let sigma = options.sigma_for(&m);
+    if !options.allow_torn {
+        let torn = torn_edges(&m, &topo);
+        if !torn.is_empty() {
+            return Err(PrepareError::Torn {
+                path: path.to_path_buf(),
+                count: torn.edges.len(),
+                longest_sigmas: torn.longest / sigma,
+                median_sigmas: torn.median_edge / sigma,
+                first_faces: torn.faces.iter().copied().take(5).collect(),
+            });
+        }
+    }
     report.remaining_cracks =
         find_cracks(&m, &topo, ValidateOptions::default().crack_tolerance).map_or(0, |c| c.count);
     report.repair_seconds = start.elapsed().as_secs_f64();
 
-    report.sigma = options.sigma_for(&m);
+    report.sigma = sigma;
     report.min_angle_before = min_angle_deg(&m);
     report.max_edge_before = max_edge_length(&m);
     if options.remesh {
@@ -522,7 +560,7 @@ pub fn prepare(mesh: &TriMesh, options: &PrepareOptions) -> Result<Prepared, Pre
         if estimate.is_nan() || estimate > options.max_faces as f64 {
             return Err(PrepareError::BadOption(format!(
                 "target edge length {target:.3e} would need about {estimate:.3e} faces \
-                 (limit {}); choose a longer edge or a larger sigma",
+                 (limit {}); choose a longer edge or a larger sigma, or raise the limit (--max-faces)",
                 options.max_faces
             )));
         }

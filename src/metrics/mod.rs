@@ -18,8 +18,9 @@ mod self_intersections;
 mod signed_angle;
 mod stats;
 mod target;
-pub mod tri_tri;
 
+pub use crate::spatial::tri_tri;
+pub use crate::spatial::tri_tri::triangles_intersect;
 pub use crease_curves::{
     CURVE_BREAK_ANGLE_DEG, CurveDeviation, WORST_CURVES, curve_deviations, feature_curves,
 };
@@ -50,4 +51,3 @@ pub use self_intersections::{
 pub use signed_angle::signed_dihedral_angle;
 pub use stats::{Histogram, Summary, percentile_sorted};
 pub use target::TargetDistance;
-pub use tri_tri::triangles_intersect;

@@ -13,12 +13,12 @@
 //! other or share a seat touch; parts that interpenetrate cross.
 
 use super::error::{MetricsError, check_mesh};
-use super::tri_tri::{
+use crate::mesh::{Topology, TriMesh};
+use crate::spatial::Bvh;
+use crate::spatial::tri_tri::{
     edge_adjacent_overlap, is_degenerate, triangles_cross, triangles_intersect,
     vertex_adjacent_overlap,
 };
-use crate::mesh::{Topology, TriMesh};
-use crate::spatial::Bvh;
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;

@@ -1,5 +1,6 @@
 //! Spatial queries over triangles and segments: the BVH, the one traversal
-//! every query shares, closest points, ray casts and projection. Below both
+//! every query shares, closest points, ray casts, projection and exact
+//! triangle-triangle tests. Below both
 //! [`crate::mesh`] and [`crate::field`]; it knows no mesh type, only
 //! positions and indexed faces ([`IndexedTriangles`]).
 
@@ -9,6 +10,7 @@ mod project;
 mod raycast;
 mod surface_locator;
 mod traverse;
+pub mod tri_tri;
 
 pub use bvh::{Bvh, BvhNode, group_order};
 pub use closest_point::{

@@ -202,15 +202,14 @@ fn model_decrease(p: &JacobianPattern, jac: &[f64], r: &[f64], d: &[f64], dx: &[
 pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
     let loaded = load(&a.mesh, &a.load.options())?;
     // The mesh `wnoffset offset` would offset (prepared when unsuitable).
-    let (input, _) = offset_input(
-        &loaded,
-        &a.mesh,
-        a.sigma,
-        30.0,
-        a.no_prepare,
-        &|m: &str| eprintln!("{m}"),
-        false,
-    )?;
+    let how = crate::offset::Preparing {
+        sigma: a.sigma,
+        feature_angle: 30.0,
+        no_prepare: a.no_prepare,
+        bounds: None,
+        spin: false,
+    };
+    let (input, _) = offset_input(&loaded, &a.mesh, &how, &|m: &str| eprintln!("{m}"))?;
     let mesh = &input;
     let params = OffsetParams {
         distance: Distance::parse(&a.distance).map_err(anyhow::Error::msg)?,

@@ -364,7 +364,7 @@ fn as_offset_prepared_it(
     if suitability(mesh, sigma * mesh.major_axis()).suitable {
         return Ok(false);
     }
-    let options = crate::offset::offset_prepare_options(path, sigma, feature_angle);
+    let options = crate::offset::offset_prepare_options(path, sigma, feature_angle, None);
     let prepared = prepare(mesh, &options)?.mesh;
     if check_same_connectivity(&prepared, output).is_err() {
         return Ok(false);

@@ -146,6 +146,18 @@ pub fn info(a: &InfoArgs) -> Result<()> {
             topo.boundary_loops().len()
         ));
     }
+    let torn = wnoffset::mesh::torn_edges(mesh, &topo);
+    if !torn.is_empty() {
+        let sigma = 0.005 * mesh.major_axis();
+        problems.push(format!(
+            "{} torn edges (up to {:.0} sigma, the median edge {:.1} sigma) fold their faces back beside faces that pass through the surface: vertex indices look shifted; `prepare` and `offset` refuse such a file unless --allow-torn",
+            torn.edges.len(),
+            torn.longest / sigma,
+            torn.median_edge / sigma
+        ));
+    }
+    out.facts
+        .insert("torn_edges".into(), json!(torn.edges.len()));
     for w in &loaded.warnings {
         problems.push(w.to_string());
     }

@@ -6,6 +6,7 @@ use crate::{LoadArgs, Say};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use wnoffset::mesh::{
@@ -141,6 +142,8 @@ pub(crate) struct OffsetArgs {
     /// Never remesh automatically, even when the input is unsuitable for the field.
     #[arg(help_heading = INPUT, long)]
     no_prepare: bool,
+    #[command(flatten, next_help_heading = INPUT)]
+    bounds: crate::prepare::PrepareBounds,
     #[command(flatten, next_help_heading = INPUT)]
     patches: crate::PatchArgs,
     #[command(flatten, next_help_heading = INPUT)]
@@ -433,15 +436,14 @@ fn offset_one(
     } else {
         params.validate().map_err(anyhow::Error::msg)?;
     }
-    let (input, prepared_summary) = offset_input(
-        &loaded,
-        input_path,
-        a.sigma,
-        a.feature_angle,
-        a.no_prepare,
-        say,
-        !a.quiet && a.out_dir.is_none(),
-    )?;
+    let how = Preparing {
+        sigma: a.sigma,
+        feature_angle: a.feature_angle,
+        no_prepare: a.no_prepare,
+        bounds: Some(a.bounds),
+        spin: !a.quiet && a.out_dir.is_none(),
+    };
+    let (input, prepared_summary) = offset_input(&loaded, input_path, &how, say)?;
     let controls = controls(a, &loaded, &input, prepared_summary.is_some())?;
     let mut run = Offsetter::with_controls(&input, &params, &controls)?;
     if params.solve.quadric != QuadricPatches::None {
@@ -463,6 +465,9 @@ fn offset_one(
     );
     // The last step that finished before Ctrl-C: the one saved if it comes.
     let mut finished = 0;
+    // Where no bar can be drawn (a log, a batch's file), a line per step.
+    let step_lines = !a.quiet && (a.out_dir.is_some() || !std::io::stderr().is_terminal());
+    let started = std::time::Instant::now();
     let mut on_event = |e: &ProgressEvent| match *e {
         ProgressEvent::StepStarted { step, planned, .. } => {
             bar.set_length(planned as u64);
@@ -473,11 +478,22 @@ fn offset_one(
         } => {
             bar.set_message(format!("LM {iteration}, energy {energy:.3e}"));
         }
-        ProgressEvent::StepFinished { step, .. } => {
+        ProgressEvent::StepFinished {
+            step,
+            iterations,
+            energy,
+        } => {
             if !cancel.is_cancelled() {
                 finished = step;
             }
             bar.set_position(step as u64);
+            if step_lines {
+                say(&format!(
+                    "step {step}/{} finished: {iterations} LM iterations, energy {energy:.3e}, {:.1} s",
+                    bar.length().unwrap_or(0),
+                    started.elapsed().as_secs_f64()
+                ));
+            }
         }
     };
     run.run(&mut on_event, cancel)?;
@@ -707,27 +723,49 @@ pub(crate) fn offset_prepare_options(
     path: &Path,
     sigma: f64,
     feature_angle: f64,
+    bounds: Option<crate::prepare::PrepareBounds>,
 ) -> PrepareOptions {
+    let defaults = PrepareOptions::default();
     PrepareOptions {
         sigma,
         feature_angle,
         source: path.to_path_buf(),
-        ..PrepareOptions::default()
+        max_faces: bounds.map_or(defaults.max_faces, |b| b.max_faces),
+        allow_torn: bounds.is_some_and(|b| b.allow_torn),
+        ..defaults
     }
 }
 
+/// How `wnoffset offset` prepares an unsuitable input.
+pub(crate) struct Preparing {
+    /// Sigma, relative to the major axis.
+    pub sigma: f64,
+    /// Feature angle, degrees.
+    pub feature_angle: f64,
+    /// Never prepare (`--no-prepare`).
+    pub no_prepare: bool,
+    /// `--max-faces` and `--allow-torn`; `None`: the defaults.
+    pub bounds: Option<crate::prepare::PrepareBounds>,
+    /// Show a spinner while preparing.
+    pub spin: bool,
+}
+
 /// The mesh `wnoffset offset` works on: `loaded` itself, or, when it is
-/// unsuitable for the field at `sigma` (relative) and `no_prepare` is off, its
+/// unsuitable for the field at `how.sigma` and `how.no_prepare` is off, its
 /// prepared remesh, with the preparation's summary.
 pub(crate) fn offset_input(
     loaded: &LoadedMesh,
     path: &Path,
-    sigma: f64,
-    feature_angle: f64,
-    no_prepare: bool,
+    how: &Preparing,
     say: Say,
-    spin: bool,
 ) -> Result<(TriMesh, Option<String>)> {
+    let Preparing {
+        sigma,
+        feature_angle,
+        no_prepare,
+        bounds,
+        spin,
+    } = *how;
     warn_if_facing_inward(&loaded.mesh, say);
     // Raw CAD tessellations (needles, part-long edges) do not resolve the Gaussian:
     // prepare them first, and say so; the output then has the prepared connectivity.
@@ -748,7 +786,7 @@ pub(crate) fn offset_input(
     let spinner = crate::progress::spinner(!spin, "preparing: repairs, then remeshing");
     let prepared = prepare(
         &loaded.mesh,
-        &offset_prepare_options(path, sigma, feature_angle),
+        &offset_prepare_options(path, sigma, feature_angle, bounds),
     );
     spinner.finish_and_clear();
     let prepared = prepared?;

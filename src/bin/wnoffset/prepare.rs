@@ -75,6 +75,21 @@ pub(crate) struct PrepareTuning {
     /// Only repair (weld, drop degenerate faces, orientation); do not remesh.
     #[arg(long)]
     no_remesh: bool,
+    #[command(flatten)]
+    bounds: PrepareBounds,
+}
+
+/// The bounds on what preparing a mesh may cost, shared with `wnoffset offset`.
+#[derive(Args, Clone, Copy)]
+pub(crate) struct PrepareBounds {
+    /// Refuse to remesh when the target edge would need more faces than N.
+    #[arg(long, value_name = "N", default_value_t = PrepareOptions::default().max_faces)]
+    pub max_faces: usize,
+    /// Prepare the mesh even when faces are torn across it (long edges
+    /// folding back beside faces that pass through the surface, the mark of
+    /// shifted vertex indices); by default such a file is refused at once.
+    #[arg(long)]
+    pub allow_torn: bool,
 }
 
 impl PrepareTuning {
@@ -97,8 +112,9 @@ impl PrepareTuning {
             primitive_tolerance: self.primitive_tolerance,
             curvature_angle: self.curvature_angle,
             max_deviation: self.max_deviation,
+            max_faces: self.bounds.max_faces,
+            allow_torn: self.bounds.allow_torn,
             source: source.to_path_buf(),
-            ..PrepareOptions::default()
         }
     }
 }
