@@ -35,7 +35,7 @@ for m in $models; do
     tag="$name@$d"
     if [ ! -f "$out/$tag.json" ]; then
       start=$(date +%s.%N)
-      if "$bin" offset "$m" -o "$out/$tag.obj" --distance="$d" --quiet --report "$out/$tag.json.tmp" 2> "$out/$tag.log"; then
+      if "$bin" offset "$m" -o "$out/$tag.obj" --distance="$d" --quiet --json "$out/$tag.json.tmp" 2> "$out/$tag.log"; then
         mv "$out/$tag.json.tmp" "$out/$tag.json"
       else
         echo "FAILED $tag (see $out/$tag.log)"; continue
@@ -49,7 +49,7 @@ for m in $(ls $data/assembly/*.obj | grep -E "$filter" || true); do
   tag="$name@1%"
   # --no-prepare: the parts (.partid) and the input's connectivity are kept, so
   # the part pairs below compare like with like.
-  [ -f "$out/$tag.json" ] || { "$bin" offset "$m" -o "$out/$tag.obj" --distance=1% --no-prepare --quiet --report "$out/$tag.json.tmp" 2> "$out/$tag.log" && mv "$out/$tag.json.tmp" "$out/$tag.json" || echo "FAILED $tag"; }
+  [ -f "$out/$tag.json" ] || { "$bin" offset "$m" -o "$out/$tag.obj" --distance=1% --no-prepare --quiet --json "$out/$tag.json.tmp" 2> "$out/$tag.log" && mv "$out/$tag.json.tmp" "$out/$tag.json" || echo "FAILED $tag"; }
 done
 fi
 if [ -n "${GALLERY_RECHECK:-}" ]; then

@@ -236,7 +236,12 @@ pub(crate) fn run_jobs(
     job: impl Fn(&Path) -> Result<Done> + Sync,
 ) -> Vec<Row> {
     let jobs = jobs.clamp(1, files.len().max(1));
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // RAYON_NUM_THREADS, as rayon's own pool honours it (a cluster task's cores).
+    let cores = std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let threads = (cores / jobs).max(1);
     let bar = if quiet {
         ProgressBar::hidden()

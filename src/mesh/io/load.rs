@@ -113,12 +113,7 @@ pub fn read_mesh(path: &Path, options: &LoadOptions) -> Result<(TriMesh, Vec<War
         path: path.to_path_buf(),
     })?;
     let data = read_bytes(path, options.max_bytes)?;
-    let (mut mesh, mut warnings) = match format {
-        MeshFormat::Obj => obj::parse_obj(&String::from_utf8_lossy(&data), path)?,
-        MeshFormat::Off => off::parse_off(&String::from_utf8_lossy(&data), path)?,
-        MeshFormat::Ply => ply::parse_ply(&data, path)?,
-        MeshFormat::Stl => stl::parse_stl(&data, path)?,
-    };
+    let (mut mesh, mut warnings) = parse_named(&data, format, path)?;
     if options.read_sidecars {
         let faceid = sidecar_path(path, "faceid");
         if faceid.is_file() {
@@ -137,6 +132,38 @@ pub fn read_mesh(path: &Path, options: &LoadOptions) -> Result<(TriMesh, Vec<War
         }
     }
     Ok((mesh, warnings))
+}
+
+/// Parses the bytes of a mesh file in `format`, without validation (what
+/// [`read_mesh`] does after reading the file, sidecars aside).
+pub fn parse_bytes(data: &[u8], format: MeshFormat) -> Result<(TriMesh, Vec<Warning>), MeshError> {
+    parse_named(data, format, Path::new("<bytes>"))
+}
+
+/// [`parse_bytes`], then validation with `options` (what [`load_mesh`]
+/// does after reading the file): a mesh ready to offset, or a typed error.
+pub fn load_bytes(
+    data: &[u8],
+    format: MeshFormat,
+    options: &ValidateOptions,
+) -> Result<(TriMesh, Vec<Warning>), MeshError> {
+    let path = Path::new("<bytes>");
+    let (mut mesh, mut warnings) = parse_named(data, format, path)?;
+    warnings.extend(validate_tracked(&mut mesh, path, options)?.warnings);
+    Ok((mesh, warnings))
+}
+
+fn parse_named(
+    data: &[u8],
+    format: MeshFormat,
+    path: &Path,
+) -> Result<(TriMesh, Vec<Warning>), MeshError> {
+    match format {
+        MeshFormat::Obj => obj::parse_obj(&String::from_utf8_lossy(data), path),
+        MeshFormat::Off => off::parse_off(&String::from_utf8_lossy(data), path),
+        MeshFormat::Ply => ply::parse_ply(data, path),
+        MeshFormat::Stl => stl::parse_stl(data, path),
+    }
 }
 
 /// Loads a mesh file (OBJ, PLY, STL, OFF by extension, case-insensitive),

@@ -11,7 +11,9 @@ mod soup;
 mod stl;
 
 pub use atomic::{temp_path, write_atomic};
-pub use load::{LoadOptions, LoadedMesh, MeshFormat, load_mesh, read_mesh, save_mesh};
+pub use load::{
+    LoadOptions, LoadedMesh, MeshFormat, load_bytes, load_mesh, parse_bytes, read_mesh, save_mesh,
+};
 pub use obj::{parse_obj, parse_obj_with_polygons, write_obj};
 pub use off::{parse_off, write_off};
 pub use ply::{PlyEncoding, parse_ply, write_ply};
