@@ -8,6 +8,8 @@
 # BATCH_OUT=DIR keeps the runs there (default /tmp/wnoffset-batch-gallery); a
 # run whose WALL file is there already is not repeated, so the page can be
 # rewritten from finished runs. WNOFFSET_BIN runs a given binary.
+# BATCH_EXCLUDE=REGEX leaves out the gallery files whose name matches (the
+# page says which).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/wnoffset/target}"
@@ -18,21 +20,24 @@ else
   bin="$CARGO_TARGET_DIR/release/wnoffset"
 fi
 out=${BATCH_OUT:-/tmp/wnoffset-batch-gallery}
+inputs=$(ls ../shared/data/gallery/*.{obj,off,stl,ply} 2>/dev/null | grep -Ev "${BATCH_EXCLUDE:-^$}" || true)
+excluded=$(ls ../shared/data/gallery/*.{obj,off,stl,ply} 2>/dev/null | grep -E "${BATCH_EXCLUDE:-^$}" | xargs -r -n1 basename | tr '\n' ' ' || true)
 for jobs in 2 1; do
   dir="$out/jobs-$jobs"
   [ -f "$dir/WALL" ] && continue
   rm -rf "$dir" && mkdir -p "$dir"
   start=$(date +%s)
   status=0
-  "$bin" offset ../shared/data/gallery --distance=2% --jobs "$jobs" --out-dir "$dir" \
+  # shellcheck disable=SC2086
+  "$bin" offset $inputs --distance=2% --jobs "$jobs" --out-dir "$dir" \
       --require targets --quiet || status=$?
   echo "exit $status wall $(( $(date +%s) - start )) s" > "$dir/WALL"
 done
 cp "$out/jobs-2/summary.csv" docs/batch-gallery.csv
 cp "$out/jobs-2/summary.json" docs/batch-gallery.json
-python3 - "$out" > docs/batch-gallery.md <<'PY'
+python3 - "$out" "$excluded" > docs/batch-gallery.md <<'PY'
 import csv, sys, os
-out = sys.argv[1]
+out, excluded = sys.argv[1], sys.argv[2].split()
 def wall(j):
     w = open(f"{out}/jobs-{j}/WALL").read().split()
     return int(w[1]), int(w[3])
@@ -43,6 +48,8 @@ print("# The gallery as one batch\n")
 print("Written by `scripts/batch_gallery.sh`: `wnoffset offset ../shared/data/gallery "
       "--distance=2% --require targets --out-dir DIR` with `--jobs 2` and with `--jobs 1`, "
       f"on this machine's {os.cpu_count()} cores.\n")
+if excluded:
+    print(f"Left out (BATCH_EXCLUDE): {', '.join(excluded)}.\n")
 print("| run | wall time (s) | exit status | sum of the files' own times (s) |")
 print("|---|---|---|---|")
 for j, t, s in ((2, t2, s2), (1, t1, s1)):

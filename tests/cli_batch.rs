@@ -7,7 +7,7 @@ mod common;
 use glam::DVec3;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 use wnoffset::mesh::io::read_mesh;
 use wnoffset::mesh::{LoadOptions, Topology, box_mesh, icosphere, save_mesh};
@@ -278,11 +278,9 @@ fn sigint_after_the_first_step_saves_it_and_exits_130() {
         }
         assert!(start.elapsed() < Duration::from_secs(120), "no step line");
     }
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
+    let pid = libc::pid_t::try_from(child.id()).unwrap();
+    // SAFETY: sending a signal to our own child process.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGINT) }, 0);
     let rest: Vec<String> = lines.map_while(Result::ok).collect();
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130), "{rest:?}");

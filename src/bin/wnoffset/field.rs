@@ -42,7 +42,11 @@ fn read_points(path: &Path) -> Result<Vec<DVec3>> {
 /// Runs `wnoffset field`.
 pub fn field(a: &FieldArgs) -> Result<()> {
     let points = read_points(&a.points)?;
-    let loaded = load(&a.mesh, &a.load.options())?;
+    let loaded = if a.quiet {
+        crate::load_with(&a.mesh, &a.load.options(), &|_: &str| {})?
+    } else {
+        load(&a.mesh, &a.load.options())?
+    };
     let field = build_field(&loaded, &a.sigma)?;
     let stdout = std::io::stdout();
     let mut out = BufWriter::new(stdout.lock());

@@ -187,6 +187,9 @@ struct FieldArgs {
     /// Also print the spatial gradient: `value gx gy gz` per line.
     #[arg(long)]
     gradient: bool,
+    /// No warnings about the mesh (the values still print: they are the output).
+    #[arg(long)]
+    quiet: bool,
     #[command(flatten)]
     sigma: SigmaArgs,
     #[command(flatten)]
@@ -219,6 +222,9 @@ struct SliceArgs {
     /// Also write `x,y,z,w` rows to this CSV file.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// No summary line (warnings and errors still print).
+    #[arg(long)]
+    quiet: bool,
     #[command(flatten)]
     sigma: SigmaArgs,
     #[command(flatten)]

@@ -44,6 +44,9 @@ pub fn slice(a: &SliceArgs) -> Result<()> {
             Ok(())
         })?;
     }
+    if a.quiet {
+        return Ok(());
+    }
     eprintln!(
         "wrote {} ({}x{}, plane {:?} = {:.6}, W range {:.4}..{:.4})",
         a.output.display(),
