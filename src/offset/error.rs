@@ -1,7 +1,7 @@
 //! Why an offset run failed.
 
 use crate::field::FieldError;
-use crate::offset::sparse_solve::SolveError;
+use crate::least_squares::SolveError;
 
 /// Errors of the offset engine; each says what to change.
 #[derive(Debug, thiserror::Error)]

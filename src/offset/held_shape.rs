@@ -9,12 +9,12 @@
 //! mean over the S-shaped step's 40 swallowed floor-crease edges, 2.6 with
 //! this solve).
 
+use crate::least_squares::{JacobianPattern, SolveError};
+use crate::least_squares::{LeastSquares, LmOptions, levenberg_marquardt};
 use crate::mesh::{Topology, TriMesh};
 use crate::offset::energy::sharp::{self, Hinge};
-use crate::offset::lm::{LeastSquares, LmOptions, levenberg_marquardt};
 use crate::offset::params::SharpResidual;
 use crate::offset::sliver_repair::face_min_angle;
-use crate::offset::sparse_solve::{JacobianPattern, SolveError};
 use glam::DVec3;
 use serde::Serialize;
 

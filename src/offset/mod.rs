@@ -7,7 +7,8 @@
 //! 2. solve: the step's least-squares problem (field rows toward targets
 //!    from the step's sharp offset, hinge rows, quadric rows; `energy/`)
 //!    over each vertex's free axes, by trust-region LM from the start
-//!    ([`StartOptions`], [`SolveOptions`]; `lm.rs`, `mitered_start.rs`);
+//!    ([`StartOptions`], [`SolveOptions`]; [`crate::least_squares`],
+//!    `mitered_start.rs`);
 //! 3. relax: tangential relaxation, A.5 ([`RelaxOptions`]; `relax.rs`);
 //! 4. guard: the untangle guard, the last resort against intersections and
 //!    folds ([`GuardOptions`]; `untangle.rs`);
@@ -22,37 +23,35 @@ mod controls;
 pub mod energy;
 mod error;
 mod held_shape;
-mod linear_solver;
-mod lm;
 mod mitered_start;
 mod offsetter;
 mod params;
-mod pcg;
 mod progress;
 mod relax;
 mod report;
 mod schedule;
 mod sliver_repair;
-mod sparse_solve;
 mod untangle;
 
+pub use crate::least_squares::{
+    FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, damping_scale,
+    levenberg_marquardt,
+};
+pub use crate::least_squares::{
+    JacobianPattern, LinearSolver, NormalEquations, Pcg, PcgOptions, PcgReport, Preconditioner,
+    SolveError,
+};
 pub use angle_smoothing::raise_smallest_angles;
 pub use controls::{Controls, parse_distance_map};
 pub use energy::unknowns::{DISTINCT_SHEET_DEGREES, RoleUnknowns, VertexFrame, sheet_frame};
 pub use error::OffsetError;
 pub use held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
-pub use linear_solver::LinearSolver;
-pub use lm::{
-    FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, damping_scale,
-    levenberg_marquardt,
-};
 pub use mitered_start::{MiterSheets, Start, StartOptions};
 pub use offsetter::{MAX_STALLED_STEPS, Offsetter, StepSystem, check_offset_request, offset};
 pub use params::{
     AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS,
     HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual, SolveOptions,
 };
-pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub use progress::{CancelToken, NoProgress, Progress, ProgressEvent};
 pub use relax::{
     LineSpacing, RelaxOptions, VertexRole, relax, relax_and_project, relax_region_and_project,
@@ -61,5 +60,4 @@ pub use relax::{
 pub use report::{Motion, OffsetReport, StepReport, StepTimes};
 pub use schedule::{compensation, erfinv, o_hat_for, plan_steps, plane_step};
 pub use sliver_repair::{RepairOptions, SliverRepairOptions, SliverReport, repair_slivers};
-pub use sparse_solve::{JacobianPattern, NormalEquations, SolveError};
 pub use untangle::{AllowedPairs, GuardOptions, UntangleOptions, UntangleReport, untangle};

@@ -1,11 +1,11 @@
 //! Parameters of an offset run, with their defaults (docs/DESIGN.md).
 
-use super::linear_solver::LinearSolver;
 use super::mitered_start::{Start, StartOptions};
-use super::pcg::PcgOptions;
 use super::relax::RelaxOptions;
 use super::sliver_repair::RepairOptions;
 use super::untangle::GuardOptions;
+use crate::least_squares::LinearSolver;
+use crate::least_squares::PcgOptions;
 use serde::Serialize;
 
 /// Which discretisation of the offset flow is solved each step (paper III).
@@ -118,7 +118,8 @@ pub struct OffsetParams {
     pub repair: RepairOptions,
 }
 
-/// The step's least-squares problem (`energy/`) and how LM solves it (`lm.rs`).
+/// The step's least-squares problem (`energy/`) and how LM solves it
+/// ([`crate::least_squares`]).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SolveOptions {
     /// Discretisation. Default [`Scheme::Backward`].

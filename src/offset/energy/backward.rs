@@ -5,8 +5,8 @@ use crate::field::{
     AngularRule, Kernel, SmoothedWindingNumber, TriangleFrame, corner_gradients,
     triangle_gradient_integrals,
 };
+use crate::least_squares::{JacobianPattern, split_runs};
 use crate::mesh::{Topology, TriMesh};
-use crate::offset::sparse_solve::{JacobianPattern, split_runs};
 use crate::spatial::Bvh;
 use glam::DVec3;
 use rayon::prelude::*;

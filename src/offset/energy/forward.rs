@@ -3,9 +3,9 @@
 //! stability term `|V - V_k|^2` without which the problem is under-constrained.
 
 use crate::field::SmoothedWindingNumber;
+use crate::least_squares::JacobianPattern;
 use crate::mesh::TriMesh;
 use crate::offset::energy::backward::{SideValues, offset_target};
-use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
 
 /// The fixed data of one forward step.

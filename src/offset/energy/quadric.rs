@@ -8,11 +8,11 @@
 //! quadric. Weights (paper VI-D1): `w_qpos = 1e10 |f| / |V|`,
 //! `w_qreg = 1e9 |f| |P| / |V|`, `|f|` the mean face area of the step.
 
+use crate::least_squares::JacobianPattern;
 use crate::mesh::TriMesh;
 use crate::mesh::patches::{classify_patches, patch_members};
 use crate::mesh::quadric_fit::{Quadric, SurfaceKind, fit_plane, fit_quadric};
 use crate::offset::params::{AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, QuadricPatches};
-use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
 use rayon::prelude::*;
 

@@ -15,9 +15,9 @@
 //! free axes of each vertex: the inner Jacobian's three entries of a vertex
 //! in a row are contracted with its axes, and a locked axis has no column.
 
+use crate::least_squares::JacobianPattern;
+use crate::least_squares::LeastSquares;
 use crate::mesh::quadric_fit::{eigen3, outer};
-use crate::offset::lm::LeastSquares;
-use crate::offset::sparse_solve::JacobianPattern;
 use glam::DVec3;
 
 /// The directions one vertex may move in.
@@ -295,7 +295,7 @@ impl LeastSquares for RoleUnknowns<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::offset::lm::{LmOptions, levenberg_marquardt};
+    use crate::least_squares::{LmOptions, levenberg_marquardt};
 
     /// Two points pulled onto targets, `x - target`, each row holding a
     /// whole vertex block (as the field and hinge rows do), then one extra

@@ -18,7 +18,6 @@ use super::energy::step_problem::{BackwardProblem, ForwardProblem, invalid_verti
 use super::energy::unknowns::{RoleUnknowns, VertexFrame, sheet_frame};
 use super::error::OffsetError;
 use super::held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
-use super::lm::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use super::mitered_start::{MiterSheets, Start};
 use super::params::{HELD_RELAX_RINGS, HELD_SHAPE_RINGS, OffsetParams, Scheme, SolveOptions};
 use super::progress::{CancelToken, Progress, ProgressEvent};
@@ -30,6 +29,7 @@ use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
+use crate::least_squares::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
 use crate::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
 use crate::mesh::quadric_fit::{Shape, SurfaceKind};
 use crate::mesh::{

@@ -3,7 +3,7 @@
 //! them with their purpose.
 
 use super::*;
-use crate::offset::lm::LmReport;
+use crate::least_squares::LmReport;
 
 /// What a step's solve left (stage `solve`).
 struct Solved {

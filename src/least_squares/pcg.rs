@@ -485,7 +485,7 @@ fn invert_spd3(m: &[f64; 9]) -> Option<[f64; 9]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::offset::sparse_solve::NormalEquations;
+    use crate::least_squares::NormalEquations;
 
     /// A small deterministic pseudo-random generator (no dependency for tests).
     struct Lcg(u64);

@@ -590,7 +590,7 @@ mod tests {
 
     #[test]
     fn solves_rosenbrock_with_either_linear_solver() {
-        use crate::offset::pcg::{PcgOptions, Preconditioner};
+        use crate::least_squares::{PcgOptions, Preconditioner};
         let pcg = |preconditioner| {
             LinearSolver::Pcg(PcgOptions {
                 preconditioner,
