@@ -387,16 +387,8 @@ pub(crate) fn batch_exit(rows: &[Row]) -> Result<()> {
         }
         exit::MISSED => Err(exit::Stop::Missed(line).into()),
         exit::INTERRUPTED => Err(exit::Stop::Interrupted(line).into()),
-        code => Err(FailedFiles { line, code }.into()),
+        code => Err(exit::Stop::Failed { line, code }.into()),
     }
-}
-
-/// Some files of a batch failed; `code` is the most severe of their statuses.
-#[derive(Debug, thiserror::Error)]
-#[error("{line}")]
-pub(crate) struct FailedFiles {
-    line: String,
-    pub code: u8,
 }
 
 /// The summary table's columns, in order.

@@ -35,18 +35,24 @@ pub enum Stop {
     /// The user interrupted the run.
     #[error("{0}")]
     Interrupted(String),
+    /// Some files of a batch failed; `code` is the most severe of their statuses.
+    #[error("{line}")]
+    Failed {
+        /// What to tell the user.
+        line: String,
+        /// The batch's exit status.
+        code: u8,
+    },
 }
 
 /// The exit status an error ends the process with.
 pub fn code_of(error: &anyhow::Error) -> u8 {
     for cause in error.chain() {
-        if let Some(failed) = cause.downcast_ref::<crate::batch::FailedFiles>() {
-            return failed.code;
-        }
         if let Some(stop) = cause.downcast_ref::<Stop>() {
             return match stop {
                 Stop::Missed(_) => MISSED,
                 Stop::Interrupted(_) => INTERRUPTED,
+                Stop::Failed { code, .. } => *code,
             };
         }
         if let Some(e) = cause.downcast_ref::<OffsetError>() {
