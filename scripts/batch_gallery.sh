@@ -9,7 +9,7 @@
 # run whose WALL file is there already is not repeated, so the page can be
 # rewritten from finished runs. WNOFFSET_BIN runs a given binary.
 # BATCH_EXCLUDE=REGEX leaves out the gallery files whose name matches (the
-# page says which).
+# page says which, and BATCH_EXCLUDE_WHY why).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/wnoffset/target}"
@@ -35,9 +35,9 @@ for jobs in 2 1; do
 done
 cp "$out/jobs-2/summary.csv" docs/batch-gallery.csv
 cp "$out/jobs-2/summary.json" docs/batch-gallery.json
-python3 - "$out" "$excluded" > docs/batch-gallery.md <<'PY'
+python3 - "$out" "$excluded" "${BATCH_EXCLUDE_WHY:-}" > docs/batch-gallery.md <<'PY'
 import csv, sys, os
-out, excluded = sys.argv[1], sys.argv[2].split()
+out, excluded, why = sys.argv[1], sys.argv[2].split(), sys.argv[3]
 def wall(j):
     w = open(f"{out}/jobs-{j}/WALL").read().split()
     return int(w[1]), int(w[3])
@@ -45,11 +45,11 @@ def rows(j):
     return list(csv.DictReader(open(f"{out}/jobs-{j}/summary.csv")))
 (s2, t2), (s1, t1) = wall(2), wall(1)
 print("# The gallery as one batch\n")
-print("Written by `scripts/batch_gallery.sh`: `wnoffset offset ../shared/data/gallery "
-      "--distance=2% --require targets --out-dir DIR` with `--jobs 2` and with `--jobs 1`, "
+print("Written by `scripts/batch_gallery.sh`: `wnoffset offset` on the files of ../shared/data/gallery "
+      "with `--distance=2% --require targets --out-dir DIR`, with `--jobs 2` and with `--jobs 1`, "
       f"on this machine's {os.cpu_count()} cores.\n")
 if excluded:
-    print(f"Left out (BATCH_EXCLUDE): {', '.join(excluded)}.\n")
+    print(f"Left out (BATCH_EXCLUDE): {', '.join(excluded)}" + (f": {why}" if why else "") + ".\n")
 print("| run | wall time (s) | exit status | sum of the files' own times (s) |")
 print("|---|---|---|---|")
 for j, t, s in ((2, t2, s2), (1, t1, s1)):
@@ -67,7 +67,9 @@ def cell(r, c):
         return os.path.basename(v)
     try:
         f = float(v)
-        return v if c in ("exit_code", "steps", "faces") else f"{f:.3f}"
+        if c in ("exit_code", "steps", "faces", "self_intersections", "flipped"):
+            return f"{f:.0f}"
+        return f"{f:.1f}" if c == "seconds" else f"{f:.3f}"
     except ValueError:
         return v
 for r in rows(2):

@@ -124,7 +124,8 @@ pub(crate) struct OffsetArgs {
     /// (see `wnoffset check --help`).
     #[arg(long, value_name = "LIST")]
     require: Vec<String>,
-    /// No progress bar or messages (errors still print).
+    /// No progress bar, step lines or closing summary (notices about the
+    /// input, warnings and errors still print).
     #[arg(long)]
     quiet: bool,
     /// Write each input's offset, JSON report and log into DIR (as
@@ -233,17 +234,20 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         let ([input], Some(output)) = (a.inputs.as_slice(), &a.output) else {
             bail!("several inputs need --out-dir DIR instead of --output");
         };
+        if a.batch.shard.is_some() || a.batch.jobs != 1 || a.batch.summary.is_some() || a.force {
+            bail!(
+                "--jobs, --shard, --summary and --force are for batches: write into --out-dir DIR"
+            );
+        }
         if input.is_dir() {
             bail!(
                 "{} is a folder: offset its meshes with --out-dir DIR",
                 input.display()
             );
         }
-        let say = |m: &str| {
-            if !a.quiet {
-                eprintln!("{m}");
-            }
-        };
+        // Notices about the input (welding, preparing) and warnings print
+        // even with --quiet, which hides only the routine lines.
+        let say = |m: &str| eprintln!("{m}");
         let done = offset_one(
             a,
             input,
@@ -504,7 +508,17 @@ fn offset_one(
     let mesh = run.mesh();
     save_mesh(output, &mesh).with_context(|| format!("saving {}", output.display()))?;
     let report = run.report();
-    tell_outcome(input_path, output, &run, &input, &mesh, &controls, say);
+    // A batch's log always gets the closing lines.
+    let routine = !a.quiet || a.out_dir.is_some();
+    if report.stalled {
+        say(&format!(
+            "warning: stopped early: the last {} steps could not move the surface without new self-intersections or flipped faces, so each was given back whole; the output is the last mesh that moved",
+            wnoffset::offset::MAX_STALLED_STEPS
+        ));
+    }
+    if routine {
+        tell_outcome(input_path, output, &run, &input, &mesh, &controls, say);
+    }
     let mut done = Done {
         output: Some(output.to_path_buf()),
         steps: Some(report.steps.len()),
@@ -533,7 +547,7 @@ fn offset_one(
         let metrics = metrics?;
         done.figures = Figures::of(&metrics);
         done.verdicts = batch::verdicts(requirements, |f| f.of_offset(&metrics));
-        for v in &done.verdicts {
+        for v in done.verdicts.iter().filter(|_| routine) {
             say(&format!("  requirement {v}"));
         }
         if let Some(path) = json {
@@ -630,12 +644,6 @@ fn tell_outcome(
             .fold(0.0, f64::max);
         say(&format!(
             "  fixed groups: max vertex displacement {moved:e}"
-        ));
-    }
-    if report.stalled {
-        say(&format!(
-            "warning: stopped early: the last {} steps could not move the surface without new self-intersections or flipped faces, so each was given back whole; the output is the last mesh that moved",
-            wnoffset::offset::MAX_STALLED_STEPS
         ));
     }
     say(&format!(
