@@ -7,7 +7,6 @@ use super::{
 use crate::Say;
 use crate::batch::{self, Done, Figures};
 use anyhow::{Context, Result, bail};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use wnoffset::mesh::{MeshError, TriMesh, save_mesh};
@@ -137,14 +136,10 @@ pub(super) fn offset_one(
         ));
     }
     // A bar only for a single file; a batch shows one for its files.
-    let bar = if a.quiet || a.out_dir.is_some() {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(run.planned_steps() as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] step {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    let bar = crate::progress::bar(
+        a.quiet || a.out_dir.is_some(),
+        run.planned_steps() as u64,
+        "step {pos}/{len} {msg}",
     );
     // The last step that finished before Ctrl-C: the one saved if it comes.
     let mut finished = 0;
