@@ -1,6 +1,6 @@
 //! What an offset run reports: per step, its solve, guard and timings; for
 //! the run, the plan, the measured distance and how it ended (serialised as
-//! the JSON of `wnoffset offset --report`).
+//! the JSON of `wnoffset offset --json`).
 
 use super::held_shape::HeldShapeReport;
 use super::params::OffsetParams;
