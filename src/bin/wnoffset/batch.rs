@@ -28,6 +28,9 @@ pub(crate) struct BatchArgs {
     #[arg(long, value_name = "K/N")]
     pub shard: Option<Shard>,
     /// Write the summary table here (`.csv`, with a `.json` beside it).
+    /// Default: `DIR/summary.csv` for `offset --out-dir DIR`, `DIR/check.csv`
+    /// for `check --offsets DIR`, else `check.csv` here; a shard's name ends
+    /// in `-K-of-N`.
     #[arg(long, value_name = "FILE")]
     pub summary: Option<PathBuf>,
 }
