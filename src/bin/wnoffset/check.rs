@@ -57,16 +57,14 @@ pub fn check(a: &CheckArgs) -> Result<()> {
             None => check_one(a, input, &requirements, print),
         }
     });
+    // `check.csv` (or `check-K-of-N.csv`) beside the offsets, else here.
+    let name = crate::batch::summary_path(Path::new(""), a.batch.shard)
+        .to_string_lossy()
+        .replace("summary", "check");
     let summary = match (&a.batch.summary, &a.offsets) {
         (Some(path), _) => path.clone(),
-        (None, Some(dir)) => dir.join(
-            crate::batch::summary_path(Path::new(""), a.batch.shard)
-                .to_string_lossy()
-                .replace("summary", "check"),
-        ),
-        (None, None) => {
-            crate::batch::summary_path(Path::new("."), a.batch.shard).with_file_name("check.csv")
-        }
+        (None, Some(dir)) => dir.join(name),
+        (None, None) => std::path::PathBuf::from(name),
     };
     crate::batch::write_summary(&summary, &rows)?;
     if !a.quiet {
