@@ -12,13 +12,7 @@
 # page says which, and BATCH_EXCLUDE_WHY why).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/wnoffset/target}"
-if [ -n "${WNOFFSET_BIN:-}" ]; then
-  bin=$WNOFFSET_BIN
-else
-  cargo build --release --bin wnoffset
-  bin="$CARGO_TARGET_DIR/release/wnoffset"
-fi
+source scripts/wnoffset_bin.sh
 out=${BATCH_OUT:-/tmp/wnoffset-batch-gallery}
 inputs=$(ls ../shared/data/gallery/*.{obj,off,stl,ply} 2>/dev/null | grep -Ev "${BATCH_EXCLUDE:-^$}" || true)
 excluded=$(ls ../shared/data/gallery/*.{obj,off,stl,ply} 2>/dev/null | grep -E "${BATCH_EXCLUDE:-^$}" | xargs -r -n1 basename | tr '\n' ' ' || true)

@@ -11,18 +11,12 @@
 # time is (t(4 Q) - t(Q)) / 3; the rate with the build is printed too.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/wnoffset/target}"
 venv=${IGL_VENV:-$HOME/.cache/wnoffset/igl-venv}
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"
   "$venv/bin/pip" install --quiet libigl numpy
 fi
-if [ -n "${WNOFFSET_BIN:-}" ]; then
-  bin=$WNOFFSET_BIN
-else
-  cargo build --release --bin wnoffset
-  bin="$CARGO_TARGET_DIR/release/wnoffset"
-fi
+source scripts/wnoffset_bin.sh
 for mesh in "$@"; do
   ours=$("$bin" bench field "$mesh" --repeat 5 --check 200)
   rate=$(echo "$ours" | awk '/^throughput/ {print $2}')

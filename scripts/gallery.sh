@@ -12,15 +12,8 @@
 # `wnoffset offset` prepares it, for when the metrics changed but the engine did not.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/wnoffset/target}"
-# WNOFFSET_BIN runs a given binary instead (a frozen copy, so the tree can be
-# rebuilt while the rows run).
-if [ -n "${WNOFFSET_BIN:-}" ]; then
-  bin=$WNOFFSET_BIN
-else
-  cargo build --release --bin wnoffset
-  bin="$CARGO_TARGET_DIR/release/wnoffset"
-fi
+# WNOFFSET_BIN runs a given binary instead of building one.
+source scripts/wnoffset_bin.sh
 data=../shared/data
 out=${GALLERY_OUT:-/tmp/wnoffset-gallery}
 mkdir -p "$out"

@@ -73,18 +73,25 @@ fn split_csv(line: &str) -> Vec<String> {
     cells
 }
 
+/// `wnoffset offset INPUTS --out-dir OUT` by 2% at [`SIGMA`], quiet, with
+/// `extra` flags.
+fn offset_batch(inputs: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    common::wnoffset_cli()
+        .args(["offset", "--distance=2%", SIGMA, "--quiet"])
+        .args(extra)
+        .arg(inputs)
+        .arg("--out-dir")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn a_batch_with_two_jobs_writes_every_output_and_a_summary_row_each() {
     let dir = scratch("batch");
     let inputs = three_meshes(&dir);
     let out = dir.join("out");
-    let run = common::wnoffset_cli()
-        .args(["offset", "--distance=2%", SIGMA, "--jobs=2", "--quiet"])
-        .arg(&inputs)
-        .arg("--out-dir")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let run = offset_batch(&inputs, &out, &["--jobs=2"]);
     assert!(
         run.status.success(),
         "{}",
@@ -104,13 +111,7 @@ fn a_batch_with_two_jobs_writes_every_output_and_a_summary_row_each() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(json.as_array().map(Vec::len), Some(3));
     // Run again: every output exists, so every file is skipped.
-    let again = common::wnoffset_cli()
-        .args(["offset", "--distance=2%", SIGMA, "--quiet"])
-        .arg(&inputs)
-        .arg("--out-dir")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let again = offset_batch(&inputs, &out, &[]);
     assert!(again.status.success());
     let rows = summary_rows(&out.join("summary.csv"));
     assert!(rows.iter().all(|r| r[2] == "skipped"), "{rows:?}");
@@ -128,13 +129,7 @@ fn a_garbage_file_fails_alone_and_the_others_finish() {
     )
     .unwrap();
     let out = dir.join("out");
-    let run = common::wnoffset_cli()
-        .args(["offset", "--distance=2%", SIGMA, "--jobs=2", "--quiet"])
-        .arg(&inputs)
-        .arg("--out-dir")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let run = offset_batch(&inputs, &out, &["--jobs=2"]);
     // Bad input: status 2, after the other two files are done.
     assert_eq!(
         run.status.code(),

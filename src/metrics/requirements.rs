@@ -65,6 +65,22 @@ impl Figure {
         }
     }
 
+    /// Where the figure lies in the JSON of a [`MetricsReport`] (a JSON
+    /// pointer, relative to the report): what [`Figure::of_offset`] reads,
+    /// for reading it back from a report written earlier.
+    pub fn report_pointer(self) -> &'static str {
+        match self {
+            Figure::SelfIntersections => "/self_intersections/num_faces",
+            Figure::Flipped => "/flipped_faces/count",
+            Figure::DihedralMean => "/dihedral/mean_deg",
+            Figure::DihedralP95 => "/dihedral/p95_deg",
+            Figure::P05 => "/distance/smooth/relative/p05",
+            Figure::Median => "/distance/smooth/relative/median",
+            Figure::P95 => "/distance/smooth/relative/p95",
+            Figure::MinAngle => "/output_quality/min_angle_deg",
+        }
+    }
+
     /// The figure in a single mesh's report (self-intersections and angles
     /// only; the rest compare an offset with its input).
     pub fn of_mesh(self, r: &MeshCheckReport) -> Option<f64> {
@@ -284,6 +300,37 @@ mod tests {
         assert!(!list[2].check(None).met);
         assert_eq!(Requirement::parse_list("targets").unwrap().len(), 6);
         assert_eq!(list[0].to_string(), "dihedral_mean<1");
+    }
+
+    /// Every figure's JSON pointer reads back, from the report's JSON, the
+    /// value `of_offset` takes from the report: on a box grown by 2% of its
+    /// size about its centre, measured against a target of 1%.
+    #[test]
+    fn report_pointers_read_back_what_of_offset_reads() {
+        use crate::metrics::{MetricsOptions, compute_report};
+        let input = crate::mesh::box_mesh(glam::DVec3::ZERO, glam::DVec3::new(1.0, 0.8, 0.6), 4);
+        let mut output = input.clone();
+        let centre = glam::DVec3::new(0.5, 0.4, 0.3);
+        for p in &mut output.positions {
+            *p = centre + (*p - centre) * 1.02;
+        }
+        let options = MetricsOptions {
+            target: Some(0.01),
+            ..MetricsOptions::default()
+        };
+        let report = compute_report(&input, &output, &options).unwrap();
+        let json = serde_json::to_value(&report).unwrap();
+        for (name, figure) in Figure::ALL {
+            let from_json = json
+                .pointer(figure.report_pointer())
+                .and_then(serde_json::Value::as_f64);
+            assert!(
+                from_json.is_some(),
+                "{name}: nothing at {}",
+                figure.report_pointer()
+            );
+            assert_eq!(from_json, figure.of_offset(&report), "{name}");
+        }
     }
 
     #[test]

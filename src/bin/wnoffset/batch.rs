@@ -9,8 +9,8 @@ use clap::Args;
 use serde::Serialize;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
 use wnoffset::mesh::MeshFormat;
 use wnoffset::metrics::{Figure, MetricsReport, Requirement, Verdict};
 use wnoffset::offset::CancelToken;
@@ -210,6 +210,31 @@ pub(crate) struct Done {
     pub skipped: bool,
 }
 
+impl Done {
+    /// How a command on one file (no batch) ends: a missed requirement or
+    /// an interrupt is an error of its own kind (exit status 1 or 130),
+    /// naming the misses.
+    pub fn single_file_exit(self) -> Result<()> {
+        if self.interrupted {
+            return Err(exit::Stop::Interrupted(
+                "interrupted: the last finished step is saved, marked partial in the report".into(),
+            )
+            .into());
+        }
+        let missed: Vec<String> = self
+            .verdicts
+            .iter()
+            .filter(|v| !v.met)
+            .map(ToString::to_string)
+            .collect();
+        if missed.is_empty() {
+            Ok(())
+        } else {
+            Err(exit::Stop::Missed(format!("requirements missed: {}", missed.join("; "))).into())
+        }
+    }
+}
+
 /// One row of the summary.
 #[derive(Clone, Debug, Serialize)]
 pub(crate) struct Row {
@@ -279,15 +304,15 @@ pub(crate) fn run_jobs(
                     let row = row(file, result, t.elapsed().as_secs_f64());
                     bar.inc(1);
                     bar.set_message(format!("{}: {:?}", file_name(file), row.outcome));
-                    if let Ok(mut rows) = rows.lock() {
-                        rows.push((i, row));
-                    }
+                    rows.lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .push((i, row));
                 }
             });
         }
     });
     bar.finish_and_clear();
-    let mut rows = rows.into_inner().unwrap_or_default();
+    let mut rows = rows.into_inner().unwrap_or_else(PoisonError::into_inner);
     rows.sort_by_key(|(i, _)| *i);
     rows.into_iter().map(|(_, r)| r).collect()
 }

@@ -3,7 +3,6 @@
 
 use crate::CheckArgs;
 use crate::batch::{Done, Figures};
-use crate::exit::Stop;
 use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::Path;
@@ -28,17 +27,7 @@ pub fn check(a: &CheckArgs) -> Result<()> {
             [input, output] => check_pair(a, input, output, &requirements, print)?,
             _ => anyhow::bail!("name a mesh, or an input and its offset"),
         };
-        let missed: Vec<String> = done
-            .verdicts
-            .iter()
-            .filter(|v| !v.met)
-            .map(ToString::to_string)
-            .collect();
-        return if missed.is_empty() {
-            Ok(())
-        } else {
-            Err(Stop::Missed(format!("requirements missed: {}", missed.join("; "))).into())
-        };
+        return done.single_file_exit();
     }
     if a.json.is_some() || a.dihedral_csv.is_some() || a.distance_csv.is_some() {
         anyhow::bail!(

@@ -4,11 +4,11 @@ use crate::InfoArgs;
 use anyhow::{Result, bail};
 use glam::DVec3;
 use serde_json::json;
-use wnoffset::mesh::DEFAULT_PRIMITIVE_TOLERANCE;
 use wnoffset::mesh::patches::{classify_patches, patch_members};
 use wnoffset::mesh::primitive_snap::exact_primitive;
 use wnoffset::mesh::quadric_fit::Shape;
 use wnoffset::mesh::segment_by_features;
+use wnoffset::mesh::{DEFAULT_PRIMITIVE_TOLERANCE, DEFAULT_SIGMA};
 use wnoffset::mesh::{EdgeKind, Topology, TriMesh, classify_edges, load_mesh};
 
 /// Runs `wnoffset info`.
@@ -59,11 +59,13 @@ pub fn info(a: &InfoArgs) -> Result<()> {
         &format!("{:.6}", mesh.major_axis()),
         json!(mesh.major_axis()),
     );
-    let edge_sigmas = mesh.mean_edge_length() / (0.005 * mesh.major_axis()).max(f64::MIN_POSITIVE);
+    // Lengths in sigmas at the default sigma, as `offset` and `prepare` use it.
+    let sigma = DEFAULT_SIGMA * mesh.major_axis();
+    let edge_sigmas = mesh.mean_edge_length() / sigma.max(f64::MIN_POSITIVE);
     out.line(
         "mean edge",
         &format!(
-            "{:.6} ({edge_sigmas:.2} sigma at the default sigma 0.005 x major axis)",
+            "{:.6} ({edge_sigmas:.2} sigma at the default sigma {DEFAULT_SIGMA} x major axis)",
             mesh.mean_edge_length()
         ),
         json!(mesh.mean_edge_length()),
@@ -148,7 +150,6 @@ pub fn info(a: &InfoArgs) -> Result<()> {
     }
     let torn = wnoffset::mesh::torn_edges(mesh, &topo);
     if !torn.is_empty() {
-        let sigma = 0.005 * mesh.major_axis();
         problems.push(format!(
             "{} torn edges (up to {:.0} sigma, the median edge {:.1} sigma) fold their faces back beside faces that pass through the surface: vertex indices look shifted; `prepare` and `offset` refuse such a file unless --allow-torn",
             torn.edges.len(),

@@ -1,12 +1,11 @@
 //! `wnoffset offset`: offset a mesh by a signed distance.
 
 use crate::LoadArgs;
-use crate::batch::{self, BatchArgs, Done};
-use crate::exit::Stop;
+use crate::batch::{self, BatchArgs};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{Mutex, PoisonError};
 use wnoffset::metrics::Requirement;
 use wnoffset::offset::{
     Controls, Distance, GuardOptions, LinearSolver, OffsetParams, PcgOptions, Preconditioner,
@@ -258,7 +257,7 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
             &say,
             &cancel,
         )?;
-        return single_file_exit(done);
+        return done.single_file_exit();
     };
     let files = batch::expand_inputs(&a.inputs, a.batch.shard)?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -280,16 +279,15 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         }
         let log = Mutex::new(String::new());
         let say = |m: &str| {
-            if let Ok(mut log) = log.lock() {
-                log.push_str(m);
-                log.push('\n');
-            }
+            let mut log = log.lock().unwrap_or_else(PoisonError::into_inner);
+            log.push_str(m);
+            log.push('\n');
         };
         let done = offset_one(a, input, &output, Some(&json), &requirements, &say, &cancel);
         if let Err(e) = &done {
             say(&format!("error: {e:#}"));
         }
-        let text = log.into_inner().unwrap_or_default();
+        let text = log.into_inner().unwrap_or_else(PoisonError::into_inner);
         wnoffset::mesh::io::write_atomic(&dir.join(format!("{name}.log")), |w| {
             std::io::Write::write_all(w, text.as_bytes())
         })?;
@@ -305,28 +303,6 @@ pub(crate) fn offset(a: &OffsetArgs) -> Result<()> {
         eprintln!("summary: {}", summary.display());
     }
     batch::batch_exit(&rows)
-}
-
-/// A single file's exit: a missed requirement or an interrupt is an error
-/// of its own kind (exit status 1 or 130).
-fn single_file_exit(done: Done) -> Result<()> {
-    if done.interrupted {
-        return Err(Stop::Interrupted(
-            "interrupted: the last finished step is saved, marked partial in the report".into(),
-        )
-        .into());
-    }
-    let missed: Vec<String> = done
-        .verdicts
-        .iter()
-        .filter(|v| !v.met)
-        .map(ToString::to_string)
-        .collect();
-    if missed.is_empty() {
-        Ok(())
-    } else {
-        Err(Stop::Missed(format!("requirements missed: {}", missed.join("; "))).into())
-    }
 }
 
 /// `--require` lists as requirements.

@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use wnoffset::mesh::{MeshError, TriMesh, save_mesh};
-use wnoffset::metrics::{MetricsOptions, Requirement, compute_report};
+use wnoffset::metrics::{Figure, MetricsOptions, Requirement, compute_report};
 use wnoffset::offset::{
     CancelToken, Controls, Distance, Offsetter, ProgressEvent, QuadricPatches, check_offset_request,
 };
@@ -21,7 +21,12 @@ pub(super) fn skipped(output: PathBuf, json: &Path, requirements: &[Requirement]
     let report = std::fs::read_to_string(json)
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
-    let get = |f: wnoffset::metrics::Figure| report.as_ref().and_then(|r| figure_in_json(r, f));
+    let metrics = report.as_ref().and_then(|r| r.get("metrics"));
+    let get = |f: Figure| {
+        metrics
+            .and_then(|m| m.pointer(f.report_pointer()))
+            .and_then(serde_json::Value::as_f64)
+    };
     Done {
         output: Some(output),
         steps: report
@@ -38,22 +43,6 @@ pub(super) fn skipped(output: PathBuf, json: &Path, requirements: &[Requirement]
         interrupted: false,
         skipped: true,
     }
-}
-
-/// A figure read back from a report `wnoffset offset --json` wrote.
-fn figure_in_json(r: &serde_json::Value, f: wnoffset::metrics::Figure) -> Option<f64> {
-    use wnoffset::metrics::Figure;
-    let at = match f {
-        Figure::SelfIntersections => "/metrics/self_intersections/num_faces",
-        Figure::Flipped => "/metrics/flipped_faces/count",
-        Figure::DihedralMean => "/metrics/dihedral/mean_deg",
-        Figure::DihedralP95 => "/metrics/dihedral/p95_deg",
-        Figure::P05 => "/metrics/distance/smooth/relative/p05",
-        Figure::Median => "/metrics/distance/smooth/relative/median",
-        Figure::P95 => "/metrics/distance/smooth/relative/p95",
-        Figure::MinAngle => "/metrics/output_quality/min_angle_deg",
-    };
-    r.pointer(at).and_then(serde_json::Value::as_f64)
 }
 
 /// Offsets `input` into `output` (and its report into `json`), telling the
