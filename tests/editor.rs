@@ -745,3 +745,102 @@ fn unsuitable_mesh_is_offered_preparation() {
     assert!(doc.warnings.iter().any(|w| w.starts_with("prepared")));
     assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
 }
+
+/// What `wnoffset offset FILE --distance D --json` writes, as JSON.
+fn cli_offset_report(input: &Path, distance: &str) -> serde_json::Value {
+    let dir = std::env::temp_dir().join(format!("wnoffset-editor-vs-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (output, json) = (dir.join("offset.obj"), dir.join("offset.json"));
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("offset")
+        .arg(input)
+        .arg("--output")
+        .arg(&output)
+        .args(["--distance", distance, "--quiet", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "wnoffset offset failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let report = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    report
+}
+
+/// The first impression: `cargo run --release`, Run with the defaults, the
+/// Metrics tab. The bundled nut is unsuitable for the field as it is (needle
+/// triangles), so Run prepares it first, as `wnoffset offset` does, and the
+/// editor's figures and saved report are the CLI's for the same file.
+#[test]
+fn default_run_on_the_bundled_model_matches_the_cli() {
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        None,
+        None,
+        StartOptions {
+            fresh: true,
+            ..StartOptions::default()
+        },
+    );
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    wait_for(
+        &mut harness,
+        Duration::from_secs(20),
+        "the bundled model",
+        |a| a.document().input.is_some(),
+    );
+    let path = harness.state().document().path.clone().expect("a file");
+    assert!(
+        !harness.state().document().unsuitable.is_empty(),
+        "the bundled model is expected to need preparation"
+    );
+    harness.get_by_label("Run").click();
+    wait_for(&mut harness, Duration::from_secs(300), "the run", |a| {
+        a.document().done && !a.document().running
+    });
+    harness.state_mut().settings_mut().tab = SideTab::Metrics;
+    harness.step();
+    harness.get_by_label("Compute metrics").click();
+    wait_for(&mut harness, Duration::from_secs(120), "the metrics", |a| {
+        a.document()
+            .metrics
+            .as_ref()
+            .is_some_and(|m| m.step == a.document().steps_done())
+    });
+    let doc = harness.state().document();
+    assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
+    assert!(
+        doc.warnings
+            .iter()
+            .any(|w| w.starts_with("Run prepared the input first")),
+        "the window says it prepared the input: {:?}",
+        doc.warnings
+    );
+    let editor: serde_json::Value =
+        serde_json::from_str(&doc.report_json().expect("a report").unwrap()).unwrap();
+    let cli = cli_offset_report(&path, "2%");
+    let faces = |r: &serde_json::Value| r["metrics"]["output"]["faces"].as_u64();
+    let median = |r: &serde_json::Value| {
+        r["metrics"]["distance"]["smooth"]["summary"]["median"]
+            .as_f64()
+            .expect("a smooth median")
+    };
+    assert_eq!(faces(&editor), faces(&cli), "face counts");
+    assert!(
+        (median(&editor) / median(&cli) - 1.0).abs() < 1e-3,
+        "smooth median {} in the editor, {} from the CLI",
+        median(&editor),
+        median(&cli)
+    );
+    assert_eq!(
+        editor["offset"]["steps"].as_array().map(Vec::len),
+        cli["offset"]["steps"].as_array().map(Vec::len),
+        "steps"
+    );
+    assert!(editor["prepared"].is_string() && cli["prepared"].is_string());
+}

@@ -238,6 +238,14 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
                 );
         });
         ui.end_row();
+        label(ui, "prepare");
+        ui.checkbox(&mut p.prepare_unsuitable, "unsuitable input")
+            .on_hover_text(
+                "Run first prepares an input the field cannot resolve (needles, part-long \
+                 edges: see the banner above), as `wnoffset offset` does; off offsets it as it \
+                 is, like `--no-prepare`",
+            );
+        ui.end_row();
     });
     *p != before
 }
@@ -248,13 +256,22 @@ pub fn suitability_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Actio
         return;
     }
     ui.group(|ui| {
-        ui.colored_label(
-            egui::Color32::from_rgb(230, 160, 40),
-            "This mesh is unsuitable for the field:",
-        );
+        let (title, note) = if doc.prepared.is_some() {
+            (
+                "The prepared mesh is still flagged:",
+                "Run offsets it as it is (it is not prepared twice).",
+            )
+        } else {
+            (
+                "This mesh is unsuitable for the field:",
+                "Run prepares it first unless \"prepare unsuitable input\" is off.",
+            )
+        };
+        ui.colored_label(egui::Color32::from_rgb(230, 160, 40), title);
         for reason in &doc.unsuitable {
             ui.label(format!("• {reason}"));
         }
+        ui.label(note);
         if ui
             .add_enabled(!doc.running, egui::Button::new("Prepare"))
             .on_hover_text(
@@ -335,16 +352,21 @@ pub fn progress_ui(ui: &mut egui::Ui, doc: &Document) {
             .text(text)
             .animate(doc.running),
     );
-    ui.label("energy per LM iteration");
+    ui.label("energy per LM iteration, over its step's first (log10)")
+        .on_hover_text(
+            "Each step starts from a new target, so its energy starts high and falls: \
+             the curve of a step that converges ends well below 0. Rejected trials \
+             (the solver damping) show as points above the curve.",
+        );
     Plot::new("energy-plot")
         .height(140.0)
         .allow_scroll(false)
         .allow_zoom(false)
         .allow_drag(false)
         .show(ui, |plot| {
-            if !p.energies.is_empty() {
+            for (i, points) in relative_energies(p).into_iter().enumerate() {
                 plot.line(
-                    Line::new("energy", PlotPoints::from(p.energies.clone()))
+                    Line::new(format!("step {}", i + 1), PlotPoints::from(points))
                         .color(egui::Color32::LIGHT_BLUE),
                 );
             }
@@ -354,6 +376,28 @@ pub fn progress_ui(ui: &mut egui::Ui, doc: &Document) {
                 );
             }
         });
+}
+
+/// Per step, its iterations' `log10(energy / the step's first energy)`.
+/// Why relative: the steps' energies differ by orders of magnitude (each
+/// measures the distance to its own target), so on one absolute axis every
+/// step but the largest reads as flat, and the run as climbing.
+fn relative_energies(p: &crate::app::state::ProgressState) -> Vec<Vec<[f64; 2]>> {
+    let mut bounds: Vec<usize> = p.step_starts.iter().map(|&s| s as usize).collect();
+    bounds.push(p.energies.len());
+    bounds
+        .windows(2)
+        .filter_map(|w| {
+            let run = p.energies.get(w[0]..w[1])?;
+            let first = run.first()?[1];
+            (first > 0.0).then(|| {
+                run.iter()
+                    .filter(|e| e[1] > 0.0)
+                    .map(|e| [e[0], (e[1] / first).log10()])
+                    .collect()
+            })
+        })
+        .collect()
 }
 
 /// Slider to scrub through the step history; returns whether the shown step changed.

@@ -47,6 +47,9 @@ pub struct ParamsUi {
     /// Creases mitered where the patches' fitted surfaces meet, not the
     /// facets' planes (`StartOptions::surface_miter`).
     pub surface_miter: bool,
+    /// Run prepares an input unsuitable for the field first, as `wnoffset
+    /// offset` does (`Command::SetAutoPrepare`).
+    pub prepare_unsuitable: bool,
 }
 
 impl Default for ParamsUi {
@@ -65,6 +68,7 @@ impl Default for ParamsUi {
             forward: d.solve.scheme == Scheme::Forward,
             miter_start: d.start.kind == Start::Miter,
             surface_miter: d.start.surface_miter,
+            prepare_unsuitable: true,
         }
     }
 }
@@ -386,6 +390,8 @@ pub struct Document {
     /// Why the input is unsuitable for the field at the sigma it was loaded with
     /// (empty: suitable); the offset panel then offers to prepare it.
     pub unsuitable: Vec<String>,
+    /// The preparation's summary when the input is a preparation.
+    pub prepared: Option<String>,
     /// Positions after each completed step; entry 0 is the input.
     pub history: Vec<Arc<Vec<DVec3>>>,
     /// The step the viewport shows (index into `history`).
@@ -543,5 +549,31 @@ impl Document {
     /// Whether an offset (at least one step) exists to show or save.
     pub fn has_offset(&self) -> bool {
         self.history.len() > 1
+    }
+
+    /// The history step the metrics are for: the one shown, or the first
+    /// step while the input is shown.
+    pub fn metrics_step(&self) -> usize {
+        self.shown_step.max(1).min(self.steps_done())
+    }
+
+    /// The report File > Save report and `--report` write: the shape of
+    /// `wnoffset offset --json` (`offset`, `prepared`, `metrics`), the
+    /// metrics `null` until they are computed for the step shown. `None`
+    /// before the first step.
+    pub fn report_json(&self) -> Option<Result<String, serde_json::Error>> {
+        let report = self.report.as_ref()?;
+        let metrics = self
+            .metrics
+            .as_ref()
+            .filter(|m| m.step == self.metrics_step())
+            .map(|m| m.report.as_ref());
+        Some(serde_json::to_string_pretty(&serde_json::json!({
+            "input": self.path,
+            "offset": report,
+            "prepared": self.prepared,
+            "metrics": metrics,
+            "metrics_step": metrics.map(|_| self.metrics_step()),
+        })))
     }
 }

@@ -14,8 +14,8 @@ use crate::mesh::{
     prepare, segment_by_features, suitability,
 };
 use crate::metrics::{
-    CurveDeviation, DeviationSummary, Histogram, angle_quality, dihedral_deviation, flipped_faces,
-    kept_crease_figures, self_intersections, vertex_distances,
+    CurveDeviation, DeviationSummary, Histogram, MetricsOptions, MetricsReport, angle_quality,
+    compute_report,
 };
 use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
 use crate::spatial::RayCaster;
@@ -125,6 +125,9 @@ pub struct MetricsResult {
     pub feature_histogram: Histogram,
     /// Signed distance of every offset vertex to the input (NaN where unused).
     pub signed_distances: Arc<Vec<f64>>,
+    /// The whole report, as `wnoffset check` writes it (its per-vertex
+    /// distances are in `signed_distances`).
+    pub report: Arc<MetricsReport>,
 }
 
 /// Something the UI asks the worker to do.
@@ -171,6 +174,10 @@ pub enum Command {
     /// Replace the input by its preparation (weld, orient, feature-preserving
     /// remeshing to edges of a few sigma; `mesh::prepare`), resetting the run.
     Prepare,
+    /// Whether a run on an input unsuitable for the field prepares it first,
+    /// as `wnoffset offset` does (default on; off offsets it as it is, like
+    /// `--no-prepare`).
+    SetAutoPrepare(bool),
     /// Leave the thread.
     Shutdown,
 }
@@ -195,6 +202,9 @@ pub enum Message {
         /// Why the mesh is unsuitable for the field at the current sigma (empty
         /// when it is fine): the editor then offers [`Command::Prepare`].
         unsuitable: Vec<String>,
+        /// The preparation's summary when the mesh is a preparation (what
+        /// `wnoffset offset --json` writes as "prepared").
+        prepared: Option<String>,
     },
     /// Feature edges after a [`Command::SetPatches`].
     FeatureEdges {
@@ -280,6 +290,8 @@ impl Worker {
                     offsetter: None,
                     running: false,
                     steps_wanted: 0,
+                    auto_prepare: true,
+                    input_prepared: false,
                 };
                 state.main_loop();
             })
@@ -363,6 +375,10 @@ struct WorkerState {
     running: bool,
     /// Single steps still asked for (Step commands not yet served).
     steps_wanted: usize,
+    /// See [`Command::SetAutoPrepare`].
+    auto_prepare: bool,
+    /// Whether `input` is a preparation already (it is not prepared again).
+    input_prepared: bool,
 }
 
 impl WorkerState {
@@ -427,7 +443,11 @@ impl WorkerState {
                     });
                 }
             }
-            Command::Prepare => self.prepare_input(),
+            Command::Prepare => {
+                self.stop();
+                self.prepare_input(None);
+            }
+            Command::SetAutoPrepare(on) => self.auto_prepare = on,
             Command::Shutdown => {}
         }
     }
@@ -488,7 +508,7 @@ impl WorkerState {
         match load_mesh(&path, &LoadOptions::default()) {
             Ok(loaded) => {
                 let warnings = loaded.warnings.iter().map(|w| w.to_string()).collect();
-                self.publish(path, loaded.mesh, warnings);
+                self.publish(path, loaded.mesh, warnings, None);
             }
             Err(e) => self.out.send(Message::Error(format!(
                 "Could not open {}: {e}",
@@ -497,8 +517,15 @@ impl WorkerState {
         }
     }
 
-    /// Makes `mesh` the input (a fresh run) and tells the UI.
-    fn publish(&mut self, path: PathBuf, mesh: TriMesh, warnings: Vec<String>) {
+    /// Makes `mesh` the input (a fresh run) and tells the UI; `prepared`:
+    /// the preparation's summary when it is one.
+    fn publish(
+        &mut self,
+        path: PathBuf,
+        mesh: TriMesh,
+        warnings: Vec<String>,
+        prepared: Option<String>,
+    ) {
         let topo = Topology::new(&mesh);
         let edges = feature_vertex_pairs(&mesh, &topo, self.params.feature_angle);
         let caster = Arc::new(RayCaster::new(&mesh));
@@ -508,6 +535,7 @@ impl WorkerState {
         self.input = Some(mesh.clone());
         self.topo = Some(Arc::new(topo));
         self.offsetter = None;
+        self.input_prepared = prepared.is_some();
         self.path = Some(path.clone());
         self.out.send(Message::Loaded {
             path,
@@ -517,18 +545,22 @@ impl WorkerState {
             caster,
             face_areas,
             unsuitable: fit.reasons,
+            prepared,
         });
         self.send_patch_fits();
     }
 
-    /// Replaces the input by its preparation (see [`Command::Prepare`]).
-    fn prepare_input(&mut self) {
-        self.stop();
+    /// Replaces the input by its preparation (see [`Command::Prepare`]);
+    /// `before_run`: why a run prepares it (said in the load notes). Returns
+    /// whether it did.
+    fn prepare_input(&mut self, before_run: Option<&[String]>) -> bool {
         let (Some(input), Some(path)) = (self.input.clone(), self.path.clone()) else {
             self.out
                 .send(Message::Error("No mesh is open to prepare.".into()));
-            return;
+            return false;
         };
+        // The options `wnoffset offset` prepares with, so that both give the
+        // same mesh and the same offset.
         let options = PrepareOptions {
             sigma: self.params.sigma,
             feature_angle: self.params.feature_angle,
@@ -537,24 +569,53 @@ impl WorkerState {
         };
         match prepare(&input, &options) {
             Ok(prepared) => {
-                let note = format!(
+                let mut notes = Vec::new();
+                if let Some(reasons) = before_run {
+                    notes.push(format!(
+                        "Run prepared the input first, as `wnoffset offset` does ({}); \
+                         untick \"prepare unsuitable input\" to offset it as it is",
+                        reasons.join("; ")
+                    ));
+                }
+                notes.push(format!(
                     "prepared for sigma {}: {} -> {} faces, min angle {:.1} deg",
                     self.params.sigma,
                     input.num_faces(),
                     prepared.mesh.num_faces(),
                     angle_quality(&prepared.mesh).map_or(f64::NAN, |q| q.min_angle_deg)
-                );
-                self.publish(path, prepared.mesh, vec![note]);
+                ));
+                let summary = prepared.report.to_string();
+                self.publish(path, prepared.mesh, notes, Some(summary));
+                true
             }
-            Err(e) => self
-                .out
-                .send(Message::Error(format!("Could not prepare the mesh: {e}"))),
+            Err(e) => {
+                self.out
+                    .send(Message::Error(format!("Could not prepare the mesh: {e}")));
+                false
+            }
         }
+    }
+
+    /// Before the first step of a run: prepares an input unsuitable for the
+    /// field (see [`Command::SetAutoPrepare`]); `false` when that failed.
+    fn prepare_for_run(&mut self) -> bool {
+        let Some(input) = self.input.clone() else {
+            return true;
+        };
+        if !self.auto_prepare || self.input_prepared {
+            return true;
+        }
+        let fit = suitability(&input, self.params.sigma * input.major_axis());
+        fit.suitable || self.prepare_input(Some(&fit.reasons))
     }
 
     /// Runs one step (creating the run first if needed).
     fn advance(&mut self) {
         if self.offsetter.is_none() {
+            if !self.prepare_for_run() {
+                self.fail("The run stopped: the input could not be prepared.".into());
+                return;
+            }
             let Some(input) = self.input.clone() else {
                 self.fail("No mesh is open.".into());
                 return;
@@ -725,6 +786,9 @@ fn compute_slice(input: &TriMesh, req: &SliceRequest) -> Result<SliceResult, Str
     })
 }
 
+/// The metrics of `wnoffset check` (`metrics::compute_report`), so the
+/// editor's figures and saved report are the CLI's, and what the panel shows
+/// of them.
 fn compute_metrics(
     input: &TriMesh,
     step: usize,
@@ -736,39 +800,46 @@ fn compute_metrics(
         faces: input.faces.clone(),
         patches: input.patches.clone(),
     };
-    let e =
-        |what: &str, err: crate::metrics::MetricsError| format!("Metrics ({what}) failed: {err}");
-    let topo = Topology::new(input);
-    let si = self_intersections(&output, &topo, None).map_err(|x| e("self-intersections", x))?;
-    let flipped = flipped_faces(input, &output).map_err(|x| e("flipped faces", x))?;
-    let mut dihedral = dihedral_deviation(input, &output, &topo, params.feature_angle)
-        .map_err(|x| e("dihedral", x))?;
     let target = params.distance.absolute(input.major_axis());
-    let kept = kept_crease_figures(input, &output, &topo, &dihedral, target)
-        .map_err(|x| e("kept creases", x))?;
-    dihedral.set_kept(kept.flags);
-    let distances = vertex_distances(input, &topo, &output, params.feature_angle, Some(target))
-        .map_err(|x| e("distances", x))?;
-    let quality = angle_quality(&output).map_err(|x| e("angles", x))?;
+    let options = MetricsOptions {
+        feature_angle_deg: params.feature_angle,
+        target: Some(target),
+        ..MetricsOptions::default()
+    };
+    let mut report =
+        compute_report(input, &output, &options).map_err(|e| format!("Metrics failed: {e}"))?;
+    let dihedral = &report.dihedral;
+    let kept_creases = dihedral.kept.clone().unwrap_or_default();
+    let kept_vs_offset = dihedral.vs_offset_kept.clone().unwrap_or_default();
+    let worst_curve = dihedral.curves.first().cloned();
+    let (unsqueezed_min_angle_deg, squeezed_faces) = report
+        .unsqueezed_quality
+        .as_ref()
+        .map_or((report.output_quality.min_angle_deg, 0), |u| {
+            (u.quality.min_angle_deg, u.squeezed_faces)
+        });
+    let signed_distances = Arc::new(std::mem::take(&mut report.distance.signed));
+    let d = &report.distance;
     Ok(MetricsResult {
         step,
-        intersecting_pairs: si.num_pairs,
-        intersecting_faces: si.faces,
-        flipped_faces: flipped.count,
+        intersecting_pairs: report.self_intersections.num_pairs,
+        intersecting_faces: report.self_intersections.faces.clone(),
+        flipped_faces: report.flipped_faces.count,
         dihedral_mean_deg: dihedral.mean_deg,
         dihedral_p95_deg: dihedral.p95_deg,
         feature_edges: dihedral.edges,
-        kept_creases: kept.deviation,
-        kept_vs_offset: kept.vs_offset,
-        worst_curve: dihedral.curves.into_iter().next(),
-        min_angle_deg: quality.min_angle_deg,
-        unsqueezed_min_angle_deg: kept.unsqueezed.quality.min_angle_deg,
-        squeezed_faces: kept.unsqueezed.squeezed_faces,
+        kept_creases,
+        kept_vs_offset,
+        worst_curve,
+        min_angle_deg: report.output_quality.min_angle_deg,
+        unsqueezed_min_angle_deg,
+        squeezed_faces,
         target,
-        smooth_median: distances.smooth.summary.as_ref().map(|s| s.median),
-        kept_surface: distances.smooth_kept,
-        smooth_histogram: distances.smooth.histogram,
-        feature_histogram: distances.feature.histogram,
-        signed_distances: Arc::new(distances.signed),
+        smooth_median: d.smooth.summary.as_ref().map(|s| s.median),
+        kept_surface: d.smooth_kept.clone(),
+        smooth_histogram: d.smooth.histogram.clone(),
+        feature_histogram: d.feature.histogram.clone(),
+        signed_distances,
+        report: Arc::new(report),
     })
 }

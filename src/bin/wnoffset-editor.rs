@@ -1,33 +1,75 @@
 //! `wnoffset-editor`: parses the command line and starts the desktop editor.
 
 use anyhow::{Result, anyhow, bail};
+use clap::Parser;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use wnoffset::app::state::{ParamsUi, SideTab};
 use wnoffset::app::{EditorApp, StartOptions, default_model_path};
 
-const HELP: &str = "wnoffset-editor [--open MESH] [--run-steps N] [--screenshot OUT.png]
-                [--slice AXIS=POS] [--tab slice|metrics|patches] [--size WxH]
-                [--distance D%|D] [--sigma S] [--auto-segment] [--paint X,Y]
+/// The desktop editor of wnoffset: offsets a triangle mesh by the smoothed
+/// winding number and shows the field, the metrics and the patches.
+///
+/// Without --open and without a last file, it opens its bundled model, the
+/// ABC hex nut NH-Rep 00000006, from a copy in the temporary directory.
+/// Under a headless session run it with `xvfb-run`.
+#[derive(Parser, Debug)]
+#[command(name = "wnoffset-editor", version)]
+struct Args {
+    /// Mesh to open (.obj, .off, .ply, .stl); default: the last file, or the bundled model.
+    #[arg(long, value_name = "MESH")]
+    open: Option<PathBuf>,
+    /// Run N offset steps right away.
+    #[arg(long, value_name = "N")]
+    run_steps: Option<usize>,
+    /// Once the steps (and slice, metrics) are done, save a window screenshot as PNG and exit.
+    #[arg(long, value_name = "OUT.png")]
+    screenshot: Option<PathBuf>,
+    /// Once the steps (and metrics) are done, save the report File > Save report writes
+    /// (`wnoffset offset --json`'s shape, with the metrics when --tab metrics computed them)
+    /// and exit.
+    #[arg(long, value_name = "OUT.json")]
+    report: Option<PathBuf>,
+    /// Show the field slice on that plane (of the offset once steps ran):
+    /// z=0.5 for an axis, 1,1,0=0.5 for a free plane by its normal.
+    #[arg(long, value_name = "AXIS=POS", value_parser = parse_slice)]
+    slice: Option<SliceArg>,
+    /// Open that side tab (metrics are computed for scripted runs).
+    #[arg(long, value_enum)]
+    tab: Option<TabArg>,
+    /// Window size in points.
+    #[arg(long, value_name = "WxH", default_value = "1280x800", value_parser = parse_size)]
+    size: [f32; 2],
+    /// Offset distance: percent of the major axis (2%) or model units; negative is inward.
+    #[arg(long, value_name = "D", allow_hyphen_values = true)]
+    distance: Option<String>,
+    /// Kernel width relative to the major axis.
+    #[arg(long, value_name = "S")]
+    sigma: Option<f64>,
+    /// With --screenshot: first split the mesh into patches at its feature edges.
+    #[arg(long)]
+    auto_segment: bool,
+    /// With --screenshot: first paint a brush stroke into a new patch there
+    /// (fractions of the viewport's width and height, like 0.5,0.4); shows the patches tab.
+    #[arg(long, value_name = "X,Y", value_parser = parse_point)]
+    paint: Option<[f32; 2]>,
+    /// Offset an input unsuitable for the field as it is (Run prepares it first by default, as
+    /// `wnoffset offset` does).
+    #[arg(long)]
+    no_prepare: bool,
+}
 
-Opens the editor on MESH (default: the last file, or the bundled model).
-  --run-steps N        run N offset steps right away
-  --screenshot OUT     once the steps (and slice/metrics) are done, save a
-                       window screenshot as PNG and exit (0 on success)
-  --slice z=0.5        show the field slice on that plane (of the offset mesh
-                       once steps ran); a free plane by its normal: 1,1,0=0.5
-  --tab metrics        open that side tab (metrics are computed for screenshots)
-  --size 1280x800      window size in points
-  --distance 2%        offset distance (percent of the major axis, or model units)
-  --sigma 0.005        kernel width relative to the major axis
-  --auto-segment       with --screenshot: first split the mesh into patches
-                       at its feature edges
-  --paint 0.5,0.5      with --screenshot: first paint a brush stroke into a new
-                       patch there (fractions of the viewport's width and
-                       height); shows the patches tab";
+/// The side tabs `--tab` names.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum TabArg {
+    Slice,
+    Metrics,
+    Patches,
+}
 
 /// Where a `--slice` plane lies.
+#[derive(Clone, Debug)]
 enum SliceArg {
     /// Axis 0..3 and position.
     Axis(usize, f64),
@@ -38,44 +80,38 @@ enum SliceArg {
 fn parse_slice(text: &str) -> Result<SliceArg> {
     let (axis, at) = text
         .split_once('=')
-        .ok_or_else(|| anyhow!("--slice wants AXIS=POS like z=0.5, not `{text}`"))?;
-    let normal = if axis.contains(',') {
+        .ok_or_else(|| anyhow!("wants AXIS=POS like z=0.5, not `{text}`"))?;
+    let at: f64 = at
+        .trim()
+        .parse()
+        .map_err(|_| anyhow!("position `{at}` is not a number in [0, 1]"))?;
+    if !(0.0..=1.0).contains(&at) {
+        bail!("position {at} is outside [0, 1]");
+    }
+    if axis.contains(',') {
         let n: Vec<f64> = axis
             .split(',')
             .map(|c| c.trim().parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|_| anyhow!("--slice normal `{axis}` is not three numbers NX,NY,NZ"))?;
-        match n[..] {
+            .map_err(|_| anyhow!("normal `{axis}` is not three numbers NX,NY,NZ"))?;
+        return match n[..] {
             [x, y, z] if [x, y, z].iter().all(|c| c.is_finite()) && [x, y, z] != [0.0; 3] => {
-                Some([x, y, z])
+                Ok(SliceArg::Free([x, y, z], at))
             }
-            _ => bail!("--slice normal `{axis}` is not three numbers, not all zero"),
-        }
-    } else {
-        None
-    };
+            _ => bail!("normal `{axis}` is not three numbers, not all zero"),
+        };
+    }
     let axis = match axis.trim() {
-        _ if normal.is_some() => 0,
         "x" | "X" => 0,
         "y" | "Y" => 1,
         "z" | "Z" => 2,
-        other => bail!("--slice axis `{other}` is not x, y, z or a normal NX,NY,NZ"),
+        other => bail!("axis `{other}` is not x, y, z or a normal NX,NY,NZ"),
     };
-    let at: f64 = at
-        .trim()
-        .parse()
-        .map_err(|_| anyhow!("--slice position `{at}` is not a number in [0, 1]"))?;
-    if !(0.0..=1.0).contains(&at) {
-        bail!("--slice position {at} is outside [0, 1]");
-    }
-    Ok(match normal {
-        Some(n) => SliceArg::Free(n, at),
-        None => SliceArg::Axis(axis, at),
-    })
+    Ok(SliceArg::Axis(axis, at))
 }
 
 fn parse_point(text: &str) -> Result<[f32; 2]> {
-    let bad = || anyhow!("--paint wants X,Y fractions of the viewport like 0.5,0.4, not `{text}`");
+    let bad = || anyhow!("wants X,Y fractions of the viewport like 0.5,0.4, not `{text}`");
     let (x, y) = text.split_once(',').ok_or_else(bad)?;
     let x: f32 = x.trim().parse().map_err(|_| bad())?;
     let y: f32 = y.trim().parse().map_err(|_| bad())?;
@@ -86,94 +122,77 @@ fn parse_point(text: &str) -> Result<[f32; 2]> {
 }
 
 fn parse_size(text: &str) -> Result<[f32; 2]> {
-    let bad = || anyhow!("--size wants WIDTHxHEIGHT like 1280x800, not `{text}`");
+    let bad = || anyhow!("wants WIDTHxHEIGHT like 1280x800, not `{text}`");
     let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
     let w: f32 = w.trim().parse().map_err(|_| bad())?;
     let h: f32 = h.trim().parse().map_err(|_| bad())?;
     if !(w >= 200.0 && h >= 150.0 && w.is_finite() && h.is_finite()) {
-        bail!("--size {text} is too small (at least 200x150)");
+        bail!("{text} is too small (at least 200x150)");
     }
     Ok([w, h])
 }
 
-fn main() -> Result<()> {
-    let mut args = std::env::args_os().skip(1);
-    let mut options = StartOptions::default();
-    let mut size = [1280.0, 800.0];
-    let mut params: Option<ParamsUi> = None;
-    let value = |args: &mut dyn Iterator<Item = std::ffi::OsString>, flag: &str| {
-        args.next()
-            .and_then(|v| v.into_string().ok())
-            .ok_or_else(|| anyhow!("{flag} needs a value; see --help"))
+/// The start options and window size the arguments ask for.
+fn start_options(args: Args) -> Result<(StartOptions, [f32; 2])> {
+    let mut options = StartOptions {
+        open: args.open,
+        run_steps: args.run_steps,
+        screenshot: args.screenshot,
+        report: args.report,
+        auto_segment: args.auto_segment,
+        paint: args.paint,
+        tab: args.tab.map(|t| match t {
+            TabArg::Slice => SideTab::Slice,
+            TabArg::Metrics => SideTab::Metrics,
+            TabArg::Patches => SideTab::Patches,
+        }),
+        ..StartOptions::default()
     };
-    while let Some(arg) = args.next() {
-        match arg.to_str() {
-            Some("--open") => options.open = Some(PathBuf::from(value(&mut args, "--open")?)),
-            Some("--run-steps") => {
-                let v = value(&mut args, "--run-steps")?;
-                options.run_steps = Some(
-                    v.parse()
-                        .map_err(|_| anyhow!("--run-steps `{v}` is not a count"))?,
-                );
-            }
-            Some("--screenshot") => {
-                options.screenshot = Some(PathBuf::from(value(&mut args, "--screenshot")?))
-            }
-            Some("--slice") => match parse_slice(&value(&mut args, "--slice")?)? {
-                SliceArg::Axis(axis, at) => options.slice = Some((axis, at)),
-                SliceArg::Free(n, at) => {
-                    options.slice = Some((2, at));
-                    options.slice_normal = Some(n);
-                }
-            },
-            Some("--auto-segment") => options.auto_segment = true,
-            Some("--paint") => {
-                options.paint = Some(parse_point(&value(&mut args, "--paint")?)?);
-                options.tab.get_or_insert(SideTab::Patches);
-            }
-            Some("--size") => size = parse_size(&value(&mut args, "--size")?)?,
-            Some("--tab") => {
-                options.tab = Some(match value(&mut args, "--tab")?.as_str() {
-                    "slice" => SideTab::Slice,
-                    "metrics" => SideTab::Metrics,
-                    "patches" => SideTab::Patches,
-                    other => bail!("--tab `{other}` is not slice, metrics or patches"),
-                })
-            }
-            Some("--distance") => {
-                let v = value(&mut args, "--distance")?;
-                let p = params.get_or_insert_with(ParamsUi::default);
-                let (num, percent) = match v.trim().strip_suffix('%') {
-                    Some(n) => (n, true),
-                    None => (v.as_str(), false),
-                };
-                let d: f64 = num
-                    .trim()
-                    .parse()
-                    .map_err(|_| anyhow!("--distance `{v}` is not a distance"))?;
-                p.distance = d.abs();
-                p.outward = d >= 0.0;
-                p.percent = percent;
-            }
-            Some("--sigma") => {
-                let v = value(&mut args, "--sigma")?;
-                params.get_or_insert_with(ParamsUi::default).sigma = v
-                    .parse()
-                    .map_err(|_| anyhow!("--sigma `{v}` is not a number"))?;
-            }
-            Some("-h" | "--help") => {
-                println!(
-                    "{HELP}\n\nWithout --open and without a last file, the editor opens its bundled\nmodel, the ABC hex nut NH-Rep 00000006, from a copy in {}.",
-                    std::env::temp_dir().display()
-                );
-                return Ok(());
-            }
-            _ => return Err(anyhow!("unknown argument {:?}; see --help", arg)),
+    if options.paint.is_some() {
+        options.tab.get_or_insert(SideTab::Patches);
+    }
+    match args.slice {
+        Some(SliceArg::Axis(axis, at)) => options.slice = Some((axis, at)),
+        Some(SliceArg::Free(n, at)) => {
+            options.slice = Some((2, at));
+            options.slice_normal = Some(n);
         }
+        None => {}
+    }
+    let mut params: Option<ParamsUi> = None;
+    if let Some(v) = &args.distance {
+        let p = params.get_or_insert_with(ParamsUi::default);
+        let (num, percent) = match v.trim().strip_suffix('%') {
+            Some(n) => (n, true),
+            None => (v.as_str(), false),
+        };
+        let d: f64 = num
+            .trim()
+            .parse()
+            .map_err(|_| anyhow!("--distance `{v}` is not a distance"))?;
+        p.distance = d.abs();
+        p.outward = d >= 0.0;
+        p.percent = percent;
+    }
+    if let Some(s) = args.sigma {
+        params.get_or_insert_with(ParamsUi::default).sigma = s;
+    }
+    if args.no_prepare {
+        params
+            .get_or_insert_with(ParamsUi::default)
+            .prepare_unsuitable = false;
     }
     options.params = params;
     // Scripted runs must be repeatable, so they ignore saved settings.
-    options.fresh = options.screenshot.is_some() || options.run_steps.is_some();
+    options.fresh =
+        options.screenshot.is_some() || options.run_steps.is_some() || options.report.is_some();
+    Ok((options, args.size))
+}
+
+fn main() -> Result<()> {
+    // wgpu's, eframe's and rfd's warnings on stderr; RUST_LOG=info and finer for more.
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    let (options, size) = start_options(Args::parse())?;
     let path_for_message = options.open.clone().unwrap_or_else(default_model_path);
     if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
         eprintln!(

@@ -66,7 +66,7 @@ pub struct DihedralDeviation {
 }
 
 /// Mean, p95 and maximum of the deviation over a subset of the feature edges.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct DeviationSummary {
     /// Edges in the subset.
     pub edges: usize,

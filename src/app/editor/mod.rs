@@ -37,6 +37,9 @@ pub struct StartOptions {
     pub run_steps: Option<usize>,
     /// Save a window screenshot here once the steps (and slice) are done, then close.
     pub screenshot: Option<PathBuf>,
+    /// Save the report (see `Document::report_json`) here once the steps
+    /// (and metrics) are done, then close.
+    pub report: Option<PathBuf>,
     /// Slice plane `(axis 0..3, position 0..1)` to show.
     pub slice: Option<(usize, f64)>,
     /// Normal of a free slice plane (its position from `slice`, else 0.5).
@@ -75,6 +78,8 @@ pub struct EditorApp {
     notes_tx: Sender<Result<String, String>>,
     notes_rx: Receiver<Result<String, String>>,
     sent_params: Option<OffsetParams>,
+    /// The last [`Command::SetAutoPrepare`] sent.
+    sent_auto_prepare: Option<bool>,
     fit_pending: bool,
     status: String,
     colorbar: Option<egui::TextureHandle>,
@@ -146,6 +151,8 @@ impl EditorApp {
             .unwrap_or_else(default_model_path);
         let params = settings.params.to_params();
         worker.send(Command::SetParams(params.clone()));
+        let auto_prepare = settings.params.prepare_unsuitable;
+        worker.send(Command::SetAutoPrepare(auto_prepare));
         worker.send(Command::Load(path));
         let (notes_tx, notes_rx) = channel();
         Self {
@@ -165,6 +172,7 @@ impl EditorApp {
             notes_tx,
             notes_rx,
             sent_params: Some(params),
+            sent_auto_prepare: Some(auto_prepare),
             fit_pending: true,
             status: String::new(),
             colorbar: None,
@@ -263,6 +271,7 @@ impl EditorApp {
                     caster,
                     face_areas,
                     unsuitable,
+                    prepared,
                 } => {
                     self.settings.push_recent(path.clone());
                     let version = self.doc.input_version + 1;
@@ -281,6 +290,7 @@ impl EditorApp {
                         caster: Some(caster),
                         face_areas,
                         unsuitable,
+                        prepared,
                         errors: std::mem::take(&mut self.doc.errors),
                         ..Document::default()
                     };
@@ -359,7 +369,13 @@ impl EditorApp {
                 Message::Metrics(m) => {
                     self.doc.metrics_pending = false;
                     self.metrics_version += 1;
+                    // Steps that finished while these were measured leave
+                    // them behind the step shown: measure that one too.
+                    let behind = m.step != self.doc.metrics_step();
                     self.doc.metrics = Some(*m);
+                    if behind && self.settings.tab == SideTab::Metrics {
+                        self.request_metrics();
+                    }
                 }
                 Message::Error(e) => {
                     // A failed slice or metric would otherwise stay "pending" forever.
@@ -440,7 +456,7 @@ impl EditorApp {
         if self.doc.metrics_pending || !self.doc.has_offset() {
             return;
         }
-        let step = self.doc.shown_step.max(1).min(self.doc.steps_done());
+        let step = self.doc.metrics_step();
         if let Some(p) = self.doc.history.get(step).cloned() {
             self.doc.metrics_pending = true;
             self.worker
@@ -519,12 +535,10 @@ impl EditorApp {
                 });
             }
             Action::SaveReport => {
-                let Some(report) = &self.doc.report else {
-                    return;
-                };
-                let json = match serde_json::to_string_pretty(report) {
-                    Ok(j) => j,
-                    Err(e) => {
+                let json = match self.doc.report_json() {
+                    None => return,
+                    Some(Ok(j)) => j,
+                    Some(Err(e)) => {
                         self.doc
                             .errors
                             .push(format!("Could not serialize the report: {e}"));
@@ -532,9 +546,11 @@ impl EditorApp {
                     }
                 };
                 self.save_dialog("report.json", &["json"], move |path| {
-                    std::fs::write(&path, json)
-                        .map(|_| format!("saved {}", path.display()))
-                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
+                    crate::mesh::io::write_atomic(&path, |w| {
+                        std::io::Write::write_all(w, json.as_bytes())
+                    })
+                    .map(|_| format!("saved {}", path.display()))
+                    .map_err(|e| format!("Could not save {}: {e}", path.display()))
                 });
             }
             Action::SaveScreenshot => {
@@ -799,7 +815,7 @@ impl EditorApp {
         let window = ui.available_width();
         egui::Panel::left("controls")
             .default_size(300.0)
-            .size_range(240.0..=(0.24 * window).max(240.0))
+            .size_range(240.0..=(0.22 * window).max(240.0))
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| {
                     ui.heading("Offset");
@@ -810,6 +826,11 @@ impl EditorApp {
                     if self.sent_params.as_ref() != Some(&p) {
                         self.sent_params = Some(p.clone());
                         actions.push(Action::Worker(Command::SetParams(p)));
+                    }
+                    let prepare = self.settings.params.prepare_unsuitable;
+                    if self.sent_auto_prepare != Some(prepare) {
+                        self.sent_auto_prepare = Some(prepare);
+                        actions.push(Action::Worker(Command::SetAutoPrepare(prepare)));
                     }
                     ui.separator();
                     panels::run_controls_ui(ui, &self.doc, &mut actions);
@@ -830,7 +851,7 @@ impl EditorApp {
             });
         egui::Panel::right("side")
             .default_size(340.0)
-            .size_range(260.0..=(0.31 * window).max(260.0))
+            .size_range(260.0..=(0.26 * window).max(260.0))
             .show(ui, |ui| {
                 panels::side_tabs_ui(ui, &mut self.settings.tab);
                 // Scrolled both ways, so a long row scrolls instead of

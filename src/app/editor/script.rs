@@ -23,7 +23,9 @@ const SCRIPT_TIMEOUT: Duration = Duration::from_secs(900);
 impl EditorApp {
     /// Drives `--run-steps` / `--screenshot`.
     pub(super) fn script(&mut self, ctx: &egui::Context) {
-        let wants_script = self.options.run_steps.is_some() || self.options.screenshot.is_some();
+        let wants_script = self.options.run_steps.is_some()
+            || self.options.screenshot.is_some()
+            || self.options.report.is_some();
         if !wants_script || self.script.finished {
             return;
         }
@@ -115,6 +117,9 @@ impl EditorApp {
         if failed {
             self.failed.store(true, Ordering::Relaxed);
         }
+        if let Some(path) = self.options.report.take() {
+            self.save_report_to(&path);
+        }
         match &self.options.screenshot {
             Some(path) if !self.script.screenshot_requested => {
                 self.script.screenshot_requested = true;
@@ -138,6 +143,25 @@ impl EditorApp {
                 self.report_frame_times();
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
+        }
+    }
+
+    /// Writes the report to `path` (atomically); a failure fails the run.
+    fn save_report_to(&mut self, path: &Path) {
+        let written = match self.doc.report_json() {
+            None => Err("no step has run, so there is no report".to_string()),
+            Some(Err(e)) => Err(e.to_string()),
+            Some(Ok(json)) => crate::mesh::io::write_atomic(path, |w| {
+                std::io::Write::write_all(w, json.as_bytes())
+            })
+            .map_err(|e| e.to_string()),
+        };
+        if let Err(e) = written {
+            eprintln!(
+                "wnoffset-editor: could not save the report {}: {e}",
+                path.display()
+            );
+            self.failed.store(true, Ordering::Relaxed);
         }
     }
 

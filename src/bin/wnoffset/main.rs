@@ -380,6 +380,8 @@ struct BenchPrepareArgs {
 
 fn main() -> std::process::ExitCode {
     quit_quietly_on_a_closed_pipe();
+    // Library warnings (rayon, faer) on stderr; RUST_LOG=info and finer for more.
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     // clap itself exits with 2 on a usage error.
     let cli = Cli::parse();
     exit::exit_code(run(cli))
