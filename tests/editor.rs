@@ -523,6 +523,39 @@ fn pick_paint_segment_and_free_slice() {
         "pixels of patch {a}'s colour under the stroke: {a_before} -> {a_after}"
     );
 
+    // Ctrl+Z takes the stroke back exactly, Ctrl+Shift+Z does it again, and
+    // the worker follows both (its feature edges are the patches' boundaries).
+    harness.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    harness.step();
+    assert_eq!(
+        harness.state().document().patches.as_ref(),
+        Some(&before),
+        "undo restores every face's patch id"
+    );
+    wait_for(
+        &mut harness,
+        Duration::from_secs(10),
+        "the undone feature edges",
+        |app| app.document().feature_edges == features_before,
+    );
+    harness.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::Z,
+    );
+    harness.step();
+    assert_eq!(
+        harness.state().document().patches.as_ref(),
+        Some(&after),
+        "redo restores the stroke"
+    );
+    wait_for(
+        &mut harness,
+        Duration::from_secs(10),
+        "the redone feature edges",
+        |app| app.document().feature_edges != features_before,
+    );
+    assert!(harness.state().document().quadric_patches.contains(&a));
+
     // Auto-segment by feature edges replaces the patches (and their marks).
     harness.get_by_label("Auto-segment").click();
     harness.step();
@@ -545,6 +578,21 @@ fn pick_paint_segment_and_free_slice() {
     assert!(doc.quadric_patches.is_empty() && doc.selected_patch.is_none());
     assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
     let input = input.clone();
+    // Edit > Undo takes the segmentation back (the stroke's patches and the
+    // quadric mark return), Edit > Redo brings it again.
+    harness.get_by_label("Edit").click();
+    harness.step();
+    harness.step();
+    harness.get_by_label_contains("Undo").click();
+    harness.step();
+    assert_eq!(harness.state().document().patches.as_ref(), Some(&after));
+    assert!(harness.state().document().quadric_patches.contains(&a));
+    harness.get_by_label("Edit").click();
+    harness.step();
+    harness.step();
+    harness.get_by_label_contains("Redo").click();
+    harness.step();
+    assert_eq!(harness.state().document().patches.as_ref(), Some(&want));
 
     // The patch table shows the library's surface fits of the new patches.
     wait_for(
@@ -843,4 +891,30 @@ fn default_run_on_the_bundled_model_matches_the_cli() {
         "steps"
     );
     assert!(editor["prepared"].is_string() && cli["prepared"].is_string());
+}
+
+/// A key runs a step (N), and the Help window (F1) lists the shortcuts.
+#[test]
+fn a_key_runs_a_step_and_f1_lists_the_shortcuts() {
+    let mut harness = scripted_without_renderer(asset("trimesh__groups.obj"), 1280.0, 800.0);
+    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
+        a.document().input.is_some()
+    });
+    harness.state_mut().settings_mut().params.prepare_unsuitable = false;
+    harness.step();
+    harness.key_press(egui::Key::N);
+    harness.step();
+    assert!(harness.state().document().running, "N starts a step");
+    wait_for(&mut harness, Duration::from_secs(120), "one step", |a| {
+        a.document().steps_done() == 1 && !a.document().running
+    });
+    assert!(
+        !harness.state().document().done,
+        "one step of several, not the run"
+    );
+    harness.key_press(egui::Key::F1);
+    harness.step();
+    harness.step();
+    harness.get_by_label("undo a patch edit or parameter change");
+    harness.get_by_label("one step");
 }

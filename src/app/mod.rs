@@ -11,7 +11,9 @@
 //!   runs behind `--run-steps` and `--screenshot`);
 //! - `bundled`: the embedded default model;
 //! - `palette`: the colours of meshes and patches;
-//! - `frame_history`: recent frame times.
+//! - `frame_history`: recent frame times;
+//! - `undo`: undo and redo of patch edits and parameter changes;
+//! - `shortcuts`: the keyboard shortcuts and their Help window.
 
 mod bundled;
 pub mod camera;
@@ -19,7 +21,9 @@ mod editor;
 mod frame_history;
 mod palette;
 pub mod panels;
+pub mod shortcuts;
 pub mod state;
+pub mod undo;
 pub mod viewport;
 pub mod worker;
 

@@ -1,9 +1,10 @@
 //! The editor's panels. Each `*_ui` function draws one part of the window
 //! and pushes what the user asked for onto `actions`; nothing here computes.
 
+use super::shortcuts::{SHORTCUTS, Shortcut};
 use super::state::{
-    Document, MeshStyle, ParamsUi, PatchRow, PatchTool, Settings, SideTab, SliceSettings,
-    ViewSettings,
+    BRUSH_RADIUS_RANGE, Document, MeshStyle, ParamsUi, PatchRow, PatchTool, Settings, SideTab,
+    SliceSettings, ViewSettings,
 };
 use super::worker::{Command, MIN_SLICE_RESOLUTION};
 use eframe::egui;
@@ -60,13 +61,25 @@ pub enum Action {
     PlaneFromView,
     /// Close the window.
     Quit,
+    /// Edit > Undo.
+    Undo,
+    /// Edit > Redo.
+    Redo,
+    /// Open the Help window.
+    ShowHelp,
+    /// Pick a patch tool.
+    SetTool(PatchTool),
+    /// Scale the brush radius by this factor.
+    ScaleBrush(f32),
 }
 
-/// The File and View menus.
+/// The File, Edit, View and Help menus; `undo`: whether there is something
+/// to undo and to redo.
 pub fn menu_bar_ui(
     ui: &mut egui::Ui,
     settings: &mut Settings,
     doc: &Document,
+    undo: (bool, bool),
     actions: &mut Vec<Action>,
 ) {
     egui::MenuBar::new().ui(ui, |ui| {
@@ -118,10 +131,37 @@ pub fn menu_bar_ui(
                 actions.push(Action::Quit);
             }
         });
+        ui.menu_button("Edit", |ui| {
+            let shortcut = |s: Shortcut| {
+                SHORTCUTS
+                    .iter()
+                    .find(|(w, _, _)| *w == s)
+                    .map(|(_, keys, _)| ui.ctx().format_shortcut(keys))
+                    .unwrap_or_default()
+            };
+            let (undo_text, redo_text) = (shortcut(Shortcut::Undo), shortcut(Shortcut::Redo));
+            if ui
+                .add_enabled(undo.0, egui::Button::new("Undo").shortcut_text(undo_text))
+                .clicked()
+            {
+                actions.push(Action::Undo);
+            }
+            if ui
+                .add_enabled(undo.1, egui::Button::new("Redo").shortcut_text(redo_text))
+                .clicked()
+            {
+                actions.push(Action::Redo);
+            }
+        });
         ui.menu_button("View", |ui| {
             view_options_ui(ui, &mut settings.view);
             if ui.button("Fit view").clicked() {
                 actions.push(Action::FitView);
+            }
+        });
+        ui.menu_button("Help", |ui| {
+            if ui.button("Keyboard shortcuts and mouse").clicked() {
+                actions.push(Action::ShowHelp);
             }
         });
         ui.separator();
@@ -401,7 +441,12 @@ fn relative_energies(p: &crate::app::state::ProgressState) -> Vec<Vec<[f64; 2]>>
 }
 
 /// Slider to scrub through the step history; returns whether the shown step changed.
-pub fn history_ui(ui: &mut egui::Ui, doc: &mut Document, follow: &mut bool) -> bool {
+pub fn history_ui(
+    ui: &mut egui::Ui,
+    doc: &mut Document,
+    follow: &mut bool,
+    actions: &mut Vec<Action>,
+) -> bool {
     let before = doc.shown_step;
     let last = doc.steps_done();
     ui.horizontal(|ui| {
@@ -410,6 +455,17 @@ pub fn history_ui(ui: &mut egui::Ui, doc: &mut Document, follow: &mut bool) -> b
             .labelled_by(id);
         ui.checkbox(follow, "latest");
     });
+    let earlier = !*follow && doc.shown_step < last && !doc.running;
+    if ui
+        .add_enabled(earlier, egui::Button::new("Continue from this step"))
+        .on_hover_text(
+            "Forget the steps after the one shown; Run or Step then goes on from it \
+             (Ctrl+Z does not bring the forgotten steps back)",
+        )
+        .clicked()
+    {
+        actions.push(Action::Worker(Command::ContinueFrom(doc.shown_step)));
+    }
     if *follow {
         doc.shown_step = last;
     }
@@ -710,7 +766,7 @@ pub fn patches_ui(
         let id = ui.label("radius").id;
         ui.add(
             egui::DragValue::new(&mut p.brush_radius)
-                .range(2.0..=200.0)
+                .range(BRUSH_RADIUS_RANGE.0..=BRUSH_RADIUS_RANGE.1)
                 .suffix(" pt"),
         )
         .labelled_by(id);

@@ -17,6 +17,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::sync::Arc;
 
+/// The brush radius's range, points.
+pub const BRUSH_RADIUS_RANGE: (f32, f32) = (2.0, 200.0);
+
 /// Offset parameters as the panel edits them (serde, so they persist).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]

@@ -148,6 +148,10 @@ pub enum Command {
     Cancel,
     /// Throw the run away and start again from the input.
     Reset,
+    /// Go back to the run as it was after this many steps, forgetting the
+    /// later ones (`Offsetter::rewind`); the next Run or Step continues from
+    /// there.
+    ContinueFrom(usize),
     /// Sample the field on a plane.
     ComputeSlice(SliceRequest),
     /// Measure the offset at history step `step` with the given positions.
@@ -161,8 +165,9 @@ pub enum Command {
     /// edges at once, for the offset at the next Reset (or at once before the
     /// first step).
     SetPatches {
-        /// Patch id of every input face.
-        ids: Arc<Vec<u32>>,
+        /// Patch id of every input face; `None`: no patches (feature edges
+        /// by the feature angle, as for a file without them).
+        ids: Option<Arc<Vec<u32>>>,
         /// The UI's version of them, echoed in [`Message::FeatureEdges`].
         version: u64,
     },
@@ -223,13 +228,20 @@ pub enum Message {
     /// Per-patch surface fits of the input's current patches (type and residual
     /// for the patch table), computed after every load or patch change.
     PatchFits {
-        /// Number of faces the patches cover (to drop answers for another mesh).
-        faces: usize,
+        /// The patch ids fitted (the UI drops fits of patches it no longer has).
+        ids: Arc<Vec<u32>>,
         /// One entry per patch, ascending id.
         fits: Arc<Vec<PatchInfo>>,
     },
     /// The run was reset to the input.
     Reset,
+    /// The run went back to `step` completed steps ([`Command::ContinueFrom`]).
+    Rewound {
+        /// Steps now done.
+        step: usize,
+        /// The report of those steps.
+        report: Box<OffsetReport>,
+    },
     /// An engine progress event.
     Progress(ProgressEvent),
     /// A step finished.
@@ -422,10 +434,12 @@ impl WorkerState {
                 self.offsetter = None;
                 self.out.send(Message::Reset);
             }
+            Command::ContinueFrom(step) => self.rewind(step),
             Command::ComputeSlice(req) => self.spawn_slice(req),
             Command::ComputeMetrics { step, positions } => self.spawn_metrics(step, positions),
             Command::SetPatches { ids, version } => {
-                if let Some(edges) = self.set_patches(ids.as_ref().clone()) {
+                let ids = ids.map(|ids| ids.as_ref().clone());
+                if let Some(edges) = self.set_patches(ids) {
                     self.out.send(Message::FeatureEdges { version, edges });
                 }
             }
@@ -436,7 +450,7 @@ impl WorkerState {
                     return;
                 };
                 let ids = segment_by_features(input, topo, angle_deg);
-                if let Some(edges) = self.set_patches(ids.clone()) {
+                if let Some(edges) = self.set_patches(Some(ids.clone())) {
                     self.out.send(Message::Segmented {
                         ids: Arc::new(ids),
                         edges,
@@ -462,15 +476,33 @@ impl WorkerState {
         }
     }
 
+    /// See [`Command::ContinueFrom`].
+    fn rewind(&mut self, step: usize) {
+        self.stop();
+        let Some(offsetter) = self.offsetter.as_mut() else {
+            self.out.send(Message::Error(
+                "No run to continue: press Run first.".into(),
+            ));
+            return;
+        };
+        match offsetter.rewind(step) {
+            Ok(()) => self.out.send(Message::Rewound {
+                step,
+                report: Box::new(offsetter.report().clone()),
+            }),
+            Err(e) => self.out.send(Message::Error(e.to_string())),
+        }
+    }
+
     /// Replaces the input's patch ids; returns the new feature edges, or
     /// `None` (after reporting why) when they do not fit the input.
-    fn set_patches(&mut self, ids: Vec<u32>) -> Option<Arc<Vec<[u32; 2]>>> {
+    fn set_patches(&mut self, ids: Option<Vec<u32>>) -> Option<Arc<Vec<[u32; 2]>>> {
         let (Some(input), Some(topo)) = (&self.input, &self.topo) else {
             self.out
                 .send(Message::Error("No mesh is open for patches.".into()));
             return None;
         };
-        if ids.len() != input.num_faces() {
+        if let Some(ids) = ids.as_ref().filter(|ids| ids.len() != input.num_faces()) {
             self.out.send(Message::Error(format!(
                 "Patch ids for {} faces do not fit the mesh's {} faces.",
                 ids.len(),
@@ -481,7 +513,7 @@ impl WorkerState {
         let mesh = TriMesh {
             positions: input.positions.clone(),
             faces: input.faces.clone(),
-            patches: Some(ids),
+            patches: ids,
         };
         let edges = feature_vertex_pairs(&mesh, topo, self.params.feature_angle);
         self.input = Some(Arc::new(mesh));
@@ -498,7 +530,7 @@ impl WorkerState {
         let Some(ids) = &input.patches else { return };
         let fits = classify_patches(input, ids, PATCH_FIT_TOLERANCE);
         self.out.send(Message::PatchFits {
-            faces: input.num_faces(),
+            ids: Arc::new(ids.clone()),
             fits: Arc::new(fits),
         });
     }

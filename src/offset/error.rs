@@ -33,6 +33,14 @@ pub enum OffsetError {
         /// Half the bounding box's shortest side, model units: no ball inside the mesh is larger.
         half_side: f64,
     },
+    /// A run was asked to go back to a step it has not done.
+    #[error("cannot continue from step {step}: the run has done {done} steps")]
+    NoSuchStep {
+        /// The step asked for.
+        step: usize,
+        /// Steps done.
+        done: usize,
+    },
     /// The optimisation produced non-finite coordinates.
     #[error(
         "step {step} produced non-finite vertex positions; try a smaller --o-hat or a larger --sigma"

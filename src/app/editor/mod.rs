@@ -12,7 +12,11 @@ use super::camera::OrbitCamera;
 use super::frame_history::FrameHistory;
 use super::palette::{HIGHLIGHT, INPUT_RED, OFFSET_BLUE, patch_color};
 use super::panels::{self, Action};
-use super::state::{Document, PatchRow, PatchTool, Settings, SideTab, SliceView};
+use super::shortcuts::{self, Shortcut};
+use super::state::{
+    BRUSH_RADIUS_RANGE, Document, ParamsUi, PatchRow, PatchTool, Settings, SideTab, SliceView,
+};
+use super::undo::{EditState, UndoHistory};
 use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCallback};
 use super::worker::{Command, Message, SliceRequest, SliceResult, Worker};
 use crate::field::{Axis, SliceGrid};
@@ -22,11 +26,15 @@ use crate::offset::{OffsetParams, QuadricPatches};
 use eframe::egui;
 use eframe::egui_wgpu;
 use glam::DVec3;
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// Factor one `[` or `]` scales the brush by.
+const BRUSH_STEP: f32 = 1.25;
 
 /// What the editor does at start (command line or tests).
 #[derive(Clone, Debug, Default)]
@@ -91,6 +99,12 @@ pub struct EditorApp {
     patch_rows: Option<((u64, u64, usize), Vec<PatchRow>)>,
     /// Bumped when the worker's patch fits arrive (part of the table's cache key).
     fits_version: u64,
+    /// Undo and redo of patch edits and parameter changes.
+    undo: UndoHistory,
+    /// What the undo history last saw: patches version, parameters, quadric marks.
+    undo_seen: Option<(u64, ParamsUi, BTreeSet<u32>)>,
+    /// The Help window is open.
+    help_open: bool,
 }
 
 impl EditorApp {
@@ -181,6 +195,9 @@ impl EditorApp {
             stroke: None,
             patch_rows: None,
             fits_version: 0,
+            undo: UndoHistory::default(),
+            undo_seen: None,
+            help_open: false,
         }
     }
 
@@ -297,6 +314,9 @@ impl EditorApp {
                     self.stroke = None;
                     self.doc.slice = None;
                     self.fit_pending = true;
+                    // Patch ids of another mesh mean nothing on this one.
+                    self.undo.clear();
+                    self.undo_seen = None;
                     self.request_slice();
                 }
                 Message::Reset => {
@@ -306,6 +326,18 @@ impl EditorApp {
                     self.doc.done = false;
                     self.doc.metrics = None;
                     self.doc.progress = Default::default();
+                }
+                Message::Rewound { step, report } => {
+                    self.doc.history.truncate(step + 1);
+                    self.doc.shown_step = step;
+                    self.doc.report = Some(*report);
+                    self.doc.done = false;
+                    self.follow_latest = true;
+                    if self.settings.slice.of_current {
+                        self.request_slice();
+                    }
+                    self.status =
+                        format!("continuing from step {step}: Run or Step goes on from here");
                 }
                 Message::Progress(e) => {
                     self.doc.running = true;
@@ -342,13 +374,9 @@ impl EditorApp {
                         self.doc.features_version += 1;
                     }
                 }
-                Message::PatchFits { faces, fits } => {
-                    if self
-                        .doc
-                        .input
-                        .as_ref()
-                        .is_some_and(|m| m.num_faces() == faces)
-                    {
+                Message::PatchFits { ids, fits } => {
+                    // Edits in quick succession (undo, redo) overtake their fits.
+                    if self.doc.patches.as_ref() == Some(ids.as_ref()) {
                         self.doc.patch_fits = fits;
                         self.fits_version += 1;
                     }
@@ -602,7 +630,7 @@ impl EditorApp {
                 {
                     self.doc.patches_sent = self.doc.patches_version;
                     self.worker.send(Command::SetPatches {
-                        ids: Arc::new(p.clone()),
+                        ids: Some(Arc::new(p.clone())),
                         version: self.doc.patches_version,
                     });
                 }
@@ -622,6 +650,98 @@ impl EditorApp {
                 self.request_slice();
             }
             Action::Quit => ctx.send_viewport_cmd(egui::ViewportCommand::Close),
+            Action::Undo => {
+                if let Some(back) = self.undo.undo(self.edit_state()) {
+                    self.restore(back);
+                }
+            }
+            Action::Redo => {
+                if let Some(forward) = self.undo.redo(self.edit_state()) {
+                    self.restore(forward);
+                }
+            }
+            Action::ShowHelp => self.help_open = true,
+            Action::SetTool(tool) => self.settings.patch.tool = tool,
+            Action::ScaleBrush(factor) => {
+                let r = &mut self.settings.patch.brush_radius;
+                *r = (*r * factor).clamp(BRUSH_RADIUS_RANGE.0, BRUSH_RADIUS_RANGE.1);
+            }
+        }
+    }
+
+    /// What undo restores, as it is now.
+    fn edit_state(&self) -> EditState {
+        EditState {
+            patches: self.doc.patches.clone().map(Arc::new),
+            quadric_patches: self.doc.quadric_patches.clone(),
+            params: self.settings.params.clone(),
+        }
+    }
+
+    /// Puts back an undone or redone state, and hands its patches to the worker.
+    fn restore(&mut self, state: EditState) {
+        self.settings.params = state.params;
+        self.doc.quadric_patches = state.quadric_patches;
+        let patches = state.patches.map(|p| p.as_ref().clone());
+        if patches != self.doc.patches {
+            self.doc.patches = patches;
+            self.doc.patches_version += 1;
+            self.doc.patches_sent = self.doc.patches_version;
+            self.stroke = None;
+            // The fits of the patches left behind describe other patches.
+            self.doc.patch_fits = Arc::default();
+            self.fits_version += 1;
+            self.worker.send(Command::SetPatches {
+                ids: self.doc.patches.clone().map(Arc::new),
+                version: self.doc.patches_version,
+            });
+        }
+        self.undo_seen = Some(self.undo_key());
+    }
+
+    fn undo_key(&self) -> (u64, ParamsUi, BTreeSet<u32>) {
+        (
+            self.doc.patches_version,
+            self.settings.params.clone(),
+            self.doc.quadric_patches.clone(),
+        )
+    }
+
+    /// Between edits (no stroke, drag or segmentation in progress), tells
+    /// the undo history what the state is when it changed.
+    fn observe_edits(&mut self, ctx: &egui::Context) {
+        let editing = self.stroke.is_some()
+            || self.doc.segment_pending
+            || ctx.input(|i| i.pointer.any_down());
+        if editing || self.doc.input.is_none() {
+            return;
+        }
+        let key = self.undo_key();
+        if self.undo_seen.as_ref() != Some(&key) {
+            self.undo_seen = Some(key);
+            self.undo.observe(&self.edit_state());
+        }
+    }
+
+    /// Actions for the shortcuts pressed this frame.
+    fn shortcut_actions(&self, ctx: &egui::Context, actions: &mut Vec<Action>) {
+        for shortcut in shortcuts::pressed(ctx) {
+            actions.push(match shortcut {
+                Shortcut::Open => Action::OpenDialog,
+                Shortcut::Save => Action::SaveMesh,
+                Shortcut::Undo => Action::Undo,
+                Shortcut::Redo => Action::Redo,
+                Shortcut::RunPause if self.doc.running => Action::Worker(Command::Pause),
+                Shortcut::RunPause => Action::Worker(Command::Run),
+                Shortcut::Step => Action::Worker(Command::Step),
+                Shortcut::Cancel => Action::Worker(Command::Cancel),
+                Shortcut::FitView => Action::FitView,
+                Shortcut::Brush => Action::SetTool(PatchTool::Brush),
+                Shortcut::Select => Action::SetTool(PatchTool::Select),
+                Shortcut::BrushSmaller => Action::ScaleBrush(1.0 / BRUSH_STEP),
+                Shortcut::BrushLarger => Action::ScaleBrush(BRUSH_STEP),
+                Shortcut::Help => Action::ShowHelp,
+            });
         }
     }
 
@@ -796,8 +916,9 @@ impl EditorApp {
         if let Some(p) = dropped.into_iter().next() {
             actions.push(Action::Open(p));
         }
+        let undo = (self.undo.can_undo(), self.undo.can_redo());
         egui::Panel::top("menu").show(ui, |ui| {
-            panels::menu_bar_ui(ui, &mut self.settings, &self.doc, &mut actions);
+            panels::menu_bar_ui(ui, &mut self.settings, &self.doc, undo, &mut actions);
         });
         egui::Panel::bottom("status").show(ui, |ui| {
             let status = match self.frames.median_ms(self.doc.running) {
@@ -835,7 +956,7 @@ impl EditorApp {
                     ui.separator();
                     panels::run_controls_ui(ui, &self.doc, &mut actions);
                     panels::progress_ui(ui, &self.doc);
-                    if panels::history_ui(ui, &mut self.doc, &mut self.follow_latest)
+                    if panels::history_ui(ui, &mut self.doc, &mut self.follow_latest, &mut actions)
                         && self.settings.slice.of_current
                     {
                         self.request_slice();
@@ -889,9 +1010,12 @@ impl EditorApp {
                     });
             });
         egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui, &mut actions));
+        shortcuts::help_window_ui(&ctx, &mut self.help_open);
+        self.shortcut_actions(&ctx, &mut actions);
         for a in actions {
             self.apply_action(&ctx, a);
         }
+        self.observe_edits(&ctx);
         self.script(&ctx);
         self.frames.record(start, Instant::now(), self.doc.running);
     }

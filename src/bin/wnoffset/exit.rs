@@ -60,6 +60,7 @@ pub fn code_of(error: &anyhow::Error) -> u8 {
                 OffsetError::InvalidParams(_)
                 | OffsetError::EmptyMesh
                 | OffsetError::NothingLeft { .. }
+                | OffsetError::NoSuchStep { .. }
                 | OffsetError::Field(_) => BAD_INPUT,
                 OffsetError::Solve(_) | OffsetError::Metrics(_) | OffsetError::NonFinite { .. } => {
                     INTERNAL

@@ -3,6 +3,7 @@
 
 mod guarded;
 mod measure;
+mod rewind;
 mod step;
 mod system;
 
@@ -131,6 +132,9 @@ pub struct Offsetter {
     /// Intersecting pairs that are not a step's fault (the input's own).
     allowed: AllowedPairs,
     report: OffsetReport,
+    /// After each completed step (entry 0: before the first), what the next
+    /// step starts from besides the positions ([`Offsetter::rewind`]).
+    carries: Vec<rewind::StepCarry>,
 }
 
 /// Checks an offset request before any work (the CLI calls it before it
@@ -264,7 +268,7 @@ impl Offsetter {
             stalled: false,
         };
         let n_vertices = unit.positions.len();
-        Ok(Self {
+        let mut run = Self {
             params: params.clone(),
             norm,
             faces: unit.faces.clone(),
@@ -288,7 +292,10 @@ impl Offsetter {
             target_unit,
             lambda: LmOptions::default().lambda,
             report,
-        })
+            carries: Vec::new(),
+        };
+        run.carries.push(run.carry());
+        Ok(run)
     }
 
     /// Ids of the patches held on a quadric.

@@ -96,7 +96,9 @@ impl Offsetter {
             iterations: lm.iterations,
             energy: lm.final_energy,
         });
-        Ok(Some(self.record(report, compensating, solved.cancelled)))
+        let recorded = self.record(report, compensating, solved.cancelled);
+        self.carries.push(self.carry());
+        Ok(Some(recorded))
     }
 
     /// Plan: the next step's number, expected offset and whether it
