@@ -918,3 +918,52 @@ fn a_key_runs_a_step_and_f1_lists_the_shortcuts() {
     harness.get_by_label("undo a patch edit or parameter change");
     harness.get_by_label("one step");
 }
+
+/// A cracked STL export (the repository's test data) fails to open as it
+/// is; the window offers the weld `wnoffset offset` applies, and after the
+/// button (and the orientation fix if the welded file asks for it) it opens.
+#[test]
+fn a_cracked_stl_opens_after_the_weld_button() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/trimesh__featuretype.STL");
+    let mut harness = scripted_without_renderer(path, 1280.0, 800.0);
+    wait_for(
+        &mut harness,
+        Duration::from_secs(20),
+        "the repair offer",
+        |a| a.document().repair.is_some(),
+    );
+    let offer = harness.state().document().repair.clone().expect("an offer");
+    assert!(offer.problem.contains("cracks"), "{}", offer.problem);
+    assert!(offer.repair.weld.is_some_and(|e| e > 0.0));
+    assert!(harness.state().document().input.is_none());
+    harness.get_by_label("Weld and open").click();
+    harness.step();
+    assert!(
+        harness.state().document().repair.is_none(),
+        "the button takes the offer"
+    );
+    for _ in 0..2 {
+        wait_for(
+            &mut harness,
+            Duration::from_secs(20),
+            "the file or another offer",
+            |a| a.document().input.is_some() || a.document().repair.is_some(),
+        );
+        if harness.state().document().input.is_some() {
+            break;
+        }
+        let next = harness.state().document().repair.clone().expect("an offer");
+        assert!(next.repair.weld.is_some(), "the weld is kept: {next:?}");
+        harness.step();
+        harness.get_by_label(next.action).click();
+        harness.step();
+    }
+    let doc = harness.state().document();
+    assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
+    let mesh = doc.input.as_ref().expect("the welded mesh is open");
+    assert!(mesh.num_faces() > 0);
+    assert!(
+        wnoffset::mesh::Topology::new(mesh).is_closed(),
+        "the weld closed the cracks"
+    );
+}

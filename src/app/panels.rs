@@ -7,6 +7,7 @@ use super::state::{
     SliceSettings, ViewSettings,
 };
 use super::worker::{Command, MIN_SLICE_RESOLUTION};
+use crate::offset::{plan_steps, plane_step};
 use eframe::egui;
 use egui_plot::{Bar, BarChart, Line, Plot, PlotPoints, VLine};
 use glam::DVec3;
@@ -23,6 +24,10 @@ pub enum Action {
     Open(PathBuf),
     /// Show the dialog to save the offset mesh.
     SaveMesh,
+    /// Show the dialog to save the input (prepared, painted).
+    SaveInput,
+    /// Show the dialog to save the patch ids as a `.faceid` sidecar.
+    SavePatches,
     /// Show the dialog to save the run's report as JSON.
     SaveReport,
     /// Save the padding layer between the input and the shown step (VTK).
@@ -100,9 +105,34 @@ pub fn menu_bar_ui(
             ui.separator();
             if ui
                 .add_enabled(doc.has_offset(), egui::Button::new("Save offset mesh…"))
+                .on_hover_text(
+                    "OBJ (with the patches as groups), PLY, STL or OFF, by the extension",
+                )
                 .clicked()
             {
                 actions.push(Action::SaveMesh);
+            }
+            if ui
+                .add_enabled(doc.input.is_some(), egui::Button::new("Save input mesh…"))
+                .on_hover_text(
+                    "the input as the editor holds it: prepared, with the painted patches \
+                     (as OBJ groups)",
+                )
+                .clicked()
+            {
+                actions.push(Action::SaveInput);
+            }
+            if ui
+                .add_enabled(
+                    doc.patches.is_some(),
+                    egui::Button::new("Save patches .faceid…"),
+                )
+                .on_hover_text(
+                    "one patch id per line, in face order, beside a mesh of the same stem",
+                )
+                .clicked()
+            {
+                actions.push(Action::SavePatches);
             }
             if ui
                 .add_enabled(
@@ -191,11 +221,76 @@ pub fn view_options_ui(ui: &mut egui::Ui, view: &mut ViewSettings) {
         "highlight self-intersections",
     );
     ui.checkbox(&mut view.show_plane, "slice plane");
+    ui.separator();
+    ui.horizontal(|ui| {
+        ui.label("theme");
+        ui.selectable_value(&mut view.light_theme, false, "dark");
+        ui.selectable_value(&mut view.light_theme, true, "light");
+    });
+    ui.checkbox(&mut view.frame_times, "debug: frame times")
+        .on_hover_text("the UI's build time and the interval between frames, in the status bar");
 }
 
-/// Offset parameters; returns whether any changed.
-pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
+/// What the parameters mean in a mesh with major axis `major` (model units):
+/// the hover texts' figures.
+struct ParamFigures {
+    /// Sigma in model units.
+    sigma: f64,
+    /// The distance, model units (unsigned).
+    distance: f64,
+    /// How far one full step moves a plane, model units.
+    step: f64,
+    /// Steps planned for the distance.
+    steps: usize,
+}
+
+impl ParamFigures {
+    fn of(p: &ParamsUi, major: f64) -> Self {
+        let distance = if p.percent {
+            p.distance / 100.0 * major
+        } else {
+            p.distance
+        };
+        let relative = distance / major.max(f64::MIN_POSITIVE);
+        Self {
+            sigma: p.sigma * major,
+            distance,
+            step: plane_step(p.sigma, p.o_hat).abs() * major,
+            steps: plan_steps(relative, p.sigma, p.o_hat).len(),
+        }
+    }
+}
+
+/// Offset parameters, with hover texts in the open mesh's units (`major`:
+/// its major axis); returns whether any changed.
+pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi, major: Option<f64>) -> bool {
     let before = p.clone();
+    let figures = major.map(|m| ParamFigures::of(p, m));
+    let in_units = |text: &str, figure: &dyn Fn(&ParamFigures) -> String| match &figures {
+        Some(f) => format!("{text}\n\n{}", figure(f)),
+        None => text.to_string(),
+    };
+    let distance_help = in_units(
+        "How far the offset surface lies from the input: a percentage of the bounding \
+         box's longest side, or model units (abs).",
+        &|f| format!("Here: {:.6} model units.", f.distance),
+    );
+    let sigma_help = in_units(
+        "Width of the Gaussian that smooths the winding number, relative to the major \
+         axis: the scale below which the offset rounds nothing off. Smaller keeps finer \
+         detail but needs finer triangles (about 3 sigma long) and more steps.",
+        &|f| format!("Here: sigma = {:.6} model units.", f.sigma),
+    );
+    let o_hat_help = in_units(
+        "Expected offset per step: the field value one step moves the surface by (the \
+         paper's o-hat; at most 0.45). Larger means fewer, longer steps.",
+        &|f| {
+            format!(
+                "Here one step moves a plane {:.6} model units; the distance takes {} steps.",
+                f.step, f.steps
+            )
+        },
+    );
     egui::Grid::new("params").num_columns(2).show(ui, |ui| {
         // Every control is labelled by its row name (screen readers, kittest queries).
         let label = |ui: &mut egui::Ui, text: &str| ui.label(text).id;
@@ -207,15 +302,20 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
                     .speed(speed)
                     .range(0.0..=f64::MAX),
             )
-            .labelled_by(id);
-            ui.selectable_value(&mut p.percent, true, "%");
-            ui.selectable_value(&mut p.percent, false, "abs");
+            .labelled_by(id)
+            .on_hover_text(&distance_help);
+            ui.selectable_value(&mut p.percent, true, "%")
+                .on_hover_text("percent of the major axis");
+            ui.selectable_value(&mut p.percent, false, "abs")
+                .on_hover_text("model units");
         });
         ui.end_row();
         label(ui, "direction");
         ui.horizontal(|ui| {
-            ui.selectable_value(&mut p.outward, true, "outward");
-            ui.selectable_value(&mut p.outward, false, "inward");
+            ui.selectable_value(&mut p.outward, true, "outward")
+                .on_hover_text("along the face normals (grows a closed part)");
+            ui.selectable_value(&mut p.outward, false, "inward")
+                .on_hover_text("against the face normals (shrinks a closed part)");
         });
         ui.end_row();
         let id = label(ui, "sigma (rel.)");
@@ -224,35 +324,55 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
                 .speed(0.0005)
                 .range(1e-4..=0.2),
         )
-        .labelled_by(id);
+        .labelled_by(id)
+        .on_hover_text(&sigma_help);
         ui.end_row();
         let id = label(ui, "o_hat");
         ui.add(egui::Slider::new(&mut p.o_hat, 0.01..=0.45))
-            .labelled_by(id);
+            .labelled_by(id)
+            .on_hover_text(&o_hat_help);
         ui.end_row();
         label(ui, "sharp features");
         ui.horizontal(|ui| {
-            ui.checkbox(&mut p.sharp, "on");
+            ui.checkbox(&mut p.sharp, "on").on_hover_text(
+                "Keep the input's dihedral angles at feature edges (the paper's sharp term)",
+            );
             ui.add_enabled(
                 p.sharp,
                 egui::DragValue::new(&mut p.sharp_weight)
                     .speed(0.05)
                     .range(0.0..=100.0)
                     .prefix("weight "),
+            )
+            .on_hover_text(
+                "Weight of the sharp-feature rows against the field rows (no unit: both \
+                 are lengths); 1 is the default of `wnoffset offset`",
             );
         });
         ui.end_row();
         let id = label(ui, "feature angle");
         ui.add(egui::Slider::new(&mut p.feature_angle, 0.0..=180.0).suffix("°"))
-            .labelled_by(id);
+            .labelled_by(id)
+            .on_hover_text(
+                "Edges whose faces meet at a dihedral angle sharper than this are feature \
+                 edges (when the mesh has no patches; otherwise patch boundaries are), degrees",
+            );
         ui.end_row();
         label(ui, "relaxation");
-        ui.checkbox(&mut p.relax, "on");
+        ui.checkbox(&mut p.relax, "on").on_hover_text(
+            "After each solve, slide vertices along the surface to even out the triangles \
+             (feature lines and corners stay)",
+        );
         ui.end_row();
         label(ui, "scheme");
         ui.horizontal(|ui| {
-            ui.selectable_value(&mut p.forward, false, "backward");
-            ui.selectable_value(&mut p.forward, true, "forward");
+            ui.selectable_value(&mut p.forward, false, "backward")
+                .on_hover_text(
+                    "The field of the new surface at the old one (the paper's default): \
+                     each step moves the surface by the expected offset",
+                );
+            ui.selectable_value(&mut p.forward, true, "forward")
+                .on_hover_text("The old surface's field at the new surface (paper IV-B)");
         });
         ui.end_row();
         label(ui, "start");
@@ -288,6 +408,43 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi) -> bool {
         ui.end_row();
     });
     *p != before
+}
+
+/// The banner of a file that failed to open, with the repair that opens it.
+pub fn repair_ui(ui: &mut egui::Ui, doc: &mut Document, actions: &mut Vec<Action>) {
+    let Some(offer) = doc.repair.clone() else {
+        return;
+    };
+    ui.group(|ui| {
+        let name = offer.path.file_name().map_or_else(
+            || offer.path.display().to_string(),
+            |n| n.to_string_lossy().into(),
+        );
+        ui.colored_label(
+            egui::Color32::from_rgb(230, 160, 40),
+            format!("{name} could not be opened as it is:"),
+        );
+        ui.label(&offer.problem);
+        ui.horizontal(|ui| {
+            if ui
+                .button(offer.action)
+                .on_hover_text(
+                    "the repair `wnoffset offset` applies by default (--weld with the \
+                     suggested distance, --fix-orientation)",
+                )
+                .clicked()
+            {
+                actions.push(Action::Worker(Command::LoadRepaired {
+                    path: offer.path.clone(),
+                    repair: offer.repair,
+                }));
+                doc.repair = None;
+            }
+            if ui.button("Dismiss").clicked() {
+                doc.repair = None;
+            }
+        });
+    });
 }
 
 /// The banner offering `mesh::prepare` when the input is unsuitable, with why.

@@ -1,7 +1,7 @@
 //! The editor's document (what is open, what the worker produced) and the
 //! settings that persist between sessions.
 
-use super::worker::{MetricsResult, SlicePlane, SliceResult, SliceSource};
+use super::worker::{LoadRepair, MetricsResult, SlicePlane, SliceResult, SliceSource};
 use crate::field::Axis;
 use crate::mesh::TriMesh;
 use crate::mesh::patches::PatchInfo;
@@ -145,6 +145,10 @@ pub struct ViewSettings {
     pub highlight_intersections: bool,
     /// The slice plane drawn in the scene.
     pub show_plane: bool,
+    /// Light instead of dark widgets.
+    pub light_theme: bool,
+    /// The status bar shows the UI's frame times (a debugging aid).
+    pub frame_times: bool,
 }
 
 impl Default for ViewSettings {
@@ -166,6 +170,8 @@ impl Default for ViewSettings {
             patch_colors: false,
             highlight_intersections: true,
             show_plane: true,
+            light_theme: false,
+            frame_times: false,
         }
     }
 }
@@ -371,6 +377,19 @@ impl ProgressState {
     }
 }
 
+/// A failed load's offer to repair the file (`Message::Repairable`).
+#[derive(Clone, Debug)]
+pub struct RepairOffer {
+    /// The file.
+    pub path: PathBuf,
+    /// What is wrong.
+    pub problem: String,
+    /// The repairs that would open it.
+    pub repair: LoadRepair,
+    /// The button's text.
+    pub action: &'static str,
+}
+
 /// A slice ready to show: the grid and its texture.
 pub struct SliceView {
     /// What the worker computed.
@@ -395,6 +414,8 @@ pub struct Document {
     pub unsuitable: Vec<String>,
     /// The preparation's summary when the input is a preparation.
     pub prepared: Option<String>,
+    /// A file that failed to open and the repair that would open it.
+    pub repair: Option<RepairOffer>,
     /// Positions after each completed step; entry 0 is the input.
     pub history: Vec<Arc<Vec<DVec3>>>,
     /// The step the viewport shows (index into `history`).

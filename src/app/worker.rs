@@ -9,7 +9,7 @@ use crate::field::{
     Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned, slice_plane,
 };
 use crate::mesh::{
-    LoadOptions, PrepareOptions, Topology, TriMesh, feature_edges, load_mesh,
+    LoadOptions, MeshError, PrepareOptions, Topology, TriMesh, feature_edges, load_mesh,
     patches::{PatchInfo, classify_patches},
     prepare, segment_by_features, suitability,
 };
@@ -135,6 +135,14 @@ pub struct MetricsResult {
 pub enum Command {
     /// Open a mesh file (resets the run).
     Load(PathBuf),
+    /// Open a mesh file with repairs a failed [`Command::Load`] offered
+    /// ([`Message::Repairable`]).
+    LoadRepaired {
+        /// The file.
+        path: PathBuf,
+        /// The repairs.
+        repair: LoadRepair,
+    },
     /// Parameters for the next run (applied at the next Reset or Load, or
     /// at once when no step has been done yet).
     SetParams(OffsetParams),
@@ -264,8 +272,64 @@ pub enum Message {
     Slice(Box<SliceResult>),
     /// Metrics are ready.
     Metrics(Box<MetricsResult>),
+    /// A file could not be opened as it is, but a repair would open it.
+    Repairable {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, in the editor's words.
+        problem: String,
+        /// The repairs to load it with (those already tried and the new one).
+        repair: LoadRepair,
+        /// The button that applies them.
+        action: &'static str,
+    },
     /// Something failed; the text says what.
     Error(String),
+}
+
+/// Repairs a load may apply (`ValidateOptions`' weld and orientation fix).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LoadRepair {
+    /// Merge vertices closer than this (model units): closes cracks.
+    pub weld: Option<f64>,
+    /// Re-orient each connected part consistently (outward when closed).
+    pub fix_orientation: bool,
+}
+
+/// What a failed load's error offers to repair, on top of `tried`: the weld
+/// `wnoffset offset` applies to a cracked file by default, or the
+/// orientation fix; `None` when no repair applies.
+fn repair_for(error: &MeshError, tried: LoadRepair) -> Option<(String, LoadRepair, &'static str)> {
+    match *error {
+        MeshError::Cracks {
+            count,
+            suggested_eps,
+            ..
+        } => Some((
+            format!(
+                "{count} boundary vertices nearly coincide with another: the faces are not \
+                 welded (cracks). Welding vertices closer than {suggested_eps:.3e} closes them."
+            ),
+            LoadRepair {
+                weld: Some(suggested_eps),
+                ..tried
+            },
+            "Weld and open",
+        )),
+        MeshError::InconsistentOrientation { count, .. } if !tried.fix_orientation => Some((
+            format!(
+                "{count} interior edges are run the same way by both their faces: the faces \
+                 are not consistently oriented. Re-orienting each part (outward when \
+                 closed) fixes it."
+            ),
+            LoadRepair {
+                fix_orientation: true,
+                ..tried
+            },
+            "Re-orient and open",
+        )),
+        _ => None,
+    }
 }
 
 /// The UI's handle on the worker thread.
@@ -419,7 +483,8 @@ impl WorkerState {
 
     fn handle(&mut self, command: Command) {
         match command {
-            Command::Load(path) => self.load(path),
+            Command::Load(path) => self.load(path, LoadRepair::default()),
+            Command::LoadRepaired { path, repair } => self.load(path, repair),
             Command::SetParams(p) => {
                 self.params = p;
                 if self.offsetter.as_ref().is_some_and(|o| o.steps_done() == 0) {
@@ -535,17 +600,28 @@ impl WorkerState {
         });
     }
 
-    fn load(&mut self, path: PathBuf) {
+    fn load(&mut self, path: PathBuf, repair: LoadRepair) {
         self.stop();
-        match load_mesh(&path, &LoadOptions::default()) {
+        let mut options = LoadOptions::default();
+        options.validate.weld = repair.weld;
+        options.validate.fix_orientation = repair.fix_orientation;
+        match load_mesh(&path, &options) {
             Ok(loaded) => {
                 let warnings = loaded.warnings.iter().map(|w| w.to_string()).collect();
                 self.publish(path, loaded.mesh, warnings, None);
             }
-            Err(e) => self.out.send(Message::Error(format!(
-                "Could not open {}: {e}",
-                path.display()
-            ))),
+            Err(e) => match repair_for(&e, repair) {
+                Some((problem, repair, action)) => self.out.send(Message::Repairable {
+                    path,
+                    problem,
+                    repair,
+                    action,
+                }),
+                None => self.out.send(Message::Error(format!(
+                    "Could not open {}: {e}",
+                    path.display()
+                ))),
+            },
         }
     }
 

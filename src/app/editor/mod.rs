@@ -14,13 +14,15 @@ use super::palette::{HIGHLIGHT, INPUT_RED, OFFSET_BLUE, patch_color};
 use super::panels::{self, Action};
 use super::shortcuts::{self, Shortcut};
 use super::state::{
-    BRUSH_RADIUS_RANGE, Document, ParamsUi, PatchRow, PatchTool, Settings, SideTab, SliceView,
+    BRUSH_RADIUS_RANGE, Document, ParamsUi, PatchRow, PatchTool, RepairOffer, Settings, SideTab,
+    SliceView,
 };
 use super::undo::{EditState, UndoHistory};
 use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCallback};
 use super::worker::{Command, Message, SliceRequest, SliceResult, Worker};
 use crate::field::{Axis, SliceGrid};
 use crate::layer::build_layer;
+use crate::mesh::io::write_id_sidecar;
 use crate::mesh::{TriMesh, save_mesh};
 use crate::offset::{OffsetParams, QuadricPatches};
 use eframe::egui;
@@ -32,6 +34,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// The mesh formats the save dialogs offer (the library writes all four).
+const MESH_FORMATS: &[&str] = &["obj", "ply", "stl", "off"];
 
 /// Factor one `[` or `]` scales the brush by.
 const BRUSH_STEP: f32 = 1.25;
@@ -405,6 +410,20 @@ impl EditorApp {
                         self.request_metrics();
                     }
                 }
+                Message::Repairable {
+                    path,
+                    problem,
+                    repair,
+                    action,
+                } => {
+                    eprintln!("wnoffset-editor: {}: {problem}", path.display());
+                    self.doc.repair = Some(RepairOffer {
+                        path,
+                        problem,
+                        repair,
+                        action,
+                    });
+                }
                 Message::Error(e) => {
                     // A failed slice or metric would otherwise stay "pending" forever.
                     self.doc.slice_pending = false;
@@ -526,9 +545,29 @@ impl EditorApp {
                 let Some(mesh) = self.doc.mesh_at(self.doc.shown_step) else {
                     return;
                 };
-                self.save_dialog("offset.obj", &["obj", "ply"], move |path| {
+                self.save_dialog("offset.obj", MESH_FORMATS, move |path| {
                     save_mesh(&path, &mesh)
                         .map(|_| format!("saved {}", path.display()))
+                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
+                });
+            }
+            Action::SaveInput => {
+                let Some(mesh) = self.doc.mesh_at(0) else {
+                    return;
+                };
+                self.save_dialog("input.obj", MESH_FORMATS, move |path| {
+                    save_mesh(&path, &mesh)
+                        .map(|_| format!("saved {}", path.display()))
+                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
+                });
+            }
+            Action::SavePatches => {
+                let Some(ids) = self.doc.patches.clone() else {
+                    return;
+                };
+                self.save_dialog("patches.faceid", &["faceid"], move |path| {
+                    write_id_sidecar(&path, &ids)
+                        .map(|_| format!("saved {} ({} faces)", path.display(), ids.len()))
                         .map_err(|e| format!("Could not save {}: {e}", path.display()))
                 });
             }
@@ -920,8 +959,17 @@ impl EditorApp {
         egui::Panel::top("menu").show(ui, |ui| {
             panels::menu_bar_ui(ui, &mut self.settings, &self.doc, undo, &mut actions);
         });
+        ctx.set_theme(if self.settings.view.light_theme {
+            egui::Theme::Light
+        } else {
+            egui::Theme::Dark
+        });
         egui::Panel::bottom("status").show(ui, |ui| {
-            let status = match self.frames.median_ms(self.doc.running) {
+            let times = self
+                .frames
+                .median_ms(self.doc.running)
+                .filter(|_| self.settings.view.frame_times);
+            let status = match times {
                 Some((ui_ms, interval)) => format!(
                     "{} · frame {ui_ms:.1} ms UI, {interval:.1} ms interval",
                     self.status
@@ -940,8 +988,10 @@ impl EditorApp {
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| {
                     ui.heading("Offset");
+                    panels::repair_ui(ui, &mut self.doc, &mut actions);
                     panels::suitability_ui(ui, &self.doc, &mut actions);
-                    panels::parameters_ui(ui, &mut self.settings.params);
+                    let major = self.doc.input.as_ref().map(|m| m.major_axis());
+                    panels::parameters_ui(ui, &mut self.settings.params, major);
                     // Compared every frame: the quadric marks live in the patch tab.
                     let p = self.engine_params();
                     if self.sent_params.as_ref() != Some(&p) {

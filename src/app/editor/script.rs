@@ -29,7 +29,9 @@ impl EditorApp {
         if !wants_script || self.script.finished {
             return;
         }
-        let load_failed = self.doc.input.is_none() && !self.doc.errors.is_empty();
+        // A file that needs a repair has no one to press the button in a script.
+        let load_failed =
+            self.doc.input.is_none() && (!self.doc.errors.is_empty() || self.doc.repair.is_some());
         if self.doc.input.is_none() && !load_failed {
             return;
         }
@@ -51,7 +53,7 @@ impl EditorApp {
                 self.apply_action(ctx, Action::Worker(Command::Step));
             }
         }
-        let failed = !self.doc.errors.is_empty();
+        let failed = !self.doc.errors.is_empty() || self.doc.repair.is_some();
         let steps_finished = self.doc.steps_done() >= steps || self.doc.done;
         let idle = steps_finished && !self.doc.running;
         if !idle && !failed {

@@ -17,5 +17,7 @@ pub use load::{
 pub use obj::{parse_obj, parse_obj_with_polygons, write_obj};
 pub use off::{parse_off, write_off};
 pub use ply::{PlyEncoding, parse_ply, write_ply};
-pub use sidecar::{parse_id_sidecar, read_faceid, read_id_sidecar, read_partid, sidecar_path};
+pub use sidecar::{
+    parse_id_sidecar, read_faceid, read_id_sidecar, read_partid, sidecar_path, write_id_sidecar,
+};
 pub use stl::{parse_stl, write_stl};

@@ -1,6 +1,7 @@
 //! `.faceid` / `.partid` sidecars: one non-negative integer per line, one line
 //! per triangle, in face order, stored next to the mesh with the same stem.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::mesh::MeshError;
@@ -47,6 +48,18 @@ pub fn read_id_sidecar(path: &Path) -> Result<Vec<u32>, MeshError> {
     parse_id_sidecar(&String::from_utf8_lossy(&bytes), path)
 }
 
+/// Writes `ids` (one per triangle, in face order) as an id sidecar at
+/// `path`, atomically (a temporary file renamed into place): what
+/// [`read_id_sidecar`] reads back.
+pub fn write_id_sidecar(path: &Path, ids: &[u32]) -> Result<(), MeshError> {
+    super::atomic::write_atomic(path, |w| {
+        for id in ids {
+            writeln!(w, "{id}")?;
+        }
+        Ok(())
+    })
+}
+
 /// Reads a `.partid` file: the part (solid) index of every triangle.
 pub fn read_partid(path: &Path) -> Result<Vec<u32>, MeshError> {
     read_id_sidecar(path)
@@ -70,4 +83,18 @@ pub(crate) fn check_count(ids: &[u32], faces: usize, path: &Path) -> Result<(), 
             ids.len()
         ),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn written_ids_read_back() {
+        let path = std::env::temp_dir().join(format!("wnoffset-ids-{}.faceid", std::process::id()));
+        let ids = [3, 0, 0, 7, 4_000_000_000];
+        write_id_sidecar(&path, &ids).unwrap();
+        assert_eq!(read_id_sidecar(&path).unwrap(), ids);
+        let _ = std::fs::remove_file(&path);
+    }
 }
