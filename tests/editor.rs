@@ -10,6 +10,7 @@ use egui_kittest::wgpu::{WgpuTestRenderer, create_render_state, default_wgpu_set
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+use wnoffset::app::colormap::{ColorBy, ColorMap};
 use wnoffset::app::state::{ParamsUi, PatchTool, Settings, SideTab};
 use wnoffset::app::worker::{Command, SlicePlane, SliceSource};
 use wnoffset::app::{EditorApp, StartOptions, patch_color};
@@ -966,4 +967,109 @@ fn a_cracked_stl_opens_after_the_weld_button() {
         wnoffset::mesh::Topology::new(mesh).is_closed(),
         "the weld closed the cracks"
     );
+}
+
+/// After "Compute metrics", the offset can be coloured by distance over
+/// target (the viewport's pixels change to the map's colours), and hovering
+/// the model probes the vertex under the cursor: its distance is the one
+/// `wnoffset check --distance-csv` gives for that vertex.
+#[test]
+fn colouring_by_distance_and_the_vertex_probe_agree_with_check() {
+    let render_state = create_render_state(
+        default_wgpu_setup(),
+        egui_wgpu::RendererOptions::PREDICTABLE,
+    );
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        Some(&render_state),
+        None,
+        StartOptions {
+            open: Some(asset("trimesh__groups.obj")),
+            tab: Some(SideTab::Metrics),
+            fresh: true,
+            ..StartOptions::default()
+        },
+    );
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .renderer(WgpuTestRenderer::from_render_state(render_state))
+        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
+        a.document().input.is_some()
+    });
+    harness.state_mut().settings_mut().params.prepare_unsuitable = false;
+    harness.step();
+    harness.key_press(egui::Key::N);
+    harness.step();
+    wait_for(&mut harness, Duration::from_secs(120), "one step", |a| {
+        a.document().steps_done() == 1 && !a.document().running
+    });
+    harness.get_by_label("Compute metrics").click();
+    harness.step();
+    wait_for(&mut harness, Duration::from_secs(120), "the metrics", |a| {
+        a.document().metrics.as_ref().is_some_and(|m| m.step == 1)
+    });
+    let viewport = harness.state().viewport_rect().expect("a viewport");
+    harness.remove_cursor();
+    harness.step();
+    let plain = render(&mut harness);
+    harness.state_mut().settings_mut().view.color_by = ColorBy::DistanceOverTarget;
+    harness.state_mut().settings_mut().view.color_map = ColorMap::Turbo;
+    harness.step();
+    let colored = render(&mut harness);
+    let (inside, _) = changed(&plain, &colored, viewport, viewport);
+    assert!(inside > 5000, "pixels recoloured: {inside}");
+
+    let centre = viewport.center();
+    harness.hover_at(centre);
+    harness.step();
+    harness.step();
+    let probe = harness
+        .state()
+        .document()
+        .probe
+        .clone()
+        .expect("a vertex under the cursor");
+    assert_eq!(probe.step, 1);
+
+    // The CLI's figure for the same vertex, on the same two meshes.
+    let doc = harness.state().document();
+    let dir = std::env::temp_dir().join(format!("wnoffset-probe-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (input, output, csv) = (dir.join("in.obj"), dir.join("out.obj"), dir.join("d.csv"));
+    wnoffset::mesh::save_mesh(&input, &doc.mesh_at(0).unwrap()).unwrap();
+    wnoffset::mesh::save_mesh(&output, &doc.mesh_at(1).unwrap()).unwrap();
+    let target = doc.metrics.as_ref().unwrap().target;
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
+        .arg("check")
+        .arg(&input)
+        .arg(&output)
+        .args([
+            "--quiet",
+            "--target",
+            &format!("{target}"),
+            "--distance-csv",
+        ])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let row = text
+        .lines()
+        .find(|l| l.split(',').next() == Some(&probe.vertex.to_string()))
+        .expect("the probed vertex's row");
+    let cli: f64 = row.split(',').nth(8).unwrap().parse().unwrap();
+    assert!(
+        (cli - probe.distance).abs() <= 1e-8 * target.abs().max(1.0),
+        "vertex {}: {} in the window, {cli} from check",
+        probe.vertex,
+        probe.distance
+    );
+    assert!((probe.relative - probe.distance / target).abs() < 1e-12);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,12 +11,14 @@
 //!   runs behind `--run-steps` and `--screenshot`);
 //! - `bundled`: the embedded default model;
 //! - `palette`: the colours of meshes and patches;
+//! - `colormap`: colour maps and the per-vertex values the offset is coloured by;
 //! - `frame_history`: recent frame times;
 //! - `undo`: undo and redo of patch edits and parameter changes;
 //! - `shortcuts`: the keyboard shortcuts and their Help window.
 
 mod bundled;
 pub mod camera;
+pub mod colormap;
 mod editor;
 mod frame_history;
 mod palette;

@@ -1,6 +1,7 @@
 //! The editor's panels. Each `*_ui` function draws one part of the window
 //! and pushes what the user asked for onto `actions`; nothing here computes.
 
+use super::colormap::{ColorBy, ColorMap};
 use super::shortcuts::{SHORTCUTS, Shortcut};
 use super::state::{
     BRUSH_RADIUS_RANGE, Document, MeshStyle, ParamsUi, PatchRow, PatchTool, Settings, SideTab,
@@ -221,6 +222,28 @@ pub fn view_options_ui(ui: &mut egui::Ui, view: &mut ViewSettings) {
         "highlight self-intersections",
     );
     ui.checkbox(&mut view.show_plane, "slice plane");
+    ui.horizontal(|ui| {
+        ui.label("colour by");
+        egui::ComboBox::from_id_salt("color-by")
+            .selected_text(view.color_by.name())
+            .show_ui(ui, |ui| {
+                for by in ColorBy::ALL {
+                    ui.selectable_value(&mut view.color_by, by, by.name());
+                }
+            })
+            .response
+            .on_hover_text("colours the offset's vertices once its step is measured (Metrics tab)");
+    });
+    ui.horizontal(|ui| {
+        ui.label("colour map");
+        egui::ComboBox::from_id_salt("color-map")
+            .selected_text(view.color_map.name())
+            .show_ui(ui, |ui| {
+                for map in ColorMap::ALL {
+                    ui.selectable_value(&mut view.color_map, map, map.name());
+                }
+            });
+    });
     ui.separator();
     ui.horizontal(|ui| {
         ui.label("theme");

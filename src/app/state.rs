@@ -1,6 +1,7 @@
 //! The editor's document (what is open, what the worker produced) and the
 //! settings that persist between sessions.
 
+use super::colormap::{ColorBy, ColorMap};
 use super::worker::{LoadRepair, MetricsResult, SlicePlane, SliceResult, SliceSource};
 use crate::field::Axis;
 use crate::mesh::TriMesh;
@@ -149,6 +150,10 @@ pub struct ViewSettings {
     pub light_theme: bool,
     /// The status bar shows the UI's frame times (a debugging aid).
     pub frame_times: bool,
+    /// The value the offset's vertices are coloured by (once measured).
+    pub color_by: ColorBy,
+    /// The colour map of that value.
+    pub color_map: ColorMap,
 }
 
 impl Default for ViewSettings {
@@ -172,6 +177,8 @@ impl Default for ViewSettings {
             show_plane: true,
             light_theme: false,
             frame_times: false,
+            color_by: ColorBy::Mesh,
+            color_map: ColorMap::Viridis,
         }
     }
 }
@@ -377,6 +384,24 @@ impl ProgressState {
     }
 }
 
+/// The offset vertex under the cursor and what was measured of it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VertexProbe {
+    /// The history step it belongs to.
+    pub step: usize,
+    /// Vertex index (the input's and the offset's: they share connectivity).
+    pub vertex: usize,
+    /// Its position, model units.
+    pub position: DVec3,
+    /// Its distance to the input as `wnoffset check --distance-csv` gives
+    /// it (to the mitered offset in the miter zone), model units.
+    pub distance: f64,
+    /// `distance` over the target distance.
+    pub relative: f64,
+    /// The input's smoothed winding number there.
+    pub input_field: f64,
+}
+
 /// A failed load's offer to repair the file (`Message::Repairable`).
 #[derive(Clone, Debug)]
 pub struct RepairOffer {
@@ -416,6 +441,8 @@ pub struct Document {
     pub prepared: Option<String>,
     /// A file that failed to open and the repair that would open it.
     pub repair: Option<RepairOffer>,
+    /// The offset vertex under the cursor (after the metrics of its step).
+    pub probe: Option<VertexProbe>,
     /// Positions after each completed step; entry 0 is the input.
     pub history: Vec<Arc<Vec<DVec3>>>,
     /// The step the viewport shows (index into `history`).

@@ -123,6 +123,17 @@ impl MeshGeometry {
         face_color: impl Fn(usize) -> [f32; 4],
         wire: [f32; 4],
     ) -> Self {
+        Self::with_corner_colors(key, mesh, |f, _| face_color(f), wire)
+    }
+
+    /// Builds vertices for `mesh` with a colour per face corner
+    /// (`corner_color(face, vertex)`), interpolated across each face.
+    pub fn with_corner_colors(
+        key: u64,
+        mesh: &TriMesh,
+        corner_color: impl Fn(usize, u32) -> [f32; 4],
+        wire: [f32; 4],
+    ) -> Self {
         let mut triangles = Vec::with_capacity(mesh.num_faces() * 3 * FLOATS_PER_VERTEX);
         let mut wireframe = Vec::with_capacity(mesh.num_faces() * 6 * FLOATS_PER_VERTEX);
         let n_vertices = mesh.num_vertices();
@@ -131,10 +142,9 @@ impl MeshGeometry {
                 continue;
             }
             let n = to_f32(mesh.face_normal(f));
-            let c = face_color(f);
             let t = mesh.triangle(f).map(to_f32);
-            for p in t {
-                push_vertex(&mut triangles, p, n, c);
+            for (p, &v) in t.into_iter().zip(face) {
+                push_vertex(&mut triangles, p, n, corner_color(f, v));
             }
             for (a, b) in [(0, 1), (1, 2), (2, 0)] {
                 push_vertex(&mut wireframe, t[a], n, wire);

@@ -5,6 +5,7 @@
 //! another, and every message is followed by `ctx.request_repaint()` so the UI
 //! wakes up to show it.
 
+use super::colormap::ColorBy;
 use crate::field::{
     Axis, FieldOptions, SliceGrid, SmoothedWindingNumber, slice_axis_aligned, slice_plane,
 };
@@ -128,6 +129,38 @@ pub struct MetricsResult {
     /// The whole report, as `wnoffset check` writes it (its per-vertex
     /// distances are in `signed_distances`).
     pub report: Arc<MetricsReport>,
+    /// Per offset vertex, the largest dihedral change of its feature edges,
+    /// degrees (NaN off the feature lines).
+    pub vertex_dihedral: Arc<Vec<f64>>,
+    /// The input's smoothed winding number at every offset vertex.
+    pub input_field: Arc<Vec<f64>>,
+    /// Ray casts against the measured offset (the viewport's vertex probe).
+    pub caster: Arc<RayCaster>,
+}
+
+impl MetricsResult {
+    /// The distance of vertex `v` as `wnoffset check --distance-csv` gives
+    /// it: to the mitered offset in the miter zone, else to the input.
+    pub fn check_distance(&self, v: usize) -> f64 {
+        let mitered = self.report.distance.mitered.get(v).copied().flatten();
+        mitered.unwrap_or_else(|| self.signed_distances.get(v).copied().unwrap_or(f64::NAN))
+    }
+
+    /// The value every offset vertex is coloured by (NaN where it has none);
+    /// `None` for [`ColorBy::Mesh`].
+    pub fn vertex_values(&self, by: ColorBy) -> Option<Vec<f64>> {
+        let n = self.signed_distances.len();
+        match by {
+            ColorBy::Mesh => None,
+            ColorBy::DistanceOverTarget => Some(
+                (0..n)
+                    .map(|v| self.check_distance(v) / self.target)
+                    .collect(),
+            ),
+            ColorBy::DihedralDeviation => Some(self.vertex_dihedral.as_ref().clone()),
+            ColorBy::InputField => Some(self.input_field.as_ref().clone()),
+        }
+    }
 }
 
 /// Something the UI asks the worker to do.
@@ -927,6 +960,26 @@ fn compute_metrics(
             (u.quality.min_angle_deg, u.squeezed_faces)
         });
     let signed_distances = Arc::new(std::mem::take(&mut report.distance.signed));
+    let topo = Topology::new(input);
+    let mut vertex_dihedral = vec![f64::NAN; output.num_vertices()];
+    for &(e, deviation) in &report.dihedral.per_edge {
+        for v in topo.edge(e as usize) {
+            let slot = &mut vertex_dihedral[v as usize];
+            *slot = if slot.is_nan() {
+                deviation
+            } else {
+                slot.max(deviation)
+            };
+        }
+    }
+    let field = SmoothedWindingNumber::new(
+        input,
+        params.sigma * input.major_axis(),
+        FieldOptions::default(),
+    )
+    .map_err(|e| format!("Cannot evaluate the input's field: {e}"))?;
+    let input_field = Arc::new(field.values(&output.positions));
+    let caster = Arc::new(RayCaster::new(&output));
     let d = &report.distance;
     Ok(MetricsResult {
         step,
@@ -949,5 +1002,8 @@ fn compute_metrics(
         feature_histogram: d.feature.histogram.clone(),
         signed_distances,
         report: Arc::new(report),
+        vertex_dihedral: Arc::new(vertex_dihedral),
+        input_field,
+        caster,
     })
 }

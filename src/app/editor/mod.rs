@@ -9,13 +9,14 @@ use script::{Script, take_screenshot};
 
 use super::bundled::default_model_path;
 use super::camera::OrbitCamera;
+use super::colormap::{ColorBy, ColorMap};
 use super::frame_history::FrameHistory;
 use super::palette::{HIGHLIGHT, INPUT_RED, OFFSET_BLUE, patch_color};
 use super::panels::{self, Action};
 use super::shortcuts::{self, Shortcut};
 use super::state::{
     BRUSH_RADIUS_RANGE, Document, ParamsUi, PatchRow, PatchTool, RepairOffer, Settings, SideTab,
-    SliceView,
+    SliceView, VertexProbe,
 };
 use super::undo::{EditState, UndoHistory};
 use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCallback};
@@ -110,6 +111,8 @@ pub struct EditorApp {
     undo_seen: Option<(u64, ParamsUi, BTreeSet<u32>)>,
     /// The Help window is open.
     help_open: bool,
+    /// The offset's colour values, keyed by the metrics version and the value.
+    values_cache: Option<((u64, ColorBy), Option<scene::ColoredValues>)>,
 }
 
 impl EditorApp {
@@ -203,6 +206,7 @@ impl EditorApp {
             undo: UndoHistory::default(),
             undo_seen: None,
             help_open: false,
+            values_cache: None,
         }
     }
 
@@ -904,6 +908,23 @@ impl EditorApp {
         {
             actions.push(Action::SelectAt { origin, direction });
         }
+        self.doc.probe = if brush || !response.hovered() {
+            None
+        } else {
+            ray.and_then(|(o, d)| self.probe(o, d))
+        };
+        if let (Some(probe), Some(at)) = (&self.doc.probe, response.hover_pos()) {
+            probe_label_ui(ui, probe, at);
+        }
+        if let Some(values) = self.vertex_values() {
+            colorbar_ui(
+                ui,
+                rect,
+                &values,
+                self.settings.view.color_map,
+                self.settings.view.color_by,
+            );
+        }
         if !self.has_viewport {
             ui.painter().text(
                 rect.center(),
@@ -936,6 +957,38 @@ impl EditorApp {
             egui::FontId::proportional(11.0),
             ui.visuals().weak_text_color(),
         );
+    }
+
+    /// The measured offset vertex nearest to where the viewing ray
+    /// `origin + t * direction` meets the shown step; `None` unless that step
+    /// is measured.
+    fn probe(&self, origin: DVec3, direction: DVec3) -> Option<VertexProbe> {
+        let step = self.doc.shown_step;
+        let m = self
+            .doc
+            .metrics
+            .as_ref()
+            .filter(|m| m.step == step && step > 0)?;
+        let hit = m.caster.cast(origin, direction)?;
+        let positions = self.doc.history.get(step)?;
+        let face = self.doc.input.as_ref()?.faces.get(hit.face)?;
+        let vertex = face.iter().map(|&v| v as usize).min_by(|&a, &b| {
+            let d = |v: usize| {
+                positions
+                    .get(v)
+                    .map_or(f64::INFINITY, |p| (*p - hit.point).length())
+            };
+            d(a).total_cmp(&d(b))
+        })?;
+        let distance = m.check_distance(vertex);
+        Some(VertexProbe {
+            step,
+            vertex,
+            position: *positions.get(vertex)?,
+            distance,
+            relative: distance / m.target,
+            input_field: m.input_field.get(vertex).copied().unwrap_or(f64::NAN),
+        })
     }
 
     /// Draws the whole window and handles its input (App::ui and tests call it).
@@ -1069,6 +1122,75 @@ impl EditorApp {
         self.script(&ctx);
         self.frames.record(start, Instant::now(), self.doc.running);
     }
+}
+
+/// The probed vertex's values beside the cursor.
+fn probe_label_ui(ui: &egui::Ui, p: &VertexProbe, at: egui::Pos2) {
+    let text = format!(
+        "vertex {}\n({:.5}, {:.5}, {:.5})\ndistance {:.6}\n{:.4} of the target\nW of the input {:.4}",
+        p.vertex, p.position.x, p.position.y, p.position.z, p.distance, p.relative, p.input_field
+    );
+    let font = egui::FontId::monospace(11.0);
+    let galley = ui
+        .painter()
+        .layout_no_wrap(text, font, ui.visuals().text_color());
+    let rect = egui::Rect::from_min_size(at + egui::vec2(14.0, 14.0), galley.size()).expand(4.0);
+    ui.painter()
+        .rect_filled(rect, 3.0, ui.visuals().window_fill().gamma_multiply(0.92));
+    ui.painter().galley(
+        rect.min + egui::vec2(4.0, 4.0),
+        galley,
+        ui.visuals().text_color(),
+    );
+}
+
+/// The colour bar of the offset's values in the viewport's top right corner.
+fn colorbar_ui(
+    ui: &egui::Ui,
+    viewport: egui::Rect,
+    values: &scene::ColoredValues,
+    map: ColorMap,
+    by: ColorBy,
+) {
+    let bar = egui::Rect::from_min_size(
+        viewport.right_top() + egui::vec2(-230.0, 12.0),
+        egui::vec2(200.0, 12.0),
+    );
+    let steps = 64;
+    for i in 0..steps {
+        let t = i as f64 / (steps - 1) as f64;
+        let [r, g, b, _] = map.rgba8(t);
+        let x0 = bar.left() + bar.width() * i as f32 / steps as f32;
+        let x1 = bar.left() + bar.width() * (i + 1) as f32 / steps as f32;
+        ui.painter().rect_filled(
+            egui::Rect::from_min_max(egui::pos2(x0, bar.top()), egui::pos2(x1, bar.bottom())),
+            0.0,
+            egui::Color32::from_rgb(r, g, b),
+        );
+    }
+    let color = ui.visuals().text_color();
+    let font = egui::FontId::proportional(11.0);
+    ui.painter().text(
+        bar.left_bottom() + egui::vec2(0.0, 2.0),
+        egui::Align2::LEFT_TOP,
+        format!("{:.4}", values.lo),
+        font.clone(),
+        color,
+    );
+    ui.painter().text(
+        bar.right_bottom() + egui::vec2(0.0, 2.0),
+        egui::Align2::RIGHT_TOP,
+        format!("{:.4}", values.hi),
+        font.clone(),
+        color,
+    );
+    ui.painter().text(
+        bar.center_top() - egui::vec2(0.0, 2.0),
+        egui::Align2::CENTER_BOTTOM,
+        by.name(),
+        font,
+        color,
+    );
 }
 
 impl eframe::App for EditorApp {

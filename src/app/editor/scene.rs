@@ -2,6 +2,22 @@
 //! feature lines and the slice plane, rebuilt only when its key changes.
 
 use super::*;
+use crate::app::colormap::value_range;
+
+/// Colour of a vertex without a value (off the feature lines, for the
+/// dihedral change).
+const NO_VALUE_GREY: [f32; 4] = [0.45, 0.45, 0.45, 1.0];
+
+/// Per-vertex values and the range of their colour bar.
+#[derive(Clone, Debug)]
+pub(super) struct ColoredValues {
+    /// One value per offset vertex (NaN: none).
+    pub values: Arc<Vec<f64>>,
+    /// Value at the bar's first colour.
+    pub lo: f64,
+    /// Value at its last colour.
+    pub hi: f64,
+}
 
 /// Cached vertex data, rebuilt when its key changes.
 #[derive(Default)]
@@ -15,6 +31,7 @@ pub(super) struct SceneCache {
 impl EditorApp {
     pub(super) fn scene(&mut self, size_px: [u32; 2], ui: &egui::Ui) -> Option<FrameScene> {
         let input = self.doc.input.clone()?;
+        let values = self.vertex_values();
         let view = &self.settings.view;
         let v = self.doc.input_version;
         let patch_mode = view.patch_colors && self.doc.patches.is_some();
@@ -71,6 +88,10 @@ impl EditorApp {
             step as u64,
             self.doc.steps_done() as u64,
             highlight.map_or(0, |_| self.metrics_version + 1),
+            values.as_ref().map_or(0, |_| {
+                self.metrics_version + 1 + ((view.color_map as u64) << 40)
+            }),
+            view.color_by as u64,
         ]);
         let offset_mesh = (step > 0).then(|| self.doc.history.get(step)).flatten();
         if let Some(positions) = offset_mesh
@@ -88,14 +109,22 @@ impl EditorApp {
             let hl: std::collections::HashSet<u32> =
                 highlight.unwrap_or(&[]).iter().copied().collect();
             let base = face_color(OFFSET_BLUE);
-            let g = MeshGeometry::new(
+            let map = view.color_map;
+            let g = MeshGeometry::with_corner_colors(
                 key_offset,
                 &mesh,
-                |f| {
+                |f, v| {
                     if hl.contains(&(f as u32)) {
-                        HIGHLIGHT
-                    } else {
-                        base(f)
+                        return HIGHLIGHT;
+                    }
+                    match &values {
+                        Some(ColoredValues { values, lo, hi }) => {
+                            match values.get(v as usize).filter(|x| x.is_finite()) {
+                                Some(x) => map.rgba((x - lo) / (hi - lo)),
+                                None => NO_VALUE_GREY,
+                            }
+                        }
+                        None => base(f),
                     }
                 },
                 [0.05, 0.1, 0.3, 1.0],
@@ -154,6 +183,30 @@ impl EditorApp {
                 .flatten(),
             plane,
         })
+    }
+
+    /// The values the offset is coloured by, with the colour bar's range:
+    /// `None` unless a value is chosen and the shown step is measured.
+    pub(super) fn vertex_values(&mut self) -> Option<ColoredValues> {
+        let by = self.settings.view.color_by;
+        let m = self
+            .doc
+            .metrics
+            .as_ref()
+            .filter(|m| m.step == self.doc.shown_step && self.doc.shown_step > 0)?;
+        let key = (self.metrics_version, by);
+        if self.values_cache.as_ref().is_none_or(|(k, _)| *k != key) {
+            let colored = m.vertex_values(by).and_then(|values| {
+                let (lo, hi) = value_range(&values)?;
+                Some(ColoredValues {
+                    values: Arc::new(values),
+                    lo,
+                    hi,
+                })
+            });
+            self.values_cache = Some((key, colored));
+        }
+        self.values_cache.as_ref().and_then(|(_, v)| v.clone())
     }
 
     /// The colour bar of the slice, made by the library's own colour map.
