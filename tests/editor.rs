@@ -1073,3 +1073,96 @@ fn colouring_by_distance_and_the_vertex_probe_agree_with_check() {
     assert!((probe.relative - probe.distance / target).abs() < 1e-12);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The slice is drawn on its plane in 3D in its colour map: the map's
+/// colour of W = 0 (around the part) appears in the viewport's pixels, and
+/// a Shift+drag moves the plane along its normal, and those pixels with it.
+#[test]
+fn the_slice_colours_the_plane_and_moves_when_dragged() {
+    let render_state = create_render_state(
+        default_wgpu_setup(),
+        egui_wgpu::RendererOptions::PREDICTABLE,
+    );
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        Some(&render_state),
+        None,
+        StartOptions {
+            open: Some(asset("trimesh__groups.obj")),
+            slice: Some((2, 0.3)),
+            fresh: true,
+            ..StartOptions::default()
+        },
+    );
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .renderer(WgpuTestRenderer::from_render_state(render_state))
+        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
+        a.document().input.is_some()
+    });
+    harness.state_mut().settings_mut().slice.color_map = ColorMap::Viridis;
+    harness.state_mut().set_slice(2, 0.3, false);
+    let shown = |a: &EditorApp, at: f64| {
+        !a.document().slice_pending
+            && a.document()
+                .slice
+                .as_ref()
+                .is_some_and(|s| (s.result.at - at).abs() < 1e-12)
+    };
+    wait_for(&mut harness, Duration::from_secs(60), "the slice", |a| {
+        shown(a, 0.3)
+    });
+    harness.remove_cursor();
+    harness.step();
+    let viewport = harness.state().viewport_rect().expect("a viewport");
+    // W = 0 in viridis, drawn at the slice's alpha over the dark background.
+    let [r, g, b, _] = ColorMap::Viridis.rgba8(0.0);
+    let like_empty = |p: [u8; 4]| {
+        let near = |got: u8, want: u8| (got as i32 - (want as f32 * 0.85) as i32).abs() <= 20;
+        near(p[0], r) && near(p[1], g) && near(p[2], b)
+    };
+    let before = render(&mut harness);
+    let on_plane = count(&before, viewport, like_empty);
+    assert!(
+        on_plane > 10_000,
+        "viewport pixels in the slice's colour: {on_plane}"
+    );
+
+    // Shift+drag upwards across the view moves the plane along +z.
+    let at_before = harness.state().settings().slice.at;
+    let start = viewport.center() + egui::vec2(0.0, 120.0);
+    harness.event(egui::Event::ModifiersChanged(egui::Modifiers::SHIFT));
+    harness.hover_at(start);
+    harness.step();
+    harness.drag_at(start);
+    harness.step();
+    for k in 1..=8 {
+        harness.hover_at(start - egui::vec2(0.0, 20.0 * k as f32));
+        harness.step();
+    }
+    harness.drop_at(start - egui::vec2(0.0, 160.0));
+    harness.step();
+    harness.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    harness.step();
+    let at_after = harness.state().settings().slice.at;
+    assert!(
+        at_after > at_before + 0.05,
+        "the plane moved from {at_before} to {at_after}"
+    );
+    wait_for(
+        &mut harness,
+        Duration::from_secs(60),
+        "the moved slice",
+        |a| shown(a, at_after),
+    );
+    harness.remove_cursor();
+    harness.step();
+    let after = render(&mut harness);
+    let (moved, _) = changed(&before, &after, viewport, viewport);
+    assert!(moved > 5_000, "pixels that changed with the plane: {moved}");
+    assert!(
+        count(&after, viewport, like_empty) > 10_000,
+        "the moved plane still shows the slice's colours"
+    );
+}

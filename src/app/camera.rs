@@ -93,6 +93,16 @@ impl OrbitCamera {
         (self.eye().as_dvec3(), dir)
     }
 
+    /// Where `p` appears in a view of `size` points (from its top left),
+    /// `None` behind the eye.
+    pub fn project(&self, p: Vec3, size: [f32; 2]) -> Option<[f32; 2]> {
+        let clip = self.view_proj(size[0] / size[1].max(1.0)) * p.extend(1.0);
+        (clip.w > 1e-9).then(|| {
+            let (x, y) = (clip.x / clip.w, clip.y / clip.w);
+            [(x + 1.0) * 0.5 * size[0], (1.0 - y) * 0.5 * size[1]]
+        })
+    }
+
     /// Model units one point of a view `height` points tall spans at `depth`
     /// in front of the eye.
     pub fn world_per_point(&self, depth: f64, height: f32) -> f64 {

@@ -223,8 +223,7 @@ pub fn view_options_ui(ui: &mut egui::Ui, view: &mut ViewSettings) {
     );
     ui.checkbox(&mut view.show_plane, "slice plane");
     ui.horizontal(|ui| {
-        ui.label("colour by");
-        egui::ComboBox::from_id_salt("color-by")
+        egui::ComboBox::new("color-by", "colour by")
             .selected_text(view.color_by.name())
             .show_ui(ui, |ui| {
                 for by in ColorBy::ALL {
@@ -235,8 +234,7 @@ pub fn view_options_ui(ui: &mut egui::Ui, view: &mut ViewSettings) {
             .on_hover_text("colours the offset's vertices once its step is measured (Metrics tab)");
     });
     ui.horizontal(|ui| {
-        ui.label("colour map");
-        egui::ComboBox::from_id_salt("color-map")
+        egui::ComboBox::new("color-map", "colour map")
             .selected_text(view.color_map.name())
             .show_ui(ui, |ui| {
                 for map in ColorMap::ALL {
@@ -726,6 +724,39 @@ pub fn slice_controls_ui(
             actions.push(Action::RefreshSlice);
         }
     });
+    ui.horizontal(|ui| {
+        let id = ui.label("levels").id;
+        let mut text = s
+            .levels
+            .iter()
+            .map(|l| format!("{l}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let edit = ui
+            .add(egui::TextEdit::singleline(&mut text).desired_width(110.0))
+            .labelled_by(id)
+            .on_hover_text(
+                "W levels traced as contours (comma-separated, in (0, 1)); the target's \
+                 level is always traced, in green",
+            );
+        if edit.changed() {
+            // Half-typed entries are skipped, not refused.
+            s.levels = text
+                .split(',')
+                .filter_map(|t| t.trim().parse::<f64>().ok())
+                .filter(|l| (0.0..=1.0).contains(l))
+                .collect();
+        }
+        egui::ComboBox::new("slice-map", "map")
+            .selected_text(s.color_map.name())
+            .show_ui(ui, |ui| {
+                for map in ColorMap::ALL {
+                    ui.selectable_value(&mut s.color_map, map, map.name());
+                }
+            });
+    });
+    ui.checkbox(&mut s.cut, "cut the meshes at the plane")
+        .on_hover_text("hides what lies on the normal's side of the plane; Shift+drag in the view moves the plane");
     *s != before && s.normal.iter().any(|&c| c != 0.0)
 }
 
@@ -748,6 +779,23 @@ pub fn slice_view_ui(ui: &mut egui::Ui, doc: &Document, colorbar: &egui::Texture
     );
     let size = egui::vec2(size.y / aspect.max(1e-3), size.y).min(egui::vec2(width, size.y));
     let response = ui.add(egui::Image::new((view.texture.id(), size)).sense(egui::Sense::hover()));
+    // Contours as lines over the image (sample (col, row) at the centre of its pixel).
+    let to_image = |[c, r]: [f64; 2]| {
+        let x = (c + 0.5) / grid.width.max(1) as f64;
+        let y = 1.0 - (r + 0.5) / grid.height.max(1) as f64;
+        response.rect.min + egui::vec2(x as f32, y as f32) * response.rect.size()
+    };
+    for line in &view.result.contours {
+        let color = if line.target {
+            egui::Color32::from_rgb(0, 170, 0)
+        } else {
+            egui::Color32::BLACK
+        };
+        for [a, b] in &line.grid_segments {
+            ui.painter()
+                .line_segment([to_image(*a), to_image(*b)], egui::Stroke::new(1.5, color));
+        }
+    }
     let hover = response
         .hover_pos()
         .and_then(|pos| {
@@ -768,8 +816,20 @@ pub fn slice_view_ui(ui: &mut egui::Ui, doc: &Document, colorbar: &egui::Texture
         ui.add_space((size.x / 2.0 - 40.0).max(0.0));
         ui.small("1");
     });
+    let levels: Vec<String> = view
+        .result
+        .contours
+        .iter()
+        .filter(|c| !c.target)
+        .map(|c| format!("{}", c.level))
+        .collect();
     ui.small(format!(
-        "black: W = 0.5 · green: target W = {:.4}{} · {}",
+        "black: W = {} · green: target W = {:.4}{} · {}",
+        if levels.is_empty() {
+            "(none)".to_string()
+        } else {
+            levels.join(", ")
+        },
         view.result.target_level,
         if (1e-3..=1.0 - 1e-3).contains(&view.result.target_level) {
             ""

@@ -199,6 +199,12 @@ pub struct SliceSettings {
     pub of_current: bool,
     /// Samples along the longer side (at least 256).
     pub resolution: usize,
+    /// W levels traced as contours besides the target's.
+    pub levels: Vec<f64>,
+    /// The slice's colour map.
+    pub color_map: ColorMap,
+    /// Cut the meshes away on the normal's side of the plane.
+    pub cut: bool,
 }
 
 impl Default for SliceSettings {
@@ -210,6 +216,9 @@ impl Default for SliceSettings {
             at: 0.5,
             of_current: false,
             resolution: 256,
+            levels: vec![0.5],
+            color_map: ColorMap::RedBlue,
+            cut: false,
         }
     }
 }

@@ -17,18 +17,20 @@ const FLOATS_PER_VERTEX: usize = 10;
 /// Scene colour format (egui wants non-sRGB targets; colours are stored as is).
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// Bytes of one uniform block (mat4 + 3 vec4).
-const UNIFORM_BYTES: u64 = 16 * 4 + 3 * 16;
-/// Uniform slots: input, offset, lines, plane.
-const SLOTS: usize = 4;
+/// Bytes of one uniform block (mat4 + 4 vec4).
+const UNIFORM_BYTES: u64 = 16 * 4 + 4 * 16;
+/// Uniform slots: input, offset, lines, plane, contours.
+const SLOTS: usize = 5;
 
 const SHADER: &str = r#"
 struct Uniforms {
     view_proj: mat4x4<f32>,
     light_dir: vec4<f32>,
     tint: vec4<f32>,
-    // x: 1 = lit (triangles), 0 = unlit (lines)
+    // x: 1 = lit (triangles), 0 = unlit (lines); y: 1 = cut at the clip plane
     mode: vec4<f32>,
+    // Points with dot(clip.xyz, p) > clip.w are cut away (when mode.y = 1).
+    clip: vec4<f32>,
 };
 @group(0) @binding(0) var<uniform> u: Uniforms;
 
@@ -41,6 +43,7 @@ struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) normal: vec3<f32>,
     @location(1) color: vec4<f32>,
+    @location(2) world: vec3<f32>,
 };
 
 @vertex
@@ -49,11 +52,15 @@ fn vs_main(v: VsIn) -> VsOut {
     o.clip = u.view_proj * vec4<f32>(v.pos, 1.0);
     o.normal = v.normal;
     o.color = v.color;
+    o.world = v.pos;
     return o;
 }
 
 @fragment
 fn fs_main(i: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    if (u.mode.y > 0.5 && dot(u.clip.xyz, i.world) > u.clip.w) {
+        discard;
+    }
     var n = normalize(i.normal);
     // Back faces are lit like front faces so open or inverted meshes stay readable.
     if (!front) { n = -n; }
@@ -177,6 +184,56 @@ impl LineGeometry {
     }
 }
 
+impl LineGeometry {
+    /// Lines from segments (model units), each with its colour.
+    pub fn segments<'a>(
+        key: u64,
+        segments: impl IntoIterator<Item = (&'a [glam::DVec3; 2], [f32; 4])>,
+    ) -> Self {
+        let mut vertices = Vec::new();
+        for ([a, b], color) in segments {
+            push_vertex(&mut vertices, to_f32(*a), [0.0, 0.0, 1.0], color);
+            push_vertex(&mut vertices, to_f32(*b), [0.0, 0.0, 1.0], color);
+        }
+        Self { key, vertices }
+    }
+}
+
+/// The slice plane coloured by its samples: a grid of `cols` x `rows`
+/// vertices at `corner(c, r)` with colour `color(c, r)`, unlit, and its
+/// outline.
+pub fn colored_grid_geometry(
+    key: u64,
+    cols: usize,
+    rows: usize,
+    corner: impl Fn(usize, usize) -> [f32; 3],
+    color: impl Fn(usize, usize) -> [f32; 4],
+) -> MeshGeometry {
+    let n = [0.0, 0.0, 1.0];
+    let mut triangles = Vec::with_capacity(cols * rows * 6 * FLOATS_PER_VERTEX);
+    for r in 0..rows.saturating_sub(1) {
+        for c in 0..cols.saturating_sub(1) {
+            for (dc, dr) in [(0, 0), (1, 0), (1, 1), (0, 0), (1, 1), (0, 1)] {
+                let (cc, rr) = (c + dc, r + dr);
+                push_vertex(&mut triangles, corner(cc, rr), n, color(cc, rr));
+            }
+        }
+    }
+    let (c1, r1) = (cols.saturating_sub(1), rows.saturating_sub(1));
+    let outline = [(0, 0), (c1, 0), (c1, r1), (0, r1)];
+    let mut wireframe = Vec::new();
+    for i in 0..4 {
+        let (a, b) = (outline[i], outline[(i + 1) % 4]);
+        push_vertex(&mut wireframe, corner(a.0, a.1), n, [0.1, 0.1, 0.1, 1.0]);
+        push_vertex(&mut wireframe, corner(b.0, b.1), n, [0.1, 0.1, 0.1, 1.0]);
+    }
+    MeshGeometry {
+        key,
+        triangles,
+        wireframe,
+    }
+}
+
 /// A translucent quad (the slice plane), as two triangles.
 pub fn quad_geometry(key: u64, corners: [[f32; 3]; 4], color: [f32; 4]) -> MeshGeometry {
     let mut triangles = Vec::with_capacity(6 * FLOATS_PER_VERTEX);
@@ -213,6 +270,11 @@ pub struct FrameScene {
     pub features: Option<Arc<LineGeometry>>,
     /// Slice plane.
     pub plane: Option<Arc<MeshGeometry>>,
+    /// The slice's contour lines on the plane.
+    pub contours: Option<Arc<LineGeometry>>,
+    /// Cut the meshes and feature lines away where `dot(n, p) > d`
+    /// (`[n.x, n.y, n.z, d]`).
+    pub clip: Option<[f32; 4]>,
 }
 
 /// A vertex buffer tagged with the key of the data it holds.
@@ -287,6 +349,7 @@ pub struct ViewportResources {
     features: GpuBuffer,
     plane_tris: GpuBuffer,
     plane_wire: GpuBuffer,
+    contours: GpuBuffer,
     target: Option<Target>,
 }
 
@@ -485,6 +548,7 @@ pub fn install(render_state: &egui_wgpu::RenderState) {
         features: GpuBuffer::default(),
         plane_tris: GpuBuffer::default(),
         plane_wire: GpuBuffer::default(),
+        contours: GpuBuffer::default(),
         target: None,
     };
     render_state
@@ -552,12 +616,20 @@ impl ViewportResources {
 }
 
 /// Uniform block bytes: matrix, light, tint, mode.
-fn uniform_bytes(view_proj: &[f32; 16], light: [f32; 3], tint: [f32; 4], lit: bool) -> Vec<u8> {
-    let mut floats = Vec::with_capacity(28);
+fn uniform_bytes(
+    view_proj: &[f32; 16],
+    light: [f32; 3],
+    tint: [f32; 4],
+    lit: bool,
+    clip: Option<[f32; 4]>,
+) -> Vec<u8> {
+    let mut floats = Vec::with_capacity(32);
     floats.extend_from_slice(view_proj);
     floats.extend_from_slice(&[light[0], light[1], light[2], 0.0]);
     floats.extend_from_slice(&tint);
-    floats.extend_from_slice(&[if lit { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0]);
+    let cut = if clip.is_some() { 1.0 } else { 0.0 };
+    floats.extend_from_slice(&[if lit { 1.0 } else { 0.0 }, cut, 0.0, 0.0]);
+    floats.extend_from_slice(&clip.unwrap_or([0.0; 4]));
     floats.iter().flat_map(|x| x.to_ne_bytes()).collect()
 }
 
@@ -602,6 +674,9 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
             res.plane_tris.sync(device, queue, g.key, &g.triangles);
             res.plane_wire.sync(device, queue, g.key, &g.wireframe);
         }
+        if let Some(g) = &s.contours {
+            res.contours.sync(device, queue, g.key, &g.vertices);
+        }
         let alpha = |style: &MeshStyle| {
             if style.translucent {
                 TRANSLUCENT_ALPHA
@@ -611,17 +686,19 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
         };
         let input_alpha = s.input.as_ref().map_or(1.0, |(_, st)| alpha(st));
         let offset_alpha = s.offset.as_ref().map_or(1.0, |(_, st)| alpha(st));
+        // The plane and its contours lie on the clip plane: never cut.
         let tints = [
-            ([1.0, 1.0, 1.0, input_alpha], true),
-            ([1.0, 1.0, 1.0, offset_alpha], true),
-            ([1.0, 1.0, 1.0, 1.0], false),
-            ([1.0, 1.0, 1.0, 1.0], false),
+            ([1.0, 1.0, 1.0, input_alpha], true, s.clip),
+            ([1.0, 1.0, 1.0, offset_alpha], true, s.clip),
+            ([1.0, 1.0, 1.0, 1.0], false, s.clip),
+            ([1.0, 1.0, 1.0, 1.0], false, None),
+            ([1.0, 1.0, 1.0, 1.0], false, None),
         ];
-        for (buffer, (tint, lit)) in res.uniforms.iter().zip(tints) {
+        for (buffer, (tint, lit, clip)) in res.uniforms.iter().zip(tints) {
             queue.write_buffer(
                 buffer,
                 0,
-                &uniform_bytes(&s.view_proj, s.light_dir, tint, lit),
+                &uniform_bytes(&s.view_proj, s.light_dir, tint, lit, clip),
             );
         }
         let Some(target) = &res.target else {
@@ -682,7 +759,12 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
             res.offset_wire.draw(&mut pass);
         }
         if s.plane.is_some() {
+            pass.set_bind_group(0, &res.uniform_groups[3], &[]);
             res.plane_wire.draw(&mut pass);
+        }
+        if s.contours.is_some() {
+            pass.set_bind_group(0, &res.uniform_groups[4], &[]);
+            res.contours.draw(&mut pass);
         }
         pass.set_pipeline(&res.translucent);
         if s.plane.is_some() {

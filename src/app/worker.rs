@@ -64,6 +64,8 @@ pub struct SliceRequest {
     pub positions: Option<Arc<Vec<DVec3>>>,
     /// Offset parameters (sigma and the target contour come from them).
     pub params: OffsetParams,
+    /// W levels to trace besides the target's (the surface's 0.5, say).
+    pub levels: Vec<f64>,
 }
 
 /// A computed slice.
@@ -79,6 +81,58 @@ pub struct SliceResult {
     pub plane: SlicePlane,
     /// Fraction of the box along the normal it was asked for.
     pub at: f64,
+    /// The traced contours: the asked levels, then the target's.
+    pub contours: Vec<ContourLine>,
+}
+
+/// One W level traced on a slice (marching squares, the `contour` crate).
+#[derive(Clone, Debug)]
+pub struct ContourLine {
+    /// The level.
+    pub level: f64,
+    /// Whether it is the target's level.
+    pub target: bool,
+    /// Its segments: in the plane, model units.
+    pub segments: Vec<[DVec3; 2]>,
+    /// The same in the grid's sample coordinates `(col, row)`, for the 2D view.
+    pub grid_segments: Vec<[[f64; 2]; 2]>,
+}
+
+/// Traces `levels` on `grid` (the target's flagged), dropping levels within
+/// 1e-3 of 0 or 1, which only trace the field's rounding noise.
+fn trace_contours(grid: &SliceGrid, levels: &[(f64, bool)]) -> Result<Vec<ContourLine>, String> {
+    let kept: Vec<(f64, bool)> = levels
+        .iter()
+        .copied()
+        .filter(|(l, _)| (1e-3..=1.0 - 1e-3).contains(l))
+        .collect();
+    let thresholds: Vec<f64> = kept.iter().map(|(l, _)| *l).collect();
+    let lines = contour::ContourBuilder::new(grid.width, grid.height, false)
+        .lines(&grid.values, &thresholds)
+        .map_err(|e| format!("Could not trace the slice's contours: {e:?}"))?;
+    // The builder puts sample (col, row) at the centre of cell [col, col + 1].
+    let at = |c: f64, r: f64| grid.origin + (c - 0.5) * grid.step_u + (r - 0.5) * grid.step_v;
+    Ok(lines
+        .iter()
+        .zip(&kept)
+        .map(|(line, &(level, target))| {
+            let mut segments = Vec::new();
+            let mut grid_segments = Vec::new();
+            for string in &line.geometry().0 {
+                for pair in string.0.windows(2) {
+                    let (a, b) = (pair[0], pair[1]);
+                    segments.push([at(a.x, a.y), at(b.x, b.y)]);
+                    grid_segments.push([[a.x - 0.5, a.y - 0.5], [b.x - 0.5, b.y - 0.5]]);
+                }
+            }
+            ContourLine {
+                level,
+                target,
+                segments,
+                grid_segments,
+            }
+        })
+        .collect())
 }
 
 /// Metrics of one (input, offset) pair, reduced to what the panel shows.
@@ -194,7 +248,7 @@ pub enum Command {
     /// there.
     ContinueFrom(usize),
     /// Sample the field on a plane.
-    ComputeSlice(SliceRequest),
+    ComputeSlice(Box<SliceRequest>),
     /// Measure the offset at history step `step` with the given positions.
     ComputeMetrics {
         /// History step (for the display).
@@ -533,7 +587,7 @@ impl WorkerState {
                 self.out.send(Message::Reset);
             }
             Command::ContinueFrom(step) => self.rewind(step),
-            Command::ComputeSlice(req) => self.spawn_slice(req),
+            Command::ComputeSlice(req) => self.spawn_slice(*req),
             Command::ComputeMetrics { step, positions } => self.spawn_metrics(step, positions),
             Command::SetPatches { ids, version } => {
                 let ids = ids.map(|ids| ids.as_ref().clone());
@@ -918,12 +972,20 @@ fn compute_slice(input: &TriMesh, req: &SliceRequest) -> Result<SliceResult, Str
         // `target` inside it, at 1/2 + erf(d/(sqrt2 s))/2.
         SliceSource::Current => 0.5 + o_hat_for(sigma, target),
     };
+    let levels: Vec<(f64, bool)> = req
+        .levels
+        .iter()
+        .map(|&l| (l, false))
+        .chain([(target_level, true)])
+        .collect();
+    let contours = trace_contours(&grid, &levels)?;
     Ok(SliceResult {
         grid,
         source: req.source,
         target_level,
         plane: req.plane,
         at: req.at,
+        contours,
     })
 }
 

@@ -56,6 +56,14 @@ pub struct SliceGrid {
 }
 
 impl SliceGrid {
+    /// The grid's plane as `(unit normal, offset)`: its points `p` have
+    /// `normal . p = offset`; the normal is `step_u x step_v`'s direction
+    /// (`DVec3::ZERO` for a degenerate grid).
+    pub fn plane(&self) -> (DVec3, f64) {
+        let n = self.step_u.cross(self.step_v).normalize_or_zero();
+        (n, n.dot(self.origin))
+    }
+
     /// Position of sample `(col, row)`.
     pub fn point(&self, col: usize, row: usize) -> DVec3 {
         self.origin + col as f64 * self.step_u + row as f64 * self.step_v

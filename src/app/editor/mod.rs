@@ -21,7 +21,6 @@ use super::state::{
 use super::undo::{EditState, UndoHistory};
 use super::viewport::{self, FrameScene, LineGeometry, MeshGeometry, ViewportCallback};
 use super::worker::{Command, Message, SliceRequest, SliceResult, Worker};
-use crate::field::{Axis, SliceGrid};
 use crate::layer::build_layer;
 use crate::mesh::io::write_id_sidecar;
 use crate::mesh::{TriMesh, save_mesh};
@@ -96,7 +95,10 @@ pub struct EditorApp {
     sent_auto_prepare: Option<bool>,
     fit_pending: bool,
     status: String,
-    colorbar: Option<egui::TextureHandle>,
+    /// The slice's colour bar and the map it shows.
+    colorbar: Option<(ColorMap, egui::TextureHandle)>,
+    /// Bumped when a slice arrives (keys the 3D plane's geometry).
+    slice_version: u64,
     metrics_version: u64,
     viewport_rect: Option<egui::Rect>,
     /// Patch id the brush stroke in progress paints into.
@@ -198,6 +200,7 @@ impl EditorApp {
             fit_pending: true,
             status: String::new(),
             colorbar: None,
+            slice_version: 0,
             metrics_version: 0,
             viewport_rect: None,
             stroke: None,
@@ -454,18 +457,20 @@ impl EditorApp {
     fn show_slice(&mut self, ctx: &egui::Context, r: SliceResult) {
         self.doc.slice_pending = false;
         let g = &r.grid;
-        let mut contours = vec![(0.5, [0, 0, 0, 255])];
-        // A level within 1e-3 of 0 or 1 only traces the field's rounding noise.
-        if (1e-3..=1.0 - 1e-3).contains(&r.target_level) {
-            contours.push((r.target_level, [0, 170, 0, 255]));
-        }
-        let rgba = g.to_rgba(&contours);
+        let map = self.settings.slice.color_map;
+        // Image rows run top-down, grid rows bottom-up.
+        let rgba: Vec<u8> = (0..g.height)
+            .rev()
+            .flat_map(|row| (0..g.width).map(move |col| (col, row)))
+            .flat_map(|(col, row)| map.rgba8(g.value(col, row)))
+            .collect();
         let image = egui::ColorImage::from_rgba_unmultiplied([g.width, g.height], &rgba);
         let texture = ctx.load_texture("wnoffset-slice", image, egui::TextureOptions::NEAREST);
         let stale = r.plane != self.settings.slice.plane()
             || r.at != self.settings.slice.at
             || r.source != self.settings.slice.source();
         self.doc.slice = Some(SliceView { result: r, texture });
+        self.slice_version += 1;
         if stale {
             self.request_slice();
         }
@@ -482,14 +487,16 @@ impl EditorApp {
         let s = &self.settings.slice;
         let positions = self.doc.history.get(self.doc.shown_step).cloned();
         self.doc.slice_pending = true;
-        self.worker.send(Command::ComputeSlice(SliceRequest {
-            plane: s.plane(),
-            at: s.at,
-            resolution: s.resolution,
-            source: s.source(),
-            positions,
-            params: self.engine_params(),
-        }));
+        self.worker
+            .send(Command::ComputeSlice(Box::new(SliceRequest {
+                plane: s.plane(),
+                at: s.at,
+                resolution: s.resolution,
+                source: s.source(),
+                positions,
+                params: self.engine_params(),
+                levels: s.levels.clone(),
+            })));
     }
 
     /// The engine's parameters: the panel's settings plus the patches marked
@@ -863,7 +870,10 @@ impl EditorApp {
         } else {
             egui::PointerButton::Primary
         };
-        if response.dragged_by(orbit_button) {
+        let shift = ui.input(|i| i.modifiers.shift);
+        if shift && !brush && response.dragged_by(egui::PointerButton::Primary) {
+            self.drag_plane(delta, rect);
+        } else if response.dragged_by(orbit_button) {
             self.camera.orbit(delta.x, delta.y);
         } else if (!brush && response.dragged_by(egui::PointerButton::Secondary))
             || response.dragged_by(egui::PointerButton::Middle)
@@ -957,6 +967,39 @@ impl EditorApp {
             egui::FontId::proportional(11.0),
             ui.visuals().weak_text_color(),
         );
+    }
+
+    /// Moves the slice plane along its normal by the share of a drag of
+    /// `delta` points that follows the normal's direction on screen.
+    fn drag_plane(&mut self, delta: egui::Vec2, rect: egui::Rect) {
+        let Some((lo, hi)) = self.doc.input.as_ref().and_then(|m| m.bounding_box()) else {
+            return;
+        };
+        let s = &self.settings.slice;
+        let n = if s.free {
+            DVec3::from_array(s.normal).normalize_or_zero()
+        } else {
+            DVec3::AXES[s.axis.min(2)]
+        };
+        // The plane's position runs over the box's extent along the normal.
+        let extent: f64 = (hi - lo).abs().dot(n.abs());
+        let centre = 0.5 * (lo + hi);
+        let size = [rect.width(), rect.height()];
+        let (Some(a), Some(b)) = (
+            self.camera.project(centre.as_vec3(), size),
+            self.camera.project((centre + extent * n).as_vec3(), size),
+        ) else {
+            return;
+        };
+        let along = egui::vec2(b[0] - a[0], b[1] - a[1]);
+        let length2 = along.length_sq();
+        if length2 < 1.0 {
+            // The normal points at the eye: a drag cannot follow it.
+            return;
+        }
+        let step = (delta.dot(along) / length2) as f64;
+        self.settings.slice.at = (self.settings.slice.at + step).clamp(0.0, 1.0);
+        self.request_slice();
     }
 
     /// The measured offset vertex nearest to where the viewing ray

@@ -2,7 +2,8 @@
 //! feature lines and the slice plane, rebuilt only when its key changes.
 
 use super::*;
-use crate::app::colormap::value_range;
+use crate::app::colormap::{ColorMap, value_range};
+use crate::app::viewport::colored_grid_geometry;
 
 /// Colour of a vertex without a value (off the feature lines, for the
 /// dihedral change).
@@ -26,6 +27,7 @@ pub(super) struct SceneCache {
     offset: Option<(u64, Arc<MeshGeometry>)>,
     features: Option<(u64, Arc<LineGeometry>)>,
     plane: Option<(u64, Arc<MeshGeometry>)>,
+    contours: Option<(u64, Arc<LineGeometry>)>,
 }
 
 impl EditorApp {
@@ -146,7 +148,22 @@ impl EditorApp {
             );
             self.cache.features = Some((key_features, Arc::new(g)));
         }
-        let plane = if view.show_plane {
+        // The slice itself once it shows the plane asked for; until then an
+        // outline quad where it will be.
+        let shown =
+            self.doc.slice.as_ref().map(|s| &s.result).filter(|r| {
+                r.plane == self.settings.slice.plane() && r.at == self.settings.slice.at
+            });
+        let map = self.settings.slice.color_map;
+        let plane = if !view.show_plane {
+            None
+        } else if let Some(r) = shown {
+            let key = hash(&[self.slice_version, map as u64, 11]);
+            if self.cache.plane.as_ref().is_none_or(|(k, _)| *k != key) {
+                self.cache.plane = Some((key, Arc::new(slice_plane_geometry(key, r, map))));
+            }
+            self.cache.plane.as_ref().map(|(_, g)| g.clone())
+        } else {
             let corners = plane_corners(
                 &input,
                 self.doc.slice.as_ref().map(|s| &s.result),
@@ -159,9 +176,26 @@ impl EditorApp {
                 }
                 self.cache.plane.as_ref().map(|(_, g)| g.clone())
             })
-        } else {
-            None
         };
+        let contours = shown.filter(|_| view.show_plane).map(|r| {
+            let key = hash(&[self.slice_version, 13]);
+            if self.cache.contours.as_ref().is_none_or(|(k, _)| *k != key) {
+                let lines = r.contours.iter().flat_map(|c| {
+                    let color = if c.target {
+                        [0.0, 0.67, 0.0, 1.0]
+                    } else {
+                        [0.0, 0.0, 0.0, 1.0]
+                    };
+                    c.segments.iter().map(move |s| (s, color))
+                });
+                self.cache.contours = Some((key, Arc::new(LineGeometry::segments(key, lines))));
+            }
+            self.cache.contours.as_ref().map(|(_, g)| g.clone())
+        });
+        let clip = shown.filter(|_| self.settings.slice.cut).map(|r| {
+            let (n, d) = r.grid.plane();
+            [n.x as f32, n.y as f32, n.z as f32, d as f32]
+        });
         let aspect = size_px[0] as f32 / size_px[1].max(1) as f32;
         let bg = ui.visuals().extreme_bg_color;
         let srgb = |c: u8| c as f64 / 255.0;
@@ -182,6 +216,8 @@ impl EditorApp {
                 .then(|| self.cache.features.as_ref().map(|(_, g)| g.clone()))
                 .flatten(),
             plane,
+            contours: contours.flatten(),
+            clip,
         })
     }
 
@@ -209,28 +245,58 @@ impl EditorApp {
         self.values_cache.as_ref().and_then(|(_, v)| v.clone())
     }
 
-    /// The colour bar of the slice, made by the library's own colour map.
+    /// The colour bar of the slice's colour map.
     pub(super) fn colorbar(&mut self, ctx: &egui::Context) -> egui::TextureHandle {
-        if let Some(t) = &self.colorbar {
+        let map = self.settings.slice.color_map;
+        if let Some((m, t)) = &self.colorbar
+            && *m == map
+        {
             return t.clone();
         }
         let n = 256;
-        let grid = SliceGrid {
-            axis: Axis::Z,
-            offset: 0.0,
-            width: n,
-            height: 1,
-            origin: DVec3::ZERO,
-            step_u: DVec3::X,
-            step_v: DVec3::Y,
-            values: (0..n).map(|i| i as f64 / (n - 1) as f64).collect(),
-        };
-        let image = egui::ColorImage::from_rgba_unmultiplied([n, 1], &grid.to_rgba(&[]));
+        let rgba: Vec<u8> = (0..n)
+            .flat_map(|i| map.rgba8(i as f64 / (n - 1) as f64))
+            .collect();
+        let image = egui::ColorImage::from_rgba_unmultiplied([n, 1], &rgba);
         let t = ctx.load_texture("wnoffset-colorbar", image, egui::TextureOptions::LINEAR);
-        self.colorbar = Some(t.clone());
+        self.colorbar = Some((map, t.clone()));
         t
     }
 }
+
+/// Largest number of vertices along a side of the slice drawn in 3D: the
+/// grid is subsampled to it (the 2D view shows every sample).
+const PLANE_GRID: usize = 129;
+
+/// The slice drawn on its plane: the samples' colours on a vertex grid
+/// (subsampled to [`PLANE_GRID`]), slightly translucent.
+fn slice_plane_geometry(key: u64, r: &SliceResult, map: ColorMap) -> MeshGeometry {
+    let g = &r.grid;
+    let (cols, rows) = (g.width.clamp(2, PLANE_GRID), g.height.clamp(2, PLANE_GRID));
+    let sample = |c: usize, r: usize| {
+        let col = c * (g.width - 1) / (cols - 1);
+        let row = r * (g.height - 1) / (rows - 1);
+        (col, row)
+    };
+    colored_grid_geometry(
+        key,
+        cols,
+        rows,
+        |c, r| {
+            let (col, row) = sample(c, r);
+            g.point(col, row).as_vec3().to_array()
+        },
+        |c, r| {
+            let (col, row) = sample(c, r);
+            let mut rgba = map.rgba(g.value(col, row));
+            rgba[3] = SLICE_ALPHA;
+            rgba
+        },
+    )
+}
+
+/// Alpha of the slice drawn in 3D: the meshes show through a little.
+const SLICE_ALPHA: f32 = 0.85;
 
 /// Corners of the slice plane and a key of them: the extent of the slice
 /// grid when it shows the requested plane, else (while it is computed) the
