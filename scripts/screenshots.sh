@@ -22,7 +22,15 @@ shot() {
   echo "screenshots/$out"
   xvfb-run -a -s "-screen 0 1920x1200x24" "$editor" --size 1280x800 "$@" --screenshot "screenshots/$out"
 }
-shot overview.png --open "$work/nut.obj" --run-steps $all --distance 2%
+# The first impression: `cargo run --release`, the bundled nut run to the end
+# (Run prepares it, as `wnoffset offset` does), the Metrics tab.
+shot overview.png --run-steps $all --tab metrics
 shot slice.png --open "$work/l-block.obj" --run-steps $all --distance 3% --slice z=0.5
+shot slice-cut.png --open "$work/l-block.obj" --run-steps $all --distance 3% --slice y=0.5 --cut
 shot histogram.png --open "$work/nut.obj" --run-steps $all --distance 2% --tab metrics
 shot patches.png --open "$work/nut.obj" --run-steps $all --distance 2% --tab patches
+shot colour.png --open "$work/nut.obj" --run-steps $all --distance 2% --color-by distance --probe 0.5,0.45
+shot help.png --open "$work/nut.obj" --show-help
+# A cracked STL export: the window offers the weld (the scripted run then
+# exits non-zero, as a file it could not open).
+shot repair.png --open tests/data/trimesh__featuretype.STL || true

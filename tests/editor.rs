@@ -861,6 +861,14 @@ fn default_run_on_the_bundled_model_matches_the_cli() {
             .as_ref()
             .is_some_and(|m| m.step == a.document().steps_done())
     });
+    // The UI stays responsive while steps run: its own frame history.
+    let (ui_ms, _) = harness
+        .state()
+        .frame_history()
+        .median_ms(true)
+        .expect("frames drawn while steps ran");
+    println!("median UI build while a step ran: {ui_ms:.2} ms");
+    assert!(ui_ms < 16.0, "median UI build {ui_ms} ms while a step ran");
     let doc = harness.state().document();
     assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
     assert!(
@@ -1164,5 +1172,58 @@ fn the_slice_colours_the_plane_and_moves_when_dragged() {
     assert!(
         count(&after, viewport, like_empty) > 10_000,
         "the moved plane still shows the slice's colours"
+    );
+}
+
+/// Cancel (Escape) during an LM solve: the worker stops within 200 ms by
+/// its own timestamps, and hands back a consistent state: the history is
+/// the steps the report has, none running.
+#[test]
+fn cancel_during_a_solve_stops_within_200_ms() {
+    let mut harness = scripted_without_renderer(asset("NH-Rep__00000006.obj"), 1280.0, 800.0);
+    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
+        a.document().input.is_some()
+    });
+    harness.state_mut().settings_mut().params.prepare_unsuitable = false;
+    harness.step();
+    harness.get_by_label("Run").click();
+    harness.step();
+    // Into the second step's solve: its LM iterations are under way.
+    wait_for(
+        &mut harness,
+        Duration::from_secs(120),
+        "an LM iteration of step 2",
+        |a| {
+            let p = &a.document().progress;
+            p.step == 2 && p.iteration >= 1
+        },
+    );
+    harness.key_press(egui::Key::Escape);
+    harness.step();
+    let sent = harness
+        .state()
+        .document()
+        .cancel_sent
+        .expect("Cancel was sent");
+    wait_for(&mut harness, Duration::from_secs(30), "the stop", |a| {
+        !a.document().running && a.document().stopped_at.is_some_and(|t| t > sent)
+    });
+    let doc = harness.state().document();
+    let latency = doc.stopped_at.unwrap().duration_since(sent);
+    println!("cancel latency {latency:?}");
+    assert!(
+        latency <= Duration::from_millis(200),
+        "stopped {latency:?} after Cancel"
+    );
+    let report = doc.report.as_ref().expect("a report");
+    assert_eq!(
+        doc.history.len(),
+        report.steps.len() + 1,
+        "history and report agree"
+    );
+    assert!(
+        !doc.done && doc.errors.is_empty(),
+        "errors: {:?}",
+        doc.errors
     );
 }

@@ -452,6 +452,10 @@ pub struct Document {
     pub repair: Option<RepairOffer>,
     /// The offset vertex under the cursor (after the metrics of its step).
     pub probe: Option<VertexProbe>,
+    /// When Cancel was last sent to the worker.
+    pub cancel_sent: Option<std::time::Instant>,
+    /// When the worker last stopped running (its own timestamp).
+    pub stopped_at: Option<std::time::Instant>,
     /// Positions after each completed step; entry 0 is the input.
     pub history: Vec<Arc<Vec<DVec3>>>,
     /// The step the viewport shows (index into `history`).

@@ -354,6 +354,8 @@ pub enum Message {
     Stopped {
         /// Whether every planned step is done.
         done: bool,
+        /// When the worker stopped (Cancel's latency is measured from it).
+        at: std::time::Instant,
     },
     /// A slice is ready.
     Slice(Box<SliceResult>),
@@ -624,7 +626,10 @@ impl WorkerState {
         self.steps_wanted = 0;
         if was {
             let done = self.offsetter.as_ref().is_some_and(|o| o.is_done());
-            self.out.send(Message::Stopped { done });
+            self.out.send(Message::Stopped {
+                done,
+                at: std::time::Instant::now(),
+            });
         }
     }
 
@@ -831,8 +836,7 @@ impl WorkerState {
             return;
         };
         let out = self.out.clone();
-        let mut progress = |e: &ProgressEvent| out.send(Message::Progress(e.clone()));
-        let result = offsetter.step(&mut progress, &token);
+        let (result, announced) = step_answering_cancel(offsetter, &token, &out);
         match result {
             Ok(Some(_)) => {
                 let step = offsetter.steps_done();
@@ -853,13 +857,25 @@ impl WorkerState {
                 if token.is_cancelled() || done || (!self.running && self.steps_wanted == 0) {
                     self.running = false;
                     self.steps_wanted = 0;
-                    self.out.send(Message::Stopped { done });
+                    if !announced {
+                        self.out.send(Message::Stopped {
+                            done,
+                            at: std::time::Instant::now(),
+                        });
+                    }
                 }
             }
             Ok(None) => {
                 self.running = false;
                 self.steps_wanted = 0;
-                self.out.send(Message::Stopped { done: true });
+                // A cancelled solve also ends here, short of the plan.
+                let done = offsetter.is_done();
+                if !announced {
+                    self.out.send(Message::Stopped {
+                        done,
+                        at: std::time::Instant::now(),
+                    });
+                }
             }
             Err(e) => self.fail(format!("Offset step failed: {e}")),
         }
@@ -870,7 +886,10 @@ impl WorkerState {
         self.steps_wanted = 0;
         self.out.send(Message::Error(text));
         let done = self.offsetter.as_ref().is_some_and(|o| o.is_done());
-        self.out.send(Message::Stopped { done });
+        self.out.send(Message::Stopped {
+            done,
+            at: std::time::Instant::now(),
+        });
     }
 
     fn spawn_slice(&self, req: SliceRequest) {
@@ -916,6 +935,57 @@ impl WorkerState {
             )));
         }
     }
+}
+
+/// How often the worker looks at the cancel token while a step runs.
+const CANCEL_POLL: std::time::Duration = std::time::Duration::from_millis(5);
+
+/// Runs one step of `offsetter` on a helper thread, and when `token` is
+/// cancelled meanwhile says "stopped" at once (the last finished step is the
+/// state: the engine drops the cancelled step) instead of when the engine
+/// next looks at the token, which a large part's field evaluation can keep
+/// it from for a third of a second. Returns the step's result and whether
+/// "stopped" was said.
+fn step_answering_cancel(
+    offsetter: &mut Offsetter,
+    token: &CancelToken,
+    out: &Outbox,
+) -> (
+    Result<Option<crate::offset::StepReport>, crate::offset::OffsetError>,
+    bool,
+) {
+    let (finished_tx, finished) = channel();
+    let progress_out = out.clone();
+    std::thread::scope(|scope| {
+        let engine_token = token.clone();
+        scope.spawn(move || {
+            let mut progress = |e: &ProgressEvent| progress_out.send(Message::Progress(e.clone()));
+            let _ = finished_tx.send(offsetter.step(&mut progress, &engine_token));
+        });
+        let mut announced = false;
+        loop {
+            match finished.recv_timeout(CANCEL_POLL) {
+                Ok(result) => return (result, announced),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    if token.is_cancelled() && !announced {
+                        announced = true;
+                        out.send(Message::Stopped {
+                            done: false,
+                            at: std::time::Instant::now(),
+                        });
+                    }
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    return (
+                        Err(crate::offset::OffsetError::InvalidParams(
+                            "the offset step's thread ended without a result".into(),
+                        )),
+                        announced,
+                    );
+                }
+            }
+        }
+    })
 }
 
 /// Feature edges of `mesh` (patch boundaries, or sharp edges without patches) as vertex pairs.

@@ -5,6 +5,7 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
+use wnoffset::app::colormap::ColorBy;
 use wnoffset::app::state::{ParamsUi, SideTab};
 use wnoffset::app::{EditorApp, StartOptions, default_model_path};
 
@@ -58,6 +59,30 @@ struct Args {
     /// `wnoffset offset` does).
     #[arg(long)]
     no_prepare: bool,
+    /// Colour the offset by a measured value (the metrics are computed for it).
+    #[arg(long, value_enum, value_name = "VALUE")]
+    color_by: Option<ColorByArg>,
+    /// With --screenshot: show the vertex probe at that point of the viewport, as a hover
+    /// would (fractions of its width and height, like 0.5,0.5).
+    #[arg(long, value_name = "X,Y", value_parser = parse_point)]
+    probe: Option<[f32; 2]>,
+    /// Cut the meshes at the slice plane.
+    #[arg(long)]
+    cut: bool,
+    /// Open the Help window (keyboard shortcuts).
+    #[arg(long)]
+    show_help: bool,
+}
+
+/// The values `--color-by` names.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum ColorByArg {
+    /// Distance to the input over the target.
+    Distance,
+    /// The dihedral change at feature vertices.
+    Dihedral,
+    /// W of the input.
+    Field,
 }
 
 /// The side tabs `--tab` names.
@@ -141,6 +166,14 @@ fn start_options(args: Args) -> Result<(StartOptions, [f32; 2])> {
         report: args.report,
         auto_segment: args.auto_segment,
         paint: args.paint,
+        probe: args.probe,
+        cut: args.cut,
+        show_help: args.show_help,
+        color_by: args.color_by.map(|c| match c {
+            ColorByArg::Distance => ColorBy::DistanceOverTarget,
+            ColorByArg::Dihedral => ColorBy::DihedralDeviation,
+            ColorByArg::Field => ColorBy::InputField,
+        }),
         tab: args.tab.map(|t| match t {
             TabArg::Slice => SideTab::Slice,
             TabArg::Metrics => SideTab::Metrics,

@@ -257,6 +257,25 @@ fn sample_grid(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_grid_plane_holds_its_samples() {
+        let grid = SliceGrid {
+            axis: Axis::Z,
+            offset: 0.0,
+            width: 3,
+            height: 2,
+            origin: DVec3::new(1.0, 2.0, 3.0),
+            step_u: DVec3::new(0.1, 0.1, 0.0),
+            step_v: DVec3::new(0.0, 0.2, 0.2),
+            values: vec![0.0; 6],
+        };
+        let (n, d) = grid.plane();
+        assert!((n.length() - 1.0).abs() < 1e-12);
+        for (c, r) in [(0, 0), (2, 0), (1, 1), (2, 1)] {
+            assert!((n.dot(grid.point(c, r)) - d).abs() < 1e-12);
+        }
+    }
     use crate::field::FieldOptions;
     use crate::mesh::icosphere;
 

@@ -241,6 +241,22 @@ pub fn levenberg_marquardt(
     options: &LmOptions,
     on_iteration: &mut dyn FnMut(&LmIteration) -> bool,
 ) -> Result<LmReport, SolveError> {
+    levenberg_marquardt_until(problem, x, options, on_iteration, &|| false)
+}
+
+/// [`levenberg_marquardt`] that also stops, within an iteration, as soon as
+/// `stop()` holds: it is asked after the Jacobian, the linear solve and each
+/// trial's residuals. `x` then stays at the last accepted point.
+///
+/// Why: an iteration of a large part takes a second; a user's Cancel should
+/// not wait for it.
+pub fn levenberg_marquardt_until(
+    problem: &mut dyn LeastSquares,
+    x: &mut Vec<f64>,
+    options: &LmOptions,
+    on_iteration: &mut dyn FnMut(&LmIteration) -> bool,
+    stop: &dyn Fn() -> bool,
+) -> Result<LmReport, SolveError> {
     let mut report = LmReport::default();
     let t = Instant::now();
     let pattern = problem.pattern();
@@ -292,6 +308,9 @@ pub fn levenberg_marquardt(
             report.time_solve += t.elapsed().as_secs_f64();
             fresh = false;
             jacobian_at_x = true;
+            if stop() {
+                break;
+            }
         }
         let t = Instant::now();
         let damping = vec![lambda * scale; n];
@@ -307,6 +326,9 @@ pub fn levenberg_marquardt(
         }
         report.solves += 1;
         report.time_solve += t.elapsed().as_secs_f64();
+        if stop() {
+            break;
+        }
         let full = dx.iter().map(|d| d * d).sum::<f64>().sqrt();
         let solved_dx = dx.clone();
         // Each group's part of the step within its radius, that group alone;
@@ -354,6 +376,9 @@ pub fn levenberg_marquardt(
             problem.residuals(&trial, &mut r_trial);
             report.time_residuals += t.elapsed().as_secs_f64();
             e_trial = energy(&r_trial);
+            if stop() {
+                break;
+            }
             let offenders = if e_trial.is_finite() {
                 Vec::new()
             } else {
@@ -369,6 +394,9 @@ pub fn levenberg_marquardt(
                     *rad = 0.25 * len.min(*rad);
                 }
             }
+        }
+        if stop() {
+            break;
         }
         let taken = dx.iter().map(|d| d * d).sum::<f64>().sqrt();
         let gain = if predicted > 0.0 && e_trial.is_finite() {

@@ -13,7 +13,7 @@ mod sparse_solve;
 pub use linear_solver::LinearSolver;
 pub use lm::{
     FixedUnknowns, LeastSquares, LmIteration, LmOptions, LmReport, damping_scale,
-    levenberg_marquardt,
+    levenberg_marquardt, levenberg_marquardt_until,
 };
 pub use pcg::{Pcg, PcgOptions, PcgReport, Preconditioner};
 pub(crate) use sparse_solve::split_runs;

@@ -68,6 +68,15 @@ pub struct StartOptions {
     pub params: Option<super::state::ParamsUi>,
     /// Ignore saved settings (tests, screenshots: repeatable).
     pub fresh: bool,
+    /// Colour the offset by this value (the metrics are computed for it).
+    pub color_by: Option<ColorBy>,
+    /// Probe the vertex at this point of the viewport (fractions of its
+    /// width and height) as a hover would: for screenshots.
+    pub probe: Option<[f32; 2]>,
+    /// Cut the meshes at the slice plane.
+    pub cut: bool,
+    /// Open the Help window.
+    pub show_help: bool,
 }
 
 /// The editor application state.
@@ -154,6 +163,12 @@ impl EditorApp {
             settings.slice.free = true;
             settings.slice.normal = n;
         }
+        if let Some(by) = options.color_by {
+            settings.view.color_by = by;
+        }
+        if options.cut {
+            settings.slice.cut = true;
+        }
         if let Some(tab) = options.tab {
             settings.tab = tab;
             if tab == SideTab::Patches {
@@ -179,6 +194,7 @@ impl EditorApp {
         worker.send(Command::SetAutoPrepare(auto_prepare));
         worker.send(Command::Load(path));
         let (notes_tx, notes_rx) = channel();
+        let help_open = options.show_help;
         Self {
             settings,
             doc: Document::default(),
@@ -208,7 +224,7 @@ impl EditorApp {
             fits_version: 0,
             undo: UndoHistory::default(),
             undo_seen: None,
-            help_open: false,
+            help_open,
             values_cache: None,
         }
     }
@@ -375,7 +391,8 @@ impl EditorApp {
                         self.request_metrics();
                     }
                 }
-                Message::Stopped { done } => {
+                Message::Stopped { done, at } => {
+                    self.doc.stopped_at = Some(at);
                     self.doc.running = false;
                     self.doc.done = done;
                 }
@@ -527,6 +544,9 @@ impl EditorApp {
             Action::Worker(c) => {
                 if matches!(c, Command::Run | Command::Step) {
                     self.doc.running = true;
+                }
+                if matches!(c, Command::Cancel) {
+                    self.doc.cancel_sent = Some(Instant::now());
                 }
                 self.worker.send(c)
             }
@@ -918,12 +938,17 @@ impl EditorApp {
         {
             actions.push(Action::SelectAt { origin, direction });
         }
-        self.doc.probe = if brush || !response.hovered() {
-            None
-        } else {
-            ray.and_then(|(o, d)| self.probe(o, d))
+        // A scripted probe stands for the cursor (screenshots have none).
+        let scripted = self
+            .options
+            .probe
+            .map(|[fx, fy]| rect.min + egui::vec2(fx * rect.width(), fy * rect.height()));
+        let probe_at = response.hover_pos().or(scripted);
+        self.doc.probe = match probe_at {
+            Some(p) if !brush => self.ray_at(p).and_then(|(o, d)| self.probe(o, d)),
+            _ => None,
         };
-        if let (Some(probe), Some(at)) = (&self.doc.probe, response.hover_pos()) {
+        if let (Some(probe), Some(at)) = (&self.doc.probe, probe_at) {
             probe_label_ui(ui, probe, at);
         }
         if let Some(values) = self.vertex_values() {

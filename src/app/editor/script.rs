@@ -104,7 +104,9 @@ impl EditorApp {
             self.doc.slice_pending = false;
             self.request_slice();
         }
-        if self.settings.tab == SideTab::Metrics && !self.script.metrics_sent {
+        let wants_metrics =
+            self.settings.tab == SideTab::Metrics || self.options.color_by.is_some();
+        if wants_metrics && !self.script.metrics_sent {
             self.script.metrics_sent = true;
             self.request_metrics();
         }

@@ -30,7 +30,7 @@ use super::schedule::{compensation, o_hat_for, plan_steps, plane_step};
 use super::sliver_repair::{SliverRepairOptions, SliverReport, repair_slivers};
 use super::untangle::{AllowedPairs, UntangleOptions, UntangleReport, untangle};
 use crate::field::{FieldOptions, SmoothedWindingNumber};
-use crate::least_squares::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt};
+use crate::least_squares::{FixedUnknowns, LeastSquares, LmOptions, levenberg_marquardt_until};
 use crate::mesh::patches::{DEFAULT_CLASSIFY_TOLERANCE, classify_patches};
 use crate::mesh::quadric_fit::{Shape, SurfaceKind};
 use crate::mesh::{

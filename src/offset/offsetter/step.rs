@@ -26,7 +26,9 @@ struct Guarded {
 }
 
 impl Offsetter {
-    /// Runs the next step; `Ok(None)` when the run is complete.
+    /// Runs the next step; `Ok(None)` when the run is complete, or when
+    /// `cancel` fired during the step's solve: that step is then not taken
+    /// (the report says `cancelled`, and [`Offsetter::is_done`] tells the two apart).
     pub fn step(
         &mut self,
         progress: &mut dyn Progress,
@@ -46,6 +48,14 @@ impl Offsetter {
             self.follow_smooth_hinges(&mesh_k);
         }
         let solved = self.solve(step, &mesh_k, o_hat, progress, cancel)?;
+        if solved.cancelled {
+            // A step cancelled in its solve is not taken: the run goes back
+            // to the last finished step at once (no guard or repair for half
+            // a step), as if this one had never started.
+            self.rewind(self.steps_done())?;
+            self.report.cancelled = true;
+            return Ok(None);
+        }
         let mut mesh = mesh_k;
         mesh.positions = solved.positions.clone();
         let t_relax = Instant::now();
@@ -96,7 +106,7 @@ impl Offsetter {
             iterations: lm.iterations,
             energy: lm.final_energy,
         });
-        let recorded = self.record(report, compensating, solved.cancelled);
+        let recorded = self.record(report, compensating);
         self.carries.push(self.carry());
         Ok(Some(recorded))
     }
@@ -157,7 +167,6 @@ impl Offsetter {
         let sharp_targets = system.sharp_targets;
         let lm_options = system.lm_options;
         let start = system.start.clone();
-        let mut cancelled = false;
         let (mut reduced, mut t) = system.reduced();
         let fixed_columns: Vec<bool> = match &self.groups {
             Some(g) => {
@@ -172,17 +181,24 @@ impl Offsetter {
             None => Vec::new(),
         };
         let mut pinned = FixedUnknowns::new(&mut reduced, &fixed_columns);
-        let lm = levenberg_marquardt(&mut pinned, &mut t, &lm_options, &mut |it| {
-            progress.event(&ProgressEvent::Iteration {
-                step,
-                iteration: it.iteration,
-                energy: it.energy,
-                lambda: it.lambda,
-                accepted: it.accepted,
-            });
-            cancelled = cancel.is_cancelled();
-            !cancelled
-        })?;
+        let stop = || cancel.is_cancelled();
+        let lm = levenberg_marquardt_until(
+            &mut pinned,
+            &mut t,
+            &lm_options,
+            &mut |it| {
+                progress.event(&ProgressEvent::Iteration {
+                    step,
+                    iteration: it.iteration,
+                    energy: it.energy,
+                    lambda: it.lambda,
+                    accepted: it.accepted,
+                });
+                !cancel.is_cancelled()
+            },
+            &stop,
+        )?;
+        let cancelled = cancel.is_cancelled();
         let field_rms = reduced.field_error_rms(&lm.residuals).unwrap_or(f64::NAN);
         let positions = reduced.positions(&t);
         // The problem borrows `self`: done with it before `self` changes.
@@ -317,12 +333,7 @@ impl Offsetter {
     /// Record and measure: at the end of the plan the distance is measured,
     /// and a compensating step that moved it away from the target is given
     /// back; a run whose steps keep being given back whole stops.
-    fn record(
-        &mut self,
-        mut report: StepReport,
-        compensating: bool,
-        cancelled: bool,
-    ) -> StepReport {
+    fn record(&mut self, mut report: StepReport, compensating: bool) -> StepReport {
         if self.steps_done() >= self.plan.len() && self.params.compensate {
             self.record_measurement();
             // A compensating step is a small correction; on coarse or crowded
@@ -335,9 +346,6 @@ impl Offsetter {
         }
         self.count_stalled_steps(report.untangle.step_given_back);
         self.report.steps.push(report.clone());
-        if cancelled {
-            self.report.cancelled = true;
-        }
         report
     }
 }
