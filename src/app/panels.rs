@@ -419,6 +419,9 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi, major: Option<f64>) ->
                 );
         });
         ui.end_row();
+        label(ui, "advanced");
+        advanced_ui(ui, &mut p.expert);
+        ui.end_row();
         label(ui, "prepare");
         ui.checkbox(&mut p.prepare_unsuitable, "unsuitable input")
             .on_hover_text(
@@ -429,6 +432,63 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi, major: Option<f64>) ->
         ui.end_row();
     });
     *p != before
+}
+
+/// The engine's expert options, collapsed by default.
+fn advanced_ui(ui: &mut egui::Ui, e: &mut crate::app::state::ExpertParams) {
+    ui.collapsing("expert options", |ui| {
+        ui.checkbox(&mut e.quadric_auto, "quadric: every quadric patch")
+            .on_hover_text(
+                "hold each curved patch that is a sphere, cylinder, cone or quadric already on \
+                 its fit (`--quadric auto`); patches marked in the Patches tab replace this",
+            );
+        ui.add(
+            egui::DragValue::new(&mut e.quadric_weight)
+                .speed(0.05)
+                .range(0.0..=1e3)
+                .prefix("quadric weight "),
+        )
+        .on_hover_text("weight of the quadric rows against the field rows (`--quadric-weight`)");
+        ui.add(
+            egui::DragValue::new(&mut e.relax_passes)
+                .range(0..=100)
+                .prefix("relax passes "),
+        )
+        .on_hover_text("tangential relaxation passes after each solve (`--relax-passes`)");
+        ui.checkbox(&mut e.compensate, "compensating step")
+            .on_hover_text("one more step when the measured distance misses the target by over 1%");
+        ui.checkbox(&mut e.untangle, "untangle guard")
+            .on_hover_text("shorten each step around any self-intersection or fold it made");
+        ui.checkbox(&mut e.crease_targets, "crease targets")
+            .on_hover_text("field rows in crease bands aim at the mitered sheets");
+        ui.add(
+            egui::DragValue::new(&mut e.held_relax_passes)
+                .range(0..=100)
+                .prefix("held relax passes "),
+        )
+        .on_hover_text(
+            "extra relaxation around the vertices the guard held (`--held-relax-passes`)",
+        );
+        ui.add(
+            egui::DragValue::new(&mut e.held_shape_iterations)
+                .range(0..=200)
+                .prefix("held shape iterations "),
+        )
+        .on_hover_text("shape-solve iterations around held vertices (`--held-shape-iterations`)");
+        ui.add(
+            egui::DragValue::new(&mut e.sliver_angle)
+                .speed(0.5)
+                .range(0.0..=30.0)
+                .suffix("°")
+                .prefix("sliver angle "),
+        )
+        .on_hover_text(
+            "faces with a smaller angle are repaired after each step (`--sliver-angle`), degrees",
+        );
+        if ui.button("engine defaults").clicked() {
+            *e = crate::app::state::ExpertParams::default();
+        }
+    });
 }
 
 /// The banner of a file that failed to open, with the repair that opens it.

@@ -7,8 +7,8 @@ use crate::field::Axis;
 use crate::mesh::TriMesh;
 use crate::mesh::patches::PatchInfo;
 use crate::offset::{
-    Distance, OffsetParams, OffsetReport, ProgressEvent, RelaxOptions, Scheme, SolveOptions, Start,
-    StartOptions,
+    Distance, GuardOptions, OffsetParams, OffsetReport, ProgressEvent, QuadricPatches,
+    RelaxOptions, RepairOptions, Scheme, SolveOptions, Start, StartOptions,
 };
 use crate::spatial::RayCaster;
 use eframe::egui;
@@ -54,6 +54,52 @@ pub struct ParamsUi {
     /// Run prepares an input unsuitable for the field first, as `wnoffset
     /// offset` does (`Command::SetAutoPrepare`).
     pub prepare_unsuitable: bool,
+    /// The engine's expert options (the Advanced section; `wnoffset offset
+    /// --help-all`'s expert flags).
+    pub expert: ExpertParams,
+}
+
+/// The engine's expert options, as the Advanced section edits them; the
+/// defaults are the engine's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ExpertParams {
+    /// Hold every curved patch that is a quadric already on its fit
+    /// (`--quadric auto`), besides the patches marked in the Patches tab.
+    pub quadric_auto: bool,
+    /// Weight of the quadric rows (`SolveOptions::quadric_weight`).
+    pub quadric_weight: f64,
+    /// Relaxation passes per step (`RelaxOptions::passes`).
+    pub relax_passes: usize,
+    /// A compensating step when the measured distance misses the target.
+    pub compensate: bool,
+    /// The untangle guard after each step.
+    pub untangle: bool,
+    /// Crease rows aim at the mitered sheets' targets (`SolveOptions::crease_targets`).
+    pub crease_targets: bool,
+    /// Extra relaxation passes around held vertices (`RepairOptions::held_relax_passes`).
+    pub held_relax_passes: usize,
+    /// Shape-solve iterations around held vertices (`RepairOptions::held_shape_iterations`).
+    pub held_shape_iterations: usize,
+    /// Faces with a smaller angle are repaired, degrees (`RepairOptions::sliver_angle`).
+    pub sliver_angle: f64,
+}
+
+impl Default for ExpertParams {
+    fn default() -> Self {
+        let d = OffsetParams::default();
+        Self {
+            quadric_auto: d.solve.quadric == QuadricPatches::Auto,
+            quadric_weight: d.solve.quadric_weight,
+            relax_passes: d.relax.passes,
+            compensate: d.compensate,
+            untangle: d.guard.untangle,
+            crease_targets: d.solve.crease_targets,
+            held_relax_passes: d.repair.held_relax_passes,
+            held_shape_iterations: d.repair.held_shape_iterations,
+            sliver_angle: d.repair.sliver_angle,
+        }
+    }
 }
 
 impl Default for ParamsUi {
@@ -73,6 +119,7 @@ impl Default for ParamsUi {
             miter_start: d.start.kind == Start::Miter,
             surface_miter: d.start.surface_miter,
             prepare_unsuitable: true,
+            expert: ExpertParams::default(),
         }
     }
 }
@@ -87,6 +134,7 @@ impl ParamsUi {
             Distance::Absolute(sign * self.distance)
         };
         let d = OffsetParams::default();
+        let e = &self.expert;
         OffsetParams {
             distance,
             sigma: self.sigma,
@@ -108,13 +156,28 @@ impl ParamsUi {
                 } else {
                     Scheme::Backward
                 },
+                quadric: if e.quadric_auto {
+                    QuadricPatches::Auto
+                } else {
+                    QuadricPatches::None
+                },
+                quadric_weight: e.quadric_weight,
+                crease_targets: e.crease_targets,
                 ..d.solve
             },
             relax: RelaxOptions {
                 enabled: self.relax,
-                ..d.relax
+                passes: e.relax_passes,
             },
-            ..d
+            compensate: e.compensate,
+            guard: GuardOptions {
+                untangle: e.untangle,
+            },
+            repair: RepairOptions {
+                held_relax_passes: e.held_relax_passes,
+                held_shape_iterations: e.held_shape_iterations,
+                sliver_angle: e.sliver_angle,
+            },
         }
     }
 }
@@ -639,5 +702,22 @@ impl Document {
             "metrics": metrics,
             "metrics_step": metrics.map(|_| self.metrics_step()),
         })))
+    }
+}
+
+#[cfg(test)]
+mod params_tests {
+    use super::*;
+
+    /// The panel's defaults are the engine's (what `wnoffset offset
+    /// --distance 2%` runs with), expert options included.
+    #[test]
+    fn the_panel_defaults_are_the_engines() {
+        let editor = ParamsUi::default().to_params();
+        let engine = OffsetParams {
+            distance: Distance::Relative(0.02),
+            ..OffsetParams::default()
+        };
+        assert_eq!(editor, engine);
     }
 }

@@ -224,7 +224,9 @@ fn start_options(args: Args) -> Result<(StartOptions, [f32; 2])> {
 
 fn main() -> Result<()> {
     // wgpu's, eframe's and rfd's warnings on stderr; RUST_LOG=info and finer for more.
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    // winit's complaints about a virtual X display (Xvfb) are noise there.
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn,winit=error"))
+        .init();
     let (options, size) = start_options(Args::parse())?;
     let path_for_message = options.open.clone().unwrap_or_else(default_model_path);
     if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {

@@ -520,6 +520,7 @@ impl EditorApp {
     /// for quadric regularization.
     fn engine_params(&self) -> OffsetParams {
         let mut p = self.settings.params.to_params();
+        // Marked patches win over "every quadric patch" (the CLI takes one or the other).
         if !self.doc.quadric_patches.is_empty() {
             p.solve.quadric =
                 QuadricPatches::Ids(self.doc.quadric_patches.iter().copied().collect());
