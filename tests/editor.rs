@@ -1227,3 +1227,65 @@ fn cancel_during_a_solve_stops_within_200_ms() {
         doc.errors
     );
 }
+
+/// An assembly's parts (a `.partid` beside the file) get their own
+/// controls: a fixed part keeps its input position while the other moves.
+#[test]
+fn a_fixed_part_of_an_assembly_stays_put() {
+    use wnoffset::mesh::{TriMesh, box_mesh};
+    let a = box_mesh(glam::DVec3::ZERO, glam::DVec3::new(1.0, 1.0, 1.0), 6);
+    let b = box_mesh(
+        glam::DVec3::new(1.5, 0.0, 0.0),
+        glam::DVec3::new(2.5, 1.0, 1.0),
+        6,
+    );
+    let offset = a.num_vertices() as u32;
+    let mesh = TriMesh {
+        positions: a.positions.iter().chain(&b.positions).copied().collect(),
+        faces: a
+            .faces
+            .iter()
+            .copied()
+            .chain(b.faces.iter().map(|f| f.map(|v| v + offset)))
+            .collect(),
+        patches: None,
+    };
+    let dir = std::env::temp_dir().join(format!("wnoffset-parts-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("pair.obj");
+    wnoffset::mesh::save_mesh(&path, &mesh).unwrap();
+    let ids: Vec<u32> = (0..mesh.num_faces())
+        .map(|f| u32::from(f >= a.num_faces()))
+        .collect();
+    wnoffset::mesh::io::write_id_sidecar(&dir.join("pair.partid"), &ids).unwrap();
+    let mut harness = scripted_without_renderer(path, 1280.0, 800.0);
+    wait_for(&mut harness, Duration::from_secs(20), "the parts", |app| {
+        app.document().parts.is_some()
+    });
+    harness.step();
+    harness.get_by_label("parts (2)").click();
+    harness.step();
+    // The first "fixed" box is part 0's.
+    harness
+        .get_all_by_label("fixed")
+        .next()
+        .expect("part 0's box")
+        .click();
+    harness.step();
+    harness.step();
+    assert!(harness.state().document().part_controls[&0].fixed);
+    harness.key_press(egui::Key::N);
+    harness.step();
+    wait_for(&mut harness, Duration::from_secs(120), "one step", |app| {
+        app.document().steps_done() == 1 && !app.document().running
+    });
+    let doc = harness.state().document();
+    assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
+    let moved = doc.mesh_at(1).unwrap();
+    let still = (0..a.num_vertices()).all(|v| moved.positions[v] == mesh.positions[v]);
+    let went = (a.num_vertices()..mesh.num_vertices())
+        .any(|v| (moved.positions[v] - mesh.positions[v]).length() > 1e-4);
+    assert!(still, "the fixed part moved");
+    assert!(went, "the free part did not move");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -8,7 +8,7 @@ use super::state::{
     SliceSettings, ViewSettings,
 };
 use super::worker::{Command, MIN_SLICE_RESOLUTION};
-use crate::offset::{plan_steps, plane_step};
+use crate::offset::{Distance, plan_steps, plane_step};
 use eframe::egui;
 use egui_plot::{Bar, BarChart, Line, Plot, PlotPoints, VLine};
 use glam::DVec3;
@@ -432,6 +432,68 @@ pub fn parameters_ui(ui: &mut egui::Ui, p: &mut ParamsUi, major: Option<f64>) ->
         ui.end_row();
     });
     *p != before
+}
+
+/// An assembly's parts (from its `.partid`): each part's own distance and
+/// whether it stays fixed; changes go to the worker for the next Reset.
+pub fn parts_ui(ui: &mut egui::Ui, doc: &mut Document, outward: bool, actions: &mut Vec<Action>) {
+    let Some(parts) = doc.parts.clone() else {
+        return;
+    };
+    let mut faces: std::collections::BTreeMap<u32, usize> = Default::default();
+    for &p in parts.iter() {
+        *faces.entry(p).or_default() += 1;
+    }
+    let before = doc.part_controls.clone();
+    egui::CollapsingHeader::new(format!("parts ({})", faces.len()))
+        .id_salt("parts")
+        .show(ui, |ui| {
+            ui.small("own distance (% of the major axis) and fix, per part; applied at Reset");
+            egui::Grid::new("parts-grid").num_columns(4).show(ui, |ui| {
+                for (&id, &n) in &faces {
+                    let c = doc.part_controls.entry(id).or_default();
+                    ui.label(format!("part {id}"));
+                    ui.small(format!("{n} faces"));
+                    let mut own = c.distance_percent.is_some();
+                    ui.horizontal(|ui| {
+                        ui.checkbox(&mut own, "own");
+                        let mut d = c.distance_percent.unwrap_or(1.0);
+                        ui.add_enabled(
+                            own,
+                            egui::DragValue::new(&mut d)
+                                .speed(0.05)
+                                .range(0.0..=f64::MAX)
+                                .suffix(" %"),
+                        );
+                        c.distance_percent = own.then_some(d);
+                    });
+                    ui.checkbox(&mut c.fixed, "fixed")
+                        .on_hover_text("the part keeps its input position (`--fix`)");
+                    ui.end_row();
+                }
+            });
+        });
+    if doc.part_controls != before || doc.parts_outward != Some(outward) {
+        doc.parts_outward = Some(outward);
+        let sign = if outward { 1.0 } else { -1.0 };
+        let distances = doc
+            .part_controls
+            .iter()
+            .filter_map(|(&id, c)| {
+                Some((id, Distance::Relative(sign * c.distance_percent? / 100.0)))
+            })
+            .collect();
+        let fixed = doc
+            .part_controls
+            .iter()
+            .filter(|(_, c)| c.fixed)
+            .map(|(&id, _)| id)
+            .collect();
+        actions.push(Action::Worker(Command::SetPartControls {
+            distances,
+            fixed,
+        }));
+    }
 }
 
 /// The engine's expert options, collapsed by default.

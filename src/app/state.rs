@@ -456,6 +456,15 @@ impl ProgressState {
     }
 }
 
+/// One part's controls (an assembly's per-part distance and fix).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PartControl {
+    /// Its own distance, percent of the major axis; `None`: the run's.
+    pub distance_percent: Option<f64>,
+    /// It keeps its input position.
+    pub fixed: bool,
+}
+
 /// The offset vertex under the cursor and what was measured of it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VertexProbe {
@@ -515,6 +524,13 @@ pub struct Document {
     pub repair: Option<RepairOffer>,
     /// The offset vertex under the cursor (after the metrics of its step).
     pub probe: Option<VertexProbe>,
+    /// Part id of every input face (an assembly's `.partid`).
+    pub parts: Option<Arc<Vec<u32>>>,
+    /// Per part: its own distance (percent of the major axis, the run's
+    /// direction) and whether it stays fixed.
+    pub part_controls: BTreeMap<u32, PartControl>,
+    /// The direction the part distances were last sent with.
+    pub parts_outward: Option<bool>,
     /// When Cancel was last sent to the worker.
     pub cancel_sent: Option<std::time::Instant>,
     /// When the worker last stopped running (its own timestamp).

@@ -18,10 +18,14 @@ use crate::metrics::{
     CurveDeviation, DeviationSummary, Histogram, MetricsOptions, MetricsReport, angle_quality,
     compute_report,
 };
-use crate::offset::{CancelToken, OffsetParams, OffsetReport, Offsetter, ProgressEvent, o_hat_for};
+use crate::offset::{
+    CancelToken, Controls, Distance, OffsetParams, OffsetReport, Offsetter, ProgressEvent,
+    o_hat_for,
+};
 use crate::spatial::RayCaster;
 use eframe::egui;
 use glam::DVec3;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::sync::{Arc, Mutex};
@@ -274,6 +278,15 @@ pub enum Command {
     /// Replace the input by its preparation (weld, orient, feature-preserving
     /// remeshing to edges of a few sigma; `mesh::prepare`), resetting the run.
     Prepare,
+    /// Per-part distances and fixed parts of an assembly (the parts' ids
+    /// are the loaded `.partid`'s); applied at the next Reset, or at once
+    /// before the first step. Empty: one distance for all.
+    SetPartControls {
+        /// Distance per part; parts not listed take the run's.
+        distances: BTreeMap<u32, Distance>,
+        /// Parts that keep their input positions.
+        fixed: BTreeSet<u32>,
+    },
     /// Whether a run on an input unsuitable for the field prepares it first,
     /// as `wnoffset offset` does (default on; off offsets it as it is, like
     /// `--no-prepare`).
@@ -361,6 +374,8 @@ pub enum Message {
     Slice(Box<SliceResult>),
     /// Metrics are ready.
     Metrics(Box<MetricsResult>),
+    /// The part ids of the mesh just loaded (after its [`Message::Loaded`]).
+    Parts(Option<Arc<Vec<u32>>>),
     /// A file could not be opened as it is, but a repair would open it.
     Repairable {
         /// The file.
@@ -372,6 +387,8 @@ pub enum Message {
         /// The button that applies them.
         action: &'static str,
     },
+    /// Something the user should know that is no failure (the status bar).
+    Note(String),
     /// Something failed; the text says what.
     Error(String),
 }
@@ -457,6 +474,8 @@ impl Worker {
                     steps_wanted: 0,
                     auto_prepare: true,
                     input_prepared: false,
+                    parts: None,
+                    part_controls: (BTreeMap::new(), BTreeSet::new()),
                 };
                 state.main_loop();
             })
@@ -544,6 +563,10 @@ struct WorkerState {
     auto_prepare: bool,
     /// Whether `input` is a preparation already (it is not prepared again).
     input_prepared: bool,
+    /// Part id of every input face, from the file's `.partid`.
+    parts: Option<Vec<u32>>,
+    /// See [`Command::SetPartControls`].
+    part_controls: (BTreeMap<u32, Distance>, BTreeSet<u32>),
 }
 
 impl WorkerState {
@@ -616,6 +639,12 @@ impl WorkerState {
                 self.prepare_input(None);
             }
             Command::SetAutoPrepare(on) => self.auto_prepare = on,
+            Command::SetPartControls { distances, fixed } => {
+                self.part_controls = (distances, fixed);
+                if self.offsetter.as_ref().is_some_and(|o| o.steps_done() == 0) {
+                    self.offsetter = None;
+                }
+            }
             Command::Shutdown => {}
         }
     }
@@ -701,6 +730,9 @@ impl WorkerState {
             Ok(loaded) => {
                 let warnings = loaded.warnings.iter().map(|w| w.to_string()).collect();
                 self.publish(path, loaded.mesh, warnings, None);
+                self.parts = loaded.parts;
+                self.out
+                    .send(Message::Parts(self.parts.clone().map(Arc::new)));
             }
             Err(e) => match repair_for(&e, repair) {
                 Some((problem, repair, action)) => self.out.send(Message::Repairable {
@@ -736,6 +768,8 @@ impl WorkerState {
         self.topo = Some(Arc::new(topo));
         self.offsetter = None;
         self.input_prepared = prepared.is_some();
+        // Part ids follow the loaded faces; a preparation's faces are others.
+        self.parts = None;
         self.path = Some(path.clone());
         self.out.send(Message::Loaded {
             path,
@@ -796,6 +830,19 @@ impl WorkerState {
         }
     }
 
+    /// The per-part controls of the next run (none without part ids).
+    fn controls(&self) -> Controls {
+        let (distances, fixed) = &self.part_controls;
+        match &self.parts {
+            Some(parts) if !distances.is_empty() || !fixed.is_empty() => Controls {
+                groups: Some(parts.clone()),
+                distances: distances.clone(),
+                fixed: fixed.clone(),
+            },
+            _ => Controls::default(),
+        }
+    }
+
     /// Before the first step of a run: prepares an input unsuitable for the
     /// field (see [`Command::SetAutoPrepare`]); `false` when that failed.
     fn prepare_for_run(&mut self) -> bool {
@@ -803,6 +850,15 @@ impl WorkerState {
             return true;
         };
         if !self.auto_prepare || self.input_prepared {
+            return true;
+        }
+        if self.controls().is_active() {
+            // Part ids do not survive a preparation (the CLI refuses it too).
+            self.out.send(Message::Note(
+                "The input is unsuitable for the field, but per-part distances and fixed parts \
+                 need the file's own faces: offsetting it as it is (Prepare drops them)."
+                    .into(),
+            ));
             return true;
         }
         let fit = suitability(&input, self.params.sigma * input.major_axis());
@@ -820,7 +876,7 @@ impl WorkerState {
                 self.fail("No mesh is open.".into());
                 return;
             };
-            match Offsetter::new(&input, &self.params) {
+            match Offsetter::with_controls(&input, &self.params, &self.controls()) {
                 Ok(o) => self.offsetter = Some(o),
                 Err(e) => {
                     self.fail(format!("Cannot start the offset: {e}"));

@@ -434,6 +434,14 @@ impl EditorApp {
                         self.request_metrics();
                     }
                 }
+                Message::Note(note) => {
+                    eprintln!("wnoffset-editor: {note}");
+                    self.doc.warnings.insert(0, note);
+                }
+                Message::Parts(parts) => {
+                    self.doc.parts = parts;
+                    self.doc.part_controls.clear();
+                }
                 Message::Repairable {
                     path,
                     problem,
@@ -944,23 +952,12 @@ impl EditorApp {
             .options
             .probe
             .map(|[fx, fy]| rect.min + egui::vec2(fx * rect.width(), fy * rect.height()));
-        let probe_at = response.hover_pos().or(scripted);
+        let probe_at = scripted.or(response.hover_pos());
         self.doc.probe = match probe_at {
             Some(p) if !brush => self.ray_at(p).and_then(|(o, d)| self.probe(o, d)),
             _ => None,
         };
-        if let (Some(probe), Some(at)) = (&self.doc.probe, probe_at) {
-            probe_label_ui(ui, probe, at);
-        }
-        if let Some(values) = self.vertex_values() {
-            colorbar_ui(
-                ui,
-                rect,
-                &values,
-                self.settings.view.color_map,
-                self.settings.view.color_by,
-            );
-        }
+
         if !self.has_viewport {
             ui.painter().text(
                 rect.center(),
@@ -993,6 +990,19 @@ impl EditorApp {
             egui::FontId::proportional(11.0),
             ui.visuals().weak_text_color(),
         );
+        // Over the scene, which the paint callback above draws.
+        if let (Some(probe), Some(at)) = (&self.doc.probe, probe_at) {
+            probe_label_ui(ui, probe, at);
+        }
+        if let Some(values) = self.vertex_values() {
+            colorbar_ui(
+                ui,
+                rect,
+                &values,
+                self.settings.view.color_map,
+                self.settings.view.color_by,
+            );
+        }
     }
 
     /// Moves the slice plane along its normal by the share of a drag of
@@ -1112,6 +1122,8 @@ impl EditorApp {
                     ui.heading("Offset");
                     panels::repair_ui(ui, &mut self.doc, &mut actions);
                     panels::suitability_ui(ui, &self.doc, &mut actions);
+                    let outward = self.settings.params.outward;
+                    panels::parts_ui(ui, &mut self.doc, outward, &mut actions);
                     let major = self.doc.input.as_ref().map(|m| m.major_axis());
                     panels::parameters_ui(ui, &mut self.settings.params, major);
                     // Compared every frame: the quadric marks live in the patch tab.

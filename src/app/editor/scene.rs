@@ -208,9 +208,13 @@ impl EditorApp {
                 .input
                 .as_ref()
                 .map(|(_, g)| (g.clone(), view.input)),
-            offset: offset_mesh
-                .and(self.cache.offset.as_ref())
-                .map(|(_, g)| (g.clone(), view.offset)),
+            // Coloured by a value, the offset is drawn opaque: at the
+            // translucent alpha its colours could not be read.
+            offset: offset_mesh.and(self.cache.offset.as_ref()).map(|(_, g)| {
+                let mut style = view.offset;
+                style.translucent &= values.is_none();
+                (g.clone(), style)
+            }),
             features: view
                 .feature_edges
                 .then(|| self.cache.features.as_ref().map(|(_, g)| g.clone()))
