@@ -1070,18 +1070,27 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                 );
             }
         });
-    ui.label("distance to the input (smooth: blue, feature: orange)");
+    // Over the target, so that 1 is the goal whatever the part's size (an
+    // inward offset's negative distances read as positive shares).
+    let scale = if m.target != 0.0 { 1.0 / m.target } else { 1.0 };
+    ui.label("distance to the input / target (smooth: blue, feature: orange)");
     let bars = |h: &crate::metrics::Histogram, shift: f64, color: egui::Color32, name: &str| {
-        let w = h.bin_width();
+        let w = h.bin_width() * scale;
+        let lo = h.lo * scale;
         let items: Vec<Bar> = h
             .counts
             .iter()
             .enumerate()
-            .map(|(i, &c)| Bar::new(h.lo + (i as f64 + 0.25 + shift) * w, c as f64).width(0.5 * w))
+            .map(|(i, &c)| {
+                Bar::new(lo + (i as f64 + 0.25 + shift) * w, c as f64).width(0.5 * w.abs())
+            })
             .collect();
         BarChart::new(name, items).color(color)
     };
+    // As wide as the panel shows, not as the widest row of the scrolled table.
+    let visible = (ui.clip_rect().right() - ui.cursor().left() - 8.0).max(120.0);
     Plot::new("distance-histogram")
+        .width(visible.min(ui.available_width()))
         .height(ui.available_height().clamp(120.0, 260.0))
         .allow_scroll(false)
         .show(ui, |plot| {
@@ -1098,7 +1107,7 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                 "feature",
             ));
             plot.vline(
-                VLine::new("target", m.target)
+                VLine::new("target", 1.0)
                     .color(egui::Color32::RED)
                     .width(2.0),
             );
