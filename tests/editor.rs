@@ -48,6 +48,28 @@ fn scripted_without_renderer(
         .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app)
 }
 
+/// A fresh editor on `open` drawn by the wgpu renderer (lavapipe on CI).
+fn scripted_with_renderer(open: PathBuf, width: f32, height: f32) -> Harness<'static, EditorApp> {
+    let render_state = create_render_state(
+        default_wgpu_setup(),
+        egui_wgpu::RendererOptions::PREDICTABLE,
+    );
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        Some(&render_state),
+        None,
+        StartOptions {
+            open: Some(open),
+            fresh: true,
+            ..StartOptions::default()
+        },
+    );
+    Harness::builder()
+        .with_size(egui::vec2(width, height))
+        .renderer(WgpuTestRenderer::from_render_state(render_state))
+        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app)
+}
+
 /// Steps the harness until `done` holds, failing after `limit`.
 fn wait_for(
     harness: &mut Harness<'_, EditorApp>,
@@ -905,7 +927,7 @@ fn default_run_on_the_bundled_model_matches_the_cli() {
 /// A key runs a step (N), and the Help window (F1) lists the shortcuts.
 #[test]
 fn a_key_runs_a_step_and_f1_lists_the_shortcuts() {
-    let mut harness = scripted_without_renderer(asset("trimesh__groups.obj"), 1280.0, 800.0);
+    let mut harness = scripted_with_renderer(asset("trimesh__groups.obj"), 1280.0, 800.0);
     wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
         a.document().input.is_some()
     });
@@ -934,7 +956,7 @@ fn a_key_runs_a_step_and_f1_lists_the_shortcuts() {
 #[test]
 fn a_cracked_stl_opens_after_the_weld_button() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/trimesh__featuretype.STL");
-    let mut harness = scripted_without_renderer(path, 1280.0, 800.0);
+    let mut harness = scripted_with_renderer(path, 1280.0, 800.0);
     wait_for(
         &mut harness,
         Duration::from_secs(20),
