@@ -26,48 +26,56 @@ fn asset(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// A fresh (no stored settings) editor on `open`, without a renderer: for tests
-/// that check state, not pixels.
+/// An editor started with `options` in a window of `width` x `height`
+/// points; drawn by the wgpu renderer (lavapipe on CI) when `rendered`, for
+/// tests that look at pixels, else state only.
+fn editor(
+    options: StartOptions,
+    width: f32,
+    height: f32,
+    rendered: bool,
+) -> Harness<'static, EditorApp> {
+    let render_state = rendered.then(|| {
+        create_render_state(
+            default_wgpu_setup(),
+            egui_wgpu::RendererOptions::PREDICTABLE,
+        )
+    });
+    let app = EditorApp::with_context(
+        &egui::Context::default(),
+        render_state.as_ref(),
+        None,
+        options,
+    );
+    let builder = Harness::builder().with_size(egui::vec2(width, height));
+    let builder = match render_state {
+        Some(rs) => builder.renderer(WgpuTestRenderer::from_render_state(rs)),
+        None => builder,
+    };
+    builder.build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app)
+}
+
+/// Start options of a fresh editor (no stored settings) on `open`.
+fn fresh_on(open: PathBuf) -> StartOptions {
+    StartOptions {
+        open: Some(open),
+        fresh: true,
+        ..StartOptions::default()
+    }
+}
+
+/// A fresh editor on `open`, without a renderer: for tests that check state.
 fn scripted_without_renderer(
     open: PathBuf,
     width: f32,
     height: f32,
 ) -> Harness<'static, EditorApp> {
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        None,
-        None,
-        StartOptions {
-            open: Some(open),
-            fresh: true,
-            ..StartOptions::default()
-        },
-    );
-    Harness::builder()
-        .with_size(egui::vec2(width, height))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app)
+    editor(fresh_on(open), width, height, false)
 }
 
-/// A fresh editor on `open` drawn by the wgpu renderer (lavapipe on CI).
+/// A fresh editor on `open` drawn by the wgpu renderer.
 fn scripted_with_renderer(open: PathBuf, width: f32, height: f32) -> Harness<'static, EditorApp> {
-    let render_state = create_render_state(
-        default_wgpu_setup(),
-        egui_wgpu::RendererOptions::PREDICTABLE,
-    );
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        Some(&render_state),
-        None,
-        StartOptions {
-            open: Some(open),
-            fresh: true,
-            ..StartOptions::default()
-        },
-    );
-    Harness::builder()
-        .with_size(egui::vec2(width, height))
-        .renderer(WgpuTestRenderer::from_render_state(render_state))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app)
+    editor(fresh_on(open), width, height, true)
 }
 
 /// Steps the harness until `done` holds, failing after `limit`.
@@ -139,10 +147,6 @@ fn bluish(p: [u8; 4]) -> bool {
 
 #[test]
 fn two_steps_slice_and_pixels() {
-    let render_state = create_render_state(
-        default_wgpu_setup(),
-        egui_wgpu::RendererOptions::PREDICTABLE,
-    );
     let options = StartOptions {
         open: Some(asset("trimesh__groups.obj")),
         // A wide kernel and big steps keep the solve short.
@@ -156,16 +160,7 @@ fn two_steps_slice_and_pixels() {
         fresh: true,
         ..StartOptions::default()
     };
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        Some(&render_state),
-        None,
-        options,
-    );
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1200.0, 760.0))
-        .renderer(WgpuTestRenderer::from_render_state(render_state))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    let mut harness = editor(options, 1200.0, 760.0, true);
 
     let t = Instant::now();
     wait_for(
@@ -393,26 +388,13 @@ fn faces_per_patch(patches: &[u32]) -> HashMap<u32, usize> {
 
 #[test]
 fn pick_paint_segment_and_free_slice() {
-    let render_state = create_render_state(
-        default_wgpu_setup(),
-        egui_wgpu::RendererOptions::PREDICTABLE,
-    );
     let options = StartOptions {
         open: Some(asset("trimesh__groups.obj")),
         tab: Some(SideTab::Patches),
         fresh: true,
         ..StartOptions::default()
     };
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        Some(&render_state),
-        None,
-        options,
-    );
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1400.0, 800.0))
-        .renderer(WgpuTestRenderer::from_render_state(render_state))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    let mut harness = editor(options, 1400.0, 800.0, true);
     wait_for(
         &mut harness,
         Duration::from_secs(20),
@@ -847,18 +829,11 @@ fn cli_offset_report(input: &Path, distance: &str) -> serde_json::Value {
 /// editor's figures and saved report are the CLI's for the same file.
 #[test]
 fn default_run_on_the_bundled_model_matches_the_cli() {
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        None,
-        None,
-        StartOptions {
-            fresh: true,
-            ..StartOptions::default()
-        },
-    );
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    let options = StartOptions {
+        fresh: true,
+        ..StartOptions::default()
+    };
+    let mut harness = editor(options, 1280.0, 800.0, false);
     wait_for(
         &mut harness,
         Duration::from_secs(20),
@@ -1005,25 +980,13 @@ fn a_cracked_stl_opens_after_the_weld_button() {
 /// `wnoffset check --distance-csv` gives for that vertex.
 #[test]
 fn colouring_by_distance_and_the_vertex_probe_agree_with_check() {
-    let render_state = create_render_state(
-        default_wgpu_setup(),
-        egui_wgpu::RendererOptions::PREDICTABLE,
-    );
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        Some(&render_state),
-        None,
-        StartOptions {
-            open: Some(asset("trimesh__groups.obj")),
-            tab: Some(SideTab::Metrics),
-            fresh: true,
-            ..StartOptions::default()
-        },
-    );
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .renderer(WgpuTestRenderer::from_render_state(render_state))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    let options = StartOptions {
+        open: Some(asset("trimesh__groups.obj")),
+        tab: Some(SideTab::Metrics),
+        fresh: true,
+        ..StartOptions::default()
+    };
+    let mut harness = editor(options, 1280.0, 800.0, true);
     wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
         a.document().input.is_some()
     });
@@ -1109,25 +1072,13 @@ fn colouring_by_distance_and_the_vertex_probe_agree_with_check() {
 /// a Shift+drag moves the plane along its normal, and those pixels with it.
 #[test]
 fn the_slice_colours_the_plane_and_moves_when_dragged() {
-    let render_state = create_render_state(
-        default_wgpu_setup(),
-        egui_wgpu::RendererOptions::PREDICTABLE,
-    );
-    let app = EditorApp::with_context(
-        &egui::Context::default(),
-        Some(&render_state),
-        None,
-        StartOptions {
-            open: Some(asset("trimesh__groups.obj")),
-            slice: Some((2, 0.3)),
-            fresh: true,
-            ..StartOptions::default()
-        },
-    );
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .renderer(WgpuTestRenderer::from_render_state(render_state))
-        .build_ui_state(|ui, app: &mut EditorApp| app.frame(ui), app);
+    let options = StartOptions {
+        open: Some(asset("trimesh__groups.obj")),
+        slice: Some((2, 0.3)),
+        fresh: true,
+        ..StartOptions::default()
+    };
+    let mut harness = editor(options, 1280.0, 800.0, true);
     wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
         a.document().input.is_some()
     });
