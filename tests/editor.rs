@@ -2,6 +2,8 @@
 //! open a gallery model, run two offset steps on the worker, change the
 //! slice, pick and paint patches, and check the state and the rendered pixels.
 
+mod common;
+
 use eframe::egui;
 use eframe::egui_wgpu;
 use egui_kittest::Harness;
@@ -804,19 +806,14 @@ fn cli_offset_report(input: &Path, distance: &str) -> serde_json::Value {
     let dir = std::env::temp_dir().join(format!("wnoffset-editor-vs-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let (output, json) = (dir.join("offset.obj"), dir.join("offset.json"));
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .arg("offset")
-        .arg(input)
-        .arg("--output")
-        .arg(&output)
-        .args(["--distance", distance, "--quiet", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "wnoffset offset failed: {}",
-        String::from_utf8_lossy(&run.stderr)
+    common::run_ok(
+        common::wnoffset_cli()
+            .arg("offset")
+            .arg(input)
+            .arg("--output")
+            .arg(&output)
+            .args(["--distance", distance, "--quiet", "--json"])
+            .arg(&json),
     );
     let report = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
@@ -1033,23 +1030,18 @@ fn colouring_by_distance_and_the_vertex_probe_agree_with_check() {
     wnoffset::mesh::save_mesh(&input, &doc.mesh_at(0).unwrap()).unwrap();
     wnoffset::mesh::save_mesh(&output, &doc.mesh_at(1).unwrap()).unwrap();
     let target = doc.metrics.as_ref().unwrap().target;
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_wnoffset"))
-        .arg("check")
-        .arg(&input)
-        .arg(&output)
-        .args([
-            "--quiet",
-            "--target",
-            &format!("{target}"),
-            "--distance-csv",
-        ])
-        .arg(&csv)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    common::run_ok(
+        common::wnoffset_cli()
+            .arg("check")
+            .arg(&input)
+            .arg(&output)
+            .args([
+                "--quiet",
+                "--target",
+                &format!("{target}"),
+                "--distance-csv",
+            ])
+            .arg(&csv),
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     let row = text
