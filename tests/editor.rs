@@ -286,18 +286,26 @@ fn two_steps_slice_and_pixels() {
         .as_ref()
         .expect("metrics");
     assert_eq!(m.step, 2);
-    assert_eq!((m.intersecting_pairs, m.flipped_faces), (0, 0));
+    let r = &m.report;
+    assert_eq!(
+        (r.self_intersections.num_pairs, r.flipped_faces.count),
+        (0, 0)
+    );
     // Two big steps reach the 3% (median 1.008 of it); the groups part is
     // thick enough that the exact offset keeps all its smooth surface.
-    let kept = m.kept_surface.as_ref().expect("kept-surface distances");
+    let kept = r
+        .distance
+        .smooth_kept
+        .as_ref()
+        .expect("kept-surface distances");
     let rel = kept.stats.relative.expect("kept smooth vertices");
     assert!((rel.median - 1.0).abs() < 0.05, "{rel:?}");
     assert_eq!(kept.left_out, 0, "{kept:?}");
     assert!(harness.query_by_label_contains("kept surface").is_some());
     // The curve that accounts for most of the dihedral mean, with its share.
-    let worst = m.worst_curve.as_ref().expect("a worst feature curve");
+    let worst = r.dihedral.curves.first().expect("a worst feature curve");
     assert!(
-        worst.edges > 0 && worst.share_deg <= m.dihedral_mean_deg + 1e-12,
+        worst.edges > 0 && worst.share_deg <= r.dihedral.mean_deg + 1e-12,
         "{worst:?}"
     );
     assert!(harness.query_by_label_contains("worst curve").is_some());

@@ -995,41 +995,45 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                 ui.label(v);
                 ui.end_row();
             };
+            let r = m.report.as_ref();
+            let kept = r.dihedral.kept.clone().unwrap_or_default();
+            let vs_offset = r.dihedral.vs_offset_kept.clone().unwrap_or_default();
+            let (unsqueezed_deg, squeezed) = r.unsqueezed_quality.as_ref().map_or(
+                (r.output_quality.min_angle_deg, 0),
+                |u| (u.quality.min_angle_deg, u.squeezed_faces),
+            );
             row("measured step", m.step.to_string());
             row(
                 "self-intersections",
                 format!(
                     "{} pairs, {} faces",
-                    m.intersecting_pairs,
-                    m.intersecting_faces.len()
+                    r.self_intersections.num_pairs,
+                    r.self_intersections.faces.len()
                 ),
             );
-            row("flipped faces", m.flipped_faces.to_string());
+            row("flipped faces", r.flipped_faces.count.to_string());
             row(
                 "dihedral deviation",
                 format!(
                     "mean {:.2}°, p95 {:.2}° ({} edges)",
-                    m.dihedral_mean_deg, m.dihedral_p95_deg, m.feature_edges
+                    r.dihedral.mean_deg, r.dihedral.p95_deg, r.dihedral.edges
                 ),
             );
             row(
                 "  kept creases",
                 format!(
                     "mean {:.2}°, p95 {:.2}° ({} the exact offset keeps, {} it swallows)",
-                    m.kept_creases.mean_deg,
-                    m.kept_creases.p95_deg,
-                    m.kept_creases.edges,
-                    m.kept_creases.left_out
+                    kept.mean_deg, kept.p95_deg, kept.edges, kept.left_out
                 ),
             );
             row(
                 "  vs the exact offset",
                 format!(
                     "mean {:.2}°, p95 {:.2}° (kept creases, against the angle the exact offset has there)",
-                    m.kept_vs_offset.mean_deg, m.kept_vs_offset.p95_deg
+                    vs_offset.mean_deg, vs_offset.p95_deg
                 ),
             );
-            if let Some(c) = &m.worst_curve {
+            if let Some(c) = r.dihedral.curves.first() {
                 let centre = |k: usize| 0.5 * (c.min[k] + c.max[k]);
                 row(
                     "  worst curve",
@@ -1045,20 +1049,24 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
                     ),
                 );
             }
-            row("min angle", format!("{:.2}°", m.min_angle_deg));
+            row("min angle", format!("{:.2}°", r.output_quality.min_angle_deg));
             row(
                 "  unsqueezed",
                 format!(
                     "{:.2}° (without the {} faces beside swallowed creases)",
-                    m.unsqueezed_min_angle_deg, m.squeezed_faces
+                    unsqueezed_deg, squeezed
                 ),
             );
             row("target distance", format!("{:.5}", m.target));
             row(
                 "smooth median",
-                m.smooth_median.map_or("-".into(), |d| format!("{d:.5}")),
+                r.distance
+                    .smooth
+                    .summary
+                    .as_ref()
+                    .map_or("-".into(), |d| format!("{:.5}", d.median)),
             );
-            if let Some(k) = &m.kept_surface {
+            if let Some(k) = &r.distance.smooth_kept {
                 row(
                     "  kept surface",
                     k.stats.relative.as_ref().map_or("-".into(), |r| {
@@ -1095,13 +1103,13 @@ pub fn metrics_ui(ui: &mut egui::Ui, doc: &Document, actions: &mut Vec<Action>) 
         .allow_scroll(false)
         .show(ui, |plot| {
             plot.bar_chart(bars(
-                &m.smooth_histogram,
+                &m.report.distance.smooth.histogram,
                 0.0,
                 egui::Color32::from_rgb(80, 140, 255),
                 "smooth",
             ));
             plot.bar_chart(bars(
-                &m.feature_histogram,
+                &m.report.distance.feature.histogram,
                 0.5,
                 egui::Color32::from_rgb(255, 160, 60),
                 "feature",

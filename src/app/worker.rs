@@ -14,10 +14,7 @@ use crate::mesh::{
     patches::{PatchInfo, classify_patches},
     prepare, segment_by_features, suitability,
 };
-use crate::metrics::{
-    CurveDeviation, DeviationSummary, Histogram, MetricsOptions, MetricsReport, angle_quality,
-    compute_report,
-};
+use crate::metrics::{MetricsOptions, MetricsReport, angle_quality, compute_report};
 use crate::offset::{
     CancelToken, Controls, Distance, OffsetParams, OffsetReport, Offsetter, ProgressEvent,
     o_hat_for,
@@ -144,44 +141,8 @@ fn trace_contours(grid: &SliceGrid, levels: &[(f64, bool)]) -> Result<Vec<Contou
 pub struct MetricsResult {
     /// History step measured.
     pub step: usize,
-    /// Intersecting face pairs.
-    pub intersecting_pairs: usize,
-    /// Intersecting faces (ascending), highlighted in the viewport.
-    pub intersecting_faces: Vec<u32>,
-    /// Faces whose normal flipped against the input's.
-    pub flipped_faces: usize,
-    /// Mean dihedral deviation on feature edges, degrees.
-    pub dihedral_mean_deg: f64,
-    /// 95th percentile of it, degrees.
-    pub dihedral_p95_deg: f64,
-    /// Feature edges measured.
-    pub feature_edges: usize,
-    /// The deviation over the creases the exact offset by the target keeps.
-    pub kept_creases: DeviationSummary,
-    /// The deviation from the exact offset's crease angles (which differ
-    /// from the input's beside curved faces), over the kept creases.
-    pub kept_vs_offset: DeviationSummary,
-    /// The feature curve that accounts for most of the dihedral mean
-    /// (`metrics::crease_curves`); `None` without feature edges.
-    pub worst_curve: Option<CurveDeviation>,
-    /// Smallest triangle angle of the offset, degrees.
-    pub min_angle_deg: f64,
-    /// The same without the faces beside swallowed creases (which a mesh
-    /// that keeps its connectivity has to squeeze), degrees.
-    pub unsqueezed_min_angle_deg: f64,
-    /// The faces left out of the above.
-    pub squeezed_faces: usize,
     /// Target distance, model units (signed).
     pub target: f64,
-    /// Median signed distance of smooth vertices, model units.
-    pub smooth_median: Option<f64>,
-    /// The smooth distances over the vertices whose offset point the exact
-    /// offset keeps, relative to the target, and how many were left out.
-    pub kept_surface: Option<crate::metrics::KeptSmoothDistances>,
-    /// Distance histogram of smooth-region vertices.
-    pub smooth_histogram: Histogram,
-    /// Distance histogram of feature vertices (same bins).
-    pub feature_histogram: Histogram,
     /// Signed distance of every offset vertex to the input (NaN where unused).
     pub signed_distances: Arc<Vec<f64>>,
     /// The whole report, as `wnoffset check` writes it (its per-vertex
@@ -1137,16 +1098,6 @@ fn compute_metrics(
     };
     let mut report =
         compute_report(input, &output, &options).map_err(|e| format!("Metrics failed: {e}"))?;
-    let dihedral = &report.dihedral;
-    let kept_creases = dihedral.kept.clone().unwrap_or_default();
-    let kept_vs_offset = dihedral.vs_offset_kept.clone().unwrap_or_default();
-    let worst_curve = dihedral.curves.first().cloned();
-    let (unsqueezed_min_angle_deg, squeezed_faces) = report
-        .unsqueezed_quality
-        .as_ref()
-        .map_or((report.output_quality.min_angle_deg, 0), |u| {
-            (u.quality.min_angle_deg, u.squeezed_faces)
-        });
     let signed_distances = Arc::new(std::mem::take(&mut report.distance.signed));
     let topo = Topology::new(input);
     let mut vertex_dihedral = vec![f64::NAN; output.num_vertices()];
@@ -1168,26 +1119,9 @@ fn compute_metrics(
     .map_err(|e| format!("Cannot evaluate the input's field: {e}"))?;
     let input_field = Arc::new(field.values(&output.positions));
     let caster = Arc::new(RayCaster::new(&output));
-    let d = &report.distance;
     Ok(MetricsResult {
         step,
-        intersecting_pairs: report.self_intersections.num_pairs,
-        intersecting_faces: report.self_intersections.faces.clone(),
-        flipped_faces: report.flipped_faces.count,
-        dihedral_mean_deg: dihedral.mean_deg,
-        dihedral_p95_deg: dihedral.p95_deg,
-        feature_edges: dihedral.edges,
-        kept_creases,
-        kept_vs_offset,
-        worst_curve,
-        min_angle_deg: report.output_quality.min_angle_deg,
-        unsqueezed_min_angle_deg,
-        squeezed_faces,
         target,
-        smooth_median: d.smooth.summary.as_ref().map(|s| s.median),
-        kept_surface: d.smooth_kept.clone(),
-        smooth_histogram: d.smooth.histogram.clone(),
-        feature_histogram: d.feature.histogram.clone(),
         signed_distances,
         report: Arc::new(report),
         vertex_dihedral: Arc::new(vertex_dihedral),

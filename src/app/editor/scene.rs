@@ -83,7 +83,7 @@ impl EditorApp {
             .as_ref()
             .filter(|_| view.highlight_intersections)
             .filter(|m| m.step == self.doc.shown_step)
-            .map(|m| m.intersecting_faces.as_slice());
+            .map(|m| m.report.self_intersections.faces.as_slice());
         let step = self.doc.shown_step;
         let key_offset = hash(&[
             key_input,
