@@ -581,26 +581,8 @@ impl EditorApp {
                     let _ = notes.send(Err(format!("Could not open the file dialog: {e}")));
                 }
             }
-            Action::SaveMesh => {
-                let Some(mesh) = self.doc.mesh_at(self.doc.shown_step) else {
-                    return;
-                };
-                self.save_dialog("offset.obj", MESH_FORMATS, move |path| {
-                    save_mesh(&path, &mesh)
-                        .map(|_| format!("saved {}", path.display()))
-                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
-                });
-            }
-            Action::SaveInput => {
-                let Some(mesh) = self.doc.mesh_at(0) else {
-                    return;
-                };
-                self.save_dialog("input.obj", MESH_FORMATS, move |path| {
-                    save_mesh(&path, &mesh)
-                        .map(|_| format!("saved {}", path.display()))
-                        .map_err(|e| format!("Could not save {}: {e}", path.display()))
-                });
-            }
+            Action::SaveMesh => self.save_mesh_dialog("offset.obj", self.doc.shown_step),
+            Action::SaveInput => self.save_mesh_dialog("input.obj", 0),
             Action::SavePatches => {
                 let Some(ids) = self.doc.patches.clone() else {
                     return;
@@ -848,6 +830,19 @@ impl EditorApp {
         if changed {
             self.doc.patches_version += 1;
         }
+    }
+
+    /// The save dialog for history step `step`'s mesh (0: the input as
+    /// held, prepared and painted), in a format of its extension.
+    fn save_mesh_dialog(&mut self, name: &str, step: usize) {
+        let Some(mesh) = self.doc.mesh_at(step) else {
+            return;
+        };
+        self.save_dialog(name, MESH_FORMATS, move |path| {
+            save_mesh(&path, &mesh)
+                .map(|_| format!("saved {}", path.display()))
+                .map_err(|e| format!("Could not save {}: {e}", path.display()))
+        });
     }
 
     fn save_dialog(
