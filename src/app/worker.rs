@@ -992,6 +992,8 @@ fn step_answering_cancel(
                         });
                     }
                 }
+                // Only a panicking step drops its sender unsent; the scope
+                // re-raises that panic as it ends, so this value is never seen.
                 Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
                     return (
                         Err(crate::offset::OffsetError::InvalidParams(
