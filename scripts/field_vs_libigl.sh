@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Field throughput against libigl's (unsmoothed) fast winding number on the
 # same queries, in one run: `wnoffset bench field MESH` (every face
-# barycentre, median of 5, with its max error against the slow reference),
+# barycentre, median of 5, with its max error against the slow reference,
+# and the rate of values with their gradients, the Jacobian's rows),
 # then libigl's `fast_winding_number(V, F, Q)` on the barycentres of the
 # same file, both on every core, and their ratio.
 # Usage: scripts/field_vs_libigl.sh MESH [MESH ...]
@@ -21,10 +22,11 @@ for mesh in "$@"; do
   ours=$("$bin" bench field "$mesh" --repeat 5 --check 200)
   rate=$(echo "$ours" | awk '/^throughput/ {print $2}')
   err=$(echo "$ours" | awk '/^max \|W - ref\|/ {print $5; exit}')
-  "$venv/bin/python" - "$mesh" "$rate" "$err" <<'PY'
+  with_gradients=$(echo "$ours" | awk '/^with gradients/ {print $(NF - 2)}')
+  "$venv/bin/python" - "$mesh" "$rate" "$err" "$with_gradients" <<'PY'
 import sys, time
 import numpy as np, igl
-mesh, ours, err = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+mesh, ours, err, with_gradients = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4]
 V, F = igl.read_triangle_mesh(mesh)[:2]
 Q = np.ascontiguousarray(V[F].mean(axis=1))
 Q4 = np.ascontiguousarray(np.vstack([Q] * 4))
@@ -38,5 +40,6 @@ print(f"{mesh} ({len(F)} faces, {len(Q)} barycentres)")
 print(f"  wnoffset bench field  {ours:12.0f} evaluations/s  (max |W - ref| {err})")
 print(f"  libigl query only     {len(Q) / query:12.0f} evaluations/s   ratio {ours * query / len(Q):.2f}")
 print(f"  libigl with its build {len(Q) / t1:12.0f} evaluations/s   ratio {ours * t1 / len(Q):.2f}")
+print(f"  wnoffset with gradients {float(with_gradients):10.0f} value-and-gradient evaluations/s")
 PY
 done

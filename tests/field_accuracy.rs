@@ -118,6 +118,71 @@ fn open_surfaces_and_assemblies_match_reference() {
     }
 }
 
+/// A box tessellated far finer than sigma (edges of a quarter sigma), the
+/// case the near expansions are for: with them the values stay within the
+/// tolerance of the reference on, beside and off its faces, edges and
+/// corners, as without them, and so do the gradients.
+#[test]
+fn near_expansions_keep_finely_tessellated_faces_accurate() {
+    let sigma = 0.1;
+    let mesh = wnoffset::mesh::box_mesh(DVec3::ZERO, DVec3::new(1.0, 0.8, 0.6), 40);
+    let with = SmoothedWindingNumber::new(&mesh, sigma, FieldOptions::default()).unwrap();
+    let without = SmoothedWindingNumber::new(
+        &mesh,
+        sigma,
+        FieldOptions {
+            near_expansion_sigmas: 0.0,
+            ..FieldOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(with.num_near_expansions() > 0);
+    assert_eq!(without.num_near_expansions(), 0);
+    let mut points: Vec<DVec3> = (0..mesh.num_faces())
+        .step_by(487)
+        .flat_map(|f| {
+            let (c, n) = (mesh.face_centroid(f), mesh.face_normal(f));
+            [0.0, 0.5, -1.0, 3.0].map(|k| c + n * (k * sigma))
+        })
+        .collect();
+    points.extend([
+        DVec3::ZERO,
+        DVec3::new(0.5, 0.0, 0.0),
+        DVec3::new(1.0, 0.4, 0.6),
+        DVec3::new(0.5, 0.4, 0.3),
+    ]);
+    let reference: Vec<f64> = points
+        .par_iter()
+        .map(|&q| reference_value(&mesh, sigma, q, ReferenceOptions::default()))
+        .collect();
+    for (name, field) in [("with", &with), ("without", &without)] {
+        for ((q, w), r) in points.iter().zip(field.values(&points)).zip(&reference) {
+            assert!(
+                (w - r).abs() <= TOLERANCE,
+                "{name} near expansions: W({q}) = {w}, reference {r}"
+            );
+        }
+    }
+    // The gradients, which take only the clusters small against sigma,
+    // against those of every face, relative to the largest (1 / sigma order).
+    let (a, b) = (with.samples(&points), without.samples(&points));
+    let largest = b.iter().map(|s| s.gradient.length()).fold(0.0, f64::max);
+    for (((q, a), b), r) in points.iter().zip(&a).zip(&b).zip(&reference) {
+        assert!(
+            (a.value - r).abs() <= TOLERANCE,
+            "W({q}) = {}, reference {r}",
+            a.value
+        );
+        let err = (a.gradient - b.gradient).length();
+        assert!(
+            err <= 1e-3 * largest,
+            "grad W({q}) = {} against {}",
+            a.gradient,
+            b.gradient
+        );
+    }
+}
+
 #[test]
 fn interpenetrating_parts_count_twice() {
     // Two overlapping cubes: the overlap is inside both, so W reaches 2 there.

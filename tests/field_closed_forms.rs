@@ -44,6 +44,7 @@ fn exact_options() -> FieldOptions {
         beta: 1e9,
         angular_order: 12,
         near_sigmas: 6.0,
+        near_expansion_sigmas: 0.0,
         ..Default::default()
     }
 }

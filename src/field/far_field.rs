@@ -74,7 +74,7 @@ struct Tables {
     poly: Vec<Vec<(usize, f64)>>,
 }
 
-fn multi_indices(n: usize) -> impl Iterator<Item = [usize; 3]> {
+pub(super) fn multi_indices(n: usize) -> impl Iterator<Item = [usize; 3]> {
     (0..=n)
         .rev()
         .flat_map(move |i| (0..=n - i).rev().map(move |j| [i, j, n - i - j]))
@@ -231,7 +231,7 @@ pub fn shift_moments(child: &Moments, from: DVec3, to: DVec3, parent: &mut Momen
 /// `n + 1`), `z` times the last. `T` is one number or one lane per point, and
 /// `mul` multiplies two of them.
 #[inline(always)]
-fn raise<T: Copy, const A: usize, const B: usize>(
+pub(super) fn raise<T: Copy, const A: usize, const B: usize>(
     prev: &[T; A],
     r: &[T; 3],
     mul: impl Fn(&T, &T) -> T,
@@ -284,7 +284,7 @@ impl FarField {
     }
 
     /// `W` of the cluster at `q`, for `q` farther than `beta * radius` (see `new`).
-    #[inline]
+    #[cfg(test)]
     pub fn value(&self, q: DVec3) -> f64 {
         self.values_at(&[q])[0]
     }
@@ -294,15 +294,48 @@ impl FarField {
 /// lane per point.
 const LANES: usize = 4;
 
+/// A cluster's expansion, evaluated [`LANES`] points at a time.
+pub(super) trait Expansion {
+    /// `W` of the cluster at each of `L` points.
+    fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L];
+}
+
+impl Expansion for FarField {
+    #[inline(always)]
+    fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L] {
+        FarField::values_at(self, q)
+    }
+}
+
+/// Adds `W` of `cluster` at each of `points` through `add(index, w)`,
+/// [`LANES`] points at a time, the rest one by one.
+#[inline(always)]
+pub(super) fn add_values_of(
+    cluster: &impl Expansion,
+    points: &[DVec3],
+    mut add: impl FnMut(usize, f64),
+) {
+    let (blocks, rest) = points.as_chunks::<LANES>();
+    for (b, block) in blocks.iter().enumerate() {
+        for (l, v) in cluster.values_at(block).into_iter().enumerate() {
+            add(b * LANES + l, v);
+        }
+    }
+    let done = points.len() - rest.len();
+    for (i, q) in rest.iter().enumerate() {
+        add(done + i, cluster.values_at(&[*q])[0]);
+    }
+}
+
 /// Lane-wise product.
 #[inline(always)]
-fn mul<const L: usize>(a: &[f64; L], b: &[f64; L]) -> [f64; L] {
+pub(super) fn mul<const L: usize>(a: &[f64; L], b: &[f64; L]) -> [f64; L] {
     std::array::from_fn(|l| a[l] * b[l])
 }
 
 /// `sum_k c_k m_k` for each of `L` points.
 #[inline(always)]
-fn dot<const L: usize, const N: usize>(c: &[f64], m: &[[f64; L]; N]) -> [f64; L] {
+pub(super) fn dot<const L: usize, const N: usize>(c: &[f64], m: &[[f64; L]; N]) -> [f64; L] {
     let mut s = [0.0; L];
     for k in 0..N {
         for l in 0..L {
@@ -322,17 +355,8 @@ impl FarField {
     /// the order its nearest point needs, so every lane is at least as
     /// accurate as [`Self::value`] would make it.
     #[inline(always)]
-    pub fn add_values(&self, points: &[DVec3], mut add: impl FnMut(usize, f64)) {
-        let (blocks, rest) = points.as_chunks::<LANES>();
-        for (b, block) in blocks.iter().enumerate() {
-            for (l, v) in self.values_at(block).into_iter().enumerate() {
-                add(b * LANES + l, v);
-            }
-        }
-        let done = points.len() - rest.len();
-        for (i, q) in rest.iter().enumerate() {
-            add(done + i, self.value(*q));
-        }
+    pub fn add_values(&self, points: &[DVec3], add: impl FnMut(usize, f64)) {
+        add_values_of(self, points, add);
     }
 
     /// `W` of the cluster at each of `L` points, all cut at the order the

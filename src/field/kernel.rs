@@ -97,7 +97,7 @@ impl Kernel {
 
     /// `1/2 - Phi(r) = erfc(r / (sqrt(2) s)) / 2` for `r >= 0`, computed without
     /// cancellation (absolute error below 1e-10).
-    #[inline]
+    #[inline(always)]
     pub fn half_erfc(&self, r: f64) -> f64 {
         let x = r * self.to_index;
         // Also false for NaN, which then goes through `fast_erfc`.

@@ -5,6 +5,7 @@ mod kernel;
 mod quadrature;
 mod reference;
 mod slice;
+mod smoothed_expansion;
 mod solid_angle;
 mod swn;
 mod triangle;

@@ -4,6 +4,7 @@
 
 use super::far_field::{FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::Kernel;
+use super::smoothed_expansion::SmoothedFarField;
 use super::solid_angle::solid_angles;
 use super::triangle::{
     AngularRule, TriangleFrame, corner_gradients, triangle_gradient_integrals,
@@ -48,6 +49,18 @@ pub struct FieldOptions {
     pub angular_order: usize,
     /// Maximum number of faces in a BVH leaf. Default 4.
     pub leaf_size: usize,
+    /// Values (not gradients) inside the near radius: a cluster whose
+    /// radius is at most this many sigmas is summarised by its smoothed
+    /// expansion (`smoothed_expansion.rs`) wherever the query is, and any
+    /// cluster by it beyond `beta` radii; 0 integrates every face inside
+    /// the near radius one by one. Why: a finely tessellated fillet puts a
+    /// thousand faces inside one query's near radius (00007974_5 prepared:
+    /// half its 76,610 faces have edges under a third of sigma). Gradients
+    /// take the expansions of clusters half as wide. Default 0.5: at 1,
+    /// prepared 00007974_5's barycentres erred by 2.0e-4, at 0.5 by 3.7e-5
+    /// (3.2e-5 without expansions), and the values took 4.1 s instead of
+    /// 22.3 s (2 threads).
+    pub near_expansion_sigmas: f64,
 }
 
 impl Default for FieldOptions {
@@ -57,6 +70,7 @@ impl Default for FieldOptions {
             near_sigmas: 4.25,
             angular_order: 5,
             leaf_size: 4,
+            near_expansion_sigmas: 0.5,
         }
     }
 }
@@ -64,14 +78,18 @@ impl Default for FieldOptions {
 impl FieldOptions {
     /// Options for the offset engine's residuals, a few times less accurate
     /// than the default and faster: `beta` 2.5, angular order 4, near radius
-    /// 4 sigma. Measured: all of joint's barycentres in 0.22 s instead of
+    /// 4 sigma, near expansions up to 1 sigma. Measured: all of joint's barycentres in 0.22 s instead of
     /// 0.30 s (2 threads), max error 2.0e-4 over 402 of them; over the gallery
     /// probes of `tests/field_accuracy.rs` at most 1.6e-4 (00007974_5),
     /// elsewhere 5.7e-5 to 1.2e-4 (6.2e-4 on fandisk before the edge pieces
     /// of `triangle.rs` were bounded in `ln |t|`). The near radius of 4
     /// instead of 5 sigma saved 23% and left every one of those maxima within
     /// 7% of its value; on joint's offset benchmark the result was the same
-    /// to four digits.
+    /// to four digits. Near expansions up to 1 sigma instead of 0.5: on
+    /// prepared 00007974_5 the values in 1.7 s instead of 2.0 s (4.1 s at the
+    /// default options) at 2.3e-4 (2.6e-4 without expansions), on its -2%
+    /// offset in 1.4 s instead of 2.6 s at 6.4e-5. The gradients (clusters
+    /// up to 0.5 sigma) took 5.5 s instead of 17.7 s on the prepared part.
     ///
     /// Why: the engine accepts a step when its field residuals are within
     /// `0.02 o_hat + 1e-4` (4e-3 at the default o_hat) of their targets, and
@@ -86,6 +104,7 @@ impl FieldOptions {
             beta: 2.5,
             angular_order: 4,
             near_sigmas: 4.0,
+            near_expansion_sigmas: 1.0,
             ..Self::default()
         }
     }
@@ -135,6 +154,10 @@ struct Face {
     /// Edges whose disc remainder cancels against a coplanar neighbour's
     /// (bit `i` for edge `i`; [`coplanar_shared_edges`]).
     cancelled: u8,
+    /// Those of `cancelled` whose neighbour is in the same leaf: the values'
+    /// walk, which may take a leaf near the query as an expansion, leaves
+    /// out only these (both faces are integrated or neither).
+    cancelled_in_leaf: u8,
 }
 
 /// Scratch buffers for allocation-free queries; one per thread.
@@ -179,7 +202,50 @@ pub struct SmoothedWindingNumber {
     /// Why apart from the expansion: the traversal tests many more nodes than
     /// it accepts, and the centre comes from the node's box, already read.
     reach2: Vec<f64>,
+    /// Per node, its index in `near_fields`, or [`NO_EXPANSION`].
+    near_index: Vec<u32>,
+    /// Smoothed expansions of the nodes small enough to be taken inside the
+    /// near radius, each with where it may be taken.
+    near_fields: Vec<(SmoothedFarField, NearReach)>,
     num_vertices: usize,
+}
+
+/// [`SmoothedWindingNumber::near_index`] of a node without a smoothed expansion.
+const NO_EXPANSION: u32 = u32::MAX;
+
+/// The gradients' expansion is taken at any distance for clusters of this
+/// share of `FieldOptions::near_expansion_sigmas`. Why: the Gaussian is less
+/// of a polynomial over a cluster than the smoothed potential; at a radius
+/// of 0.28 sigma its expansion errs by under 1e-3 of the largest gradient
+/// (`smoothed_expansion.rs`' test), and the error grows as the fifth power.
+const GRADIENT_EXPANSION_SHARE: f64 = 0.5;
+
+/// Where a node's smoothed expansion may stand for its faces inside the
+/// near radius, besides beyond `beta` radii (values only).
+#[derive(Clone, Copy, Debug)]
+struct NearReach {
+    /// Values at any distance (radius within `near_expansion_sigmas`).
+    values: bool,
+    /// Gradients too (radius within [`GRADIENT_EXPANSION_SHARE`] of it).
+    gradients: bool,
+}
+
+impl NearReach {
+    /// At any distance, for values or (`want_gradient`) for both.
+    #[inline(always)]
+    fn anywhere(&self, want_gradient: bool) -> bool {
+        if want_gradient {
+            self.gradients
+        } else {
+            self.values
+        }
+    }
+
+    /// Whether the expansion is taken at a point `beyond` `beta` radii or not.
+    #[inline(always)]
+    fn takes(&self, want_gradient: bool, beyond: bool) -> bool {
+        self.anywhere(want_gradient) || (!want_gradient && beyond)
+    }
 }
 
 impl SmoothedWindingNumber {
@@ -215,14 +281,11 @@ impl SmoothedWindingNumber {
                 radius,
                 ids: *ids,
                 cancelled: 0,
+                cancelled_in_leaf: 0,
             });
         }
         if faces.is_empty() {
             return Err(FieldError::EmptyMesh);
-        }
-        let cancelled = coplanar_shared_edges(&faces);
-        for (face, cancelled) in faces.iter_mut().zip(cancelled) {
-            face.cancelled = cancelled;
         }
         let boxes: Vec<(DVec3, DVec3)> = faces
             .iter()
@@ -232,7 +295,18 @@ impl SmoothedWindingNumber {
             })
             .collect();
         let bvh = Bvh::build(&boxes, options.leaf_size);
-        let faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
+        let mut faces: Vec<Face> = bvh.order.iter().map(|&i| faces[i as usize]).collect();
+        let mut leaf_of = vec![0u32; faces.len()];
+        for (i, node) in bvh.nodes.iter().enumerate() {
+            if node.is_leaf() {
+                leaf_of[node.first as usize..(node.first + node.count) as usize].fill(i as u32);
+            }
+        }
+        let (cancelled, in_leaf) = coplanar_shared_edges(&faces, &leaf_of);
+        for ((face, all), in_leaf) in faces.iter_mut().zip(cancelled).zip(in_leaf) {
+            face.cancelled = all;
+            face.cancelled_in_leaf = in_leaf;
+        }
         let moments = node_moments(&bvh, &faces);
         // Both expansions accept a node by its exact radius. A bottom-up bound
         // (child offset + child radius) is cheaper but on joint it made the
@@ -259,6 +333,39 @@ impl SmoothedWindingNumber {
             .map(|((node, m), &radius)| FarField::new(node.centre(), m, radius, options.beta))
             .collect();
         let reach2 = radii.iter().map(|r| (options.beta * r).powi(2)).collect();
+        // A cluster inside the near radius is taken as its smoothed
+        // expansion when it is small (`near_expansion_sigmas`) or farther
+        // than `beta` radii, so no larger one ever is: such a cluster's
+        // reach, `beta r`, exceeds the near radius plus `r`.
+        let anywhere = options.near_expansion_sigmas * sigma;
+        let anywhere_gradient = GRADIENT_EXPANSION_SHARE * anywhere;
+        let largest = anywhere.max(options.near_sigmas * sigma / (options.beta - 1.0).max(1e-9));
+        let mut near_index = vec![NO_EXPANSION; bvh.nodes.len()];
+        let mut near_fields = Vec::new();
+        if anywhere > 0.0 {
+            // Below a node taken at any distance, gradients too, the walk
+            // never goes.
+            let mut under_anywhere = vec![false; bvh.nodes.len()];
+            for (i, node) in bvh.nodes.iter().enumerate() {
+                if !node.is_leaf() {
+                    let below = under_anywhere[i] || radii[i] <= anywhere_gradient;
+                    under_anywhere[node.first as usize] = below;
+                    under_anywhere[node.first as usize + 1] = below;
+                }
+            }
+            for (i, (node, m)) in bvh.nodes.iter().zip(&moments).enumerate() {
+                if radii[i] <= largest && !under_anywhere[i] {
+                    near_index[i] = near_fields.len() as u32;
+                    near_fields.push((
+                        SmoothedFarField::new(node.centre(), m, sigma),
+                        NearReach {
+                            values: radii[i] <= anywhere,
+                            gradients: radii[i] <= anywhere_gradient,
+                        },
+                    ));
+                }
+            }
+        }
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
             FieldError::BadOption {
                 name: "angular_order",
@@ -274,6 +381,8 @@ impl SmoothedWindingNumber {
             faces,
             clusters,
             reach2,
+            near_index,
+            near_fields,
             num_vertices: mesh.positions.len(),
         })
     }
@@ -286,6 +395,12 @@ impl SmoothedWindingNumber {
     /// The options the field was built with.
     pub fn options(&self) -> &FieldOptions {
         &self.options
+    }
+
+    /// Number of clusters with a smoothed expansion for use inside the near
+    /// radius (`FieldOptions::near_expansion_sigmas`); 0 when it is off.
+    pub fn num_near_expansions(&self) -> usize {
+        self.near_fields.len()
     }
 
     /// Number of vertices of the mesh the field was built from.
@@ -375,6 +490,14 @@ impl SmoothedWindingNumber {
         grads
     }
 
+    /// The smoothed expansion of node `i`, with whether it may be taken at
+    /// any distance, if the node is small enough to have one.
+    #[inline(always)]
+    fn near_expansion(&self, i: usize) -> Option<&(SmoothedFarField, NearReach)> {
+        let k = self.near_index[i];
+        (k != NO_EXPANSION).then(|| &self.near_fields[k as usize])
+    }
+
     /// Whether any point of `face` may lie within the near radius of `q`.
     #[inline]
     fn is_near(&self, face: &Face, q: DVec3) -> bool {
@@ -453,13 +576,19 @@ impl SmoothedWindingNumber {
         let n = points.len();
         let mut leaf_far = [false; LANES];
         let mut accept = [false; LANES];
+        let mut smooth = [false; LANES];
+        let near = self.near_expansion(leaf);
         for l in 0..n {
             let q = points[l];
             leaf_far[l] = node.distance_squared(q) > near2;
-            accept[l] = leaf_far[l] && (centre - q).length_squared() > mac2;
+            let beyond = (centre - q).length_squared() > mac2;
+            accept[l] = leaf_far[l] && beyond;
+            // Gradients only from clusters small against sigma (see
+            // `smoothed_expansion.rs`).
+            smooth[l] =
+                !leaf_far[l] && near.is_some_and(|(_, reach)| reach.takes(want_gradient, beyond));
         }
-        let accepted = accept.iter().filter(|a| **a).count();
-        if accepted > 0 {
+        if accept.iter().any(|a| *a) {
             // Lanes that do not accept the leaf repeat one that does, so the
             // expansion's order cut sees only accepting points.
             let first = accept.iter().position(|a| *a).unwrap_or(0);
@@ -472,13 +601,40 @@ impl SmoothedWindingNumber {
                 }
             }
         }
-        if accepted == n {
+        if let Some((near, _)) = near
+            && let Some(first) = smooth.iter().position(|s| *s)
+        {
+            // Lanes that take the leaf whole are done with it.
+            let q: [DVec3; LANES] =
+                std::array::from_fn(|l| points[if l < n && smooth[l] { l } else { first }]);
+            let w = near.values_at(&q);
+            let g = if want_gradient {
+                near.gradients_at(&q)
+            } else {
+                [DVec3::ZERO; LANES]
+            };
+            for l in 0..n {
+                if smooth[l] {
+                    out[l].value += w[l];
+                    out[l].gradient += g[l];
+                    accept[l] = true;
+                }
+            }
+        }
+        if accept[..n].iter().all(|a| *a) {
             return;
         }
         let lanes: [[f64; LANES]; 3] =
             std::array::from_fn(|axis| std::array::from_fn(|l| points[l.min(n - 1)][axis]));
         let faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
         for face in faces {
+            // A leaf taken as a smoothed expansion is not integrated, so
+            // only the remainders that cancel within one leaf may be left out.
+            let cancelled = if self.near_fields.is_empty() {
+                face.cancelled
+            } else {
+                face.cancelled_in_leaf
+            };
             let omega = solid_angles(&face.frame.v, &lanes);
             for l in 0..n {
                 if accept[l] {
@@ -493,7 +649,7 @@ impl SmoothedWindingNumber {
                         q,
                         want_gradient,
                         Some(omega[l]),
-                        face.cancelled,
+                        cancelled,
                     );
                     out[l].value += t.value;
                     out[l].gradient -= face.frame.n * t.gauss;
@@ -522,17 +678,33 @@ impl Traversal for GroupWalk<'_> {
     /// expansion's reach from every point is taken whole, as its expansion.
     #[inline(always)]
     fn enter(&mut self, index: u32, node: &BvhNode) -> bool {
+        let i = index as usize;
         let (glo, ghi) = (self.lo, self.hi);
-        let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
-        if gap.length_squared() > self.near2 {
+        let beyond_reach = || {
             let centre = node.centre();
             let to_box = (glo - centre).max(centre - ghi).max(DVec3::ZERO);
-            if to_box.length_squared() > self.field.reach2[index as usize] {
-                let out = &mut *self.out;
-                self.field.clusters[index as usize]
-                    .add_values(self.points, |k, w| out[k].value += w);
+            to_box.length_squared() > self.field.reach2[i]
+        };
+        let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
+        let out = &mut *self.out;
+        if gap.length_squared() > self.near2 {
+            if beyond_reach() {
+                self.field.clusters[i].add_values(self.points, |k, w| out[k].value += w);
                 return false;
             }
+        } else if let Some((near, reach)) = self.field.near_expansion(i)
+            && (reach.anywhere(self.want_gradient) || (!self.want_gradient && beyond_reach()))
+        {
+            near.add_values(self.points, |k, w| out[k].value += w);
+            if self.want_gradient {
+                for (block, block_out) in self.points.chunks(LANES).zip(out.chunks_mut(LANES)) {
+                    let q: [DVec3; LANES] = std::array::from_fn(|l| block[l.min(block.len() - 1)]);
+                    for (o, g) in block_out.iter_mut().zip(near.gradients_at(&q)) {
+                        o.gradient += g;
+                    }
+                }
+            }
+            return false;
         }
         true
     }
@@ -618,8 +790,9 @@ const COPLANAR_NORMALS: f64 = 1e-9;
 /// that exactly one other face shares, run the other way round, with the same
 /// normal: the near field may leave out both of their disc remainders
 /// ([`triangle_integrals_sharing`]). On joint 55% of the edges between two
-/// faces are such, on fandisk 31%: a CAD part's flat faces.
-fn coplanar_shared_edges(faces: &[Face]) -> Vec<u8> {
+/// faces are such, on fandisk 31%: a CAD part's flat faces. Also, apart,
+/// those of the edges whose two faces share a leaf (`leaf_of`, per face).
+fn coplanar_shared_edges(faces: &[Face], leaf_of: &[u32]) -> (Vec<u8>, Vec<u8>) {
     // (undirected edge, face, edge number, whether it runs from low to high id)
     let mut ends: Vec<((u32, u32), u32, u8, bool)> = faces
         .iter()
@@ -633,6 +806,7 @@ fn coplanar_shared_edges(faces: &[Face]) -> Vec<u8> {
         .collect();
     ends.par_sort_unstable_by_key(|e| e.0);
     let mut cancelled = vec![0u8; faces.len()];
+    let mut in_leaf = vec![0u8; faces.len()];
     for run in ends.chunk_by(|a, b| a.0 == b.0) {
         let [(key, f, i, up), (_, g, j, other_up)] = *run else {
             continue;
@@ -641,9 +815,13 @@ fn coplanar_shared_edges(faces: &[Face]) -> Vec<u8> {
         if key.0 != key.1 && up != other_up && (nf - ng).length() <= COPLANAR_NORMALS {
             cancelled[f as usize] |= 1 << i;
             cancelled[g as usize] |= 1 << j;
+            if leaf_of[f as usize] == leaf_of[g as usize] {
+                in_leaf[f as usize] |= 1 << i;
+                in_leaf[g as usize] |= 1 << j;
+            }
         }
     }
-    cancelled
+    (cancelled, in_leaf)
 }
 
 /// The contiguous run of faces (in leaf order) below `node`.

@@ -141,7 +141,7 @@ struct DiscSums {
 }
 
 impl DiscSums {
-    #[inline]
+    #[inline(always)]
     fn add(&mut self, k: &Kernel, h: f64, d: f64, t: f64, weight: f64, want: Want) {
         let rho2 = d * d + t * t;
         let rho = rho2.sqrt();
@@ -193,6 +193,7 @@ pub fn triangle_integrals(
 /// triangles, or neither, wherever the edge meets the near disc: the field
 /// does, since a triangle it does not integrate lies wholly beyond the near
 /// radius, where the remainder is zero.
+#[inline(always)]
 pub(super) fn triangle_integrals_sharing(
     k: &Kernel,
     rule: &AngularRule,
@@ -241,6 +242,7 @@ pub fn triangle_gradient_integrals(
     )
 }
 
+#[inline(always)]
 fn integrals(
     k: &Kernel,
     rule: &AngularRule,
@@ -274,7 +276,12 @@ fn integrals(
         value: want.value,
         gradient: want.gradient && disc2 > 0.0,
     };
-    if !want.value && !want.gradient {
+    // In the triangle's plane the value is 0 (the plain part is the principal
+    // value and every remainder carries the factor h): without gradients
+    // nothing is left to integrate. Why: on a CAD part's flat faces most near
+    // triangles are coplanar with the query, and their edges' set-up (a
+    // bound with a table read each) was a sixth of the near field's time.
+    if (!want.value || h == 0.0) && !want.gradient {
         return TriangleIntegrals {
             foot,
             ..TriangleIntegrals::default()
@@ -416,6 +423,7 @@ const MAX_LOG_SPAN: f64 = 3.0;
 /// Integrates the Gaussian-decaying remainder over `t in [lo, hi]` of one edge
 /// (`t`: coordinate along the edge from its foot at distance `d`).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn integrate_disc_part(
     k: &Kernel,
     rule: &AngularRule,
@@ -497,7 +505,7 @@ fn integrate_disc_part(
 /// the libm call; the nodes never leave `|phi| <= pi/3`. Both branches are
 /// one fraction `num / den`, so each node costs one division and no branch
 /// (the nodes fall on both sides of pi/4 in no order a predictor learns).
-#[inline]
+#[inline(always)]
 fn fast_tan(x: f64) -> f64 {
     use std::f64::consts::FRAC_PI_4;
     let a = x.abs();

@@ -30,6 +30,9 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     options.near_sigmas = a.near_sigmas.unwrap_or(options.near_sigmas);
     options.angular_order = a.angular_order.unwrap_or(options.angular_order);
     options.leaf_size = a.leaf_size.unwrap_or(options.leaf_size);
+    options.near_expansion_sigmas = a
+        .near_expansion_sigmas
+        .unwrap_or(options.near_expansion_sigmas);
     let field = build_field_with(&loaded, &a.sigma, options)?;
     let build = t.elapsed().as_secs_f64();
     let points: Vec<DVec3> = (0..mesh.num_faces())
@@ -46,6 +49,16 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     let cpu = process_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
+    // The rows the Jacobian needs: values with their spatial gradients.
+    let mut sample_times: Vec<f64> = (0..a.repeat.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            std::hint::black_box(field.samples(&points));
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    sample_times.sort_by(f64::total_cmp);
+    let sample_median = sample_times[sample_times.len() / 2];
     let stride = (points.len() / a.check.max(1)).max(1);
     let checked: Vec<usize> = (0..points.len()).step_by(stride).collect();
     let max_error = |at: &[DVec3], w: &[f64]| {
@@ -81,7 +94,7 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     );
     println!("threads         {}", rayon::current_num_threads());
     println!(
-        "field options   {} (beta {}, near {} sigma, angular order {}, leaf {})",
+        "field options   {} (beta {}, near {} sigma, angular order {}, leaf {}, near expansions up to {} sigma)",
         if a.offsetting {
             "offsetting"
         } else {
@@ -90,7 +103,8 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         options.beta,
         options.near_sigmas,
         options.angular_order,
-        options.leaf_size
+        options.leaf_size,
+        options.near_expansion_sigmas
     );
     println!("build           {:.3} s", build);
     println!(
@@ -103,6 +117,13 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     println!(
         "throughput      {:.0} evaluations/s",
         points.len() as f64 / median
+    );
+    println!(
+        "with gradients  median {:.3} s over {} runs (min {:.3}): {:.0} value-and-gradient evaluations/s",
+        sample_median,
+        sample_times.len(),
+        sample_times[0],
+        points.len() as f64 / sample_median
     );
     if let Some(c) = cpu {
         // CPU time is what a loaded machine does not distort.

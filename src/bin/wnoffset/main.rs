@@ -319,6 +319,10 @@ struct BenchFieldArgs {
     /// Override `FieldOptions::leaf_size` (faces per BVH leaf).
     #[arg(long)]
     leaf_size: Option<usize>,
+    /// Override `FieldOptions::near_expansion_sigmas` (clusters of at most
+    /// this radius, in sigmas, are expanded inside the near radius; 0: none).
+    #[arg(long)]
+    near_expansion_sigmas: Option<f64>,
     #[command(flatten)]
     sigma: SigmaArgs,
     #[command(flatten)]
