@@ -282,15 +282,9 @@ impl FarField {
             enough2,
         }
     }
-
-    /// `W` of the cluster at `q`, for `q` farther than `beta * radius` (see `new`).
-    #[cfg(test)]
-    pub fn value(&self, q: DVec3) -> f64 {
-        self.values_at(&[q])[0]
-    }
 }
 
-/// Points evaluated together by [`FarField::add_values`]: one SIMD-friendly
+/// Points evaluated together by [`Expansion::add_values`]: one SIMD-friendly
 /// lane per point.
 const LANES: usize = 4;
 
@@ -298,32 +292,48 @@ const LANES: usize = 4;
 pub(super) trait Expansion {
     /// `W` of the cluster at each of `L` points.
     fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L];
+
+    /// `W` of the cluster at `q`.
+    #[cfg(test)]
+    fn value(&self, q: DVec3) -> f64 {
+        self.values_at(&[q])[0]
+    }
+
+    /// Adds `W` of the cluster at each of `points` through `add(index, w)`,
+    /// [`LANES`] points at a time, the rest one by one.
+    ///
+    /// Why: the treecode accepts a cluster for a whole group of points at
+    /// once, and point by point neither shares the coefficient loads nor
+    /// vectorises.
+    #[inline(always)]
+    fn add_values(&self, points: &[DVec3], mut add: impl FnMut(usize, f64)) {
+        let (blocks, rest) = points.as_chunks::<LANES>();
+        for (b, block) in blocks.iter().enumerate() {
+            for (l, v) in self.values_at(block).into_iter().enumerate() {
+                add(b * LANES + l, v);
+            }
+        }
+        let done = points.len() - rest.len();
+        for (i, q) in rest.iter().enumerate() {
+            add(done + i, self.values_at(&[*q])[0]);
+        }
+    }
+}
+
+/// `centre - q` of each of `L` points, by axis.
+#[inline(always)]
+pub(super) fn offsets<const L: usize>(centre: DVec3, q: &[DVec3; L]) -> [[f64; L]; 3] {
+    [
+        std::array::from_fn(|l| centre.x - q[l].x),
+        std::array::from_fn(|l| centre.y - q[l].y),
+        std::array::from_fn(|l| centre.z - q[l].z),
+    ]
 }
 
 impl Expansion for FarField {
     #[inline(always)]
     fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L] {
         FarField::values_at(self, q)
-    }
-}
-
-/// Adds `W` of `cluster` at each of `points` through `add(index, w)`,
-/// [`LANES`] points at a time, the rest one by one.
-#[inline(always)]
-pub(super) fn add_values_of(
-    cluster: &impl Expansion,
-    points: &[DVec3],
-    mut add: impl FnMut(usize, f64),
-) {
-    let (blocks, rest) = points.as_chunks::<LANES>();
-    for (b, block) in blocks.iter().enumerate() {
-        for (l, v) in cluster.values_at(block).into_iter().enumerate() {
-            add(b * LANES + l, v);
-        }
-    }
-    let done = points.len() - rest.len();
-    for (i, q) in rest.iter().enumerate() {
-        add(done + i, cluster.values_at(&[*q])[0]);
     }
 }
 
@@ -346,19 +356,6 @@ pub(super) fn dot<const L: usize, const N: usize>(c: &[f64], m: &[[f64; L]; N]) 
 }
 
 impl FarField {
-    /// Adds `W` of the cluster at each of `points` to `out` (`out[i].value`
-    /// through `add`), for points all farther than `beta * radius`.
-    ///
-    /// Why: the treecode accepts a cluster for a whole group of points at once,
-    /// and [`Self::value`] point by point neither shares the coefficient loads
-    /// nor vectorises. Here points go [`LANES`] at a time, each block cut at
-    /// the order its nearest point needs, so every lane is at least as
-    /// accurate as [`Self::value`] would make it.
-    #[inline(always)]
-    pub fn add_values(&self, points: &[DVec3], add: impl FnMut(usize, f64)) {
-        add_values_of(self, points, add);
-    }
-
     /// `W` of the cluster at each of `L` points, all cut at the order the
     /// nearest of them needs: `sum_n C_n(R) / |R|^(2n + 1)`, as far in `n` as
     /// the distance needs.
@@ -368,11 +365,7 @@ impl FarField {
             FAR_ORDER == 4,
             "values_at() is written out for FAR_ORDER = 4"
         );
-        let r: [[f64; L]; 3] = [
-            std::array::from_fn(|l| self.centre.x - q[l].x),
-            std::array::from_fn(|l| self.centre.y - q[l].y),
-            std::array::from_fn(|l| self.centre.z - q[l].z),
-        ];
+        let r = offsets(self.centre, q);
         let r2: [f64; L] =
             std::array::from_fn(|l| r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l]);
         let near2 = r2.iter().copied().fold(f64::INFINITY, f64::min);
@@ -415,21 +408,30 @@ impl FarField {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
     use crate::field::solid_angle;
 
     /// A curved patch of triangles (part of a bumpy sheet) around the origin.
     fn patch() -> Vec<([DVec3; 3], DVec3, f64)> {
-        let height = |x: f64, y: f64| 0.3 * (3.0 * x).sin() * (2.0 * y).cos();
+        grid_patch(6, 0.05, |x, y| 0.3 * (3.0 * x).sin() * (2.0 * y).cos())
+    }
+
+    /// `n x n` squares of side `h` (two triangles each) around the origin,
+    /// lifted to `height(x, y)`: corners, unit normal, area.
+    pub(in crate::field) fn grid_patch(
+        n: i32,
+        h: f64,
+        height: impl Fn(f64, f64) -> f64,
+    ) -> Vec<([DVec3; 3], DVec3, f64)> {
         let p = |i: i32, j: i32| {
-            let (x, y) = (i as f64 * 0.05, j as f64 * 0.05);
+            let (x, y) = (i as f64 * h, j as f64 * h);
             DVec3::new(x, y, height(x, y))
         };
         let mut out = Vec::new();
-        for i in -3..3 {
-            for j in -3..3 {
+        for i in -n / 2..n / 2 {
+            for j in -n / 2..n / 2 {
                 for v in [
                     [p(i, j), p(i + 1, j), p(i + 1, j + 1)],
                     [p(i, j), p(i + 1, j + 1), p(i, j + 1)],

@@ -29,9 +29,7 @@
 //! derivatives. It is only good for clusters small against sigma: a
 //! Gaussian is not a polynomial over a cluster a sigma wide.
 
-use super::far_field::{
-    Expansion, FAR_ORDER, Moments, add_values_of, dot, mul, multi_indices, raise,
-};
+use super::far_field::{Expansion, FAR_ORDER, Moments, dot, mul, multi_indices, offsets, raise};
 use glam::DVec3;
 use std::collections::HashMap;
 use std::f64::consts::PI;
@@ -278,18 +276,6 @@ impl SmoothedFarField {
         })
     }
 
-    /// `W` of the cluster at `q`.
-    #[cfg(test)]
-    pub fn value(&self, q: DVec3) -> f64 {
-        self.values_at(&[q])[0]
-    }
-
-    /// Adds `W` of the cluster at each of `points` through `add(index, w)`.
-    #[inline(always)]
-    pub fn add_values(&self, points: &[DVec3], add: impl FnMut(usize, f64)) {
-        add_values_of(self, points, add);
-    }
-
     /// `W` of the cluster at each of `L` points.
     #[inline(always)]
     pub(super) fn values_at<const L: usize>(&self, q: &[DVec3; L]) -> [f64; L] {
@@ -298,11 +284,7 @@ impl SmoothedFarField {
             "values_at() is written out for FAR_ORDER = 4"
         );
         let table = radial_table();
-        let r: [[f64; L]; 3] = [
-            std::array::from_fn(|l| self.centre.x - q[l].x),
-            std::array::from_fn(|l| self.centre.y - q[l].y),
-            std::array::from_fn(|l| self.centre.z - q[l].z),
-        ];
+        let r = offsets(self.centre, q);
         let f: [[f64; NUM_M]; L] = std::array::from_fn(|l| {
             let r2 = r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l];
             radial_at(table, r2 * self.inv_sigma2)
@@ -346,6 +328,7 @@ fn first<T, const N: usize>(m: &[T]) -> &[T; N] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::field::far_field::tests::grid_patch;
     use crate::field::far_field::{FarField, face_moments};
     use crate::field::{AngularRule, Kernel, TriangleFrame, triangle_integrals};
 
@@ -404,29 +387,10 @@ mod tests {
         }
     }
 
-    /// A bumpy patch of `n x n` squares of side `h` (two triangles each)
-    /// around the origin: corners, unit normal, area.
+    /// A bumpy patch of `n x n` squares of side `h` around the origin.
     fn patch(n: i32, h: f64) -> Vec<([DVec3; 3], DVec3, f64)> {
-        let height = |x: f64, y: f64| {
-            0.2 * h * n as f64 * (x / (h * n as f64) * 3.0).sin() * y / (h * n as f64)
-        };
-        let p = |i: i32, j: i32| {
-            let (x, y) = (i as f64 * h, j as f64 * h);
-            DVec3::new(x, y, height(x, y))
-        };
-        let mut out = Vec::new();
-        for i in -n / 2..n / 2 {
-            for j in -n / 2..n / 2 {
-                for v in [
-                    [p(i, j), p(i + 1, j), p(i + 1, j + 1)],
-                    [p(i, j), p(i + 1, j + 1), p(i, j + 1)],
-                ] {
-                    let c = (v[1] - v[0]).cross(v[2] - v[0]);
-                    out.push((v, c.normalize(), 0.5 * c.length()));
-                }
-            }
-        }
-        out
+        let size = h * n as f64;
+        grid_patch(n, h, |x, y| 0.2 * size * (x / size * 3.0).sin() * y / size)
     }
 
     /// Far from the cluster the smoothed expansion is the plain one of

@@ -2,7 +2,7 @@
 //! gradient and vertex gradients, accelerated by a BVH whose nodes carry
 //! far-field expansions (`far_field.rs`).
 
-use super::far_field::{FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
+use super::far_field::{Expansion, FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::Kernel;
 use super::smoothed_expansion::SmoothedFarField;
 use super::solid_angle::solid_angles;
