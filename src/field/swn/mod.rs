@@ -2,19 +2,18 @@
 //! gradient and vertex gradients, accelerated by a BVH whose nodes carry
 //! far-field expansions (`far_field.rs`).
 
-use super::far_field::{Expansion, FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
+use super::far_field::{FarField, Moments, NUM_FAR_J, face_moments, shift_moments};
 use super::kernel::Kernel;
 use super::smoothed_expansion::SmoothedFarField;
-use super::solid_angle::solid_angles;
-use super::triangle::{
-    AngularRule, TriangleFrame, corner_gradients, triangle_gradient_integrals,
-    triangle_integrals_sharing,
-};
+use super::triangle::{AngularRule, TriangleFrame, corner_gradients, triangle_gradient_integrals};
 use crate::mesh::TriMesh;
-use crate::spatial::{Bvh, BvhNode, Traversal, group_order};
+use crate::spatial::{Bvh, BvhNode, group_order};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::f64::consts::PI;
+
+mod treecode;
+use treecode::LANES;
 
 /// Tuning of the field evaluation. The defaults meet an absolute error of 1e-4
 /// against the adaptive reference on the gallery models (see `tests/field_accuracy.rs`).
@@ -512,230 +511,6 @@ impl SmoothedWindingNumber {
         self.evaluate_group(&[q], &mut out, want_gradient, &mut ws.stack);
         out[0]
     }
-
-    /// Adds the field of the whole mesh at each of `points` to `out`.
-    ///
-    /// The points share one traversal: a cluster is expanded for all of them when
-    /// it is far (beta criterion) from their common bounding box, so node data is
-    /// read once per group instead of once per point.
-    fn evaluate_group(
-        &self,
-        points: &[DVec3],
-        out: &mut [FieldSample],
-        want_gradient: bool,
-        stack: &mut Vec<u32>,
-    ) {
-        evaluate_group_dispatch(self, points, out, want_gradient, stack);
-    }
-
-    /// The body of [`Self::evaluate_group`], inlined into each of the
-    /// instruction-set versions of [`evaluate_group_dispatch`].
-    #[inline(always)]
-    fn evaluate_group_body(
-        &self,
-        points: &[DVec3],
-        out: &mut [FieldSample],
-        want_gradient: bool,
-        stack: &mut Vec<u32>,
-    ) {
-        let (lo, hi) = points.iter().fold(
-            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
-        let near = self.rule.near;
-        let mut group = GroupWalk {
-            field: self,
-            points,
-            out,
-            want_gradient,
-            lo,
-            hi,
-            near2: near * near,
-        };
-        self.bvh.traverse(stack, &mut group);
-    }
-
-    /// Adds the field of leaf `leaf` at up to [`LANES`] points.
-    ///
-    /// A leaf the group as a whole is too close to may still be far from most
-    /// of its points: it is accepted per point (halves the solid angles). The
-    /// points that do not accept it take the faces one by one, as solid
-    /// angles computed for all lanes at once, or as near-field integrals.
-    #[inline(always)]
-    fn leaf_block(
-        &self,
-        leaf: usize,
-        points: &[DVec3],
-        out: &mut [FieldSample],
-        want_gradient: bool,
-    ) {
-        let node = &self.bvh.nodes[leaf];
-        let centre = node.centre();
-        let near2 = self.rule.near * self.rule.near;
-        let mac2 = self.reach2[leaf];
-        let n = points.len();
-        let mut leaf_far = [false; LANES];
-        let mut accept = [false; LANES];
-        let mut smooth = [false; LANES];
-        let near = self.near_expansion(leaf);
-        for l in 0..n {
-            let q = points[l];
-            leaf_far[l] = node.distance_squared(q) > near2;
-            let beyond = (centre - q).length_squared() > mac2;
-            accept[l] = leaf_far[l] && beyond;
-            // Gradients only from clusters small against sigma (see
-            // `smoothed_expansion.rs`).
-            smooth[l] =
-                !leaf_far[l] && near.is_some_and(|(_, reach)| reach.takes(want_gradient, beyond));
-        }
-        if accept.iter().any(|a| *a) {
-            // Lanes that do not accept the leaf repeat one that does, so the
-            // expansion's order cut sees only accepting points.
-            let first = accept.iter().position(|a| *a).unwrap_or(0);
-            let q: [DVec3; LANES] =
-                std::array::from_fn(|l| points[if l < n && accept[l] { l } else { first }]);
-            let w = self.clusters[leaf].values_at(&q);
-            for l in 0..n {
-                if accept[l] {
-                    out[l].value += w[l];
-                }
-            }
-        }
-        if let Some((near, _)) = near
-            && let Some(first) = smooth.iter().position(|s| *s)
-        {
-            // Lanes that take the leaf whole are done with it.
-            let q: [DVec3; LANES] =
-                std::array::from_fn(|l| points[if l < n && smooth[l] { l } else { first }]);
-            let w = near.values_at(&q);
-            let g = if want_gradient {
-                near.gradients_at(&q)
-            } else {
-                [DVec3::ZERO; LANES]
-            };
-            for l in 0..n {
-                if smooth[l] {
-                    out[l].value += w[l];
-                    out[l].gradient += g[l];
-                    accept[l] = true;
-                }
-            }
-        }
-        if accept[..n].iter().all(|a| *a) {
-            return;
-        }
-        let lanes: [[f64; LANES]; 3] =
-            std::array::from_fn(|axis| std::array::from_fn(|l| points[l.min(n - 1)][axis]));
-        let faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
-        for face in faces {
-            // A leaf taken as a smoothed expansion is not integrated, so
-            // only the remainders that cancel within one leaf may be left out.
-            let cancelled = if self.near_fields.is_empty() {
-                face.cancelled
-            } else {
-                face.cancelled_in_leaf
-            };
-            let omega = solid_angles(&face.frame.v, &lanes);
-            for l in 0..n {
-                if accept[l] {
-                    continue;
-                }
-                let q = points[l];
-                if !leaf_far[l] && self.is_near(face, q) {
-                    let t = triangle_integrals_sharing(
-                        &self.kernel,
-                        &self.rule,
-                        &face.frame,
-                        q,
-                        want_gradient,
-                        Some(omega[l]),
-                        cancelled,
-                    );
-                    out[l].value += t.value;
-                    out[l].gradient -= face.frame.n * t.gauss;
-                } else {
-                    out[l].value += omega[l] / (4.0 * PI);
-                }
-            }
-        }
-    }
-}
-
-/// The treecode walk of [`SmoothedWindingNumber::evaluate_group`] for one
-/// group of points with the box `lo..hi`.
-struct GroupWalk<'a> {
-    field: &'a SmoothedWindingNumber,
-    points: &'a [DVec3],
-    out: &'a mut [FieldSample],
-    want_gradient: bool,
-    lo: DVec3,
-    hi: DVec3,
-    near2: f64,
-}
-
-impl Traversal for GroupWalk<'_> {
-    /// A cluster farther than `near` from the group's box and beyond its
-    /// expansion's reach from every point is taken whole, as its expansion.
-    #[inline(always)]
-    fn enter(&mut self, index: u32, node: &BvhNode) -> bool {
-        let i = index as usize;
-        let (glo, ghi) = (self.lo, self.hi);
-        let beyond_reach = || {
-            let centre = node.centre();
-            let to_box = (glo - centre).max(centre - ghi).max(DVec3::ZERO);
-            to_box.length_squared() > self.field.reach2[i]
-        };
-        let gap = (node.lo - ghi).max(glo - node.hi).max(DVec3::ZERO);
-        let out = &mut *self.out;
-        if gap.length_squared() > self.near2 {
-            if beyond_reach() {
-                self.field.clusters[i].add_values(self.points, |k, w| out[k].value += w);
-                return false;
-            }
-        } else if let Some((near, reach)) = self.field.near_expansion(i)
-            && (reach.anywhere(self.want_gradient) || (!self.want_gradient && beyond_reach()))
-        {
-            near.add_values(self.points, |k, w| out[k].value += w);
-            if self.want_gradient {
-                for (block, block_out) in self.points.chunks(LANES).zip(out.chunks_mut(LANES)) {
-                    let q: [DVec3; LANES] = std::array::from_fn(|l| block[l.min(block.len() - 1)]);
-                    for (o, g) in block_out.iter_mut().zip(near.gradients_at(&q)) {
-                        o.gradient += g;
-                    }
-                }
-            }
-            return false;
-        }
-        true
-    }
-
-    #[inline(always)]
-    fn leaf(&mut self, index: u32, _: &BvhNode) {
-        for (block, block_out) in self.points.chunks(LANES).zip(self.out.chunks_mut(LANES)) {
-            self.field
-                .leaf_block(index as usize, block, block_out, self.want_gradient);
-        }
-    }
-}
-
-/// Query points evaluated together, one SIMD lane each, by the leaf stage of
-/// the treecode.
-const LANES: usize = 4;
-
-/// [`SmoothedWindingNumber::evaluate_group`], compiled for the portable
-/// baseline and for AVX2 and picked at run time.
-///
-/// Why: the treecode's hot loops go four points at a time (expansions and
-/// solid angles), which the baseline's 128-bit registers only halve.
-#[multiversion::multiversion(targets("x86_64+avx+avx2"))]
-fn evaluate_group_dispatch(
-    field: &SmoothedWindingNumber,
-    points: &[DVec3],
-    out: &mut [FieldSample],
-    want_gradient: bool,
-    stack: &mut Vec<u32>,
-) {
-    field.evaluate_group_body(points, out, want_gradient, stack);
 }
 
 /// The moments of every BVH node about its box centre
@@ -789,7 +564,7 @@ const COPLANAR_NORMALS: f64 = 1e-9;
 /// Per face, the edges (bit `i` for edge `i`, from corner `i` to `i + 1`)
 /// that exactly one other face shares, run the other way round, with the same
 /// normal: the near field may leave out both of their disc remainders
-/// ([`triangle_integrals_sharing`]). On joint 55% of the edges between two
+/// ([`super::triangle::triangle_integrals_sharing`]). On joint 55% of the edges between two
 /// faces are such, on fandisk 31%: a CAD part's flat faces. Also, apart,
 /// those of the edges whose two faces share a leaf (`leaf_of`, per face).
 fn coplanar_shared_edges(faces: &[Face], leaf_of: &[u32]) -> (Vec<u8>, Vec<u8>) {
