@@ -48,14 +48,14 @@ pub struct FieldOptions {
     pub angular_order: usize,
     /// Maximum number of faces in a BVH leaf. Default 4.
     pub leaf_size: usize,
-    /// Values (not gradients) inside the near radius: a cluster whose
-    /// radius is at most this many sigmas is summarised by its smoothed
-    /// expansion (`smoothed_expansion.rs`) wherever the query is, and any
-    /// cluster by it beyond `beta` radii; 0 integrates every face inside
-    /// the near radius one by one. Why: a finely tessellated fillet puts a
-    /// thousand faces inside one query's near radius (00007974_5 prepared:
-    /// half its 76,610 faces have edges under a third of sigma). Gradients
-    /// take the expansions of clusters half as wide. Default 0.5: at 1,
+    /// Inside the near radius, a cluster whose radius is at most this many
+    /// sigmas is summarised by its smoothed expansion
+    /// (`smoothed_expansion.rs`) wherever the query is (for gradients, one
+    /// half as wide), and, for values, any cluster beyond `beta` radii; 0
+    /// integrates every face inside the near radius one by one. Why: a
+    /// finely tessellated fillet puts a thousand faces inside one query's
+    /// near radius (00007974_5 prepared: half its 76,610 faces have edges
+    /// under a third of sigma). Default 0.5: at 1,
     /// prepared 00007974_5's barycentres erred by 2.0e-4, at 0.5 by 3.7e-5
     /// (3.2e-5 without expansions), and the values took 4.1 s instead of
     /// 22.3 s (2 threads).
@@ -77,8 +77,9 @@ impl Default for FieldOptions {
 impl FieldOptions {
     /// Options for the offset engine's residuals, a few times less accurate
     /// than the default and faster: `beta` 2.5, angular order 4, near radius
-    /// 4 sigma, near expansions up to 1 sigma. Measured: all of joint's barycentres in 0.22 s instead of
-    /// 0.30 s (2 threads), max error 2.0e-4 over 402 of them; over the gallery
+    /// 4 sigma, near expansions up to 1 sigma. Measured: all of joint's
+    /// barycentres in 0.22 s instead of 0.30 s (2 threads), max error 2.0e-4
+    /// over 402 of them; over the gallery
     /// probes of `tests/field_accuracy.rs` at most 1.6e-4 (00007974_5),
     /// elsewhere 5.7e-5 to 1.2e-4 (6.2e-4 on fandisk before the edge pieces
     /// of `triangle.rs` were bounded in `ln |t|`). The near radius of 4
@@ -238,12 +239,6 @@ impl NearReach {
         } else {
             self.values
         }
-    }
-
-    /// Whether the expansion is taken at a point `beyond` `beta` radii or not.
-    #[inline(always)]
-    fn takes(&self, want_gradient: bool, beyond: bool) -> bool {
-        self.anywhere(want_gradient) || (!want_gradient && beyond)
     }
 }
 

@@ -73,50 +73,27 @@ impl SmoothedWindingNumber {
         let n = points.len();
         let mut leaf_far = [false; LANES];
         let mut accept = [false; LANES];
+        let mut plain = [false; LANES];
         let mut smooth = [false; LANES];
-        let near = self.near_expansion(leaf);
+        // A leaf small enough to be taken at any distance was taken whole by
+        // `enter`; here its smoothed expansion serves, for values, the lanes
+        // inside the near radius beyond its reach.
+        let near = if want_gradient {
+            None
+        } else {
+            self.near_expansion(leaf)
+        };
         for l in 0..n {
             let q = points[l];
             leaf_far[l] = node.distance_squared(q) > near2;
             let beyond = (centre - q).length_squared() > mac2;
-            accept[l] = leaf_far[l] && beyond;
-            // Gradients only from clusters small against sigma (see
-            // `smoothed_expansion.rs`).
-            smooth[l] =
-                !leaf_far[l] && near.is_some_and(|(_, reach)| reach.takes(want_gradient, beyond));
+            plain[l] = leaf_far[l] && beyond;
+            smooth[l] = !leaf_far[l] && beyond && near.is_some();
+            accept[l] = plain[l] || smooth[l];
         }
-        if accept.iter().any(|a| *a) {
-            // Lanes that do not accept the leaf repeat one that does, so the
-            // expansion's order cut sees only accepting points.
-            let first = accept.iter().position(|a| *a).unwrap_or(0);
-            let q: [DVec3; LANES] =
-                std::array::from_fn(|l| points[if l < n && accept[l] { l } else { first }]);
-            let w = self.clusters[leaf].values_at(&q);
-            for l in 0..n {
-                if accept[l] {
-                    out[l].value += w[l];
-                }
-            }
-        }
-        if let Some((near, _)) = near
-            && let Some(first) = smooth.iter().position(|s| *s)
-        {
-            // Lanes that take the leaf whole are done with it.
-            let q: [DVec3; LANES] =
-                std::array::from_fn(|l| points[if l < n && smooth[l] { l } else { first }]);
-            let w = near.values_at(&q);
-            let g = if want_gradient {
-                near.gradients_at(&q)
-            } else {
-                [DVec3::ZERO; LANES]
-            };
-            for l in 0..n {
-                if smooth[l] {
-                    out[l].value += w[l];
-                    out[l].gradient += g[l];
-                    accept[l] = true;
-                }
-            }
+        add_lanes(&self.clusters[leaf], points, &plain, out);
+        if let Some((near, _)) = near {
+            add_lanes(near, points, &smooth, out);
         }
         if accept[..n].iter().all(|a| *a) {
             return;
@@ -154,6 +131,31 @@ impl SmoothedWindingNumber {
                     out[l].value += omega[l] / (4.0 * PI);
                 }
             }
+        }
+    }
+}
+
+/// Adds the expansion `cluster` at the `points` of the lanes in `take`.
+///
+/// Lanes not taken repeat one that is, so the expansion's order cut sees
+/// only the points it serves.
+#[inline(always)]
+fn add_lanes(
+    cluster: &impl Expansion,
+    points: &[DVec3],
+    take: &[bool; LANES],
+    out: &mut [FieldSample],
+) {
+    let n = points.len();
+    let Some(first) = take[..n].iter().position(|t| *t) else {
+        return;
+    };
+    let q: [DVec3; LANES] =
+        std::array::from_fn(|l| points[if l < n && take[l] { l } else { first }]);
+    let w = cluster.values_at(&q);
+    for l in 0..n {
+        if take[l] {
+            out[l].value += w[l];
         }
     }
 }
