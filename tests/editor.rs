@@ -80,6 +80,13 @@ fn scripted_with_renderer(open: PathBuf, width: f32, height: f32) -> Harness<'st
     editor(fresh_on(open), width, height, true)
 }
 
+/// Waits until the worker has loaded the file the editor was opened on.
+fn wait_for_input(harness: &mut Harness<'_, EditorApp>) {
+    wait_for(harness, Duration::from_secs(20), "the mesh", |a| {
+        a.document().input.is_some()
+    });
+}
+
 /// Steps the harness until `done` holds, failing after `limit`.
 fn wait_for(
     harness: &mut Harness<'_, EditorApp>,
@@ -165,12 +172,7 @@ fn two_steps_slice_and_pixels() {
     let mut harness = editor(options, 1200.0, 760.0, true);
 
     let t = Instant::now();
-    wait_for(
-        &mut harness,
-        Duration::from_secs(20),
-        "the model to load",
-        |a| a.document().input.is_some(),
-    );
+    wait_for_input(&mut harness);
     let faces = harness
         .state()
         .document()
@@ -772,9 +774,7 @@ fn unsuitable_mesh_is_offered_preparation() {
     // At the default sigma (0.005) trimesh's groups has edges of 7.7 sigma:
     // the field cannot resolve them, and the offset panel says so.
     let mut harness = scripted_without_renderer(asset("trimesh__groups.obj"), 1100.0, 800.0);
-    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
-        a.document().input.is_some()
-    });
+    wait_for_input(&mut harness);
     let doc = harness.state().document();
     let before = doc.input.as_ref().map_or(0, |m| m.num_faces());
     assert!(
@@ -839,12 +839,7 @@ fn default_run_on_the_bundled_model_matches_the_cli() {
         ..StartOptions::default()
     };
     let mut harness = editor(options, 1280.0, 800.0, false);
-    wait_for(
-        &mut harness,
-        Duration::from_secs(20),
-        "the bundled model",
-        |a| a.document().input.is_some(),
-    );
+    wait_for_input(&mut harness);
     let path = harness.state().document().path.clone().expect("a file");
     assert!(
         !harness.state().document().unsuitable.is_empty(),
@@ -908,9 +903,7 @@ fn default_run_on_the_bundled_model_matches_the_cli() {
 #[test]
 fn a_key_runs_a_step_and_f1_lists_the_shortcuts() {
     let mut harness = scripted_with_renderer(asset("trimesh__groups.obj"), 1280.0, 800.0);
-    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
-        a.document().input.is_some()
-    });
+    wait_for_input(&mut harness);
     harness.state_mut().settings_mut().params.prepare_unsuitable = false;
     harness.step();
     harness.key_press(egui::Key::N);
@@ -992,9 +985,7 @@ fn colouring_by_distance_and_the_vertex_probe_agree_with_check() {
         ..StartOptions::default()
     };
     let mut harness = editor(options, 1280.0, 800.0, true);
-    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
-        a.document().input.is_some()
-    });
+    wait_for_input(&mut harness);
     harness.state_mut().settings_mut().params.prepare_unsuitable = false;
     harness.step();
     harness.key_press(egui::Key::N);
@@ -1079,9 +1070,7 @@ fn the_slice_colours_the_plane_and_moves_when_dragged() {
         ..StartOptions::default()
     };
     let mut harness = editor(options, 1280.0, 800.0, true);
-    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
-        a.document().input.is_some()
-    });
+    wait_for_input(&mut harness);
     harness.state_mut().settings_mut().slice.color_map = ColorMap::Viridis;
     harness.state_mut().set_slice(2, 0.3, false);
     let shown = |a: &EditorApp, at: f64| {
@@ -1154,9 +1143,7 @@ fn the_slice_colours_the_plane_and_moves_when_dragged() {
 #[test]
 fn cancel_during_a_solve_stops_within_200_ms() {
     let mut harness = scripted_without_renderer(asset("NH-Rep__00000006.obj"), 1280.0, 800.0);
-    wait_for(&mut harness, Duration::from_secs(20), "the mesh", |a| {
-        a.document().input.is_some()
-    });
+    wait_for_input(&mut harness);
     harness.state_mut().settings_mut().params.prepare_unsuitable = false;
     harness.step();
     harness.get_by_label("Run").click();
