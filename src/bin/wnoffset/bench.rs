@@ -38,26 +38,12 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     let points: Vec<DVec3> = (0..mesh.num_faces())
         .map(|f| mesh.face_centroid(f))
         .collect();
-    let mut times = Vec::new();
-    let mut values = Vec::new();
     let cpu0 = process_cpu_seconds();
-    for _ in 0..a.repeat.max(1) {
-        let t = Instant::now();
-        values = field.values(&points);
-        times.push(t.elapsed().as_secs_f64());
-    }
+    let (values, times) = timed(a.repeat, || field.values(&points));
     let cpu = process_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
-    times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     // The rows the Jacobian needs: values with their spatial gradients.
-    let mut sample_times: Vec<f64> = (0..a.repeat.max(1))
-        .map(|_| {
-            let t = Instant::now();
-            std::hint::black_box(field.samples(&points));
-            t.elapsed().as_secs_f64()
-        })
-        .collect();
-    sample_times.sort_by(f64::total_cmp);
+    let (_, sample_times) = timed(a.repeat, || field.samples(&points));
     let sample_median = sample_times[sample_times.len() / 2];
     let stride = (points.len() / a.check.max(1)).max(1);
     let checked: Vec<usize> = (0..points.len()).step_by(stride).collect();
@@ -176,6 +162,25 @@ fn solver_configs(a: &BenchSolveArgs) -> Vec<(String, LinearSolver)> {
         out.retain(|(name, _)| a.only.iter().any(|o| name.contains(o.as_str())));
     }
     out
+}
+
+/// Runs `f` `repeat` times (at least once): its last result and the wall
+/// times of the runs, sorted.
+fn timed<T>(repeat: usize, mut f: impl FnMut() -> T) -> (T, Vec<f64>) {
+    let mut run = || {
+        let t = Instant::now();
+        let out = f();
+        (out, t.elapsed().as_secs_f64())
+    };
+    let (mut last, first) = run();
+    let mut times = vec![first];
+    for _ in 1..repeat {
+        let (out, time) = run();
+        last = out;
+        times.push(time);
+    }
+    times.sort_by(f64::total_cmp);
+    (last, times)
 }
 
 fn median(mut t: Vec<f64>) -> f64 {
@@ -434,10 +439,6 @@ pub fn bench_solve(a: &BenchSolveArgs) -> Result<()> {
 pub fn bench_prepare(a: &BenchPrepareArgs) -> Result<()> {
     let (mesh, _) = read_mesh(&a.mesh, &LoadOptions::default())?;
     let options = a.tuning.options(&a.mesh);
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let (mut total, mut repairs, mut remesh) = (Vec::new(), Vec::new(), Vec::new());
     let mut last = None;
     for _ in 0..a.repeat.max(1) {
