@@ -13,7 +13,7 @@ mod triangle;
 pub use kernel::Kernel;
 pub use quadrature::{DUNAVANT_6, DUNAVANT_7, MAX_GAUSS_ORDER, TriangleRule, gauss_legendre};
 pub use reference::{ReferenceOptions, reference_value};
-pub use slice::{Axis, SliceGrid, slice_axis_aligned, slice_plane};
+pub use slice::{Axis, SliceGrid, slice_axis_aligned, slice_plane, square_in_plane};
 pub use solid_angle::solid_angle;
 pub use swn::{FieldError, FieldOptions, FieldSample, FieldWorkspace, SmoothedWindingNumber};
 pub use triangle::{

@@ -118,6 +118,22 @@ pub fn colormap(w: f64) -> [u8; 4] {
     [q(r), q(g), q(b), 255]
 }
 
+/// The box `(lo, hi)` widened, about its centre, along the shorter of
+/// `axis`'s two image axes until both in-plane sides are equal, so that
+/// [`slice_axis_aligned`] gives a `res x res` image with square pixels
+/// (a fixed image size for stacks of slices) and the mesh in its middle.
+pub fn square_in_plane(lo: DVec3, hi: DVec3, axis: Axis) -> (DVec3, DVec3) {
+    let (iu, iv) = axis.image_axes();
+    let side = (hi[iu] - lo[iu]).max(hi[iv] - lo[iv]);
+    let (mut lo, mut hi) = (lo, hi);
+    for i in [iu, iv] {
+        let grow = 0.5 * (side - (hi[i] - lo[i]));
+        lo[i] -= grow;
+        hi[i] += grow;
+    }
+    (lo, hi)
+}
+
 /// Samples `field` on the plane perpendicular to `axis` at fraction `at` (0..=1) of
 /// the box `(lo, hi)`, which is padded by `pad` (fraction of its size) in-plane.
 /// The longer in-plane side gets `res` samples, the other proportionally many.
@@ -308,6 +324,23 @@ mod tests {
                     .all(|(x, y)| (x - y).abs() < 1e-12)
             );
         }
+    }
+
+    #[test]
+    fn a_squared_box_gives_a_square_image_centred_on_the_mesh() {
+        let (f, _, _) = field();
+        // A flat box: 3 wide, 1 tall in the z plane's image axes.
+        let (lo, hi) = (DVec3::new(-1.5, -0.5, -1.0), DVec3::new(1.5, 0.5, 1.0));
+        let plain = slice_axis_aligned(&f, lo, hi, Axis::Z, 0.5, 64, 0.05);
+        assert!(plain.height < plain.width);
+        let (slo, shi) = square_in_plane(lo, hi, Axis::Z);
+        let g = slice_axis_aligned(&f, slo, shi, Axis::Z, 0.5, 64, 0.05);
+        assert_eq!((g.width, g.height), (64, 64));
+        assert_eq!((slo.x, shi.x, slo.z, shi.z), (lo.x, hi.x, lo.z, hi.z));
+        assert!((slo.y + 1.5).abs() < 1e-12 && (shi.y - 1.5).abs() < 1e-12);
+        // The same plane and centre: the middle cell is the same point.
+        let mid = 0.5 * (g.point(31, 31) + g.point(32, 32));
+        assert!(mid.length() < 1e-12, "{mid}");
     }
 
     #[test]

@@ -216,6 +216,10 @@ struct SliceArgs {
     /// Samples along the longer side of the image.
     #[arg(long, default_value_t = 512)]
     res: usize,
+    /// A square `res x res` image: the shorter side of the box is widened
+    /// about its centre (pixels stay square).
+    #[arg(long)]
+    square: bool,
     /// Output PNG.
     #[arg(short, long)]
     output: PathBuf,

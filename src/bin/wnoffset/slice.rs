@@ -4,7 +4,7 @@ use crate::{AxisArg, SliceArgs, build_field, load};
 use anyhow::{Context, Result, bail};
 use std::io::Write;
 use std::path::Path;
-use wnoffset::field::{Axis, slice_axis_aligned};
+use wnoffset::field::{Axis, slice_axis_aligned, square_in_plane};
 use wnoffset::mesh::io::write_atomic;
 
 /// Runs `wnoffset slice`.
@@ -28,6 +28,11 @@ pub fn slice(a: &SliceArgs) -> Result<()> {
         AxisArg::X => Axis::X,
         AxisArg::Y => Axis::Y,
         AxisArg::Z => Axis::Z,
+    };
+    let (lo, hi) = if a.square {
+        square_in_plane(lo, hi, axis)
+    } else {
+        (lo, hi)
     };
     let grid = slice_axis_aligned(&field, lo, hi, axis, a.at, a.res, 0.05);
     let rgba = grid.to_rgba(&[(0.5, [0, 0, 0, 255])]);

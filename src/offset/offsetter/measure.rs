@@ -6,14 +6,29 @@ use super::*;
 
 impl Offsetter {
     /// Median distances (normalised units, signed like the target) of the
-    /// current mesh's smooth-region vertices to the input: over all of them,
-    /// and over those the guard never held (`None` when it held every one).
-    /// One closest-point pass serves both.
+    /// current mesh's smooth-region vertices to the input, where the exact
+    /// offset keeps surface for them: over all of them, and over those the
+    /// guard never held (`None` when it held every one). One closest-point
+    /// pass serves both.
+    ///
+    /// Why only where the exact offset keeps surface (ours): elsewhere (a
+    /// groove narrower than twice the distance offset outward, a wall
+    /// thinner than it offset inward) no position is at the target from
+    /// the input, so those vertices pull the median short, and compensating
+    /// that drives the rest past the target. NH-Rep 00007974_5 at +2%,
+    /// whose fine strip along a narrow groove holds most smooth vertices:
+    /// measured over all of them the median stayed at 0.07 of the target,
+    /// two compensating steps followed, and the surface that has an offset
+    /// ended at a median of 1.216 of the target.
     pub(super) fn measure(&self) -> (f64, Option<f64>) {
         let x = &self.history[self.steps_done()];
         let found: Vec<(f64, bool)> = (0..x.len())
             .into_par_iter()
-            .filter(|&v| self.roles[v] == VertexRole::Free && !self.topo.vertex_faces(v).is_empty())
+            .filter(|&v| {
+                self.roles[v] == VertexRole::Free
+                    && self.kept[v]
+                    && !self.topo.vertex_faces(v).is_empty()
+            })
             .filter_map(|v| {
                 let c = self.locator.closest(x[v])?;
                 Some((c.distance, self.ever_held[v]))

@@ -36,7 +36,7 @@ use crate::mesh::quadric_fit::{Shape, SurfaceKind};
 use crate::mesh::{
     EdgeKind, Normalization, Topology, TriMesh, classify_edges, segment_by_features,
 };
-use crate::metrics::{PLAIN_GWN_SIGMA, SIGN_FIELD_BETA};
+use crate::metrics::{PLAIN_GWN_SIGMA, SIGN_FIELD_BETA, kept_vertices_with};
 use crate::spatial::SurfaceLocator;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -127,6 +127,9 @@ pub struct Offsetter {
     stalled_steps: usize,
     /// Vertices whose step the untangle guard has shortened at least once.
     ever_held: Vec<bool>,
+    /// Vertices the exact offset by the target keeps surface for
+    /// ([`crate::metrics::kept_vertices`]); all of them where it keeps none.
+    kept: Vec<bool>,
     target_unit: f64,
     lambda: f64,
     /// Intersecting pairs that are not a step's fault (the input's own).
@@ -268,12 +271,17 @@ impl Offsetter {
             stalled: false,
         };
         let n_vertices = unit.positions.len();
+        let locator = SurfaceLocator::new(&unit);
+        let mut kept = kept_vertices_with(&unit, &locator, target_unit);
+        if !kept.iter().any(|&k| k) {
+            kept.fill(true);
+        }
         let mut run = Self {
             params: params.clone(),
             norm,
             faces: unit.faces.clone(),
             patches: unit.patches.clone(),
-            locator: SurfaceLocator::new(&unit),
+            locator,
             topo,
             hinges,
             feature_hinge,
@@ -289,6 +297,7 @@ impl Offsetter {
             compensation_stopped: false,
             stalled_steps: 0,
             ever_held: vec![false; n_vertices],
+            kept,
             target_unit,
             lambda: LmOptions::default().lambda,
             report,
