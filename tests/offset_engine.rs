@@ -504,3 +504,109 @@ fn a_mesh_without_patches_starts_its_steps_on_the_planes_of_its_faces() {
         }
     }
 }
+
+/// A 1 x 1 plate from `z0` to `z1`: `n x n` squares on its two big faces,
+/// one row of them across each side, so that nearly all of its smooth
+/// vertices lie on the big faces.
+fn plate(z0: f64, z1: f64, n: u32) -> TriMesh {
+    let row = n + 1;
+    let at = |layer: u32, i: u32, j: u32| layer * row * row + i * row + j;
+    let mut positions = Vec::new();
+    for z in [z0, z1] {
+        for i in 0..row {
+            for j in 0..row {
+                positions.push(DVec3::new(i as f64 / n as f64, j as f64 / n as f64, z));
+            }
+        }
+    }
+    let mut faces = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let q = |l| {
+                [
+                    at(l, i, j),
+                    at(l, i + 1, j),
+                    at(l, i + 1, j + 1),
+                    at(l, i, j + 1),
+                ]
+            };
+            let [a, b, c, d] = q(1);
+            faces.extend([[a, b, c], [a, c, d]]);
+            let [a, b, c, d] = q(0);
+            faces.extend([[a, c, b], [a, d, c]]);
+        }
+    }
+    // The border, counter-clockwise seen from +z, and a side quad per edge.
+    let border: Vec<(u32, u32)> = (0..n)
+        .map(|i| (i, 0))
+        .chain((0..n).map(|j| (n, j)))
+        .chain((0..n).map(|i| (n - i, n)))
+        .chain((0..n).map(|j| (0, n - j)))
+        .collect();
+    for (k, &(i, j)) in border.iter().enumerate() {
+        let (i2, j2) = border[(k + 1) % border.len()];
+        let (pb, qb, qt, pt) = (at(0, i, j), at(0, i2, j2), at(1, i2, j2), at(1, i, j));
+        faces.extend([[pb, qb, qt], [pb, qt, pt]]);
+    }
+    TriMesh {
+        positions,
+        faces,
+        patches: None,
+    }
+}
+
+/// Three plates 0.02 apart, offset outward by 0.02: the exact offset has no
+/// surface for the plates' facing faces (each offset point lands on the
+/// next plate), which hold two thirds of the smooth vertices. The distance
+/// the run measures, and compensates, is over the vertices it keeps
+/// surface for, so the outer faces end at the target; measured over every
+/// smooth vertex the median would be the facing faces' and two
+/// compensating steps would push the outer faces half a step past it.
+#[test]
+fn narrow_gaps_do_not_drive_the_rest_past_the_target() {
+    let plates: Vec<TriMesh> = [0.0, 0.12, 0.24]
+        .iter()
+        .map(|&z| plate(z, z + 0.1, 16))
+        .collect();
+    let mut mesh = TriMesh::default();
+    for p in &plates {
+        let base = mesh.num_vertices() as u32;
+        mesh.positions.extend(&p.positions);
+        mesh.faces
+            .extend(p.faces.iter().map(|f| f.map(|v| v + base)));
+    }
+    let d = 0.02;
+    let params = OffsetParams {
+        distance: Distance::Absolute(d),
+        sigma: 0.01,
+        ..OffsetParams::default()
+    };
+    let (out, report) = wnoffset::offset::offset(
+        &mesh,
+        &params,
+        &mut wnoffset::offset::NoProgress,
+        &wnoffset::offset::CancelToken::new(),
+    )
+    .unwrap();
+    let measured = report.measured.last().copied().unwrap_or(0.0);
+    // The outer big faces' inner vertices: the bottom one of the lowest
+    // plate and the top one of the highest.
+    let (z_lo, z_hi) = (0.0, 0.34);
+    let mut heights: Vec<f64> = mesh
+        .positions
+        .iter()
+        .zip(&out.positions)
+        .filter(|(p, _)| {
+            (p.z == z_lo || p.z == z_hi) && p.x > 0.1 && p.x < 0.9 && p.y > 0.1 && p.y < 0.9
+        })
+        .map(|(p, q)| (q.z - p.z).abs())
+        .collect();
+    heights.sort_by(f64::total_cmp);
+    let median = heights[heights.len() / 2];
+    eprintln!(
+        "measured {measured:.5} over {} steps, outer faces' median offset {median:.5} (target {d})",
+        report.steps.len()
+    );
+    assert!((measured - d).abs() <= 0.02 * d, "measured {measured}");
+    assert!((median - d).abs() <= 0.02 * d, "outer faces at {median}");
+}

@@ -124,7 +124,9 @@ pub struct OffsetReport {
     pub sigma: f64,
     /// Every step.
     pub steps: Vec<StepReport>,
-    /// Median distance of smooth-region vertices to the input after each measurement (model units):
+    /// Median distance to the input of the smooth-region vertices the exact
+    /// offset keeps surface for (all of them where it keeps none), after
+    /// each measurement (model units):
     /// at the end of the plan, after each compensating step, and once more after a
     /// step that was given back (then equal to the one before it).
     pub measured: Vec<f64>,
