@@ -19,14 +19,16 @@ impl Offsetter {
     /// whose fine strip along a narrow groove holds most smooth vertices:
     /// measured over all of them the median stayed at 0.07 of the target,
     /// two compensating steps followed, and the surface that has an offset
-    /// ended at a median of 1.216 of the target.
+    /// ended at a median of 1.216 of the target. Where the exact offset
+    /// keeps no surface, every smooth vertex is measured, and the run does
+    /// not compensate ([`Offsetter::wants_compensation`]).
     pub(super) fn measure(&self) -> (f64, Option<f64>) {
         let x = &self.history[self.steps_done()];
         let found: Vec<(f64, bool)> = (0..x.len())
             .into_par_iter()
             .filter(|&v| {
                 self.roles[v] == VertexRole::Free
-                    && self.kept[v]
+                    && self.kept.as_ref().is_none_or(|k| k[v])
                     && !self.topo.vertex_faces(v).is_empty()
             })
             .filter_map(|v| {
@@ -136,6 +138,9 @@ impl Offsetter {
         self.record_measurement();
     }
 
+    /// Whether the plan is done and its measured distance misses the
+    /// target by more than [`COMPENSATE_ABOVE`] (per group with per-group
+    /// control), so that a compensating step follows.
     pub(super) fn wants_compensation(&self) -> bool {
         if self.compensation_stopped {
             return false;
@@ -150,7 +155,11 @@ impl Offsetter {
                     t != 0.0 && c.abs() > COMPENSATE_ABOVE * t.abs()
                 });
         }
+        // Where the exact offset keeps no surface (every wall thinner than
+        // the distance inward), no vertex can reach the target, and a
+        // compensating step only squeezes the walls further.
         self.params.compensate
+            && self.kept.is_some()
             && self.compensations < MAX_COMPENSATIONS
             && self.steps_done() >= self.plan.len()
             && self.target_unit != 0.0

@@ -128,8 +128,8 @@ pub struct Offsetter {
     /// Vertices whose step the untangle guard has shortened at least once.
     ever_held: Vec<bool>,
     /// Vertices the exact offset by the target keeps surface for
-    /// ([`crate::metrics::kept_vertices`]); all of them where it keeps none.
-    kept: Vec<bool>,
+    /// ([`crate::metrics::kept_vertices`]); `None` where it keeps none.
+    kept: Option<Vec<bool>>,
     target_unit: f64,
     lambda: f64,
     /// Intersecting pairs that are not a step's fault (the input's own).
@@ -272,10 +272,8 @@ impl Offsetter {
         };
         let n_vertices = unit.positions.len();
         let locator = SurfaceLocator::new(&unit);
-        let mut kept = kept_vertices_with(&unit, &locator, target_unit);
-        if !kept.iter().any(|&k| k) {
-            kept.fill(true);
-        }
+        let kept =
+            Some(kept_vertices_with(&unit, &locator, target_unit)).filter(|k| k.iter().any(|&k| k));
         let mut run = Self {
             params: params.clone(),
             norm,
@@ -645,6 +643,12 @@ mod tests {
         // Every vertex was held at some step: nothing to go by.
         run.report.measured_unheld = vec![None];
         assert!(!run.wants_compensation(), "all held");
+        // The cube keeps its surface at this distance; were it to keep none,
+        // nothing could reach the target.
+        assert!(run.kept.as_ref().is_some_and(|k| k.iter().all(|&k| k)));
+        run.report.measured_unheld = vec![Some(0.98 * t)];
+        run.kept = None;
+        assert!(!run.wants_compensation(), "no surface kept");
     }
 
     #[test]
