@@ -49,8 +49,8 @@ impl Offsetter {
         )
     }
 
-    /// Measures the current mesh: the smooth-region median (all and unheld),
-    /// and per group.
+    /// Measures the current mesh: the medians of [`Offsetter::measure`]
+    /// (all and unheld), and per group.
     pub(super) fn record_measurement(&mut self) {
         let (all, unheld) = self.measure();
         self.report.measured.push(all * self.norm.scale);
@@ -89,7 +89,7 @@ impl Offsetter {
     }
 
     /// How far measurement `i` is from its target, relative to it: the worst
-    /// group's with per-group control, else the smooth-region median's.
+    /// group's with per-group control, else the measured median's.
     pub(super) fn relative_miss(&self, i: usize) -> Option<f64> {
         if let Some(g) = &self.groups {
             return self

@@ -310,7 +310,7 @@ fn tell_outcome(
         ));
     }
     say(&format!(
-        "offset {} -> {}: {} steps in {:.1} s, target {:.6}, smooth-region median {}",
+        "offset {} -> {}: {} steps in {:.1} s, target {:.6}, median distance where the exact offset has surface {}",
         input_path.display(),
         output.display(),
         report.steps.len(),
