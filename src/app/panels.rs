@@ -518,11 +518,15 @@ fn advanced_ui(ui: &mut egui::Ui, e: &mut crate::app::state::ExpertParams) {
         )
         .on_hover_text("tangential relaxation passes after each solve (`--relax-passes`)");
         ui.checkbox(&mut e.compensate, "compensating step")
-            .on_hover_text("one more step when the measured distance misses the target by over 1%");
+            .on_hover_text(format!(
+                "up to two more steps when the measured distance (where the exact offset has \
+                 surface) misses the target by over {}%",
+                100.0 * crate::offset::COMPENSATE_ABOVE
+            ));
         ui.checkbox(&mut e.untangle, "untangle guard")
             .on_hover_text("shorten each step around any self-intersection or fold it made");
         ui.checkbox(&mut e.crease_targets, "crease targets")
-            .on_hover_text("field rows in crease bands aim at the mitered sheets");
+            .on_hover_text("field rows aim at the field of the step's sharp (mitered) offset");
         ui.add(
             egui::DragValue::new(&mut e.held_relax_passes)
                 .range(0..=100)

@@ -47,7 +47,9 @@ pub use energy::unknowns::{DISTINCT_SHEET_DEGREES, RoleUnknowns, VertexFrame, sh
 pub use error::OffsetError;
 pub use held_shape::{HeldShapeOptions, HeldShapeReport, solve_held_shape};
 pub use mitered_start::{MiterSheets, Start, StartOptions};
-pub use offsetter::{MAX_STALLED_STEPS, Offsetter, StepSystem, check_offset_request, offset};
+pub use offsetter::{
+    COMPENSATE_ABOVE, MAX_STALLED_STEPS, Offsetter, StepSystem, check_offset_request, offset,
+};
 pub use params::{
     AUTO_QUADRIC_MIN_VERTICES, AUTO_QUADRIC_TOLERANCE, Distance, HELD_RELAX_RINGS,
     HELD_SHAPE_RINGS, OffsetParams, QuadricPatches, Scheme, SharpResidual, SolveOptions,

@@ -60,9 +60,10 @@ pub const MAX_STALLED_STEPS: usize = 8;
 /// A step with quadric patches converges once their vertices are within this
 /// many sigma (RMS) of their quadrics.
 const QUADRIC_TOLERANCE_SIGMAS: f64 = 1e-3;
-/// Compensate while the measured median (`Offsetter::measure`) misses the
-/// target by more than this fraction.
-const COMPENSATE_ABOVE: f64 = 0.003;
+/// A compensating step follows while the median distance of the smooth
+/// vertices the exact offset keeps surface for misses the target by more
+/// than this fraction.
+pub const COMPENSATE_ABOVE: f64 = 0.003;
 
 /// One step's nonlinear least-squares system, as [`Offsetter::step`] solves it.
 pub struct StepSystem<'a> {
