@@ -158,6 +158,13 @@ struct Face {
     /// walk, which may take a leaf near the query as an expansion, leaves
     /// out only these (both faces are integrated or neither).
     cancelled_in_leaf: u8,
+    /// Those of `cancelled` the gradients' walk leaves out: the neighbour is
+    /// in the same leaf, or neither face is below a node that walk takes as
+    /// an expansion at any distance, so both are integrated wherever they
+    /// are near. Why: that walk takes almost no cluster as an expansion, and
+    /// limited to `cancelled_in_leaf` joint's value-and-gradient rate fell
+    /// to about 0.8 of what the full cancellation gives.
+    cancelled_gradient: u8,
 }
 
 /// Scratch buffers for allocation-free queries; one per thread.
@@ -276,6 +283,7 @@ impl SmoothedWindingNumber {
                 ids: *ids,
                 cancelled: 0,
                 cancelled_in_leaf: 0,
+                cancelled_gradient: 0,
             });
         }
         if faces.is_empty() {
@@ -295,11 +303,6 @@ impl SmoothedWindingNumber {
             if node.is_leaf() {
                 leaf_of[node.first as usize..(node.first + node.count) as usize].fill(i as u32);
             }
-        }
-        let (cancelled, in_leaf) = coplanar_shared_edges(&faces, &leaf_of);
-        for ((face, all), in_leaf) in faces.iter_mut().zip(cancelled).zip(in_leaf) {
-            face.cancelled = all;
-            face.cancelled_in_leaf = in_leaf;
         }
         let moments = node_moments(&bvh, &faces);
         // Both expansions accept a node by its exact radius. A bottom-up bound
@@ -359,6 +362,20 @@ impl SmoothedWindingNumber {
                     ));
                 }
             }
+        }
+        // The faces the gradients' walk may take as an expansion.
+        let mut in_gradient_expansion = vec![false; faces.len()];
+        for (node, &k) in bvh.nodes.iter().zip(&near_index) {
+            if k != NO_EXPANSION && near_fields[k as usize].1.gradients {
+                let (first, last) = leaf_range(&bvh, node);
+                in_gradient_expansion[first..last].fill(true);
+            }
+        }
+        let cancelled = coplanar_shared_edges(&faces, &leaf_of, &in_gradient_expansion);
+        for (face, [all, in_leaf, gradient]) in faces.iter_mut().zip(cancelled) {
+            face.cancelled = all;
+            face.cancelled_in_leaf = in_leaf;
+            face.cancelled_gradient = gradient;
         }
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
             FieldError::BadOption {
@@ -562,7 +579,11 @@ const COPLANAR_NORMALS: f64 = 1e-9;
 /// ([`super::triangle::triangle_integrals_sharing`]). On joint 55% of the edges between two
 /// faces are such, on fandisk 31%: a CAD part's flat faces. Also, apart,
 /// those of the edges whose two faces share a leaf (`leaf_of`, per face).
-fn coplanar_shared_edges(faces: &[Face], leaf_of: &[u32]) -> (Vec<u8>, Vec<u8>) {
+fn coplanar_shared_edges(
+    faces: &[Face],
+    leaf_of: &[u32],
+    in_gradient_expansion: &[bool],
+) -> Vec<[u8; 3]> {
     // (undirected edge, face, edge number, whether it runs from low to high id)
     let mut ends: Vec<((u32, u32), u32, u8, bool)> = faces
         .iter()
@@ -575,23 +596,30 @@ fn coplanar_shared_edges(faces: &[Face], leaf_of: &[u32]) -> (Vec<u8>, Vec<u8>) 
         })
         .collect();
     ends.par_sort_unstable_by_key(|e| e.0);
-    let mut cancelled = vec![0u8; faces.len()];
-    let mut in_leaf = vec![0u8; faces.len()];
+    // Per face: all cancelled edges, those within a leaf, those the
+    // gradients' walk may leave out.
+    let mut bits = vec![[0u8; 3]; faces.len()];
     for run in ends.chunk_by(|a, b| a.0 == b.0) {
         let [(key, f, i, up), (_, g, j, other_up)] = *run else {
             continue;
         };
-        let (nf, ng) = (faces[f as usize].frame.n, faces[g as usize].frame.n);
+        let (f, g) = (f as usize, g as usize);
+        let (nf, ng) = (faces[f].frame.n, faces[g].frame.n);
         if key.0 != key.1 && up != other_up && (nf - ng).length() <= COPLANAR_NORMALS {
-            cancelled[f as usize] |= 1 << i;
-            cancelled[g as usize] |= 1 << j;
-            if leaf_of[f as usize] == leaf_of[g as usize] {
-                in_leaf[f as usize] |= 1 << i;
-                in_leaf[g as usize] |= 1 << j;
+            let same_leaf = leaf_of[f] == leaf_of[g];
+            let integrated = !in_gradient_expansion[f] && !in_gradient_expansion[g];
+            for (k, take) in [true, same_leaf, same_leaf || integrated]
+                .into_iter()
+                .enumerate()
+            {
+                if take {
+                    bits[f][k] |= 1 << i;
+                    bits[g][k] |= 1 << j;
+                }
             }
         }
     }
-    (cancelled, in_leaf)
+    bits
 }
 
 /// The contiguous run of faces (in leaf order) below `node`.

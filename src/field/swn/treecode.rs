@@ -103,9 +103,13 @@ impl SmoothedWindingNumber {
         let faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
         for face in faces {
             // A leaf taken as a smoothed expansion is not integrated, so
-            // only the remainders that cancel within one leaf may be left out.
+            // only the remainders that cancel between faces integrated
+            // together may be left out (within one leaf; for gradients also
+            // between faces that walk never takes as an expansion).
             let cancelled = if self.near_fields.is_empty() {
                 face.cancelled
+            } else if want_gradient {
+                face.cancelled_gradient
             } else {
                 face.cancelled_in_leaf
             };
