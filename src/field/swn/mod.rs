@@ -163,7 +163,7 @@ struct Face {
     /// an expansion at any distance, so both are integrated wherever they
     /// are near. Why: that walk takes almost no cluster as an expansion, and
     /// limited to `cancelled_in_leaf` joint's value-and-gradient rate fell
-    /// to about 0.8 of what the full cancellation gives.
+    /// to 0.7 of what this gives (98k against 140k per second).
     cancelled_gradient: u8,
 }
 
