@@ -284,9 +284,9 @@ impl FarField {
     }
 }
 
-/// Points evaluated together by [`Expansion::add_values`]: one SIMD-friendly
-/// lane per point.
-const LANES: usize = 4;
+/// Points evaluated together by [`Expansion::add_values`] and by the
+/// treecode's leaf stage: one SIMD-friendly lane per point.
+pub(super) const LANES: usize = 4;
 
 /// A cluster's expansion, evaluated [`LANES`] points at a time.
 pub(super) trait Expansion {

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use std::f64::consts::PI;
 
 mod treecode;
-use treecode::LANES;
+use super::far_field::LANES;
 
 /// Tuning of the field evaluation. The defaults meet an absolute error of 1e-4
 /// against the adaptive reference on the gallery models (see `tests/field_accuracy.rs`).
@@ -154,16 +154,18 @@ struct Face {
     /// Edges whose disc remainder cancels against a coplanar neighbour's
     /// (bit `i` for edge `i`; [`coplanar_shared_edges`]).
     cancelled: u8,
-    /// Those of `cancelled` whose neighbour is in the same leaf: the values'
-    /// walk, which may take a leaf near the query as an expansion, leaves
-    /// out only these (both faces are integrated or neither).
-    cancelled_in_leaf: u8,
+    /// Those of `cancelled` the values' walk leaves out: all of them without
+    /// near expansions; with them, those whose neighbour is in the same
+    /// leaf, since that walk may take a leaf near the query as an expansion
+    /// (both faces are integrated or neither).
+    cancelled_values: u8,
     /// Those of `cancelled` the gradients' walk leaves out: the neighbour is
     /// in the same leaf, or neither face is below a node that walk takes as
-    /// an expansion at any distance, so both are integrated wherever they
-    /// are near. Why: that walk takes almost no cluster as an expansion, and
-    /// limited to `cancelled_in_leaf` joint's value-and-gradient rate fell
-    /// to 0.7 of what this gives (98k against 140k per second).
+    /// an expansion at any distance (always so without near expansions), so
+    /// both are integrated wherever they are near. Why: that walk takes
+    /// almost no cluster as an expansion, and limited to the same leaf
+    /// joint's value-and-gradient rate fell to 0.7 of what this gives (98k
+    /// against 140k per second).
     cancelled_gradient: u8,
 }
 
@@ -282,7 +284,7 @@ impl SmoothedWindingNumber {
                 radius,
                 ids: *ids,
                 cancelled: 0,
-                cancelled_in_leaf: 0,
+                cancelled_values: 0,
                 cancelled_gradient: 0,
             });
         }
@@ -371,10 +373,15 @@ impl SmoothedWindingNumber {
                 in_gradient_expansion[first..last].fill(true);
             }
         }
-        let cancelled = coplanar_shared_edges(&faces, &leaf_of, &in_gradient_expansion);
-        for (face, [all, in_leaf, gradient]) in faces.iter_mut().zip(cancelled) {
+        let cancelled = coplanar_shared_edges(
+            &faces,
+            &leaf_of,
+            !near_fields.is_empty(),
+            &in_gradient_expansion,
+        );
+        for (face, [all, values, gradient]) in faces.iter_mut().zip(cancelled) {
             face.cancelled = all;
-            face.cancelled_in_leaf = in_leaf;
+            face.cancelled_values = values;
             face.cancelled_gradient = gradient;
         }
         let rule = AngularRule::new(sigma, options.near_sigmas, options.angular_order).ok_or(
@@ -578,10 +585,14 @@ const COPLANAR_NORMALS: f64 = 1e-9;
 /// normal: the near field may leave out both of their disc remainders
 /// ([`super::triangle::triangle_integrals_sharing`]). On joint 55% of the edges between two
 /// faces are such, on fandisk 31%: a CAD part's flat faces. Also, apart,
-/// those of the edges whose two faces share a leaf (`leaf_of`, per face).
+/// those the values' walk may leave out (their two faces share a leaf,
+/// `leaf_of` per face, unless there are no `near_expansions`) and those the
+/// gradients' walk may (the same leaf, or neither face in a cluster that
+/// walk takes as an expansion, `in_gradient_expansion` per face).
 fn coplanar_shared_edges(
     faces: &[Face],
     leaf_of: &[u32],
+    near_expansions: bool,
     in_gradient_expansion: &[bool],
 ) -> Vec<[u8; 3]> {
     // (undirected edge, face, edge number, whether it runs from low to high id)
@@ -596,7 +607,7 @@ fn coplanar_shared_edges(
         })
         .collect();
     ends.par_sort_unstable_by_key(|e| e.0);
-    // Per face: all cancelled edges, those within a leaf, those the
+    // Per face: all cancelled edges, those the values' walk and those the
     // gradients' walk may leave out.
     let mut bits = vec![[0u8; 3]; faces.len()];
     for run in ends.chunk_by(|a, b| a.0 == b.0) {
@@ -608,7 +619,7 @@ fn coplanar_shared_edges(
         if key.0 != key.1 && up != other_up && (nf - ng).length() <= COPLANAR_NORMALS {
             let same_leaf = leaf_of[f] == leaf_of[g];
             let integrated = !in_gradient_expansion[f] && !in_gradient_expansion[g];
-            for (k, take) in [true, same_leaf, same_leaf || integrated]
+            for (k, take) in [true, same_leaf || !near_expansions, same_leaf || integrated]
                 .into_iter()
                 .enumerate()
             {

@@ -4,7 +4,7 @@
 //! integrals, four points at a time.
 
 use super::*;
-use crate::field::far_field::Expansion;
+use crate::field::far_field::{Expansion, LANES};
 use crate::field::solid_angle::solid_angles;
 use crate::field::triangle::triangle_integrals_sharing;
 use crate::spatial::Traversal;
@@ -102,16 +102,10 @@ impl SmoothedWindingNumber {
             std::array::from_fn(|axis| std::array::from_fn(|l| points[l.min(n - 1)][axis]));
         let faces = &self.faces[node.first as usize..(node.first + node.count) as usize];
         for face in faces {
-            // A leaf taken as a smoothed expansion is not integrated, so
-            // only the remainders that cancel between faces integrated
-            // together may be left out (within one leaf; for gradients also
-            // between faces that walk never takes as an expansion).
-            let cancelled = if self.near_fields.is_empty() {
-                face.cancelled
-            } else if want_gradient {
+            let cancelled = if want_gradient {
                 face.cancelled_gradient
             } else {
-                face.cancelled_in_leaf
+                face.cancelled_values
             };
             let omega = solid_angles(&face.frame.v, &lanes);
             for l in 0..n {
@@ -220,10 +214,6 @@ impl Traversal for GroupWalk<'_> {
         }
     }
 }
-
-/// Query points evaluated together, one SIMD lane each, by the leaf stage of
-/// the treecode.
-pub(super) const LANES: usize = 4;
 
 /// [`SmoothedWindingNumber::evaluate_group`], compiled for the portable
 /// baseline and for AVX2 and picked at run time.
