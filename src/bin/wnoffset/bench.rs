@@ -36,7 +36,7 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
     let field = build_field_with(&loaded, &a.sigma, options)?;
     let build = t.elapsed().as_secs_f64();
     let points: Vec<DVec3> = (0..mesh.num_faces())
-        .map(|f| mesh.face_centroid(f))
+        .map(|f| mesh.face_centroid(f) + mesh.face_normal(f) * (a.lift * sigma))
         .collect();
     let cpu0 = process_cpu_seconds();
     let (values, times) = timed(a.repeat, || field.values(&points));
@@ -92,6 +92,9 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         options.leaf_size,
         options.near_expansion_sigmas
     );
+    if a.lift != 0.0 {
+        println!("points          barycentres moved {} sigma along their normals", a.lift);
+    }
     println!("build           {:.3} s", build);
     println!(
         "evaluation      median {:.3} s over {} runs (min {:.3}, max {:.3})",
@@ -119,9 +122,10 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         );
     }
     println!(
-        "max |W - ref|   {:.3e} over {} barycentres",
+        "max |W - ref|   {:.3e} over {} {}",
         max_err,
-        checked.len()
+        checked.len(),
+        if a.lift != 0.0 { "of those points" } else { "barycentres" }
     );
     if a.off_surface {
         println!(

@@ -307,6 +307,12 @@ struct BenchFieldArgs {
     /// 3 sigma of the surface); the timed evaluation stays at the barycentres.
     #[arg(long)]
     off_surface: bool,
+    /// Time (and check) the points this many sigmas off the barycentres
+    /// along their faces' normals instead of the barycentres themselves,
+    /// e.g. 0.5: where an offset step's residuals evaluate the field, a
+    /// step's distance from the surface (0: on it).
+    #[arg(long, default_value_t = 0.0)]
+    lift: f64,
     /// Use the offset engine's field options (`FieldOptions::offsetting`)
     /// instead of the default, 1e-4-accurate ones.
     #[arg(long)]

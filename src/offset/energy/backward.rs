@@ -260,7 +260,22 @@ impl BackwardField {
 
     /// Weighted residuals `sqrt|s_i| (W(s_i) - target_i)` for the field of the new mesh.
     pub fn residuals(&self, field: &SmoothedWindingNumber, out: &mut [f64]) {
-        let w = field.values(&self.samples);
+        self.residuals_of_values(&field.values(&self.samples), out);
+    }
+
+    /// [`BackwardField::residuals`] at the step-start mesh itself, from its
+    /// field values at the samples (`start_values`), without evaluating a
+    /// field. Why: every solve starts there (`Start::None`), and the
+    /// samples' values are already known from the rows' weights; on
+    /// prepared joint (67,128 samples) the evaluation and the field's build
+    /// took about 0.7 s of a 7 s step. They are the value-and-gradient
+    /// walk's values, which differ from the value walk's by the field's
+    /// error (4.3e-5 at most on that part).
+    pub fn start_residuals(&self, out: &mut [f64]) {
+        self.residuals_of_values(&self.start_values, out);
+    }
+
+    fn residuals_of_values(&self, w: &[f64], out: &mut [f64]) {
         for (i, o) in out.iter_mut().enumerate().take(self.num_rows()) {
             *o = self.weights[i] * (w[i] - self.targets[i]);
         }

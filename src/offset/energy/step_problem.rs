@@ -72,6 +72,9 @@ const HINGE_TOLERANCE_DEGREES: f64 = 0.05;
 pub(crate) struct BackwardProblem<'a> {
     pub(crate) field: BackwardField,
     pub(crate) mesh: TriMesh,
+    /// The positions `field` was sampled on (the step-start mesh's): there
+    /// the field's values are `field.start_values`.
+    pub(crate) start_positions: Vec<DVec3>,
     pub(crate) topo: &'a Topology,
     pub(crate) hinges: &'a [Hinge],
     /// One weight per hinge.
@@ -179,7 +182,9 @@ impl LeastSquares for BackwardProblem<'_> {
                 return;
             }
         }
-        if let Some(f) = self.field_of(x) {
+        if self.mesh.positions == self.start_positions {
+            self.field.start_residuals(&mut out[..rows]);
+        } else if let Some(f) = self.field_of(x) {
             self.field.residuals(&f, &mut out[..rows]);
         }
         sharp_residuals(

@@ -11,7 +11,7 @@ use measure::{GroupControl, median};
 use system::{miter_patches, primitive_shapes};
 
 use super::controls::Controls;
-use super::energy::backward::{BackwardField, side_values};
+use super::energy::backward::{BackwardField, SideValues, side_values};
 use super::energy::forward::ForwardField;
 use super::energy::quadric::{QuadricPatch, QuadricTerm, select_patches};
 use super::energy::sharp::{self, Hinge};

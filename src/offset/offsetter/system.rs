@@ -55,18 +55,10 @@ impl Offsetter {
         let (problem, sharp_targets): (Box<dyn LeastSquares + '_>, usize) =
             match self.params.solve.scheme {
                 Scheme::Backward => {
-                    let plain = SmoothedWindingNumber::new(
-                        mesh_k,
-                        PLAIN_GWN_SIGMA,
-                        FieldOptions {
-                            beta: SIGN_FIELD_BETA,
-                            ..FieldOptions::default()
-                        },
-                    )?;
                     let mut field = BackwardField::with_offsets(
                         mesh_k,
                         &field_k,
-                        &side_values(mesh_k, &plain),
+                        &self.side_values(mesh_k)?,
                         &|f| self.face_o_hat(step - 1, f, o_hat),
                         self.params.solve.jacobian_vertices,
                         10.0 * sigma,
@@ -87,6 +79,7 @@ impl Offsetter {
                     let problem = BackwardProblem {
                         field,
                         mesh: mesh_k.clone(),
+                        start_positions: mesh_k.positions.clone(),
                         topo: &self.topo,
                         hinges,
                         hinge_weights,
@@ -152,6 +145,35 @@ impl Offsetter {
             lm_options: options,
             sharp_targets,
         })
+    }
+
+    /// The plain winding number just off each face of `mesh_k` on either
+    /// side ([`side_values`]). A single closed, consistently oriented part
+    /// that encloses a positive volume and meets itself nowhere (the guard
+    /// knows of no intersecting pair) has 0 outside and 1 inside exactly,
+    /// so it gets [`SideValues::CLOSED`] without evaluating a field. Why:
+    /// on prepared joint that field took 0.3 s of a 7 s step.
+    fn side_values(&self, mesh_k: &TriMesh) -> Result<Vec<SideValues>, OffsetError> {
+        let topo = &self.topo;
+        let embedded_part = self.params.guard.untangle
+            && self.allowed.num_face_pairs() == 0
+            && topo.num_components() == 1
+            && topo.is_closed()
+            && topo.is_manifold()
+            && topo.is_consistently_oriented()
+            && mesh_k.signed_volume() > 0.0;
+        if embedded_part {
+            return Ok(vec![SideValues::CLOSED; mesh_k.num_faces()]);
+        }
+        let plain = SmoothedWindingNumber::new(
+            mesh_k,
+            PLAIN_GWN_SIGMA,
+            FieldOptions {
+                beta: SIGN_FIELD_BETA,
+                ..FieldOptions::default()
+            },
+        )?;
+        Ok(side_values(mesh_k, &plain))
     }
 
     /// The step's sharp offset: every vertex where its smooth sheets, each
