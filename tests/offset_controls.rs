@@ -167,3 +167,56 @@ fn as1_with_a_fixed_part() {
     }
     assert!(misses.is_empty(), "{misses:#?}");
 }
+
+/// Per-group control measures each group where the exact offset keeps its
+/// surface, as the whole run does (`offset_engine.rs`' narrow gaps): group
+/// 0 is three plates 0.02 apart whose facing faces, two thirds of its
+/// smooth vertices, the exact offset by 0.02 swallows; group 1 a box apart
+/// from them, offset by 0.01. Group 0 then measures its outer faces, which
+/// reach 0.02; measured over all its vertices it would read about half of
+/// that and a compensating step would push the outer faces past it.
+#[test]
+fn a_group_is_measured_where_its_exact_offset_keeps_surface() {
+    let mut mesh = common::plate_stack(&[0.0, 0.12, 0.24], 0.1);
+    let plates = mesh.num_faces();
+    let cube = box_mesh(DVec3::new(1.3, 0.3, 0.0), DVec3::new(1.7, 0.7, 0.34), 8);
+    let base = mesh.num_vertices() as u32;
+    mesh.positions.extend(&cube.positions);
+    mesh.faces
+        .extend(cube.faces.iter().map(|f| f.map(|v| v + base)));
+    let parts: Vec<u32> = (0..mesh.num_faces())
+        .map(|f| u32::from(f >= plates))
+        .collect();
+    let controls = Controls {
+        groups: Some(parts),
+        distances: BTreeMap::from([(1, Distance::Absolute(0.01))]),
+        ..Controls::default()
+    };
+    let d = 0.02;
+    let params = OffsetParams {
+        distance: Distance::Absolute(d),
+        sigma: 0.01,
+        ..OffsetParams::default()
+    };
+    let mut run = Offsetter::with_controls(&mesh, &params, &controls).unwrap();
+    run.run(&mut NoProgress, &CancelToken::new()).unwrap();
+    let out = run.mesh();
+    let measured = run.report().measured_groups.last().unwrap()[&0];
+    let mut outer: Vec<f64> = mesh
+        .positions
+        .iter()
+        .zip(&out.positions)
+        .filter(|(p, _)| {
+            (p.z == 0.0 || p.z == 0.34) && p.x > 0.1 && p.x < 0.9 && p.y > 0.1 && p.y < 0.9
+        })
+        .map(|(p, q)| (q.z - p.z).abs())
+        .collect();
+    outer.sort_by(f64::total_cmp);
+    let outer = outer[outer.len() / 2];
+    eprintln!(
+        "group 0 measured {measured:.5}, outer faces {outer:.5} (target {d}), {} steps",
+        run.report().steps.len()
+    );
+    assert!((measured - d).abs() <= 0.02 * d, "measured {measured}");
+    assert!((outer - d).abs() <= 0.02 * d, "outer faces at {outer}");
+}

@@ -505,56 +505,6 @@ fn a_mesh_without_patches_starts_its_steps_on_the_planes_of_its_faces() {
     }
 }
 
-/// A 1 x 1 plate from `z0` to `z1`: `n x n` squares on its two big faces,
-/// one row of them across each side, so that nearly all of its smooth
-/// vertices lie on the big faces.
-fn plate(z0: f64, z1: f64, n: u32) -> TriMesh {
-    let row = n + 1;
-    let at = |layer: u32, i: u32, j: u32| layer * row * row + i * row + j;
-    let mut positions = Vec::new();
-    for z in [z0, z1] {
-        for i in 0..row {
-            for j in 0..row {
-                positions.push(DVec3::new(i as f64 / n as f64, j as f64 / n as f64, z));
-            }
-        }
-    }
-    let mut faces = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            let q = |l| {
-                [
-                    at(l, i, j),
-                    at(l, i + 1, j),
-                    at(l, i + 1, j + 1),
-                    at(l, i, j + 1),
-                ]
-            };
-            let [a, b, c, d] = q(1);
-            faces.extend([[a, b, c], [a, c, d]]);
-            let [a, b, c, d] = q(0);
-            faces.extend([[a, c, b], [a, d, c]]);
-        }
-    }
-    // The border, counter-clockwise seen from +z, and a side quad per edge.
-    let border: Vec<(u32, u32)> = (0..n)
-        .map(|i| (i, 0))
-        .chain((0..n).map(|j| (n, j)))
-        .chain((0..n).map(|i| (n - i, n)))
-        .chain((0..n).map(|j| (0, n - j)))
-        .collect();
-    for (k, &(i, j)) in border.iter().enumerate() {
-        let (i2, j2) = border[(k + 1) % border.len()];
-        let (pb, qb, qt, pt) = (at(0, i, j), at(0, i2, j2), at(1, i2, j2), at(1, i, j));
-        faces.extend([[pb, qb, qt], [pb, qt, pt]]);
-    }
-    TriMesh {
-        positions,
-        faces,
-        patches: None,
-    }
-}
-
 /// Three plates 0.02 apart, offset outward by 0.02: the exact offset has no
 /// surface for the plates' facing faces (each offset point lands on the
 /// next plate), which hold two thirds of the smooth vertices. The distance
@@ -564,17 +514,7 @@ fn plate(z0: f64, z1: f64, n: u32) -> TriMesh {
 /// compensating steps would push the outer faces half a step past it.
 #[test]
 fn narrow_gaps_do_not_drive_the_rest_past_the_target() {
-    let plates: Vec<TriMesh> = [0.0, 0.12, 0.24]
-        .iter()
-        .map(|&z| plate(z, z + 0.1, 16))
-        .collect();
-    let mut mesh = TriMesh::default();
-    for p in &plates {
-        let base = mesh.num_vertices() as u32;
-        mesh.positions.extend(&p.positions);
-        mesh.faces
-            .extend(p.faces.iter().map(|f| f.map(|v| v + base)));
-    }
+    let mesh = common::plate_stack(&[0.0, 0.12, 0.24], 0.1);
     let d = 0.02;
     let params = OffsetParams {
         distance: Distance::Absolute(d),

@@ -19,6 +19,7 @@
 use super::kept_creases::KEPT_CREASE_TOLERANCE;
 use crate::mesh::TriMesh;
 use crate::spatial::SurfaceLocator;
+use glam::DVec3;
 use rayon::prelude::*;
 
 /// Per vertex of `input`: whether its offset point `p + target n` (`n` its
@@ -39,22 +40,31 @@ pub(crate) fn kept_vertices_with(
     locator: &SurfaceLocator,
     target: f64,
 ) -> Vec<bool> {
-    if target == 0.0 || !target.is_finite() {
-        return vec![false; input.num_vertices()];
-    }
-    let reach = (1.0 - KEPT_CREASE_TOLERANCE) * target.abs();
     input
         .vertex_normals()
         .par_iter()
         .zip(&input.positions)
-        .map(|(normal, &p)| {
-            normal.is_some_and(|n| {
-                locator
-                    .closest(p + n * target)
-                    .is_some_and(|c| c.distance >= reach)
-            })
-        })
+        .map(|(&normal, &p)| is_kept(locator, p, normal, target))
         .collect()
+}
+
+/// The test of [`kept_vertices`] for one vertex at `p` with unit normal
+/// `normal` (`None`: it has none), against the input `locator` serves.
+pub(crate) fn is_kept(
+    locator: &SurfaceLocator,
+    p: DVec3,
+    normal: Option<DVec3>,
+    target: f64,
+) -> bool {
+    if target == 0.0 || !target.is_finite() {
+        return false;
+    }
+    let reach = (1.0 - KEPT_CREASE_TOLERANCE) * target.abs();
+    normal.is_some_and(|n| {
+        locator
+            .closest(p + n * target)
+            .is_some_and(|c| c.distance >= reach)
+    })
 }
 
 #[cfg(test)]

@@ -36,7 +36,7 @@ pub use kept_creases::{
     faces_beside_swallowed, kept_crease_figures, kept_creases, swallowed_creases,
 };
 pub use kept_surface::kept_vertices;
-pub(crate) use kept_surface::kept_vertices_with;
+pub(crate) use kept_surface::{is_kept, kept_vertices_with};
 pub use offset_crease_angles::{offset_crease_angles, reference_patches};
 pub use quality::{
     AngleQuality, FlippedFaces, angle_quality, angle_quality_where, flipped_faces, triangle_angles,

@@ -1,6 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+use glam::DVec3;
 use std::path::{Path, PathBuf};
 use wnoffset::mesh::{LoadOptions, Normalization, TriMesh, load_mesh};
 use wnoffset::offset::{CancelToken, NoProgress, OffsetParams, offset};
@@ -117,4 +118,68 @@ pub fn run_ok(cmd: &mut std::process::Command) -> String {
         String::from_utf8_lossy(&out.stderr)
     );
     stdout
+}
+
+/// A 1 x 1 plate from `z0` to `z1`: `n x n` squares on its two big faces,
+/// one row of them across each side, so that nearly all of its smooth
+/// vertices lie on the big faces.
+pub fn plate(z0: f64, z1: f64, n: u32) -> TriMesh {
+    let row = n + 1;
+    let at = |layer: u32, i: u32, j: u32| layer * row * row + i * row + j;
+    let mut positions = Vec::new();
+    for z in [z0, z1] {
+        for i in 0..row {
+            for j in 0..row {
+                positions.push(DVec3::new(i as f64 / n as f64, j as f64 / n as f64, z));
+            }
+        }
+    }
+    let mut faces = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let q = |l| {
+                [
+                    at(l, i, j),
+                    at(l, i + 1, j),
+                    at(l, i + 1, j + 1),
+                    at(l, i, j + 1),
+                ]
+            };
+            let [a, b, c, d] = q(1);
+            faces.extend([[a, b, c], [a, c, d]]);
+            let [a, b, c, d] = q(0);
+            faces.extend([[a, c, b], [a, d, c]]);
+        }
+    }
+    // The border, counter-clockwise seen from +z, and a side quad per edge.
+    let border: Vec<(u32, u32)> = (0..n)
+        .map(|i| (i, 0))
+        .chain((0..n).map(|j| (n, j)))
+        .chain((0..n).map(|i| (n - i, n)))
+        .chain((0..n).map(|j| (0, n - j)))
+        .collect();
+    for (k, &(i, j)) in border.iter().enumerate() {
+        let (i2, j2) = border[(k + 1) % border.len()];
+        let (pb, qb, qt, pt) = (at(0, i, j), at(0, i2, j2), at(1, i2, j2), at(1, i, j));
+        faces.extend([[pb, qb, qt], [pb, qt, pt]]);
+    }
+    TriMesh {
+        positions,
+        faces,
+        patches: None,
+    }
+}
+
+/// Plates `thickness` thick whose bottoms are at `bottoms` ([`plate`], 16
+/// squares a side), as one mesh.
+pub fn plate_stack(bottoms: &[f64], thickness: f64) -> TriMesh {
+    let mut mesh = TriMesh::default();
+    for &z in bottoms {
+        let p = plate(z, z + thickness, 16);
+        let base = mesh.num_vertices() as u32;
+        mesh.positions.extend(&p.positions);
+        mesh.faces
+            .extend(p.faces.iter().map(|f| f.map(|v| v + base)));
+    }
+    mesh
 }

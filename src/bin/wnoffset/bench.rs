@@ -93,7 +93,10 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         options.near_expansion_sigmas
     );
     if a.lift != 0.0 {
-        println!("points          barycentres moved {} sigma along their normals", a.lift);
+        println!(
+            "points          barycentres moved {} sigma along their normals",
+            a.lift
+        );
     }
     println!("build           {:.3} s", build);
     println!(
@@ -125,7 +128,11 @@ pub fn bench_field(a: &BenchFieldArgs) -> Result<()> {
         "max |W - ref|   {:.3e} over {} {}",
         max_err,
         checked.len(),
-        if a.lift != 0.0 { "of those points" } else { "barycentres" }
+        if a.lift != 0.0 {
+            "of those points"
+        } else {
+            "barycentres"
+        }
     );
     if a.off_surface {
         println!(

@@ -71,7 +71,8 @@ impl Offsetter {
         self.group_shortfalls_at(self.report.measured_groups.len().checked_sub(1)?)
     }
 
-    /// With groups: each group's shortfall at measurement `i` (normalised units).
+    /// With groups: each group's shortfall at measurement `i` (normalised
+    /// units); 0 for a group whose exact offset keeps no surface.
     pub(super) fn group_shortfalls_at(&self, i: usize) -> Option<BTreeMap<u32, f64>> {
         let g = self.groups.as_ref()?;
         let last = self.report.measured_groups.get(i)?;
@@ -79,10 +80,12 @@ impl Offsetter {
             g.targets
                 .iter()
                 .map(|(k, t)| {
-                    (
-                        *k,
-                        t - last.get(k).copied().unwrap_or(0.0) / self.norm.scale,
-                    )
+                    let short = if g.keeps_surface(*k) {
+                        t - last.get(k).copied().unwrap_or(0.0) / self.norm.scale
+                    } else {
+                        0.0
+                    };
+                    (*k, short)
                 })
                 .collect(),
         )
@@ -196,9 +199,22 @@ pub(super) struct GroupControl {
     pub(super) fixed_vertex: Vec<bool>,
     /// Input positions, model units (fixed vertices are written back from them).
     pub(super) input: Vec<DVec3>,
-    /// Per non-fixed group: a locator over its own input faces and the vertices
-    /// measured against it (those with all faces in the group).
-    pub(super) locators: Vec<(u32, SurfaceLocator, Vec<u32>)>,
+    /// Per non-fixed group, what its distance is measured on.
+    pub(super) locators: Vec<GroupSurface>,
+}
+
+/// What one group's distance is measured on.
+pub(super) struct GroupSurface {
+    /// The group's id.
+    group: u32,
+    /// A locator over the group's own input faces.
+    locator: SurfaceLocator,
+    /// The vertices measured against it: those with all faces in the group.
+    verts: Vec<u32>,
+    /// Of `verts`, those for which the exact offset of the input by the
+    /// group's target has surface ([`crate::metrics::kept_vertices`]'s
+    /// test); empty when it has none.
+    kept: Vec<u32>,
 }
 
 impl GroupControl {
@@ -235,9 +251,11 @@ impl GroupControl {
                 }
             }
         }
+        let whole = SurfaceLocator::new(unit);
+        let normals = unit.vertex_normals();
         let locators = targets
-            .keys()
-            .map(|&g| {
+            .iter()
+            .map(|(&g, &target)| {
                 let faces: Vec<[u32; 3]> = unit
                     .faces
                     .iter()
@@ -246,10 +264,23 @@ impl GroupControl {
                     .map(|(f, _)| *f)
                     .collect();
                 let sub = TriMesh::new(unit.positions.clone(), faces);
-                let verts = (0..mesh.num_vertices() as u32)
+                let verts: Vec<u32> = (0..mesh.num_vertices() as u32)
                     .filter(|&v| all_in[v as usize] == Some(g) && !mixed[v as usize])
                     .collect();
-                (g, SurfaceLocator::new(&sub), verts)
+                let kept = verts
+                    .par_iter()
+                    .copied()
+                    .filter(|&v| {
+                        let v = v as usize;
+                        is_kept(&whole, unit.positions[v], normals[v], target)
+                    })
+                    .collect();
+                GroupSurface {
+                    group: g,
+                    locator: SurfaceLocator::new(&sub),
+                    verts,
+                    kept,
+                }
             })
             .collect();
         Self {
@@ -311,7 +342,10 @@ impl GroupControl {
     ) -> BTreeMap<u32, f64> {
         self.locators
             .par_iter()
-            .filter_map(|(g, locator, verts)| {
+            .filter_map(|s| {
+                // As the whole run's measurement: where the exact offset has
+                // surface for the group, else (no compensation then) all of it.
+                let verts = if s.kept.is_empty() { &s.verts } else { &s.kept };
                 let free: Vec<u32> = verts
                     .iter()
                     .copied()
@@ -321,12 +355,21 @@ impl GroupControl {
                 let mut d: Vec<f64> = pick
                     .iter()
                     .filter(|&&v| !topo.vertex_faces(v as usize).is_empty())
-                    .filter_map(|&v| locator.closest(x[v as usize]).map(|c| c.distance))
+                    .filter_map(|&v| s.locator.closest(x[v as usize]).map(|c| c.distance))
                     .collect();
-                let sign = self.targets.get(g).copied().unwrap_or(1.0).signum();
-                Some((*g, median(&mut d)? * sign))
+                let sign = self.targets.get(&s.group).copied().unwrap_or(1.0).signum();
+                Some((s.group, median(&mut d)? * sign))
             })
             .collect()
+    }
+
+    /// Whether the exact offset by group `g`'s target keeps any of its
+    /// measured surface: a group that keeps none cannot reach its target
+    /// and is not compensated.
+    pub(super) fn keeps_surface(&self, g: u32) -> bool {
+        self.locators
+            .iter()
+            .any(|s| s.group == g && !s.kept.is_empty())
     }
 }
 

@@ -36,7 +36,7 @@ use crate::mesh::quadric_fit::{Shape, SurfaceKind};
 use crate::mesh::{
     EdgeKind, Normalization, Topology, TriMesh, classify_edges, segment_by_features,
 };
-use crate::metrics::{PLAIN_GWN_SIGMA, SIGN_FIELD_BETA, kept_vertices_with};
+use crate::metrics::{PLAIN_GWN_SIGMA, SIGN_FIELD_BETA, is_kept, kept_vertices_with};
 use crate::spatial::SurfaceLocator;
 use glam::DVec3;
 use rayon::prelude::*;
