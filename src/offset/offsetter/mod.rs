@@ -624,6 +624,67 @@ mod tests {
         assert_eq!(off.positions, before.positions);
     }
 
+    /// The closed part's side values without a field are what the plain
+    /// winding number (the slow path) gives, within that field's own error
+    /// (beta 1.5: up to 2.3e-3 on this cube, nearly the same on both sides
+    /// of a face, whose jump is 1 within 1.1e-3, its points lying 1e-4 of
+    /// the face's size off it); two nested parts, whose inner faces have
+    /// winding numbers 1 and 2 beside them, are left to the field.
+    #[test]
+    fn a_closed_embedded_part_takes_its_side_values_without_the_field() {
+        let (_, run) = cube_run(4, 0.03);
+        let unit = run.current_unit();
+        let fast = run.side_values(&unit).unwrap();
+        let plain = SmoothedWindingNumber::new(
+            &unit,
+            PLAIN_GWN_SIGMA,
+            FieldOptions {
+                beta: SIGN_FIELD_BETA,
+                ..FieldOptions::default()
+            },
+        )
+        .unwrap();
+        let slow = side_values(&unit, &plain);
+        assert!(fast.iter().all(|s| *s == SideValues::CLOSED));
+        let worst = slow.iter().fold((0.0f64, 0.0f64), |(o, j), s| {
+            (
+                o.max(s.outside.abs()),
+                j.max((s.inside - s.outside - 1.0).abs()),
+            )
+        });
+        eprintln!(
+            "plain field: |outside| up to {:.2e}, jump off 1 by up to {:.2e}",
+            worst.0, worst.1
+        );
+        for (f, s) in slow.iter().enumerate() {
+            assert!(
+                s.outside.abs() < 5e-3 && (s.inside - s.outside - 1.0).abs() < 2e-3,
+                "face {f}: {s:?}"
+            );
+        }
+        let mut nested = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 4);
+        let inner = box_mesh(DVec3::splat(-0.2), DVec3::splat(0.2), 4);
+        let base = nested.num_vertices() as u32;
+        nested.positions.extend(&inner.positions);
+        nested
+            .faces
+            .extend(inner.faces.iter().map(|f| f.map(|v| v + base)));
+        let params = OffsetParams {
+            distance: Distance::Absolute(0.03),
+            sigma: 0.03,
+            ..OffsetParams::default()
+        };
+        let run = Offsetter::new(&nested, &params).unwrap();
+        let unit = run.current_unit();
+        let sides = run.side_values(&unit).unwrap();
+        let inner_face = nested.num_faces() - 1;
+        assert!(
+            (sides[inner_face].inside - 2.0).abs() < 5e-3,
+            "{:?}",
+            sides[inner_face]
+        );
+    }
+
     #[test]
     fn the_compensation_goes_by_the_vertices_the_guard_never_held() {
         let (_, mut run) = cube_run(4, 0.03);

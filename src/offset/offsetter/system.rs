@@ -153,7 +153,7 @@ impl Offsetter {
     /// knows of no intersecting pair) has 0 outside and 1 inside exactly,
     /// so it gets [`SideValues::CLOSED`] without evaluating a field. Why:
     /// on prepared joint that field took 0.3 s of a 7 s step.
-    fn side_values(&self, mesh_k: &TriMesh) -> Result<Vec<SideValues>, OffsetError> {
+    pub(super) fn side_values(&self, mesh_k: &TriMesh) -> Result<Vec<SideValues>, OffsetError> {
         let topo = &self.topo;
         let embedded_part = self.params.guard.untangle
             && self.allowed.num_face_pairs() == 0
