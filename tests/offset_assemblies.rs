@@ -16,10 +16,7 @@ fn assemble(parts: &[TriMesh]) -> (TriMesh, Vec<u32>) {
     let mut mesh = TriMesh::default();
     let mut part_of = Vec::new();
     for (k, p) in parts.iter().enumerate() {
-        let base = mesh.num_vertices() as u32;
-        mesh.positions.extend(&p.positions);
-        mesh.faces
-            .extend(p.faces.iter().map(|f| f.map(|v| v + base)));
+        mesh.append(p);
         part_of.extend(std::iter::repeat_n(k as u32, p.num_faces()));
     }
     (mesh, part_of)

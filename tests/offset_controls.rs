@@ -13,10 +13,8 @@ use wnoffset::spatial::SurfaceLocator;
 fn two_boxes() -> (TriMesh, Vec<u32>) {
     let a = box_mesh(DVec3::new(-0.5, -0.2, -0.2), DVec3::new(-0.1, 0.2, 0.2), 8);
     let b = box_mesh(DVec3::new(0.1, -0.2, -0.2), DVec3::new(0.5, 0.2, 0.2), 8);
-    let n = a.num_vertices() as u32;
     let mut mesh = a.clone();
-    mesh.positions.extend(&b.positions);
-    mesh.faces.extend(b.faces.iter().map(|f| f.map(|v| v + n)));
+    mesh.append(&b);
     let parts = (0..mesh.num_faces())
         .map(|f| u32::from(f >= a.num_faces()))
         .collect();
@@ -179,11 +177,11 @@ fn as1_with_a_fixed_part() {
 fn a_group_is_measured_where_its_exact_offset_keeps_surface() {
     let mut mesh = common::plate_stack(&[0.0, 0.12, 0.24], 0.1);
     let plates = mesh.num_faces();
-    let cube = box_mesh(DVec3::new(1.3, 0.3, 0.0), DVec3::new(1.7, 0.7, 0.34), 8);
-    let base = mesh.num_vertices() as u32;
-    mesh.positions.extend(&cube.positions);
-    mesh.faces
-        .extend(cube.faces.iter().map(|f| f.map(|v| v + base)));
+    mesh.append(&box_mesh(
+        DVec3::new(1.3, 0.3, 0.0),
+        DVec3::new(1.7, 0.7, 0.34),
+        8,
+    ));
     let parts: Vec<u32> = (0..mesh.num_faces())
         .map(|f| u32::from(f >= plates))
         .collect();
@@ -202,17 +200,7 @@ fn a_group_is_measured_where_its_exact_offset_keeps_surface() {
     run.run(&mut NoProgress, &CancelToken::new()).unwrap();
     let out = run.mesh();
     let measured = run.report().measured_groups.last().unwrap()[&0];
-    let mut outer: Vec<f64> = mesh
-        .positions
-        .iter()
-        .zip(&out.positions)
-        .filter(|(p, _)| {
-            (p.z == 0.0 || p.z == 0.34) && p.x > 0.1 && p.x < 0.9 && p.y > 0.1 && p.y < 0.9
-        })
-        .map(|(p, q)| (q.z - p.z).abs())
-        .collect();
-    outer.sort_by(f64::total_cmp);
-    let outer = outer[outer.len() / 2];
+    let outer = common::outer_faces_offset(&mesh, &out, 0.0, 0.34);
     eprintln!(
         "group 0 measured {measured:.5}, outer faces {outer:.5} (target {d}), {} steps",
         run.report().steps.len()

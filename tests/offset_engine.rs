@@ -532,17 +532,7 @@ fn narrow_gaps_do_not_drive_the_rest_past_the_target() {
     // The outer big faces' inner vertices: the bottom one of the lowest
     // plate and the top one of the highest.
     let (z_lo, z_hi) = (0.0, 0.34);
-    let mut heights: Vec<f64> = mesh
-        .positions
-        .iter()
-        .zip(&out.positions)
-        .filter(|(p, _)| {
-            (p.z == z_lo || p.z == z_hi) && p.x > 0.1 && p.x < 0.9 && p.y > 0.1 && p.y < 0.9
-        })
-        .map(|(p, q)| (q.z - p.z).abs())
-        .collect();
-    heights.sort_by(f64::total_cmp);
-    let median = heights[heights.len() / 2];
+    let median = common::outer_faces_offset(&mesh, &out, z_lo, z_hi);
     eprintln!(
         "measured {measured:.5} over {} steps, outer faces' median offset {median:.5} (target {d})",
         report.steps.len()

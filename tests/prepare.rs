@@ -401,12 +401,11 @@ fn unwelded_stl_is_welded_and_reported() {
     // would fuse the parts into non-manifold edges. Two blocks sharing a
     // face, each with its own vertices there, and the as1 assembly.
     let mut blocks = wnoffset::mesh::box_mesh(DVec3::ZERO, DVec3::ONE, 3);
-    let second = wnoffset::mesh::box_mesh(DVec3::new(1.0, 0.0, 0.0), DVec3::new(2.0, 1.0, 1.0), 3);
-    let base = blocks.num_vertices() as u32;
-    blocks.positions.extend(&second.positions);
-    blocks
-        .faces
-        .extend(second.faces.iter().map(|f| f.map(|v| v + base)));
+    blocks.append(&wnoffset::mesh::box_mesh(
+        DVec3::new(1.0, 0.0, 0.0),
+        DVec3::new(2.0, 1.0, 1.0),
+        3,
+    ));
     let mut assemblies = vec![blocks];
     let as1 = "assembly/pythonocc-demos__as1-oc-214.stp__gmsh.obj";
     match common::data_file(as1) {

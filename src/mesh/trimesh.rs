@@ -28,6 +28,25 @@ impl TriMesh {
         }
     }
 
+    /// Adds `other`'s vertices and faces after this mesh's own (its faces'
+    /// indices shifted past this mesh's vertices), as a separate part: no
+    /// vertex is shared. Patch ids are kept where both meshes have them (or
+    /// this one has no faces yet), else dropped.
+    pub fn append(&mut self, other: &TriMesh) {
+        let base = self.positions.len() as u32;
+        self.patches = match (self.faces.is_empty(), self.patches.take(), &other.patches) {
+            (true, _, theirs) => theirs.clone(),
+            (false, Some(mut ours), Some(theirs)) => {
+                ours.extend(theirs);
+                Some(ours)
+            }
+            _ => None,
+        };
+        self.positions.extend(&other.positions);
+        self.faces
+            .extend(other.faces.iter().map(|f| f.map(|v| v + base)));
+    }
+
     /// Number of vertices.
     pub fn num_vertices(&self) -> usize {
         self.positions.len()
@@ -167,5 +186,28 @@ impl crate::spatial::IndexedTriangles for TriMesh {
     }
     fn faces(&self) -> &[[u32; 3]] {
         &self.faces
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn append_shifts_the_faces_and_keeps_patches_only_when_both_have_them() {
+        let a = TriMesh {
+            positions: vec![DVec3::ZERO, DVec3::X, DVec3::Y],
+            faces: vec![[0, 1, 2]],
+            patches: Some(vec![7]),
+        };
+        let mut both = TriMesh::default();
+        both.append(&a);
+        both.append(&a);
+        assert_eq!(both.num_vertices(), 6);
+        assert_eq!(both.faces, vec![[0, 1, 2], [3, 4, 5]]);
+        assert_eq!(both.patches, Some(vec![7, 7]));
+        both.append(&TriMesh::new(a.positions.clone(), a.faces.clone()));
+        assert_eq!(both.faces[2], [6, 7, 8]);
+        assert_eq!(both.patches, None);
     }
 }

@@ -175,11 +175,24 @@ pub fn plate(z0: f64, z1: f64, n: u32) -> TriMesh {
 pub fn plate_stack(bottoms: &[f64], thickness: f64) -> TriMesh {
     let mut mesh = TriMesh::default();
     for &z in bottoms {
-        let p = plate(z, z + thickness, 16);
-        let base = mesh.num_vertices() as u32;
-        mesh.positions.extend(&p.positions);
-        mesh.faces
-            .extend(p.faces.iter().map(|f| f.map(|v| v + base)));
+        mesh.append(&plate(z, z + thickness, 16));
     }
     mesh
+}
+
+/// The median distance its vertices moved along z, in `out`, of the inner
+/// vertices (0.1 to 0.9 in x and y) of the bottom face at `z_lo` and the
+/// top face at `z_hi` of a [`plate_stack`] `mesh`: its outer big faces.
+pub fn outer_faces_offset(mesh: &TriMesh, out: &TriMesh, z_lo: f64, z_hi: f64) -> f64 {
+    let mut heights: Vec<f64> = mesh
+        .positions
+        .iter()
+        .zip(&out.positions)
+        .filter(|(p, _)| {
+            (p.z == z_lo || p.z == z_hi) && p.x > 0.1 && p.x < 0.9 && p.y > 0.1 && p.y < 0.9
+        })
+        .map(|(p, q)| (q.z - p.z).abs())
+        .collect();
+    heights.sort_by(f64::total_cmp);
+    heights[heights.len() / 2]
 }

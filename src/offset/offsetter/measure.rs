@@ -218,9 +218,13 @@ pub(super) struct GroupSurface {
 }
 
 impl GroupControl {
+    /// Groups of `controls` over `mesh` (model units) and `unit` (its
+    /// normalised copy, which `whole` locates), the default target
+    /// `default_target` (normalised) and `scale` between the two.
     pub(super) fn new(
         mesh: &TriMesh,
         unit: &TriMesh,
+        whole: &SurfaceLocator,
         controls: &Controls,
         default_target: f64,
         scale: f64,
@@ -251,7 +255,6 @@ impl GroupControl {
                 }
             }
         }
-        let whole = SurfaceLocator::new(unit);
         let normals = unit.vertex_normals();
         let locators = targets
             .iter()
@@ -272,7 +275,7 @@ impl GroupControl {
                     .copied()
                     .filter(|&v| {
                         let v = v as usize;
-                        is_kept(&whole, unit.positions[v], normals[v], target)
+                        is_kept(whole, unit.positions[v], normals[v], target)
                     })
                     .collect();
                 GroupSurface {

@@ -235,9 +235,10 @@ impl Offsetter {
         if !controls.is_active() {
             refuse_nothing_left(mesh, &topo, params)?;
         }
+        let locator = SurfaceLocator::new(&unit);
         let groups = controls
             .is_active()
-            .then(|| GroupControl::new(mesh, &unit, controls, target_unit, norm.scale));
+            .then(|| GroupControl::new(mesh, &unit, &locator, controls, target_unit, norm.scale));
         if let Some(g) = &groups {
             for (v, role) in roles.iter_mut().enumerate() {
                 if g.fixed_vertex[v] {
@@ -273,7 +274,6 @@ impl Offsetter {
             stalled: false,
         };
         let n_vertices = unit.positions.len();
-        let locator = SurfaceLocator::new(&unit);
         let kept =
             Some(kept_vertices_with(&unit, &locator, target_unit)).filter(|k| k.iter().any(|&k| k));
         let mut run = Self {
@@ -635,16 +635,7 @@ mod tests {
         let (_, run) = cube_run(4, 0.03);
         let unit = run.current_unit();
         let fast = run.side_values(&unit).unwrap();
-        let plain = SmoothedWindingNumber::new(
-            &unit,
-            PLAIN_GWN_SIGMA,
-            FieldOptions {
-                beta: SIGN_FIELD_BETA,
-                ..FieldOptions::default()
-            },
-        )
-        .unwrap();
-        let slow = side_values(&unit, &plain);
+        let slow = system::plain_side_values(&unit).unwrap();
         assert!(fast.iter().all(|s| *s == SideValues::CLOSED));
         let worst = slow.iter().fold((0.0f64, 0.0f64), |(o, j), s| {
             (
@@ -663,12 +654,7 @@ mod tests {
             );
         }
         let mut nested = box_mesh(DVec3::splat(-0.5), DVec3::splat(0.5), 4);
-        let inner = box_mesh(DVec3::splat(-0.2), DVec3::splat(0.2), 4);
-        let base = nested.num_vertices() as u32;
-        nested.positions.extend(&inner.positions);
-        nested
-            .faces
-            .extend(inner.faces.iter().map(|f| f.map(|v| v + base)));
+        nested.append(&box_mesh(DVec3::splat(-0.2), DVec3::splat(0.2), 4));
         let params = OffsetParams {
             distance: Distance::Absolute(0.03),
             sigma: 0.03,

@@ -165,15 +165,7 @@ impl Offsetter {
         if embedded_part {
             return Ok(vec![SideValues::CLOSED; mesh_k.num_faces()]);
         }
-        let plain = SmoothedWindingNumber::new(
-            mesh_k,
-            PLAIN_GWN_SIGMA,
-            FieldOptions {
-                beta: SIGN_FIELD_BETA,
-                ..FieldOptions::default()
-            },
-        )?;
-        Ok(side_values(mesh_k, &plain))
+        plain_side_values(mesh_k)
     }
 
     /// The step's sharp offset: every vertex where its smooth sheets, each
@@ -271,4 +263,18 @@ pub(super) fn primitive_shapes(unit: &TriMesh, ids: &[u32]) -> BTreeMap<u32, Sha
             (shape.kind() != SurfaceKind::Quadric).then_some((p.id, shape))
         })
         .collect()
+}
+
+/// [`side_values`] from the plain winding number of `mesh` (the field at
+/// [`PLAIN_GWN_SIGMA`], accepting clusters at [`SIGN_FIELD_BETA`]).
+pub(super) fn plain_side_values(mesh: &TriMesh) -> Result<Vec<SideValues>, OffsetError> {
+    let plain = SmoothedWindingNumber::new(
+        mesh,
+        PLAIN_GWN_SIGMA,
+        FieldOptions {
+            beta: SIGN_FIELD_BETA,
+            ..FieldOptions::default()
+        },
+    )?;
+    Ok(side_values(mesh, &plain))
 }
